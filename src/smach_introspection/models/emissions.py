@@ -1,0 +1,206 @@
+"""Linear-Gaussian emissions with the conjugate matrix-normal inverse-Wishart prior.
+
+One family covers both models of the book: state k emits
+
+    y_t = C_k x_t + e_t,   e_t ~ N(0, Sigma_k),   x_t = [y_{t-1}, ..., y_{t-r}, 1]
+
+With r = 0 the regressor is the constant 1 and C_k is the mean: the Gaussian emission,
+whose normal-inverse-Wishart prior is exactly the MNIW prior with a 1 x 1 regressor.
+With r >= 1 it is the VAR(r) emission (book eq. 2.45) with an intercept.
+
+Prior (standard form, Fox 2009 app. D; the book's eq. 4.28-4.32 are garbled):
+
+    Sigma_k ~ IW(nu, Delta)              E[Sigma_k] = Delta / (nu - d - 1)
+    C_k | Sigma_k ~ MN(M, Sigma_k, K^-1)  i.e. vec(C_k) ~ N(vec(M), K^-1 (x) Sigma_k)
+
+``covariance_type="diag"`` keeps Sigma_k diagonal, each variance inverse-gamma with the
+IW's marginal (shape (nu - d + 1) / 2, scale Delta_ii / 2).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import cho_solve, solve_triangular
+
+from .sequences import regressors
+
+COVARIANCE_TYPES = ("full", "diag")
+_LOG_2PI = float(np.log(2.0 * np.pi))
+
+
+@dataclass
+class MNIWPrior:
+    """Hyper-parameters of the MNIW prior for d channels and order r (dx = d*r + 1)."""
+    mean: np.ndarray        # M, (d, dx)
+    precision: np.ndarray   # K, (dx, dx): weight of the prior, in pseudo-samples
+    dof: float              # nu > d - 1
+    scale: np.ndarray       # Delta, (d, d)
+
+    @property
+    def n_features(self) -> int:
+        return self.mean.shape[0]
+
+    @property
+    def order(self) -> int:
+        return (self.mean.shape[1] - 1) // self.mean.shape[0]
+
+
+def prior_from_data(sequences: list[np.ndarray], order: int, *, dof: float | None = None,
+                    scale_factor: float = 1.0, prior_strength: float = 1.0,
+                    variance_floor: float = 1e-6) -> MNIWPrior:
+    """The book's data-driven defaults (4.6.3, 3.5), made unit-free.
+
+    - nu = d + 2, the smallest integer that keeps E[Sigma] finite.
+    - Delta = (nu - d - 1) * s_F * S, so that E[Sigma] = s_F * S, where S is the
+      empirical covariance of the data for r = 0 (as the book) and, for r >= 1, the
+      covariance of the residuals of one least-squares VAR(r) fit to all the data: the
+      book's 0.75 x data covariance is the scale of the signal, not of the VAR noise,
+      which is orders of magnitude smaller for smooth signals.
+    - M = 0 for the lag coefficients (stable dynamics, book eq. 4.56) and the empirical
+      mean for the intercept.
+    - K = prior_strength x the regressors' mean second moments: the prior weighs as
+      ``prior_strength`` samples whatever the units (the book's K = 10 I and V = I
+      presume standardised features).
+    - ``variance_floor`` (relative to the mean channel variance) keeps a constant
+      channel from making Delta singular.
+    """
+    data = np.concatenate(sequences)
+    dim = data.shape[1]
+    nu = float(dim + 2 if dof is None else dof)
+    if nu <= dim - 1:
+        raise ValueError(f"prior degrees of freedom must exceed d - 1 = {dim - 1}, got {nu}")
+    targets, inputs = zip(*(regressors(s, order) for s in sequences))
+    y, x = np.concatenate(targets), np.concatenate(inputs)
+    if order == 0:
+        spread = np.cov(data, rowvar=False, bias=True).reshape(dim, dim)
+    else:
+        coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+        residual = y - x @ coef
+        spread = residual.T @ residual / len(residual)
+    spread = 0.5 * (spread + spread.T)
+    level = float(np.mean(np.diag(spread)))
+    floor = variance_floor * (level if level > 0 else 1.0)
+    spread += floor * np.eye(dim)
+    dof_term = nu - dim - 1 if nu > dim + 1 else 1.0
+    mean = np.zeros((dim, dim * order + 1))
+    mean[:, -1] = data.mean(axis=0)
+    second_moment = np.mean(x * x, axis=0)
+    second_moment[second_moment <= 0] = 1.0
+    return MNIWPrior(mean=mean, precision=np.diag(prior_strength * second_moment),
+                     dof=nu, scale=dof_term * scale_factor * spread)
+
+
+@dataclass
+class EmissionParams:
+    """Per-state parameters, and the cached factors the likelihood needs."""
+    coef: np.ndarray     # (K, d, dx)
+    covars: np.ndarray   # (K, d, d)
+
+    def __post_init__(self) -> None:
+        self.coef = np.ascontiguousarray(self.coef, dtype=np.float64)
+        self.covars = np.ascontiguousarray(self.covars, dtype=np.float64)
+        n_states, dim, width = self.coef.shape
+        if (width - 1) % dim or self.covars.shape != (n_states, dim, dim):
+            raise ValueError(f"inconsistent emission shapes: coef {self.coef.shape}, "
+                             f"covars {self.covars.shape}")
+        try:
+            chol = np.linalg.cholesky(self.covars)
+        except np.linalg.LinAlgError:
+            raise ValueError("an emission covariance is not positive definite") from None
+        eye = np.eye(dim)
+        self.chol_inv = np.ascontiguousarray(
+            np.stack([solve_triangular(c, eye, lower=True) for c in chol]))
+        self.log_norm = -0.5 * dim * _LOG_2PI - np.log(
+            np.diagonal(chol, axis1=1, axis2=2)).sum(axis=1)
+
+    @property
+    def n_states(self) -> int:
+        return self.coef.shape[0]
+
+    @property
+    def n_features(self) -> int:
+        return self.coef.shape[1]
+
+    @property
+    def order(self) -> int:
+        return (self.coef.shape[2] - 1) // self.coef.shape[1]
+
+    def log_likelihood(self, sequence: np.ndarray) -> np.ndarray:
+        """log p(y_t | z_t = k, y_{t-r..t-1}) for t = r..T-1: shape (T - r, K)."""
+        y, x = regressors(sequence, self.order)
+        return self.log_likelihood_xy(y, x)
+
+    def log_likelihood_xy(self, y: np.ndarray, x: np.ndarray) -> np.ndarray:
+        prediction = np.matmul(x[None], self.coef.transpose(0, 2, 1))      # (K, T, d)
+        white = np.matmul(y[None] - prediction, self.chol_inv.transpose(0, 2, 1))
+        return (self.log_norm[:, None] - 0.5 * np.einsum("ktd,ktd->kt", white, white)).T
+
+
+@dataclass
+class SufficientStats:
+    """Per-state sums of y y', y x', x x' and counts."""
+    count: np.ndarray  # (K,)
+    yy: np.ndarray     # (K, d, d)
+    yx: np.ndarray     # (K, d, dx)
+    xx: np.ndarray     # (K, dx, dx)
+
+    @classmethod
+    def collect(cls, pairs: list[tuple[np.ndarray, np.ndarray]], labels: list[np.ndarray],
+                n_states: int) -> "SufficientStats":
+        dim, width = pairs[0][0].shape[1], pairs[0][1].shape[1]
+        stats = cls(np.zeros(n_states), np.zeros((n_states, dim, dim)),
+                    np.zeros((n_states, dim, width)), np.zeros((n_states, width, width)))
+        y = np.concatenate([p[0] for p in pairs])
+        x = np.concatenate([p[1] for p in pairs])
+        z = np.concatenate(labels)
+        for k in np.unique(z):
+            mask = z == k
+            yk, xk = y[mask], x[mask]
+            stats.count[k] = mask.sum()
+            stats.yy[k] = yk.T @ yk
+            stats.yx[k] = yk.T @ xk
+            stats.xx[k] = xk.T @ xk
+        return stats
+
+
+def sample_posterior(prior: MNIWPrior, stats: SufficientStats, covariance_type: str,
+                     rng: np.random.Generator) -> EmissionParams:
+    """One draw of every state's (C_k, Sigma_k) from its MNIW posterior (a state with
+    no data draws from the prior)."""
+    n_states = len(stats.count)
+    dim, width = prior.mean.shape
+    coef = np.empty((n_states, dim, width))
+    covars = np.empty((n_states, dim, dim))
+    m_k = prior.mean @ prior.precision
+    m_k_m = m_k @ prior.mean.T
+    for k in range(n_states):
+        precision = prior.precision + stats.xx[k]
+        yx = stats.yx[k] + m_k
+        chol_precision = np.linalg.cholesky(precision)
+        mean = cho_solve((chol_precision, True), yx.T).T              # (d, dx)
+        scale = prior.scale + stats.yy[k] + m_k_m - mean @ yx.T
+        scale = 0.5 * (scale + scale.T)
+        dof = prior.dof + stats.count[k]
+        covars[k] = _sample_covariance(scale, dof, covariance_type, rng)
+        # C = mean + L_Sigma Z L_{K^-1}^T with L_{K^-1} = chol(K)^-T
+        noise = rng.standard_normal((dim, width))
+        right = solve_triangular(chol_precision, noise.T, lower=True, trans="T").T
+        coef[k] = mean + np.linalg.cholesky(covars[k]) @ right
+    return EmissionParams(coef, covars)
+
+
+def _sample_covariance(scale: np.ndarray, dof: float, covariance_type: str,
+                       rng: np.random.Generator) -> np.ndarray:
+    dim = scale.shape[0]
+    if covariance_type == "diag":
+        shape = 0.5 * (dof - dim + 1)
+        variances = 0.5 * np.diag(scale) / rng.gamma(shape, 1.0, size=dim)
+        return np.diag(variances)
+    # Sigma = C W^-1 C' with W ~ Wishart(dof, I) = A A' (Bartlett), Delta = C C'
+    lower = np.linalg.cholesky(scale + 1e-12 * np.trace(scale) / dim * np.eye(dim))
+    bartlett = np.tril(rng.standard_normal((dim, dim)), -1)
+    bartlett[np.diag_indices(dim)] = np.sqrt(rng.chisquare(dof - np.arange(dim)))
+    factor = solve_triangular(bartlett, lower.T, lower=True)          # A^-1 C'
+    covariance = factor.T @ factor
+    return 0.5 * (covariance + covariance.T)

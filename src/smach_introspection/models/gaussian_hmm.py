@@ -1,0 +1,71 @@
+"""The parametric baseline: a Gaussian HMM with a fixed number of states trained by EM
+(Baum-Welch), as the book's baseline, through hmmlearn. Once fitted it is an
+:class:`HMMBase` like the others, so scoring, decoding and online filtering use the
+same code for every model family."""
+from __future__ import annotations
+
+import numpy as np
+
+from .base import HMMBase
+from .emissions import COVARIANCE_TYPES, EmissionParams
+from .sequences import SequencesLike, as_sequences
+
+
+class GaussianHMM(HMMBase):
+    """Gaussian-emission HMM with ``n_states`` states, fitted by EM (hmmlearn).
+
+    ``min_covar``, relative to the data's mean variance, is added to the covariance
+    diagonals (a constant channel cannot make a covariance singular); ``n_iter`` and
+    ``tol`` bound EM.
+    """
+
+    def __init__(self, n_states: int = 5, covariance_type: str = "full", n_iter: int = 100,
+                 tol: float = 1e-3, min_covar: float = 1e-3, random_state=None):
+        self.n_states = n_states
+        self.covariance_type = covariance_type
+        self.n_iter = n_iter
+        self.tol = tol
+        self.min_covar = min_covar
+        self.random_state = random_state
+
+    def fit(self, sequences: SequencesLike, y=None) -> "GaussianHMM":
+        from hmmlearn import hmm
+
+        if self.covariance_type not in COVARIANCE_TYPES:
+            raise ValueError(f"covariance_type must be one of {COVARIANCE_TYPES}, "
+                             f"got {self.covariance_type!r}")
+        if not (isinstance(self.n_states, (int, np.integer)) and self.n_states >= 1):
+            raise ValueError(f"n_states must be a positive integer, got {self.n_states!r}")
+        seqs = as_sequences(sequences)
+        seed = self.random_state
+        if isinstance(seed, np.random.Generator):
+            seed = int(seed.integers(2**31))
+        data = np.concatenate(seqs)
+        level = max(float(np.mean(np.var(data, axis=0))), 1e-12)
+        model = hmm.GaussianHMM(n_components=int(self.n_states),
+                                covariance_type=self.covariance_type, n_iter=self.n_iter,
+                                tol=self.tol, min_covar=self.min_covar * level,
+                                random_state=seed)
+        model.fit(data, lengths=[len(s) for s in seqs])
+        self._set_fitted(_probabilities(model.startprob_), _probabilities(model.transmat_),
+                         EmissionParams(model.means_[:, :, None], model.covars_))
+        self.monitor_ = model.monitor_
+        return self
+
+    @classmethod
+    def from_hmmlearn(cls, model) -> "GaussianHMM":
+        """Wrap an already fitted ``hmmlearn.hmm.GaussianHMM``."""
+        out = cls(n_states=model.n_components, covariance_type=model.covariance_type)
+        out._set_fitted(_probabilities(model.startprob_), _probabilities(model.transmat_),
+                        EmissionParams(model.means_[:, :, None], model.covars_))
+        return out
+
+
+def _probabilities(values: np.ndarray) -> np.ndarray:
+    """A distribution (or rows of them) hmmlearn left all zero, for a state never
+    visited, becomes uniform: every row stays a probability vector."""
+    values = np.array(values, dtype=np.float64)
+    rows = values.reshape(-1, values.shape[-1])
+    rows[rows.sum(axis=1) <= 0] = 1.0
+    rows /= rows.sum(axis=1, keepdims=True)
+    return rows.reshape(values.shape)
