@@ -10,6 +10,7 @@ import numpy as np
 from numba import njit
 
 _TINY = 1e-280
+LOG_DENSITY_FLOOR = -1e300  # as emissions.LOG_DENSITY_FLOOR: an absurd sample stays finite
 
 
 @njit(cache=True)
@@ -114,34 +115,45 @@ def backward_sample(alpha, trans, uniforms, states):
 
 
 @njit(cache=True)
-def posteriors(log_b, start, trans, alpha, gamma):
-    """Forward-backward: fills ``gamma`` (T, K) with p(z_t | y_1..T); returns the
-    log-likelihood. ``alpha`` is scratch for the forward pass."""
+def posteriors(log_b, start, trans, gamma):
+    """Forward-backward entirely in log space (robust to observations that only an
+    unreachable state explains): fills ``gamma`` (T, K) with p(z_t | y_1..T) and
+    returns the log-likelihood."""
     length, n = log_b.shape
-    total = forward(log_b, start, trans, alpha)
-    beta = np.ones(n)
-    new = np.empty(n)
+    log_trans = np.log(trans)
+    log_alpha = np.empty((length, n))
     for k in range(n):
-        gamma[length - 1, k] = alpha[length - 1, k]
-    for t in range(length - 2, -1, -1):
-        row = log_b[t + 1]
-        top = row.max()
-        for j in range(n):
-            acc = 0.0
+        log_alpha[0, k] = np.log(start[k]) + log_b[0, k]
+    total = _logsumexp(log_alpha[0])
+    for k in range(n):
+        log_alpha[0, k] -= total
+    for t in range(1, length):
+        total += _log_step(log_alpha[t - 1], log_trans, log_b[t], log_alpha[t])
+    log_beta = np.zeros(n)
+    new = np.empty(n)
+    buffer = np.empty(n)
+    ahead = np.empty(n)
+    for t in range(length - 1, -1, -1):
+        if t < length - 1:
+            # shift before adding log_trans: a log-density of -1e12 would swallow it
+            top = -np.inf
             for k in range(n):
-                acc += trans[j, k] * np.exp(row[k] - top) * beta[k]
-            new[j] = acc
-        scale = new.max()
-        if not scale > 0.0:
-            scale = 1.0
-        mass = 0.0
-        for j in range(n):
-            beta[j] = new[j] / scale
-            gamma[t, j] = alpha[t, j] * beta[j]
-            mass += gamma[t, j]
-        if mass > 0.0:
+                ahead[k] = log_b[t + 1, k] + log_beta[k]
+                top = max(top, ahead[k])
+            for k in range(n):
+                ahead[k] -= top
             for j in range(n):
-                gamma[t, j] /= mass
+                for k in range(n):
+                    buffer[k] = log_trans[j, k] + ahead[k]
+                new[j] = _logsumexp(buffer)
+            top = new.max()
+            for j in range(n):
+                log_beta[j] = new[j] - top if top > -np.inf else 0.0
+        for k in range(n):
+            buffer[k] = log_alpha[t, k] + log_beta[k]
+        norm = _logsumexp(buffer)
+        for k in range(n):
+            gamma[t, k] = np.exp(buffer[k] - norm)
     return total
 
 
@@ -214,7 +226,8 @@ def bank_step(sample, lags, n_lags, coef, chol_inv, log_norm, log_start, log_tra
                 for j in range(i + 1):
                     acc += chol_inv[m, k, i, j] * resid[j]
                 quad += acc * acc
-            log_b[m, k] = log_norm[m, k] - 0.5 * quad
+            value = log_norm[m, k] - 0.5 * quad
+            log_b[m, k] = value if value > LOG_DENSITY_FLOOR else LOG_DENSITY_FLOOR
         if not started[m]:
             for k in range(n):
                 log_alpha[m, k] = log_start[m, k] + log_b[m, k]

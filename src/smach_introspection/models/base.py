@@ -32,11 +32,12 @@ class HMMBase(BaseEstimator):
         if startprob.shape != (n_states,) or transmat.shape != (n_states, n_states):
             raise ValueError(f"startprob {startprob.shape} / transmat {transmat.shape} do "
                              f"not match {n_states} states")
-        if (np.any(startprob < 0) or np.any(transmat < 0)
+        if (not (np.isfinite(startprob).all() and np.isfinite(transmat).all())
+                or np.any(startprob < 0) or np.any(transmat < 0)
                 or not np.allclose(startprob.sum(), 1) or not np.allclose(transmat.sum(1), 1)):
             raise ValueError("startprob and the rows of transmat must be probability vectors")
-        self.startprob_ = np.ascontiguousarray(startprob)
-        self.transmat_ = np.ascontiguousarray(transmat)
+        self.startprob_ = np.ascontiguousarray(startprob / startprob.sum())
+        self.transmat_ = np.ascontiguousarray(transmat / transmat.sum(axis=1, keepdims=True))
         self.emissions_ = emissions
         self.n_features_in_ = emissions.n_features
         self.order_ = emissions.order
@@ -93,8 +94,8 @@ class HMMBase(BaseEstimator):
         """p(z_t | y_1..T) by forward-backward, shape (T, K)."""
         sequence = self._one_sequence(sequence)
         log_b = self.emissions_.log_likelihood(sequence)
-        alpha, gamma = np.empty_like(log_b), np.empty_like(log_b)
-        _kernels.posteriors(log_b, self.startprob_, self.transmat_, alpha, gamma)
+        gamma = np.empty_like(log_b)
+        _kernels.posteriors(log_b, self.startprob_, self.transmat_, gamma)
         return self._pad(gamma)
 
     def decode(self, sequence) -> tuple[float, np.ndarray]:

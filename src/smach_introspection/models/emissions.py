@@ -22,11 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
+from scipy.special import gammaln, multigammaln
 
 from .sequences import regressors
 
 COVARIANCE_TYPES = ("full", "diag")
 _LOG_2PI = float(np.log(2.0 * np.pi))
+LOG_DENSITY_FLOOR = -1e300
 
 
 @dataclass
@@ -104,6 +106,11 @@ class EmissionParams:
         if (width - 1) % dim or self.covars.shape != (n_states, dim, dim):
             raise ValueError(f"inconsistent emission shapes: coef {self.coef.shape}, "
                              f"covars {self.covars.shape}")
+        if not (np.isfinite(self.coef).all() and np.isfinite(self.covars).all()):
+            raise ValueError("emission parameters have NaN or infinite values")
+        asymmetry = np.abs(self.covars - self.covars.transpose(0, 2, 1)).max(initial=0.0)
+        if asymmetry > 1e-8 * max(np.abs(self.covars).max(initial=0.0), 1e-300):
+            raise ValueError("an emission covariance is not symmetric")
         try:
             chol = np.linalg.cholesky(self.covars)
         except np.linalg.LinAlgError:
@@ -134,7 +141,11 @@ class EmissionParams:
     def log_likelihood_xy(self, y: np.ndarray, x: np.ndarray) -> np.ndarray:
         prediction = np.matmul(x[None], self.coef.transpose(0, 2, 1))      # (K, T, d)
         white = np.matmul(y[None] - prediction, self.chol_inv.transpose(0, 2, 1))
-        return (self.log_norm[:, None] - 0.5 * np.einsum("ktd,ktd->kt", white, white)).T
+        with np.errstate(over="ignore", invalid="ignore"):
+            log_b = self.log_norm[:, None] - 0.5 * np.einsum("ktd,ktd->kt", white, white)
+        # a sample so far out that its density underflows everywhere still gets a finite
+        # (hopeless) score, so that one absurd sample cannot turn every later one to NaN
+        return np.where(log_b > LOG_DENSITY_FLOOR, log_b, LOG_DENSITY_FLOOR).T
 
 
 @dataclass
@@ -164,6 +175,25 @@ class SufficientStats:
         return stats
 
 
+@dataclass
+class _StatePosterior:
+    mean: np.ndarray            # M_n (d, dx)
+    scale: np.ndarray           # Delta_n (d, d)
+    dof: float                  # nu_n
+    chol_precision: np.ndarray  # chol(K_n), lower
+
+
+def _posterior(prior: MNIWPrior, stats: SufficientStats, k: int) -> _StatePosterior:
+    precision = prior.precision + stats.xx[k]
+    yx = stats.yx[k] + prior.mean @ prior.precision
+    chol_precision = np.linalg.cholesky(precision)
+    mean = cho_solve((chol_precision, True), yx.T).T
+    scale = (prior.scale + stats.yy[k] + prior.mean @ prior.precision @ prior.mean.T
+             - mean @ yx.T)
+    return _StatePosterior(mean, 0.5 * (scale + scale.T), prior.dof + stats.count[k],
+                           chol_precision)
+
+
 def sample_posterior(prior: MNIWPrior, stats: SufficientStats, covariance_type: str,
                      rng: np.random.Generator) -> EmissionParams:
     """One draw of every state's (C_k, Sigma_k) from its MNIW posterior (a state with
@@ -172,22 +202,58 @@ def sample_posterior(prior: MNIWPrior, stats: SufficientStats, covariance_type: 
     dim, width = prior.mean.shape
     coef = np.empty((n_states, dim, width))
     covars = np.empty((n_states, dim, dim))
-    m_k = prior.mean @ prior.precision
-    m_k_m = m_k @ prior.mean.T
     for k in range(n_states):
-        precision = prior.precision + stats.xx[k]
-        yx = stats.yx[k] + m_k
-        chol_precision = np.linalg.cholesky(precision)
-        mean = cho_solve((chol_precision, True), yx.T).T              # (d, dx)
-        scale = prior.scale + stats.yy[k] + m_k_m - mean @ yx.T
-        scale = 0.5 * (scale + scale.T)
-        dof = prior.dof + stats.count[k]
-        covars[k] = _sample_covariance(scale, dof, covariance_type, rng)
-        # C = mean + L_Sigma Z L_{K^-1}^T with L_{K^-1} = chol(K)^-T
+        post = _posterior(prior, stats, k)
+        covars[k] = _sample_covariance(post.scale, post.dof, covariance_type, rng)
+        # C = M_n + L_Sigma Z L^T with L L^T = K_n^-1, i.e. L^T = chol(K_n)^-1
         noise = rng.standard_normal((dim, width))
-        right = solve_triangular(chol_precision, noise.T, lower=True, trans="T").T
-        coef[k] = mean + np.linalg.cholesky(covars[k]) @ right
+        right = solve_triangular(post.chol_precision, noise.T, lower=True, trans="T").T
+        coef[k] = post.mean + np.linalg.cholesky(covars[k]) @ right
     return EmissionParams(coef, covars)
+
+
+def posterior_mean(prior: MNIWPrior, stats: SufficientStats,
+                   covariance_type: str) -> EmissionParams:
+    """E[C_k], E[Sigma_k] under every state's posterior: the point estimate kept after
+    sampling (a single draw carries the posterior's noise into every later score)."""
+    n_states = len(stats.count)
+    dim, width = prior.mean.shape
+    coef = np.empty((n_states, dim, width))
+    covars = np.empty((n_states, dim, dim))
+    for k in range(n_states):
+        post = _posterior(prior, stats, k)
+        coef[k] = post.mean
+        divisor = max(post.dof - dim - 1, 1.0)
+        covars[k] = (np.diag(np.diag(post.scale)) if covariance_type == "diag"
+                     else post.scale) / divisor
+    return EmissionParams(coef, covars)
+
+
+def log_marginal_likelihood(prior: MNIWPrior, stats: SufficientStats,
+                            covariance_type: str) -> float:
+    """sum_k log p(Y_k | X_k) with (C_k, Sigma_k) integrated out (states with data)."""
+    dim = prior.n_features
+    _, log_det_k = np.linalg.slogdet(prior.precision)
+    total = 0.0
+    for k in np.flatnonzero(stats.count > 0):
+        post = _posterior(prior, stats, k)
+        n = stats.count[k]
+        log_det_kn = 2.0 * np.log(np.diag(post.chol_precision)).sum()
+        if covariance_type == "diag":
+            a0, an = 0.5 * (prior.dof - dim + 1), 0.5 * (post.dof - dim + 1)
+            b0, bn = 0.5 * np.diag(prior.scale), 0.5 * np.diag(post.scale)
+            total += float(np.sum(-0.5 * n * _LOG_2PI + 0.5 * (log_det_k - log_det_kn)
+                                  + a0 * np.log(b0) - an * np.log(bn)
+                                  + gammaln(an) - gammaln(a0)))
+        else:
+            _, log_det_d0 = np.linalg.slogdet(prior.scale)
+            _, log_det_dn = np.linalg.slogdet(post.scale)
+            total += float(-0.5 * n * dim * np.log(np.pi)
+                           + 0.5 * dim * (log_det_k - log_det_kn)
+                           + 0.5 * prior.dof * log_det_d0 - 0.5 * post.dof * log_det_dn
+                           + multigammaln(0.5 * post.dof, dim)
+                           - multigammaln(0.5 * prior.dof, dim))
+    return total
 
 
 def _sample_covariance(scale: np.ndarray, dof: float, covariance_type: str,

@@ -47,8 +47,13 @@ class GaussianHMM(HMMBase):
                                 tol=self.tol, min_covar=self.min_covar * level,
                                 random_state=seed)
         model.fit(data, lengths=[len(s) for s in seqs])
+        # hmmlearn applies min_covar only when it initialises the covariances: a state
+        # EM leaves (nearly) empty comes out singular, so floor them here as documented
+        covars = model.covars_
+        covars = 0.5 * (covars + covars.transpose(0, 2, 1))
+        covars = covars + self.min_covar * level * np.eye(data.shape[1])
         self._set_fitted(_probabilities(model.startprob_), _probabilities(model.transmat_),
-                         EmissionParams(model.means_[:, :, None], model.covars_))
+                         EmissionParams(model.means_[:, :, None], covars))
         self.monitor_ = model.monitor_
         return self
 

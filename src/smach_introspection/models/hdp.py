@@ -107,6 +107,26 @@ class HDPState:
         self.sample_transitions(counts, initial, rng)
         self.history.append((self.alpha, self.kappa, self.gamma))
 
+    def log_marginal(self, counts: np.ndarray, initial: np.ndarray) -> float:
+        """log p(z | beta, alpha, kappa) with pi and pi_0 integrated out (a
+        Dirichlet-multinomial per row): with the emission marginal, the collapsed score
+        of a state sequence, which penalises states that only split a mode."""
+        from scipy.special import gammaln
+        n = len(self.beta)
+        shape = np.vstack([self.alpha * self.beta[None, :] + self.kappa * np.eye(n),
+                           self.alpha * self.beta[None, :]])
+        rows = np.vstack([counts, initial[None]])
+        return float(np.sum(gammaln(shape.sum(axis=1)) - gammaln(shape.sum(axis=1) + rows.sum(axis=1)))
+                     + np.sum(gammaln(shape + rows) - gammaln(shape)))
+
+    def posterior_mean(self, counts: np.ndarray, initial: np.ndarray
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """E[pi_0], E[pi] given the counts: the transition estimate kept after sampling."""
+        n = len(self.beta)
+        trans = self.alpha * self.beta[None, :] + self.kappa * np.eye(n) + counts
+        start = self.alpha * self.beta + initial
+        return start / start.sum(), trans / trans.sum(axis=1, keepdims=True)
+
     def _sample_tables(self, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         """m_jk: tables serving dish k in restaurant j (Chinese restaurant franchise):
         customer i (0-based) sits at a new table with prob. c / (i + c),

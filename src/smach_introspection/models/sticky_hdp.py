@@ -7,8 +7,11 @@ Each sweep (Fox et al. 2011, Alg. 3 in the weak limit):
 2. theta_k from its MNIW posterior given the samples assigned to state k;
 3. the auxiliary table counts, beta, the concentrations and pi, pi_0 (``hdp.py``).
 
-The estimate kept is the draw with the highest data log-likelihood after burn-in (draws
-cannot be averaged: states can swap labels between sweeps). The weak limit K is an
+The estimate kept is the state sequence with the highest collapsed posterior
+p(Y, z | beta, alpha, kappa) after burn-in (parameters integrated out, so a state that
+only splits a mode is penalised; the draw with the best likelihood kept such splits),
+with the posterior-mean parameters given it (draws cannot be averaged across sweeps:
+states can swap labels). The weak limit K is an
 upper bound; the number of states actually used is learned (``n_active_states_``).
 """
 from __future__ import annotations
@@ -17,10 +20,12 @@ import logging
 import time
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from . import _kernels
 from .base import HMMBase
-from .emissions import (COVARIANCE_TYPES, EmissionParams, SufficientStats, prior_from_data,
+from .emissions import (COVARIANCE_TYPES, EmissionParams, SufficientStats,
+                        log_marginal_likelihood, posterior_mean, prior_from_data,
                         sample_posterior)
 from .hdp import HDPPrior, HDPState
 from .sequences import SequencesLike, as_sequences, regressors
@@ -102,6 +107,12 @@ class StickyHDPHMM(HMMBase):
 
     def fit(self, sequences: SequencesLike, y=None) -> "StickyHDPHMM":
         """Learn from one or more sequences (a 2-D array or a list of them)."""
+        # the matrices are small (d x d·r): threaded BLAS only adds contention here;
+        # parallelism comes from fitting several models at once (selection.py)
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._fit(sequences)
+
+    def _fit(self, sequences: SequencesLike) -> "StickyHDPHMM":
         self._validate()
         order = self._ar_order()
         seqs = as_sequences(sequences, min_length=order + 1, order=order)
@@ -125,7 +136,9 @@ class StickyHDPHMM(HMMBase):
         burn_in = self.n_iter // 4 if self.burn_in is None else self.burn_in
         alphas = [np.empty((len(y_), n_states)) for y_, _ in pairs]
         trace = np.empty(self.n_iter)
-        best = (-np.inf, None)
+        score_trace = np.empty(self.n_iter)
+        switch_trace = np.empty(self.n_iter)
+        best_score, best = -np.inf, None
         started = time.perf_counter()
         for sweep in range(self.n_iter):
             total = 0.0
@@ -134,21 +147,30 @@ class StickyHDPHMM(HMMBase):
                 total += _kernels.forward(log_b, hdp.start, hdp.trans, alpha)
                 _kernels.backward_sample(alpha, hdp.trans, rng.random(len(y_)), z)
             trace[sweep] = total
-            if sweep >= burn_in and total > best[0]:
-                best = (total, (hdp.start.copy(), hdp.trans.copy(), emissions,
-                                [z.copy() for z in labels], (hdp.alpha, hdp.kappa, hdp.gamma)))
-            emissions = sample_posterior(prior, SufficientStats.collect(pairs, labels, n_states),
-                                         self.covariance_type, rng)
-            hdp.update(*_transition_counts(labels, n_states), hdp_prior, rng)
+            stats = SufficientStats.collect(pairs, labels, n_states)
+            counts, initial = _transition_counts(labels, n_states)
+            switch_trace[sweep] = 1.0 - np.trace(counts) / max(counts.sum(), 1.0)
+            score_trace[sweep] = score = (
+                log_marginal_likelihood(prior, stats, self.covariance_type)
+                + hdp.log_marginal(counts, initial))
+            if sweep >= burn_in and score > best_score:
+                best_score = score
+                best = ([z.copy() for z in labels], stats, counts, initial,
+                        hdp.posterior_mean(counts, initial), (hdp.alpha, hdp.kappa, hdp.gamma))
+            emissions = sample_posterior(prior, stats, self.covariance_type, rng)
+            hdp.update(counts, initial, hdp_prior, rng)
             if self.verbose and (sweep + 1) % max(1, self.n_iter // 10) == 0:
                 LOG.info("sweep %d/%d: log-likelihood %.1f, %d states used", sweep + 1,
                          self.n_iter, total, len(np.unique(np.concatenate(labels))))
-        start, trans, emissions, best_labels, (alpha_, kappa_, gamma_) = best[1]
-        self._set_fitted(start, trans, _uncentre(emissions, offset))
+        best_labels, stats, counts, initial, (start, trans), concentrations = best
+        self._set_fitted(start, trans, _uncentre(
+            posterior_mean(prior, stats, self.covariance_type), offset))
         self.prior_ = prior
         self.loglik_trace_ = trace
-        self.train_loglik_ = float(best[0])
-        self.alpha_, self.kappa_, self.gamma_ = float(alpha_), float(kappa_), float(gamma_)
+        self.score_trace_ = score_trace
+        self.switch_trace_ = switch_trace
+        self.train_loglik_ = float(self.score([s + offset for s in seqs]))
+        self.alpha_, self.kappa_, self.gamma_ = map(float, concentrations)
         counts = np.bincount(np.concatenate(best_labels), minlength=n_states)
         self.state_occupancy_ = counts / counts.sum()
         self.n_active_states_ = int((self.state_occupancy_ >= self.min_occupancy).sum())

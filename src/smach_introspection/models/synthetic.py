@@ -20,19 +20,21 @@ class SwitchingVAR:
 
     @classmethod
     def random(cls, n_modes: int = 3, n_features: int = 4, order: int = 1,
-               mean_dwell: float = 60.0, noise_scale: float = 0.1,
+               mean_dwell: float = 60.0, noise_scale: float = 0.1, bias_scale: float = 1.0,
                seed: int | None = 0) -> "SwitchingVAR":
-        """Stable modes with distinct dynamics and levels; a mode lasts ``mean_dwell``
-        samples on average and switches to any other one uniformly."""
+        """Stable modes with distinct dynamics and levels (intercepts ~ N(0, bias_scale^2));
+        a mode lasts ``mean_dwell`` samples on average and switches to any other one
+        uniformly."""
         rng = np.random.default_rng(seed)
         coefs = np.zeros((n_modes, order, n_features, n_features))
         for k in range(n_modes):
             q, _ = np.linalg.qr(rng.standard_normal((n_features, n_features)))
             radii = rng.uniform(0.3, 0.9, n_features)
-            coefs[k, 0] = q @ np.diag(radii) @ q.T
+            if order:
+                coefs[k, 0] = q @ np.diag(radii) @ q.T
             for lag in range(1, order):
                 coefs[k, lag] = 0.1 * rng.standard_normal((n_features, n_features)) / n_features
-        biases = rng.normal(0.0, 1.0, (n_modes, n_features))
+        biases = rng.normal(0.0, bias_scale, (n_modes, n_features))
         noise = np.stack([noise_scale ** 2 * np.eye(n_features) for _ in range(n_modes)])
         stay = 1.0 - 1.0 / mean_dwell
         transmat = np.full((n_modes, n_modes), (1.0 - stay) / max(n_modes - 1, 1))
@@ -46,8 +48,8 @@ class SwitchingVAR:
         y = np.zeros((length + order, dim))
         z = np.empty(length + order, dtype=np.int64)
         z[:order + 1] = rng.integers(n_modes)
-        for k in range(order):  # start near the first mode's stationary level
-            y[k] = np.linalg.solve(np.eye(dim) - self.coefs[z[0]].sum(axis=0), self.biases[z[0]])
+        level = np.linalg.solve(np.eye(dim) - self.coefs[z[0]].sum(axis=0), self.biases[z[0]])
+        y[:order] = level  # start at the first mode's stationary level
         for t in range(order, length + order):
             if t > order:
                 z[t] = rng.choice(n_modes, p=self.transmat[z[t - 1]])
