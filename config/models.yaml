@@ -18,7 +18,7 @@ families:
     alpha_kappa_prior: [1.0, 0.01]   # Gamma(shape, rate) on alpha (book 3.5)
     gamma_prior: [1.0, 0.01]         # Gamma(shape, rate) on gamma
     scale_factor: 1.0        # s_F: E[Sigma] = s_F x empirical covariance
-    prior_strength: 0.1      # weight of the prior mean, in samples
+    prior_strength: 1.0      # weight of the prior mean, in samples (NIW kappa_0)
   shdp-var:                  # sticky HDP-VAR(r)-HMM
     class: StickyHDPVARHMM
     order: 1                 # r (book 3.5 used 2, chapter 4 used 1)
@@ -28,7 +28,8 @@ families:
     alpha_kappa_prior: [1.0, 0.01]
     gamma_prior: [1.0, 0.01]
     scale_factor: 1.0
-    prior_strength: 0.1
+    prior_strength: 1.0      # book 3.5's K = 10 I is 10: better on tiny data (few, short runs)
+    # covariance_type: diag  # held out, diag beat full on the real 16-D Baxter skill
 
 # Model selection (book 5.5 Alg. 1): k-fold over sequences, restarts per fold, keep the
 # fit with the best held-out log-likelihood per sample.

@@ -46,13 +46,16 @@ def test_without_the_sticky_bias_the_posterior_switches_much_faster():
     on state sequences that switch far more often than the truth (redundant states
     alternating); the sticky one's stays at the true rate. (The kept estimate, the
     best collapsed-posterior sequence, is clean for both on these well-separated
-    modes: the difference is in the posterior the sampler explores.)"""
+    modes: the difference is in the posterior the sampler explores.) Both with a weak
+    emission prior (0.1 samples): a stronger one (1 or 10) also damps the switching of
+    the plain model on these data."""
     sticky_rates, plain_rates = [], []
     for seed in range(3):
         train, truth, _ = _data(3, seed=seed)
         true_rate = switch_rate(truth)
-        sticky = StickyHDPVARHMM(n_states=10, n_iter=200, random_state=0).fit(train)
-        plain = StickyHDPVARHMM(n_states=10, n_iter=200, kappa=0.0, random_state=0).fit(train)
+        common = dict(n_states=10, n_iter=200, prior_strength=0.1, random_state=0)
+        sticky = StickyHDPVARHMM(**common).fit(train)
+        plain = StickyHDPVARHMM(kappa=0.0, **common).fit(train)
         sticky_rates.append(sticky.switch_trace_[50:].mean() / true_rate)
         plain_rates.append(plain.switch_trace_[50:].mean() / true_rate)
         assert plain.kappa_ == 0.0 and sticky.kappa_ == 50.0

@@ -50,6 +50,10 @@ class StickyHDPHMM(HMMBase):
         ``resample_concentrations`` is False.
     dof, scale_factor, prior_strength, variance_floor : the emission prior from the data,
         see :func:`~smach_introspection.models.emissions.prior_from_data`.
+        ``prior_strength`` is the prior's weight in samples (1: the book's NIW kappa_0;
+        the book's K = 10 I for VAR on standardised features is 10, which on 6 real
+        40-sample Baxter executions scored 13 nats per sample better held out, but split
+        one of nine synthetic 4-mode cases into 5-6 states).
     min_occupancy : fraction of the training samples a state needs to count as active.
     random_state : int seed or numpy Generator; a fit is reproducible under a seed.
     """
@@ -61,7 +65,7 @@ class StickyHDPHMM(HMMBase):
                  alpha_kappa_prior: tuple[float, float] = (1.0, 0.01),
                  gamma_prior: tuple[float, float] = (1.0, 0.01),
                  rho_prior: tuple[float, float] = (10.0, 1.0), dof: float | None = None,
-                 scale_factor: float = 1.0, prior_strength: float = 0.1,
+                 scale_factor: float = 1.0, prior_strength: float = 1.0,
                  variance_floor: float = 1e-6, min_occupancy: float = 0.01,
                  random_state=None, verbose: bool = False):
         self.n_states = n_states
@@ -191,7 +195,7 @@ class StickyHDPVARHMM(StickyHDPHMM):
                  alpha_kappa_prior: tuple[float, float] = (1.0, 0.01),
                  gamma_prior: tuple[float, float] = (1.0, 0.01),
                  rho_prior: tuple[float, float] = (10.0, 1.0), dof: float | None = None,
-                 scale_factor: float = 1.0, prior_strength: float = 0.1,
+                 scale_factor: float = 1.0, prior_strength: float = 1.0,
                  variance_floor: float = 1e-6, min_occupancy: float = 0.01,
                  random_state=None, verbose: bool = False):
         super().__init__(
