@@ -1,7 +1,7 @@
 """Model families from models.yaml (``models/config.py``) and k-fold model selection
 with restarts (``models/selection.py``).
 
-Tests whose comment starts with ``BUG:`` fail on the library as it is: see the comment.
+Tests whose comment starts with ``Regression:`` guard bugs these tests found (now fixed).
 """
 from __future__ import annotations
 
@@ -154,7 +154,7 @@ def test_a_parameter_of_another_class_is_unknown(write):
 
 @pytest.mark.parametrize("cls", ["StickyHDPHMM", "StickyHDPVARHMM", "GaussianHMM"])
 def test_invalid_value(write, cls):
-    # BUG (GaussianHMM): config.py validates values only through the class's _validate,
+    # Regression (GaussianHMM): config.py validates values only through the class's _validate,
     # which GaussianHMM does not have, so `n_states: 0` for a GaussianHMM family loads
     # fine and only fails later in fit(), without naming the file or the family.
     path = write(f"families:\n  fam:\n    class: {cls}\n    n_states: 0\n")
@@ -164,7 +164,7 @@ def test_invalid_value(write, cls):
 
 
 def test_invalid_var_order(write):
-    # BUG: StickyHDPHMM._validate (sticky_hdp.py) does not check the VAR order (that is
+    # Regression: StickyHDPHMM._validate (sticky_hdp.py) does not check the VAR order (that is
     # done by _ar_order, only at fit time), so `order: 0` for a StickyHDPVARHMM family
     # is accepted by load_model_config and fails only in fit().
     path = write("families:\n  var:\n    class: StickyHDPVARHMM\n    order: 0\n")
@@ -179,7 +179,7 @@ def test_invalid_burn_in_names_the_family(write):
 
 
 def test_families_must_be_a_mapping(write):
-    # BUG: config.py load_model_config calls raw.get("families").items(): a list of
+    # Regression: config.py load_model_config calls raw.get("families").items(): a list of
     # families raises AttributeError ('list' object has no attribute 'items') instead
     # of a ValueError naming the file.
     path = write("families:\n  - hmm\n  - shdp\n")
@@ -351,8 +351,7 @@ def test_more_folds_than_sequences_is_clipped(var_data):
     result = _run(var_data[:3], candidates={"g": _cheap()}, n_folds=10, n_restarts=2)
     assert len(result.results_) == 3 * 2
     assert {r.fold for r in result.results_} == {0, 1, 2}
-    # leave-one-out: each held-out score is that of one sequence, each sequence once
-    for fold in range(3):
+    for fold in range(3):  # leave-one-out: 3 folds of n_restarts fits each
         runs = [r for r in result.results_ if r.fold == fold]
         assert len(runs) == 2 and all(r.error is None for r in runs)
 

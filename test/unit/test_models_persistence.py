@@ -6,7 +6,7 @@ Round trips must give back the very same model (bit for bit), every kind of dama
 file must raise ModelFileError with a message saying what is wrong, and a save that
 fails half-way must never let a mixed model load silently.
 
-Tests whose comment starts with ``BUG:`` fail on the library as it is: see the comment.
+Tests whose comment starts with ``Regression:`` guard bugs these tests found (now fixed).
 """
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def _filter_run(model, sequence):
 # --- round trips ------------------------------------------------------------------------
 @pytest.mark.parametrize("name", [*FACTORIES, "bare"])
 def test_round_trip_gives_back_the_same_model(models, data, tmp_path, name):
-    # BUG: load_model rebuilds the model with HMMBase._set_fitted, which divides
+    # Regression: load_model rebuilds the model with HMMBase._set_fitted, which divides
     # startprob/transmat by their sums again (base.py, _set_fitted). Division by a sum
     # that is 1 +- 1 ulp changes the last bits, so the loaded probabilities (and then
     # the scores) are not exactly those saved. It hits fitted models (here the VAR(2)
@@ -147,7 +147,7 @@ def test_the_models_under_test_are_really_fitted_and_distinct(models):
 
 
 def test_load_does_not_renormalise_the_probabilities(tmp_path):
-    # BUG: minimal reproduction of the inexact round trip. startprob = [2, 33, 7] / 42
+    # Regression: minimal reproduction of the inexact round trip. startprob = [2, 33, 7] / 42
     # sums to 1 - 1 ulp; _set_fitted (base.py) divides by the sum when the model is
     # built and load_model divides again, so startprob_ changes by up to 2.2e-16.
     model = _bare_model()
@@ -329,7 +329,8 @@ def test_missing_keys(saved, key):
         del node[last]
     _rewrite_meta(saved, drop)
     last = key.split(".")[-1]
-    with pytest.raises(ModelFileError, match=rf"incomplete model file \(missing '{last}'\)"):
+    with pytest.raises(ModelFileError,
+                       match=rf"incomplete or invalid model file \(bad or missing .*{last}"):
         load_model(saved)
 
 
@@ -346,7 +347,7 @@ def test_unknown_parameter_in_the_json(saved):
 
 
 def test_array_file_outside_the_directory(saved):
-    # BUG: persistence.py load_model calls json_path.with_name(arrays_meta["file"])
+    # Regression: persistence.py load_model calls json_path.with_name(arrays_meta["file"])
     # before its own "array file must be beside it" check; with_name raises a plain
     # ValueError("Invalid name ...") for any name with a "/", so that check is dead
     # code and the error is not a ModelFileError. Repro: edit m.json so that
@@ -359,7 +360,7 @@ def test_array_file_outside_the_directory(saved):
 @pytest.mark.parametrize("field, value", [("fitted", [1.0]), ("n_features", "3"),
                                           ("class", ["StickyHDPVARHMM"])])
 def test_fields_of_the_wrong_type(saved, field, value):
-    # BUG: a JSON field of the wrong type escapes as a bare exception instead of a
+    # Regression: a JSON field of the wrong type escapes as a bare exception instead of a
     # ModelFileError (persistence.py load_model): "fitted": [1.0] -> AttributeError
     # ('list' has no 'items'), "n_features": "3" -> TypeError (str * int + 1),
     # "class": [...] -> TypeError (unhashable, MODEL_CLASSES.get).

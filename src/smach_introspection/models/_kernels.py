@@ -247,3 +247,59 @@ def bank_step(sample, lags, n_lags, coef, chol_inv, log_norm, log_start, log_tra
         for i in range(dim):
             lags[0, i] = sample[i]
     return min(n_lags + 1, r_max)
+
+
+@njit(cache=True)
+def expected_counts(log_b, log_start, log_trans, gamma, xi):
+    """Forward-backward in log space for variational inference: fills ``gamma`` (T, K)
+    with p(z_t | Y) and adds sum_t p(z_t = j, z_t+1 = k | Y) to ``xi`` (K, K). The
+    transition and start weights may be sub-stochastic (exp E[log pi]); returns log Z."""
+    length, n = log_b.shape
+    log_alpha = np.empty((length, n))
+    for k in range(n):
+        log_alpha[0, k] = log_start[k] + log_b[0, k]
+    total = _logsumexp(log_alpha[0])
+    for k in range(n):
+        log_alpha[0, k] -= total
+    for t in range(1, length):
+        total += _log_step(log_alpha[t - 1], log_trans, log_b[t], log_alpha[t])
+    log_beta = np.zeros(n)
+    new = np.empty(n)
+    buffer = np.empty(n)
+    ahead = np.empty(n)
+    pair = np.empty((n, n))
+    for t in range(length - 1, -1, -1):
+        if t < length - 1:
+            top = -np.inf
+            for k in range(n):
+                ahead[k] = log_b[t + 1, k] + log_beta[k]
+                top = max(top, ahead[k])
+            for k in range(n):
+                ahead[k] -= top
+            # p(z_t = j, z_t+1 = k | Y) from alpha_t, the transition and beta_t+1
+            peak = -np.inf
+            for j in range(n):
+                for k in range(n):
+                    pair[j, k] = log_alpha[t, j] + log_trans[j, k] + ahead[k]
+                    peak = max(peak, pair[j, k])
+            mass = 0.0
+            for j in range(n):
+                for k in range(n):
+                    pair[j, k] = np.exp(pair[j, k] - peak)
+                    mass += pair[j, k]
+            for j in range(n):
+                for k in range(n):
+                    xi[j, k] += pair[j, k] / mass
+            for j in range(n):
+                for k in range(n):
+                    buffer[k] = log_trans[j, k] + ahead[k]
+                new[j] = _logsumexp(buffer)
+            top = new.max()
+            for j in range(n):
+                log_beta[j] = new[j] - top if top > -np.inf else 0.0
+        for k in range(n):
+            buffer[k] = log_alpha[t, k] + log_beta[k]
+        norm = _logsumexp(buffer)
+        for k in range(n):
+            gamma[t, k] = np.exp(buffer[k] - norm)
+    return total

@@ -36,8 +36,14 @@ class HMMBase(BaseEstimator):
                 or np.any(startprob < 0) or np.any(transmat < 0)
                 or not np.allclose(startprob.sum(), 1) or not np.allclose(transmat.sum(1), 1)):
             raise ValueError("startprob and the rows of transmat must be probability vectors")
-        self.startprob_ = np.ascontiguousarray(startprob / startprob.sum())
-        self.transmat_ = np.ascontiguousarray(transmat / transmat.sum(axis=1, keepdims=True))
+        # renormalise only what is visibly off: a reloaded model must keep its exact bits
+        if abs(startprob.sum() - 1.0) > 1e-12:
+            startprob = startprob / startprob.sum()
+        rows = transmat.sum(axis=1, keepdims=True)
+        if np.abs(rows - 1.0).max() > 1e-12:
+            transmat = transmat / rows
+        self.startprob_ = np.ascontiguousarray(startprob)
+        self.transmat_ = np.ascontiguousarray(transmat)
         self.emissions_ = emissions
         self.n_features_in_ = emissions.n_features
         self.order_ = emissions.order

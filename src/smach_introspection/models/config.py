@@ -60,7 +60,10 @@ def load_model_config(path: str | Path | None = None) -> ModelsConfig:
     if unknown:
         raise ValueError(f"{source}: unknown sections {sorted(unknown)}")
     families = {}
-    for name, entry in (raw.get("families") or {}).items():
+    entries = raw.get("families") or {}
+    if not isinstance(entries, dict):
+        raise ValueError(f"{source}: 'families' must be a mapping of name -> settings")
+    for name, entry in entries.items():
         where = f"{source}: families.{name}"
         if not isinstance(entry, dict) or "class" not in entry:
             raise ValueError(f"{where}: needs a 'class' ({sorted(ESTIMATORS)})")
@@ -84,8 +87,11 @@ def load_model_config(path: str | Path | None = None) -> ModelsConfig:
             except ValueError as error:
                 raise ValueError(f"{where}: {error}") from None
         families[name] = (cls, params)
+    settings = raw.get("selection") or {}
+    if not isinstance(settings, dict):
+        raise ValueError(f"{source}: 'selection' must be a mapping")
     try:
-        selection = SelectionConfig(**(raw.get("selection") or {}))
-    except TypeError as error:
+        selection = SelectionConfig(**settings)
+    except (TypeError, ValueError) as error:
         raise ValueError(f"{source}: selection: {error}") from None
     return ModelsConfig(families, selection)

@@ -28,14 +28,20 @@ class GaussianHMM(HMMBase):
         self.min_covar = min_covar
         self.random_state = random_state
 
-    def fit(self, sequences: SequencesLike, y=None) -> "GaussianHMM":
-        from hmmlearn import hmm
-
+    def _validate(self) -> None:
         if self.covariance_type not in COVARIANCE_TYPES:
             raise ValueError(f"covariance_type must be one of {COVARIANCE_TYPES}, "
                              f"got {self.covariance_type!r}")
         if not (isinstance(self.n_states, (int, np.integer)) and self.n_states >= 1):
             raise ValueError(f"n_states must be a positive integer, got {self.n_states!r}")
+        if not self.n_iter >= 1 or not self.min_covar >= 0:
+            raise ValueError(f"need n_iter >= 1 and min_covar >= 0, got {self.n_iter} and "
+                             f"{self.min_covar}")
+
+    def fit(self, sequences: SequencesLike, y=None) -> "GaussianHMM":
+        from hmmlearn import hmm
+
+        self._validate()
         seqs = as_sequences(sequences)
         seed = self.random_state
         if isinstance(seed, np.random.Generator):

@@ -26,7 +26,8 @@ VERSION = 1
 MODEL_CLASSES: dict[str, type[HMMBase]] = {
     cls.__name__: cls for cls in (HMMBase, GaussianHMM, StickyHDPHMM, StickyHDPVARHMM)}
 _ARRAYS = ("startprob", "transmat", "coef", "covars")
-_OPTIONAL_ARRAYS = ("loglik_trace_", "state_occupancy_")
+_OPTIONAL_ARRAYS = ("loglik_trace_", "score_trace_", "switch_trace_", "concentration_trace_",
+                    "state_occupancy_")
 _SCALARS = ("alpha_", "kappa_", "gamma_", "train_loglik_", "n_active_states_", "fit_time_")
 
 
@@ -84,24 +85,36 @@ def load_model(path: str | Path) -> HMMBase:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ModelFileError(f"{json_path}: not a {FORMAT} file")
     version = meta.get("version")
-    if not isinstance(version, int) or version > VERSION or version < 1:
+    if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= VERSION:
         raise ModelFileError(f"{json_path}: format version {version!r} is not supported by "
                              f"this library (reads 1..{VERSION}); upgrade smach_introspection "
                              f"or retrain the model")
-    cls = MODEL_CLASSES.get(meta.get("class"))
+    name = meta.get("class")
+    cls = MODEL_CLASSES.get(name) if isinstance(name, str) else None
     if cls is None:
-        raise ModelFileError(f"{json_path}: unknown model class {meta.get('class')!r} "
+        raise ModelFileError(f"{json_path}: unknown model class {name!r} "
                              f"(known: {sorted(MODEL_CLASSES)})")
-    try:
-        arrays_meta = meta["arrays"]
-        npz_path = json_path.with_name(arrays_meta["file"])
-        if Path(arrays_meta["file"]).name != arrays_meta["file"]:
-            raise ModelFileError(f"{json_path}: array file must be beside it, got "
-                                 f"{arrays_meta['file']!r}")
-        params, n_features = meta["params"], meta["n_features"]
-        order, n_states = meta["order"], meta["n_states"]
-    except (KeyError, TypeError) as error:
-        raise ModelFileError(f"{json_path}: incomplete model file (missing {error})") from None
+    arrays_meta = meta.get("arrays")
+    params, fitted = meta.get("params"), meta.get("fitted", {})
+    sizes = [meta.get(key) for key in ("n_features", "order", "n_states")]
+    problems = []
+    if not isinstance(arrays_meta, dict) or not isinstance(arrays_meta.get("file"), str):
+        problems.append("arrays.file")
+    elif Path(arrays_meta["file"]).name != arrays_meta["file"] or arrays_meta["file"] in ("", ".", ".."):
+        raise ModelFileError(f"{json_path}: the array file must be beside it, got "
+                             f"{arrays_meta['file']!r}")
+    if not isinstance(params, dict):
+        problems.append("params")
+    if not isinstance(fitted, dict):
+        problems.append("fitted")
+    for key, value in zip(("n_features", "order", "n_states"), sizes):
+        if isinstance(value, bool) or not isinstance(value, int) or value < (0 if key == "order" else 1):
+            problems.append(key)
+    if problems:
+        raise ModelFileError(f"{json_path}: incomplete or invalid model file (bad or missing "
+                             f"{', '.join(problems)})")
+    n_features, order, n_states = sizes
+    npz_path = json_path.with_name(arrays_meta["file"])
     try:
         payload = npz_path.read_bytes()
     except OSError as error:
@@ -134,7 +147,7 @@ def load_model(path: str | Path) -> HMMBase:
     for name in _OPTIONAL_ARRAYS:
         if name.rstrip("_") in arrays:
             setattr(model, name, arrays[name.rstrip("_")])
-    for name, value in meta.get("fitted", {}).items():
+    for name, value in fitted.items():
         if name in _SCALARS:
             setattr(model, name, value)
     return model

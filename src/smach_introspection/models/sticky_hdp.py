@@ -173,6 +173,7 @@ class StickyHDPHMM(HMMBase):
         self.loglik_trace_ = trace
         self.score_trace_ = score_trace
         self.switch_trace_ = switch_trace
+        self.concentration_trace_ = np.array(hdp.history)  # (alpha, kappa, gamma) per sweep
         self.train_loglik_ = float(self.score([s + offset for s in seqs]))
         self.alpha_, self.kappa_, self.gamma_ = map(float, concentrations)
         counts = np.bincount(np.concatenate(best_labels), minlength=n_states)
@@ -209,9 +210,14 @@ class StickyHDPVARHMM(StickyHDPHMM):
         self.order = order
 
     def _ar_order(self) -> int:
-        if not (isinstance(self.order, (int, np.integer)) and self.order >= 1):
+        if isinstance(self.order, bool) or not (
+                isinstance(self.order, (int, np.integer)) and self.order >= 1):
             raise ValueError(f"order must be an integer >= 1, got {self.order!r}")
         return int(self.order)
+
+    def _validate(self) -> None:
+        super()._validate()
+        self._ar_order()
 
 
 def _initial_labels(pairs, n_states: int, rng: np.random.Generator) -> list[np.ndarray]:
