@@ -28,7 +28,8 @@ sizes, a few seconds, for the test).
     together is timed against 10 separate ``OnlineFilter`` s stepped one after another,
     and its cost per sample per model is checked against the project's 20 us target.
 (b) Fitting ``StickyHDPVARHMM`` (default hyper-parameters, order 1, n_states 10,
-    ``--iters`` Gibbs sweeps) against hmmlearn's ``GaussianHMM`` (10 states, full
+    ``--iters`` Gibbs sweeps, and by variational inference with at most as many
+    iterations) against hmmlearn's ``GaussianHMM`` (10 states, full
     covariance, EM with our ``GaussianHMM`` wrapper's settings: n_iter 100, tol 1e-3,
     min_covar 1e-3 x the data's mean variance) on the same 10 x 300 x 18 training
     sequences of ``SwitchingVAR.random(n_modes=4, n_features=18, noise_scale=0.3)``;
@@ -328,8 +329,8 @@ def bench_fit(args: argparse.Namespace) -> None:
           f"SwitchingVAR.random(n_modes=4, noise_scale=0.3, seed={args.seed}); held out "
           f"{len(test)} x {len(test[0])}")
 
-    def sticky_fit(n_iter: int, seqs) -> StickyHDPVARHMM:
-        return StickyHDPVARHMM(n_states=10, order=1, n_iter=n_iter,
+    def sticky_fit(n_iter: int, seqs, inference: str = "gibbs") -> StickyHDPVARHMM:
+        return StickyHDPVARHMM(n_states=10, order=1, n_iter=n_iter, inference=inference,
                                random_state=args.seed).fit(seqs)
 
     def hmmlearn_fit(n_iter: int, x: np.ndarray, lens) -> hmm.GaussianHMM:
@@ -342,15 +343,18 @@ def bench_fit(args: argparse.Namespace) -> None:
     hmmlearn_fit(2, data[:600], lengths[:2])
     print(f"    warm-up fits (2 sweeps / 2 EM iterations, numba compile or cache load): "
           f"{CLOCK() - t0:.2f} s, excluded")
-    sticky_s, hmm_s = [], []
+    sticky_s, hmm_s, vb_s = [], [], []
     for _ in range(args.fit_repeats):  # same seed: the same fit, only the time varies
         t0 = CLOCK()
         sticky = sticky_fit(args.iters, train)
         sticky_s.append(CLOCK() - t0)
         t0 = CLOCK()
+        vb = sticky_fit(args.iters, train, "variational")
+        vb_s.append(CLOCK() - t0)
+        t0 = CLOCK()
         peer = hmmlearn_fit(args.em_iters, data, lengths)
         hmm_s.append(CLOCK() - t0)
-    sticky_s, hmm_s = float(np.median(sticky_s)), float(np.median(hmm_s))
+    sticky_s, hmm_s, vb_s = (float(np.median(v)) for v in (sticky_s, hmm_s, vb_s))
     n_modelled = sum(len(s) - 1 for s in test)
     ll_sticky = sticky.score_per_sample(test)
     ll_hmm = sum(peer.score(s) - peer.score(s[:1]) for s in test) / n_modelled
@@ -370,6 +374,11 @@ def bench_fit(args: argparse.Namespace) -> None:
           f"sticky {ll_sticky:.3f}, hmmlearn {ll_hmm:.3f}, difference sticky - hmmlearn "
           f"{ll_sticky - ll_hmm:.3f}; true process {ll_true:.3f} (hmmlearn unconditional "
           f"{ll_hmm_all:.3f})")
+    ll_vb = vb.score_per_sample(test)
+    print(f"    the same model by variational inference ({len(vb.loglik_trace_)} iterations, "
+          f"{'converged' if vb.converged_ else 'not converged'}): {vb_s:.2f} s = "
+          f"{vb_s / sticky_s:.2f}x the Gibbs fit; held out {ll_vb:.3f} (Gibbs - variational "
+          f"{ll_sticky - ll_vb:.3f}); active states {vb.n_active_states_}")
     occupancy = np.bincount(peer.predict(data, lengths), minlength=10) / len(data)
     print(f"    active states of the sticky model: {sticky.n_active_states_} of 10 "
           f"(true modes: {process.n_modes}); hmmlearn states with >= 1 % of the training "

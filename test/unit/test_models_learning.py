@@ -144,7 +144,7 @@ def test_bad_training_data_gets_a_clear_error(bad, message):
 @pytest.mark.parametrize("params, message", [
     (dict(n_states=0), "n_states"), (dict(covariance_type="tied"), "covariance_type"),
     (dict(n_iter=0), "n_iter"), (dict(burn_in=5, n_iter=5), "burn_in"), (dict(order=0), "order"),
-    (dict(kappa=-1.0), "kappa"),
+    (dict(kappa=-1.0), "kappa"), (dict(inference="em"), "inference"),
 ])
 def test_bad_hyper_parameters_get_a_clear_error(params, message):
     with pytest.raises(ValueError, match=message):
@@ -158,3 +158,21 @@ def test_diagonal_covariances_stay_diagonal():
     off_diagonal = covars - np.einsum("kii->ki", covars)[:, :, None] * np.eye(covars.shape[1])
     assert np.all(off_diagonal == 0)
     assert matched_accuracy(truth, model.labels_) > 0.9
+
+
+def test_variational_inference_converges_and_finds_well_separated_modes():
+    train, truth, test = _data(3, seed=1)
+    vb = StickyHDPVARHMM(n_states=10, inference="variational", random_state=0).fit(train)
+    gibbs = StickyHDPVARHMM(n_states=10, random_state=0).fit(train)
+    assert vb.converged_ and len(vb.loglik_trace_) < vb.n_iter
+    assert np.all(np.diff(vb.loglik_trace_[1:]) > -1e-6 * abs(vb.loglik_trace_[-1]))
+    assert vb.n_active_states_ == 3
+    assert matched_accuracy(truth, vb.labels_) >= 0.95
+    assert abs(vb.score_per_sample(test) - gibbs.score_per_sample(test)) < 0.05
+    assert (vb.alpha_, vb.kappa_, vb.gamma_) == (1.0, 50.0, 1.0)  # fixed under VB
+
+
+def test_variational_inference_needs_a_fixed_kappa():
+    train, _, _ = _data(3, seed=1, n_sequences=2)
+    with pytest.raises(ValueError, match="keeps kappa fixed"):
+        StickyHDPVARHMM(inference="variational", kappa=None).fit(train)

@@ -31,6 +31,7 @@ from .hdp import HDPPrior, HDPState
 from .sequences import SequencesLike, as_sequences, regressors
 
 LOG = logging.getLogger(__name__)
+INFERENCE = ("gibbs", "variational")
 
 
 class StickyHDPHMM(HMMBase):
@@ -41,7 +42,10 @@ class StickyHDPHMM(HMMBase):
     n_states : weak-limit truncation K (an upper bound on the states used).
     covariance_type : "full" or "diag".
     n_iter, burn_in : Gibbs sweeps, and how many of them cannot be the kept estimate
-        (default: a quarter).
+        (default: a quarter); with ``inference="variational"``, the most iterations.
+    inference : "gibbs" (blocked Gibbs sampling, learns the concentrations) or
+        "variational" (mean-field, ``variational.py``: concentrations fixed, stops when
+        log Z changes by less than ``tol`` per sample).
     kappa : the sticky self-transition bias, fixed (book 4.6.3: 50); 0 gives the plain
         HDP-HMM; None learns it through rho = kappa / (alpha + kappa) ~ Beta(rho_prior)
         with alpha + kappa ~ Gamma(alpha_kappa_prior) (Fox's scheme, book 3.5).
@@ -60,7 +64,8 @@ class StickyHDPHMM(HMMBase):
     _order = 0
 
     def __init__(self, n_states: int = 10, covariance_type: str = "full", n_iter: int = 300,
-                 burn_in: int | None = None, kappa: float | None = 50.0,
+                 burn_in: int | None = None, inference: str = "gibbs", tol: float = 1e-6,
+                 kappa: float | None = 50.0,
                  alpha: float = 1.0, gamma: float = 1.0, resample_concentrations: bool = True,
                  alpha_kappa_prior: tuple[float, float] = (1.0, 0.01),
                  gamma_prior: tuple[float, float] = (1.0, 0.01),
@@ -72,6 +77,8 @@ class StickyHDPHMM(HMMBase):
         self.covariance_type = covariance_type
         self.n_iter = n_iter
         self.burn_in = burn_in
+        self.inference = inference
+        self.tol = tol
         self.kappa = kappa
         self.alpha = alpha
         self.gamma = gamma
@@ -108,6 +115,8 @@ class StickyHDPHMM(HMMBase):
             raise ValueError(f"n_iter must be >= 1, got {self.n_iter}")
         if self.burn_in is not None and not 0 <= self.burn_in < self.n_iter:
             raise ValueError(f"burn_in must be in [0, n_iter), got {self.burn_in}")
+        if self.inference not in INFERENCE:
+            raise ValueError(f"inference must be one of {INFERENCE}, got {self.inference!r}")
 
     def fit(self, sequences: SequencesLike, y=None) -> "StickyHDPHMM":
         """Learn from one or more sequences (a 2-D array or a list of them)."""
@@ -125,7 +134,6 @@ class StickyHDPHMM(HMMBase):
         offset = np.concatenate(seqs).mean(axis=0)
         seqs = [s - offset for s in seqs]
         rng = np.random.default_rng(self.random_state)
-        hdp_prior = self._hdp_prior()
         prior = prior_from_data(seqs, order, dof=self.dof, scale_factor=self.scale_factor,
                                 prior_strength=self.prior_strength,
                                 variance_floor=self.variance_floor)
@@ -133,6 +141,24 @@ class StickyHDPHMM(HMMBase):
         pairs = [regressors(s, order) for s in seqs]
         n_states = int(self.n_states)
         labels = _initial_labels(pairs, n_states, rng)
+        started = time.perf_counter()
+        if self.inference == "gibbs":
+            start, trans, stats, occupancy, labels = self._gibbs(pairs, labels, prior, rng)
+        else:
+            start, trans, stats, occupancy, labels = self._variational(pairs, labels, prior)
+        self._set_fitted(start, trans, _uncentre(
+            posterior_mean(prior, stats, self.covariance_type), offset))
+        self.prior_ = prior
+        self.train_loglik_ = float(self.score([s + offset for s in seqs]))
+        self.state_occupancy_ = occupancy / occupancy.sum()
+        self.n_active_states_ = int((self.state_occupancy_ >= self.min_occupancy).sum())
+        self.labels_ = [self._pad(z) for z in labels]
+        self.fit_time_ = time.perf_counter() - started
+        return self
+
+    def _gibbs(self, pairs, labels, prior, rng: np.random.Generator):
+        n_states = int(self.n_states)
+        hdp_prior = self._hdp_prior()
         emissions = sample_posterior(prior, SufficientStats.collect(pairs, labels, n_states),
                                      self.covariance_type, rng)
         hdp = HDPState.initial(hdp_prior, n_states, rng)
@@ -143,7 +169,6 @@ class StickyHDPHMM(HMMBase):
         score_trace = np.empty(self.n_iter)
         switch_trace = np.empty(self.n_iter)
         best_score, best = -np.inf, None
-        started = time.perf_counter()
         for sweep in range(self.n_iter):
             total = 0.0
             for (y_, x_), alpha, z in zip(pairs, alphas, labels):
@@ -159,29 +184,40 @@ class StickyHDPHMM(HMMBase):
                 + hdp.log_marginal(counts, initial))
             if sweep >= burn_in and score > best_score:
                 best_score = score
-                best = ([z.copy() for z in labels], stats, counts, initial,
+                best = ([z.copy() for z in labels], stats,
                         hdp.posterior_mean(counts, initial), (hdp.alpha, hdp.kappa, hdp.gamma))
             emissions = sample_posterior(prior, stats, self.covariance_type, rng)
             hdp.update(counts, initial, hdp_prior, rng)
             if self.verbose and (sweep + 1) % max(1, self.n_iter // 10) == 0:
                 LOG.info("sweep %d/%d: log-likelihood %.1f, %d states used", sweep + 1,
                          self.n_iter, total, len(np.unique(np.concatenate(labels))))
-        best_labels, stats, counts, initial, (start, trans), concentrations = best
-        self._set_fitted(start, trans, _uncentre(
-            posterior_mean(prior, stats, self.covariance_type), offset))
-        self.prior_ = prior
+        best_labels, stats, (start, trans), concentrations = best
         self.loglik_trace_ = trace
         self.score_trace_ = score_trace
         self.switch_trace_ = switch_trace
         self.concentration_trace_ = np.array(hdp.history)  # (alpha, kappa, gamma) per sweep
-        self.train_loglik_ = float(self.score([s + offset for s in seqs]))
         self.alpha_, self.kappa_, self.gamma_ = map(float, concentrations)
-        counts = np.bincount(np.concatenate(best_labels), minlength=n_states)
-        self.state_occupancy_ = counts / counts.sum()
-        self.n_active_states_ = int((self.state_occupancy_ >= self.min_occupancy).sum())
-        self.labels_ = [self._pad(z) for z in best_labels]
-        self.fit_time_ = time.perf_counter() - started
-        return self
+        occupancy = np.bincount(np.concatenate(best_labels), minlength=n_states).astype(float)
+        return start, trans, stats, occupancy, best_labels
+
+    def _variational(self, pairs, labels, prior):
+        from .variational import fit_variational
+
+        if self.kappa is None:
+            raise ValueError("variational inference keeps kappa fixed: give a value "
+                             "(e.g. kappa=50.0), not None")
+        result = fit_variational(pairs, labels, prior, self.covariance_type,
+                                 alpha=self.alpha, kappa=self.kappa, gamma=self.gamma,
+                                 n_iter=self.n_iter, tol=self.tol)
+        if not result.converged:
+            LOG.warning("variational inference did not converge in %d iterations (log Z "
+                        "still changing by more than %g per sample)", self.n_iter, self.tol)
+        self.loglik_trace_ = result.log_z_trace
+        self.converged_ = result.converged
+        self.alpha_, self.kappa_, self.gamma_ = float(self.alpha), float(self.kappa), float(self.gamma)
+        responsibilities = np.concatenate(result.responsibilities)
+        labels = [r.argmax(axis=1) for r in result.responsibilities]
+        return result.start, result.trans, result.stats, responsibilities.sum(axis=0), labels
 
 
 class StickyHDPVARHMM(StickyHDPHMM):
@@ -190,7 +226,8 @@ class StickyHDPVARHMM(StickyHDPHMM):
     Takes ``order`` (r >= 1) and all the parameters of :class:`StickyHDPHMM`."""
 
     def __init__(self, n_states: int = 10, order: int = 1, covariance_type: str = "full",
-                 n_iter: int = 300, burn_in: int | None = None,
+                 n_iter: int = 300, burn_in: int | None = None, inference: str = "gibbs",
+                 tol: float = 1e-6,
                  kappa: float | None = 50.0, alpha: float = 1.0, gamma: float = 1.0,
                  resample_concentrations: bool = True,
                  alpha_kappa_prior: tuple[float, float] = (1.0, 0.01),
@@ -201,7 +238,7 @@ class StickyHDPVARHMM(StickyHDPHMM):
                  random_state=None, verbose: bool = False):
         super().__init__(
             n_states=n_states, covariance_type=covariance_type, n_iter=n_iter,
-            burn_in=burn_in, kappa=kappa, alpha=alpha, gamma=gamma,
+            burn_in=burn_in, inference=inference, tol=tol, kappa=kappa, alpha=alpha, gamma=gamma,
             resample_concentrations=resample_concentrations,
             alpha_kappa_prior=alpha_kappa_prior, gamma_prior=gamma_prior,
             rho_prior=rho_prior, dof=dof, scale_factor=scale_factor,

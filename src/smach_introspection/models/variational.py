@@ -87,8 +87,8 @@ class ExpectedEmissions:
     def log_likelihood_xy(self, y: np.ndarray, x: np.ndarray) -> np.ndarray:
         resid = y[None] - np.matmul(x[None], self.mean.transpose(0, 2, 1))     # (K, T, d)
         white = np.matmul(resid, self.precision_chol)                         # L' r
-        quad = np.einsum("ktd,ktd->kt", white, white)
-        spread = np.einsum("ti,kij,tj->kt", x, self.precision_inv, x)
+        quad = np.square(white).sum(axis=2)
+        spread = (np.matmul(x[None], self.precision_inv) * x[None]).sum(axis=2)
         log_b = self.const[:, None] - 0.5 * quad - 0.5 * self.dim * spread
         return np.where(log_b > LOG_DENSITY_FLOOR, log_b, LOG_DENSITY_FLOOR).T
 
