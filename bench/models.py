@@ -62,8 +62,13 @@ from scipy.stats import multivariate_normal  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from smach_introspection.models import (EmissionParams, FilterBank, HMMBase,  # noqa: E402
-                                        OnlineFilter, StickyHDPVARHMM)
+from smach_introspection.models import (  # noqa: E402
+    EmissionParams,
+    FilterBank,
+    HMMBase,
+    OnlineFilter,
+    StickyHDPVARHMM,
+)
 from smach_introspection.models.gaussian_hmm import GaussianHMM  # noqa: E402
 from smach_introspection.models.synthetic import SwitchingVAR  # noqa: E402
 

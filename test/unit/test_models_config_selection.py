@@ -15,8 +15,12 @@ import pytest
 import yaml
 from sklearn.exceptions import NotFittedError
 
-from smach_introspection.models.config import (DEFAULT_CONFIG, ModelsConfig, SelectionConfig,
-                                               load_model_config)
+from smach_introspection.models.config import (
+    DEFAULT_CONFIG,
+    ModelsConfig,
+    SelectionConfig,
+    load_model_config,
+)
 from smach_introspection.models.gaussian_hmm import GaussianHMM
 from smach_introspection.models.selection import FitResult, ModelSelection
 from smach_introspection.models.sticky_hdp import StickyHDPHMM, StickyHDPVARHMM

@@ -119,42 +119,8 @@ def posteriors(log_b, start, trans, gamma):
     """Forward-backward entirely in log space (robust to observations that only an
     unreachable state explains): fills ``gamma`` (T, K) with p(z_t | y_1..T) and
     returns the log-likelihood."""
-    length, n = log_b.shape
-    log_trans = np.log(trans)
-    log_alpha = np.empty((length, n))
-    for k in range(n):
-        log_alpha[0, k] = np.log(start[k]) + log_b[0, k]
-    total = _logsumexp(log_alpha[0])
-    for k in range(n):
-        log_alpha[0, k] -= total
-    for t in range(1, length):
-        total += _log_step(log_alpha[t - 1], log_trans, log_b[t], log_alpha[t])
-    log_beta = np.zeros(n)
-    new = np.empty(n)
-    buffer = np.empty(n)
-    ahead = np.empty(n)
-    for t in range(length - 1, -1, -1):
-        if t < length - 1:
-            # shift before adding log_trans: a log-density of -1e12 would swallow it
-            top = -np.inf
-            for k in range(n):
-                ahead[k] = log_b[t + 1, k] + log_beta[k]
-                top = max(top, ahead[k])
-            for k in range(n):
-                ahead[k] -= top
-            for j in range(n):
-                for k in range(n):
-                    buffer[k] = log_trans[j, k] + ahead[k]
-                new[j] = _logsumexp(buffer)
-            top = new.max()
-            for j in range(n):
-                log_beta[j] = new[j] - top if top > -np.inf else 0.0
-        for k in range(n):
-            buffer[k] = log_alpha[t, k] + log_beta[k]
-        norm = _logsumexp(buffer)
-        for k in range(n):
-            gamma[t, k] = np.exp(buffer[k] - norm)
-    return total
+    n = log_b.shape[1]
+    return expected_counts(log_b, np.log(start), np.log(trans), gamma, np.zeros((n, n)))
 
 
 @njit(cache=True)

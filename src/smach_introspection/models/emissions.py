@@ -8,7 +8,12 @@ With r = 0 the regressor is the constant 1 and C_k is the mean: the Gaussian emi
 whose normal-inverse-Wishart prior is exactly the MNIW prior with a 1 x 1 regressor.
 With r >= 1 it is the VAR(r) emission (book eq. 2.45) with an intercept.
 
-Prior (standard form, Fox 2009 app. D; the book's eq. 4.28-4.32 are garbled):
+Prior (standard form, Fox 2009 app. D). Corrections to the book: eq. 2.15 and 2.17 need
+|Sigma|^-(nu+d+1)/2 (resp. -(nu+d+2)/2) and exp(-tr(Delta Sigma^-1)/2 ...), with a minus
+sign; eq. 4.28 E[Sigma] = nu Delta / (nu - d - 1) belongs to a scale nu Delta, while eq. 4.55
+(used here) takes Delta itself as the scale; eq. 4.30's Cov[A] and eq. 4.31-4.32 (log|A_k|,
+tr(A'A A V)) are garbled: the MNIW density is the IW density times
+N(vec C; vec M, K^-1 (x) Sigma).
 
     Sigma_k ~ IW(nu, Delta)              E[Sigma_k] = Delta / (nu - d - 1)
     C_k | Sigma_k ~ MN(M, Sigma_k, K^-1)  i.e. vec(C_k) ~ N(vec(M), K^-1 (x) Sigma_k)
@@ -42,10 +47,6 @@ class MNIWPrior:
     @property
     def n_features(self) -> int:
         return self.mean.shape[0]
-
-    @property
-    def order(self) -> int:
-        return (self.mean.shape[1] - 1) // self.mean.shape[0]
 
 
 def prior_from_data(sequences: list[np.ndarray], order: int, *, dof: float | None = None,
@@ -158,7 +159,7 @@ class SufficientStats:
 
     @classmethod
     def collect(cls, pairs: list[tuple[np.ndarray, np.ndarray]], labels: list[np.ndarray],
-                n_states: int) -> "SufficientStats":
+                n_states: int) -> SufficientStats:
         dim, width = pairs[0][0].shape[1], pairs[0][1].shape[1]
         stats = cls(np.zeros(n_states), np.zeros((n_states, dim, dim)),
                     np.zeros((n_states, dim, width)), np.zeros((n_states, width, width)))

@@ -38,7 +38,7 @@ class GaussianHMM(HMMBase):
             raise ValueError(f"need n_iter >= 1 and min_covar >= 0, got {self.n_iter} and "
                              f"{self.min_covar}")
 
-    def fit(self, sequences: SequencesLike, y=None) -> "GaussianHMM":
+    def fit(self, sequences: SequencesLike, y=None) -> GaussianHMM:
         from hmmlearn import hmm
 
         self._validate()
@@ -64,7 +64,7 @@ class GaussianHMM(HMMBase):
         return self
 
     @classmethod
-    def from_hmmlearn(cls, model) -> "GaussianHMM":
+    def from_hmmlearn(cls, model) -> GaussianHMM:
         """Wrap an already fitted ``hmmlearn.hmm.GaussianHMM``."""
         out = cls(n_states=model.n_components, covariance_type=model.covariance_type)
         out._set_fitted(_probabilities(model.startprob_), _probabilities(model.transmat_),

@@ -10,12 +10,16 @@ diarization", sec. 4 and appendix; book eq. 2.44, 4.33-4.34).
 
 Given the state sequences, the auxiliary table counts m, the override variables w and
 the "informative" tables m-bar make beta, pi and the concentrations conjugate.
+
+Corrections to the book: the left-hand sides of eq. 4.33-4.34 are the transition rows
+pi_j (not beta), and eq. 2.44's delta_i is delta_j (the row's own state).
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.special import gammaln
 
 _FLOOR = 1e-100  # Dirichlet draws with tiny shapes underflow to 0; keep every path possible
 
@@ -65,7 +69,7 @@ class HDPState:
     history: list = field(default_factory=list)
 
     @classmethod
-    def initial(cls, prior: HDPPrior, n_states: int, rng: np.random.Generator) -> "HDPState":
+    def initial(cls, prior: HDPPrior, n_states: int, rng: np.random.Generator) -> HDPState:
         kappa = prior.alpha if prior.kappa is None else prior.kappa
         beta = np.full(n_states, 1.0 / n_states)
         state = cls(beta, np.empty((n_states, n_states)), beta.copy(),
@@ -111,12 +115,12 @@ class HDPState:
         """log p(z | beta, alpha, kappa) with pi and pi_0 integrated out (a
         Dirichlet-multinomial per row): with the emission marginal, the collapsed score
         of a state sequence, which penalises states that only split a mode."""
-        from scipy.special import gammaln
         n = len(self.beta)
         shape = np.vstack([self.alpha * self.beta[None, :] + self.kappa * np.eye(n),
                            self.alpha * self.beta[None, :]])
         rows = np.vstack([counts, initial[None]])
-        return float(np.sum(gammaln(shape.sum(axis=1)) - gammaln(shape.sum(axis=1) + rows.sum(axis=1)))
+        totals = shape.sum(axis=1)
+        return float(np.sum(gammaln(totals) - gammaln(totals + rows.sum(axis=1)))
                      + np.sum(gammaln(shape + rows) - gammaln(shape)))
 
     def posterior_mean(self, counts: np.ndarray, initial: np.ndarray
@@ -168,7 +172,6 @@ class HDPState:
         """alpha with kappa fixed, by slice sampling log alpha. Given the tables, its
         likelihood is prod_j alpha^mbar_j. Gamma(alpha + kappa_j) / Gamma(alpha + kappa_j + n_j.)
         (kappa_j = kappa for the transition rows, 0 for the initial row)."""
-        from scipy.special import gammaln
         per_row = rows.sum(axis=1)
         used = per_row > 0
         kappas = np.where(sticky_rows, self.kappa, 0.0)[used]

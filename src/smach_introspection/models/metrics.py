@@ -1,7 +1,7 @@
 """Comparing learned state sequences with known ones."""
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment

@@ -100,7 +100,8 @@ def load_model(path: str | Path) -> HMMBase:
     problems = []
     if not isinstance(arrays_meta, dict) or not isinstance(arrays_meta.get("file"), str):
         problems.append("arrays.file")
-    elif Path(arrays_meta["file"]).name != arrays_meta["file"] or arrays_meta["file"] in ("", ".", ".."):
+    elif (Path(arrays_meta["file"]).name != arrays_meta["file"]
+          or arrays_meta["file"] in ("", ".", "..")):
         raise ModelFileError(f"{json_path}: the array file must be beside it, got "
                              f"{arrays_meta['file']!r}")
     if not isinstance(params, dict):
@@ -108,7 +109,8 @@ def load_model(path: str | Path) -> HMMBase:
     if not isinstance(fitted, dict):
         problems.append("fitted")
     for key, value in zip(("n_features", "order", "n_states"), sizes):
-        if isinstance(value, bool) or not isinstance(value, int) or value < (0 if key == "order" else 1):
+        least = 0 if key == "order" else 1
+        if isinstance(value, bool) or not isinstance(value, int) or value < least:
             problems.append(key)
     if problems:
         raise ModelFileError(f"{json_path}: incomplete or invalid model file (bad or missing "

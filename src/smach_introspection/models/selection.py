@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -51,7 +51,7 @@ class ModelSelection:
         self.n_jobs = n_jobs
         self.random_state = random_state
 
-    def fit(self, sequences: SequencesLike) -> "ModelSelection":
+    def fit(self, sequences: SequencesLike) -> ModelSelection:
         candidates = (dict(self.candidates) if isinstance(self.candidates, Mapping)
                       else {type(self.candidates).__name__: self.candidates})
         if not candidates:

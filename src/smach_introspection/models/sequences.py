@@ -4,7 +4,7 @@ input fails here with a message naming the sequence, sample and channel, instead
 deep inside a sampler as a NaN."""
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike

@@ -1,4 +1,5 @@
-"""Sticky HDP-HMM and sticky HDP-VAR(r)-HMM, learned by blocked Gibbs sampling.
+"""Sticky HDP-HMM and sticky HDP-VAR(r)-HMM, learned by blocked Gibbs sampling (or by
+mean-field variational inference, ``variational.py``).
 
 Each sweep (Fox et al. 2011, Alg. 3 in the weak limit):
 1. for every sequence, forward filtering with the current (pi_0, pi, theta), then
@@ -11,8 +12,8 @@ The estimate kept is the state sequence with the highest collapsed posterior
 p(Y, z | beta, alpha, kappa) after burn-in (parameters integrated out, so a state that
 only splits a mode is penalised; the draw with the best likelihood kept such splits),
 with the posterior-mean parameters given it (draws cannot be averaged across sweeps:
-states can swap labels). The weak limit K is an
-upper bound; the number of states actually used is learned (``n_active_states_``).
+states can swap labels). The weak limit K is an upper bound; the number of states
+actually used is learned (``n_active_states_``).
 """
 from __future__ import annotations
 
@@ -24,9 +25,15 @@ from threadpoolctl import threadpool_limits
 
 from . import _kernels
 from .base import HMMBase
-from .emissions import (COVARIANCE_TYPES, EmissionParams, SufficientStats,
-                        log_marginal_likelihood, posterior_mean, prior_from_data,
-                        sample_posterior)
+from .emissions import (
+    COVARIANCE_TYPES,
+    EmissionParams,
+    SufficientStats,
+    log_marginal_likelihood,
+    posterior_mean,
+    prior_from_data,
+    sample_posterior,
+)
 from .hdp import HDPPrior, HDPState
 from .sequences import SequencesLike, as_sequences, regressors
 
@@ -117,15 +124,18 @@ class StickyHDPHMM(HMMBase):
             raise ValueError(f"burn_in must be in [0, n_iter), got {self.burn_in}")
         if self.inference not in INFERENCE:
             raise ValueError(f"inference must be one of {INFERENCE}, got {self.inference!r}")
+        if self.inference == "variational" and self.kappa is None:
+            raise ValueError("variational inference keeps kappa fixed: give a value "
+                             "(e.g. kappa=50.0), not None")
 
-    def fit(self, sequences: SequencesLike, y=None) -> "StickyHDPHMM":
+    def fit(self, sequences: SequencesLike, y=None) -> StickyHDPHMM:
         """Learn from one or more sequences (a 2-D array or a list of them)."""
         # the matrices are small (d x d·r): threaded BLAS only adds contention here;
         # parallelism comes from fitting several models at once (selection.py)
         with threadpool_limits(limits=1, user_api="blas"):
             return self._fit(sequences)
 
-    def _fit(self, sequences: SequencesLike) -> "StickyHDPHMM":
+    def _fit(self, sequences: SequencesLike) -> StickyHDPHMM:
         self._validate()
         order = self._ar_order()
         seqs = as_sequences(sequences, min_length=order + 1, order=order)
@@ -203,10 +213,7 @@ class StickyHDPHMM(HMMBase):
     def _variational(self, pairs, labels, prior):
         from .variational import fit_variational
 
-        if self.kappa is None:
-            raise ValueError("variational inference keeps kappa fixed: give a value "
-                             "(e.g. kappa=50.0), not None")
-        result = fit_variational(pairs, labels, prior, self.covariance_type,
+        result = fit_variational(pairs, labels, int(self.n_states), prior, self.covariance_type,
                                  alpha=self.alpha, kappa=self.kappa, gamma=self.gamma,
                                  n_iter=self.n_iter, tol=self.tol)
         if not result.converged:
@@ -214,7 +221,7 @@ class StickyHDPHMM(HMMBase):
                         "still changing by more than %g per sample)", self.n_iter, self.tol)
         self.loglik_trace_ = result.log_z_trace
         self.converged_ = result.converged
-        self.alpha_, self.kappa_, self.gamma_ = float(self.alpha), float(self.kappa), float(self.gamma)
+        self.alpha_, self.kappa_, self.gamma_ = map(float, (self.alpha, self.kappa, self.gamma))
         responsibilities = np.concatenate(result.responsibilities)
         labels = [r.argmax(axis=1) for r in result.responsibilities]
         return result.start, result.trans, result.stats, responsibilities.sum(axis=0), labels

@@ -21,7 +21,7 @@ class SwitchingVAR:
     @classmethod
     def random(cls, n_modes: int = 3, n_features: int = 4, order: int = 1,
                mean_dwell: float = 60.0, noise_scale: float = 0.1, bias_scale: float = 1.0,
-               seed: int | None = 0) -> "SwitchingVAR":
+               seed: int | None = 0) -> SwitchingVAR:
         """Stable modes with distinct dynamics and levels (intercepts ~ N(0, bias_scale^2));
         a mode lasts ``mean_dwell`` samples on average and switches to any other one
         uniformly."""

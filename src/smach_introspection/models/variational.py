@@ -24,7 +24,7 @@ from scipy.optimize import minimize
 from scipy.special import digamma, gammaln
 
 from . import _kernels
-from .emissions import MNIWPrior, SufficientStats, _posterior, _LOG_2PI, LOG_DENSITY_FLOOR
+from .emissions import _LOG_2PI, LOG_DENSITY_FLOOR, MNIWPrior, SufficientStats, _posterior
 
 
 @dataclass
@@ -118,12 +118,10 @@ def optimise_beta(expected_log_pi: np.ndarray, expected_log_pi0: np.ndarray, alp
     return b / b.sum()
 
 
-def fit_variational(pairs, labels: list[np.ndarray], prior: MNIWPrior, covariance_type: str,
-                    alpha: float, kappa: float, gamma: float, n_iter: int,
-                    tol: float) -> VariationalResult:
-    """Coordinate ascent from the hard ``labels`` (the k-means start)."""
-    n_states = int(max(z.max() for z in labels)) + 1 if labels else 1
-    n_states = max(n_states, prior.n_features and n_states)
+def fit_variational(pairs, labels: list[np.ndarray], n_states: int, prior: MNIWPrior,
+                    covariance_type: str, alpha: float, kappa: float, gamma: float,
+                    n_iter: int, tol: float) -> VariationalResult:
+    """Coordinate ascent from the hard ``labels`` (the k-means start) over K states."""
     responsibilities = [np.eye(n_states)[z] for z in labels]
     xi = np.zeros((n_states, n_states))
     initial = np.zeros(n_states)
