@@ -1,0 +1,1 @@
+"""Introspection: skill identification, anomaly detection and diagnosis on live samples."""
