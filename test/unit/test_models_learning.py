@@ -118,7 +118,7 @@ def test_a_constant_channel_does_not_break_the_fit(caplog):
     train, _, test = _data(3, seed=7, n_sequences=4)
     train = [np.column_stack([s, np.full(len(s), 2.5)]) for s in train]
     test = [np.column_stack([s, np.full(len(s), 2.5)]) for s in test]
-    with caplog.at_level(logging.WARNING):
+    with caplog.at_level(logging.INFO):
         for cls in (StickyHDPHMM, StickyHDPVARHMM):
             model = cls(n_iter=30, random_state=0).fit(train)
             assert np.isfinite(model.score(test))

@@ -300,6 +300,6 @@ def _warn_constant_channels(sequences: list[np.ndarray]) -> None:
     data = np.concatenate(sequences)
     constant = np.flatnonzero(np.ptp(data, axis=0) == 0)
     if constant.size:
-        LOG.warning("channels %s are constant in the training data; their variance is "
+        LOG.info("channels %s are constant in the training data; their variance is "
                     "floored, so any change in them at run time is very unlikely",
                     constant.tolist())

@@ -1,0 +1,138 @@
+"""Offline evaluation of identification and detection on a dataset in the FORMAT.md
+layout, with the protocol the ``evaluate`` command states in its help.
+
+The data arrive as ``SkillData``: per skill, the feature matrices of its nominal and
+anomalous executions (see ``load_skill_data``). Every split is over executions; models,
+scalers and thresholds only ever see the training nominal executions of a fold.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from joblib import Parallel, delayed
+from sklearn.base import clone
+from sklearn.model_selection import KFold
+
+from smach_introspection.models.base import HMMBase
+
+from .identification import SkillIdentifier, score_identification, summarise
+from .introspector import SkillIntrospector
+from .scoring import score_execution, tally
+
+LOG = logging.getLogger(__name__)
+
+
+@dataclass
+class Execution:
+    times: np.ndarray
+    features: np.ndarray
+    anomaly_times: tuple[float, ...] = ()
+    labels: tuple[str, ...] = ()
+    name: str = ""
+
+
+@dataclass
+class SkillData:
+    skill: str
+    nominal: list[Execution] = field(default_factory=list)
+    anomalous: list[Execution] = field(default_factory=list)
+
+
+def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
+    """Test indices of each of min(k, n) folds (all in one fold if n < 2)."""
+    if n < 2:
+        return [np.arange(n)] * max(1, k)
+    return [test for _, test in KFold(min(k, n), shuffle=True, random_state=seed).split(
+        np.arange(n))]
+
+
+def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
+                       methods: list[str], folds: int = 3, seed: int = 0,
+                       tolerance: float = 1.0, calibration_folds: int = 3,
+                       scaler_factory: Callable | None = None, n_jobs: int = 1) -> dict:
+    """Per skill, k-fold over its nominal and its anomalous executions; one result per
+    detection method (all methods share the fitted models of a fold)."""
+    jobs = []
+    for skill, item in data.items():
+        if len(item.nominal) < 2:
+            LOG.warning("skill %s: %d nominal executions, skipped (need 2)", skill,
+                        len(item.nominal))
+            continue
+        nominal_folds = _folds(len(item.nominal), folds, seed)
+        anomalous_folds = _folds(len(item.anomalous), len(nominal_folds), seed)
+        for f, test in enumerate(nominal_folds):
+            train = [e for i, e in enumerate(item.nominal) if i not in set(test.tolist())]
+            held = [item.nominal[i] for i in test]
+            anomalous = ([item.anomalous[i] for i in anomalous_folds[f]]
+                         if f < len(anomalous_folds) else [])
+            jobs.append((skill, train, held, anomalous, seed * 1000 + f))
+    results = Parallel(n_jobs=n_jobs)(
+        delayed(_detect_fold)(skill, train, held, anomalous, estimator, methods, tolerance,
+                              calibration_folds, scaler_factory, fold_seed)
+        for skill, train, held, anomalous, fold_seed in jobs)
+    out = {}
+    for method in methods:
+        out[method] = tally(o for fold in results for o in fold[method])
+    return out
+
+
+def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
+                 calibration_folds, scaler_factory, seed):
+    scaler = _fit_scaler(scaler_factory, [e.features for e in train])
+    intro = SkillIntrospector(estimator, {m: {} for m in methods},
+                              calibration_folds=calibration_folds, random_state=seed)
+    intro.fit([scaler(e.features) for e in train])
+    outcomes = {m: [] for m in methods}
+    for execution in held + anomalous:
+        flags = intro.flags(scaler(execution.features))
+        for m in methods:
+            outcomes[m].append(score_execution(skill, execution.times, flags[m],
+                                               execution.anomaly_times, tolerance))
+    return outcomes
+
+
+def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
+                            methods: tuple[str, ...] = ("loglik", "gradient"), folds: int = 3,
+                            seed: int = 0, scaler_factory: Callable | None = None,
+                            n_jobs: int = 1) -> dict:
+    """k-fold over every skill's nominal executions: fit all skill models on the training
+    folds (one scaler for all skills), identify each held-out execution."""
+    skills = [s for s, item in data.items() if len(item.nominal) >= 2]
+    split = {s: _folds(len(data[s].nominal), folds, seed) for s in skills}
+    n_folds = min(len(v) for v in split.values())
+    results = Parallel(n_jobs=n_jobs)(
+        delayed(_identify_fold)(data, skills, split, f, estimator, methods, scaler_factory,
+                                seed * 1000 + f)
+        for f in range(n_folds))
+    return {m: summarise([r for fold in results for r in fold[m]]) for m in methods}
+
+
+def _identify_fold(data, skills, split, fold, estimator, methods, scaler_factory, seed):
+    train = {s: [e for i, e in enumerate(data[s].nominal) if i not in set(split[s][fold].tolist())]
+             for s in skills}
+    scaler = _fit_scaler(scaler_factory, [e.features for s in skills for e in train[s]])
+    models = {}
+    for s in skills:
+        model = clone(estimator)
+        if "random_state" in model.get_params():
+            model.set_params(random_state=seed)
+        models[s] = model.fit([scaler(e.features) for e in train[s]])
+    out = {}
+    for method in methods:
+        identifier = SkillIdentifier(models, method)
+        out[method] = [score_identification(s, identifier.identify(scaler(data[s].nominal[i].features)))
+                       for s in skills for i in split[s][fold]]
+    return out
+
+
+def _fit_scaler(factory: Callable | None, sequences: list[np.ndarray]):
+    """A fitted ``transform`` function (z-score over the sequences by default)."""
+    if factory is not None:
+        return factory(sequences)
+    data = np.concatenate(sequences)
+    mean, std = data.mean(axis=0), data.std(axis=0)
+    std[std == 0] = 1.0
+    return lambda x: (x - mean) / std

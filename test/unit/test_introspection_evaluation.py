@@ -1,0 +1,55 @@
+"""The evaluation protocol's fold loops on synthetic skills with known anomalies."""
+import numpy as np
+
+from smach_introspection.introspection.evaluation import (
+    Execution, SkillData, evaluate_detection, evaluate_identification)
+from smach_introspection.models import StickyHDPVARHMM
+from smach_introspection.models.synthetic import SwitchingVAR
+
+RATE = 10.0
+
+
+def _skills():
+    data = {}
+    for i in range(2):
+        process = SwitchingVAR.random(n_modes=2, n_features=3, seed=i, noise_scale=0.3)
+        runs, _ = process.sample_many(10, (120, 160), seed=3)
+        data[f"s{i}"] = SkillData(f"s{i}", nominal=[
+            Execution(np.arange(len(r)) / RATE, r * 5.0 + 2.0) for r in runs[:6]])
+        for r in runs[6:]:
+            bumped = r * 5.0 + 2.0
+            bumped[80:95] += 8.0                                      # an anomaly at 8.0 s
+            data[f"s{i}"].anomalous.append(
+                Execution(np.arange(len(r)) / RATE, bumped, (8.0,), ("bump",)))
+    return data
+
+
+def test_detection_protocol_counts_every_held_out_execution_once():
+    data = _skills()
+    estimator = StickyHDPVARHMM(n_states=4, n_iter=60)
+    result = evaluate_detection(data, estimator, ["gradient", "hidden_state"], folds=3,
+                                tolerance=1.0)
+    for method in ("gradient", "hidden_state"):
+        r = result[method]
+        assert r["nominal_executions"] == 12 and r["anomalous_executions"] == 8
+        assert r["tn"] + r["nominal_flagged_rate"] * 12 == 12
+        assert r["tp"] + r["fn"] == 8
+        assert r["recall"] >= 0.75 and r["nominal_flagged_rate"] <= 0.25
+        assert set(r["per_skill"]) == {"s0", "s1"}
+        assert 0.0 <= r["mean_detection_delay"] <= 1.0
+
+
+def test_identification_over_folds_with_one_scaler_for_all_skills():
+    data = _skills()
+    result = evaluate_identification(data, StickyHDPVARHMM(n_states=4, n_iter=60), folds=3)
+    for method in ("loglik", "gradient"):
+        assert result[method]["executions"] == 12
+        assert result[method]["accuracy"] >= 0.9
+        assert set(result[method]["per_skill"]) == {"s0", "s1"}
+
+
+def test_skills_with_too_few_nominal_runs_are_skipped():
+    data = _skills()
+    data["s1"].nominal = data["s1"].nominal[:1]
+    result = evaluate_detection(data, StickyHDPVARHMM(n_states=4, n_iter=30), ["gradient"])
+    assert set(result["gradient"]["per_skill"]) == {"s0"}
