@@ -35,6 +35,7 @@ class Command:
     help: str
     run: Callable[[argparse.Namespace], int | None]
     args: tuple  # of (flags, kwargs) for ArgumentParser.add_argument
+    description: str | None = None  # longer text for the subcommand's --help
 
 
 COMMANDS: dict[str, Command] = {}  # name -> Command, in registration order (= order in --help)
@@ -45,12 +46,12 @@ def arg(*flags, **kwargs):
     return flags, kwargs
 
 
-def subcommand(name, help, *args):
+def subcommand(name, help, *args, description=None):
     """Register the decorated function as subcommand ``name``."""
     def register(run):
         if name in COMMANDS:
             raise ValueError("subcommand %r registered twice" % name)
-        COMMANDS[name] = Command(name, help, run, args)
+        COMMANDS[name] = Command(name, help, run, args, description)
         return run
     return register
 
@@ -128,6 +129,116 @@ def _record(args):
     return 0
 
 
+EVALUATE_HELP = """\
+Measure skill identification or anomaly detection on a dataset in the layout of
+shared/datasets/FORMAT.md (the book's feature vector when the columns are raw channels,
+the columns themselves otherwise).
+
+identification: k-fold over every skill's nominal executions; the models of all skills
+  are fitted on the training folds (one scaler for all skills) and each held-out
+  execution is identified sample by sample (cumulative log-likelihood or its gradient).
+  Reports accuracy at the end of the execution, per-sample accuracy and the reaction
+  time (% of the duration before the identification is right for good).
+detection: per skill, k-fold over its nominal and over its anomalous executions. Models,
+  scaler and thresholds come from the training nominal executions only (thresholds from
+  held-out traces inside them). A held-out nominal execution with any flag is a false
+  positive, else a true negative; an anomalous one is a true positive if a flag falls
+  within +-tolerance s of a labelled anomaly time, else a false negative (a flag earlier
+  than that also counts a false positive). false_positive labels count as nominal.
+  Reports per-skill and overall tp, fp, tn, fn, precision, recall, f1, accuracy, mean
+  detection delay and the share of nominal executions flagged.
+"""
+
+
+@subcommand("evaluate", "measure skill identification or anomaly detection on a dataset",
+            arg("kind", choices=["identification", "detection"]),
+            arg("--dataset", action="append", required=True, metavar="DIR",
+                help="dataset folder; repeat to pool folders of the same robot"),
+            arg("--method", default="all",
+                help="identification: loglik, gradient; detection: loglik, "
+                     "loglik_derivative, gradient, hidden_state; comma list or all "
+                     "(default: all)"),
+            arg("--model", default="shdp-var",
+                help="model family of the config: hmm, shdp, shdp-var (default: shdp-var)"),
+            arg("--config", help="models YAML (default: config/models.yaml)"),
+            arg("--set", action="append", default=[], metavar="KEY=VALUE",
+                help="override a model parameter, e.g. --set n_iter=100 (repeatable)"),
+            arg("--folds", type=int, default=3, help="k of the k-fold (default: 3)"),
+            arg("--seed", type=int, default=0, help="seed of folds and fits (default: 0)"),
+            arg("--tolerance", type=float, default=1.0,
+                help="detection: seconds around an anomaly time (default: 1.0)"),
+            arg("--rate", type=float, help="resample to this rate in Hz first"),
+            arg("--channels", default="all", help="channel set, e.g. wrench+twist (default: all)"),
+            arg("--skills", help="comma list of skills (default: every skill)"),
+            arg("--jobs", type=int, default=1, help="parallel folds (default: 1)"),
+            arg("--json", metavar="OUT", help="also write the results to this file"),
+            description=EVALUATE_HELP)
+def _evaluate(args):
+    import json
+
+    import yaml
+
+    from smach_introspection.introspection import evaluation
+    from smach_introspection.introspection.detectors import DETECTORS
+    from smach_introspection.introspection.identification import METHODS
+    from smach_introspection.models.config import load_model_config
+    from smach_introspection.storage import atomic_write
+
+    known = list(METHODS) if args.kind == "identification" else sorted(DETECTORS)
+    methods = known if args.method == "all" else [m.strip() for m in args.method.split(",")]
+    bad = [m for m in methods if m not in known]
+    try:
+        if bad:
+            raise ValueError("unknown method(s) %s for %s (known: %s)"
+                             % (bad, args.kind, ", ".join(known)))
+        overrides = {}
+        for item in args.set:
+            key, sep, value = item.partition("=")
+            if not sep or not key:
+                raise ValueError("--set needs KEY=VALUE, got %r" % item)
+            overrides[key.strip()] = yaml.safe_load(value)
+        estimator = load_model_config(args.config).make(args.model, **overrides)
+        skills = [s.strip() for s in args.skills.split(",")] if args.skills else None
+        data, names = evaluation.load_skill_data(args.dataset, args.rate, args.channels, skills)
+        if args.kind == "identification":
+            result = evaluation.evaluate_identification(
+                data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs)
+        else:
+            result = evaluation.evaluate_detection(
+                data, estimator, methods, args.folds, args.seed, args.tolerance,
+                n_jobs=args.jobs)
+    except (ValueError, KeyError, TypeError, FileNotFoundError) as error:
+        print("%s evaluate: %s" % (PROG, error), file=sys.stderr)
+        return 2
+    report = {"kind": args.kind, "datasets": args.dataset, "model": args.model,
+              "overrides": overrides, "folds": args.folds, "seed": args.seed,
+              "rate_hz": args.rate, "channels": names, "results": result}
+    if args.kind == "detection":
+        report["tolerance"] = args.tolerance
+    _print_evaluation(args.kind, result)
+    if args.json:
+        atomic_write(args.json, json.dumps(report, indent=2) + "\n")
+    return 0
+
+
+def _print_evaluation(kind, result):
+    if kind == "identification":
+        print("%-10s %10s %9s %8s %12s" % ("method", "executions", "accuracy", "samples",
+                                           "reaction %"))
+        for method, r in result.items():
+            print("%-10s %10d %9.3f %8.3f %12.2f" % (method, r["executions"], r["accuracy"],
+                                                    r["sample_accuracy"], r["reaction_percent"]))
+        return
+    print("%-18s %4s %4s %4s %4s %9s %7s %6s %8s %9s %9s" % (
+        "method", "tp", "fp", "tn", "fn", "precision", "recall", "f1", "accuracy",
+        "delay s", "nom.flag"))
+    for method, r in result.items():
+        delay = r["mean_detection_delay"]
+        print("%-18s %4d %4d %4d %4d %9.3f %7.3f %6.3f %8.3f %9s %9.3f" % (
+            method, r["tp"], r["fp"], r["tn"], r["fn"], r["precision"], r["recall"], r["f1"],
+            r["accuracy"], "-" if delay is None else "%.3f" % delay, r["nominal_flagged_rate"]))
+
+
 # --- plumbing ----------------------------------------------------------------
 
 def build_parser():
@@ -141,7 +252,8 @@ def build_parser():
         help="logging threshold (default: %(default)s)")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for cmd in COMMANDS.values():
-        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.help)
+        p = sub.add_parser(cmd.name, help=cmd.help, description=cmd.description or cmd.help,
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         for flags, kwargs in cmd.args:
             p.add_argument(*flags, **kwargs)
         p.set_defaults(_run=cmd.run)

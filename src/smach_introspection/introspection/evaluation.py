@@ -136,3 +136,43 @@ def _fit_scaler(factory: Callable | None, sequences: list[np.ndarray]):
     mean, std = data.mean(axis=0), data.std(axis=0)
     std[std == 0] = 1.0
     return lambda x: (x - mean) / std
+
+
+def load_skill_data(roots, rate_hz: float | None = None, channels: str = "all",
+                    skills: list[str] | None = None) -> tuple[dict[str, SkillData], list[str]]:
+    """Every trial of the datasets ``roots`` (FORMAT.md layout; several folders of the
+    same robot and columns add up) as features: the book's vector when the columns are
+    the raw channels, the columns themselves otherwise; resampled to ``rate_hz`` if
+    given; restricted to the channel set ``channels``. ``false_positive`` labels count
+    as nominal. Returns the data and the feature names."""
+    from smach_introspection.features.channel_sets import resolve_channels
+    from smach_introspection.features.extract import extractor_for, trial_features
+    from smach_introspection.pipeline.dataset import Dataset
+
+    data: dict[str, SkillData] = {}
+    columns, names = None, None
+    for root in ([roots] if isinstance(roots, (str, bytes)) or hasattr(roots, "is_dir")
+                 else roots):
+        dataset = Dataset.open(root)
+        if columns is None:
+            columns = tuple(dataset.info.features)
+            extractor = extractor_for(columns)
+            selected = resolve_channels(channels, extractor.feature_names)
+            names = [extractor.feature_names[i] for i in selected]
+        elif tuple(dataset.info.features) != columns:
+            raise ValueError(f"{root}: its columns differ from the first dataset's")
+        for skill in dataset.skills():
+            if skills and skill not in skills:
+                continue
+            item = data.setdefault(skill, SkillData(skill))
+            for trial in dataset.trials(skill):
+                times, features = trial_features(trial, dataset.info, extractor, rate_hz)
+                real = [a for a in trial.anomalies if a.label != "false_positive"]
+                execution = Execution(times, features[:, selected], tuple(a.time for a in real),
+                                      tuple(a.label for a in real), trial.name)
+                (item.anomalous if real else item.nominal).append(execution)
+    if skills:
+        missing = sorted(set(skills) - set(data))
+        if missing:
+            raise ValueError(f"no trials of skills {missing} (found: {sorted(data)})")
+    return data, names or []

@@ -1,0 +1,55 @@
+"""``smach-introspection evaluate`` on the real Baxter skill (shared/datasets)."""
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from smach_introspection.cli import main
+
+SHARED = Path(os.environ.get("SMACH_INTROSPECTION_SHARED",
+                             Path(__file__).resolve().parents[3] / "shared"))
+BIRL = SHARED / "datasets" / "birl-kitting-skill4"
+
+
+@pytest.fixture
+def birl():
+    if not BIRL.is_dir():
+        pytest.fail(f"the shared dataset is missing: {BIRL} (set SMACH_INTROSPECTION_SHARED)")
+    return str(BIRL)
+
+
+def test_detection_on_real_recordings_writes_every_method(birl, tmp_path, capsys):
+    out = tmp_path / "detection.json"
+    code = main(["evaluate", "detection", "--dataset", birl, "--set", "n_iter=60",
+                 "--set", "covariance_type=diag", "--json", str(out)])
+    assert code == 0
+    report = json.loads(out.read_text())
+    results = report["results"]
+    assert set(results) == {"loglik", "loglik_derivative", "gradient", "hidden_state"}
+    for r in results.values():
+        assert r["nominal_executions"] == 7 and r["anomalous_executions"] == 6
+        assert r["tp"] + r["fn"] == 6 and r["tn"] <= 7
+        assert 0.0 <= r["f1"] <= 1.0 and set(r["per_skill"]) == {"4"}
+    assert max(r["f1"] for r in results.values()) >= 0.8   # seen: 1.0 (gradient)
+    assert report["overrides"] == {"n_iter": 60, "covariance_type": "diag"}
+    assert "gradient" in capsys.readouterr().out
+
+
+def test_identification_needs_two_skills_worth_of_data_but_runs_on_one(birl, capsys):
+    assert main(["evaluate", "identification", "--dataset", birl, "--set", "n_iter=30",
+                 "--method", "loglik"]) == 0
+    assert "loglik" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--method", "magic"], "unknown method"),
+    (["--set", "n_iter"], "KEY=VALUE"),
+    (["--set", "kapa=5"], "kapa"),
+    (["--model", "nope"], "unknown model family"),
+    (["--skills", "9"], "no trials of skills"),
+    (["--channels", "sonar"], "sonar"),
+])
+def test_bad_arguments_get_a_clear_error(birl, capsys, argv, message):
+    assert main(["evaluate", "detection", "--dataset", birl, *argv]) == 2
+    assert message in capsys.readouterr().err
