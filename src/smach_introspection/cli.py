@@ -147,17 +147,25 @@ detection: per skill, k-fold over its nominal and over its anomalous executions.
   than that also counts a false positive). false_positive labels count as nominal.
   Reports per-skill and overall tp, fp, tn, fn, precision, recall, f1, accuracy, mean
   detection delay and the share of nominal executions flagged.
+diagnosis: a window of +-window s of features around every labelled anomaly time
+  (skipped when too close to the start or end of its execution); stratified k-fold over
+  the windows; sparse classes augmented by DTW barycentres inside the training folds only
+  (--augment N). Methods: hmm (one sticky HDP-VAR-HMM per class, argmax likelihood) or a
+  window-feature classifier of the book's Table 5.4 (bernoulli_nb, gaussian_nb,
+  decision_tree, random_forest, linear_svc, logistic_regression, sgd, ridge, knn_dtw;
+  "features" = random_forest). Reports accuracy, macro F1 and the confusion matrix.
 """
 
 
-@subcommand("evaluate", "measure skill identification or anomaly detection on a dataset",
-            arg("kind", choices=["identification", "detection"]),
+@subcommand("evaluate", "measure skill identification, anomaly detection or diagnosis",
+            arg("kind", choices=["identification", "detection", "diagnosis"]),
             arg("--dataset", action="append", required=True, metavar="DIR",
                 help="dataset folder; repeat to pool folders of the same robot"),
             arg("--method", default="all",
                 help="identification: loglik, gradient; detection: loglik, "
                      "loglik_derivative, gradient, hidden_state; comma list or all "
-                     "(default: all)"),
+                     "(default: all); diagnosis: one of hmm, features or a classifier "
+                     "name (default: features)"),
             arg("--model", default="shdp-var",
                 help="model family of the config: hmm, shdp, shdp-var (default: shdp-var)"),
             arg("--config", help="models YAML (default: config/models.yaml)"),
@@ -167,6 +175,10 @@ detection: per skill, k-fold over its nominal and over its anomalous executions.
             arg("--seed", type=int, default=0, help="seed of folds and fits (default: 0)"),
             arg("--tolerance", type=float, default=1.0,
                 help="detection: seconds around an anomaly time (default: 1.0)"),
+            arg("--window", type=float, default=1.0,
+                help="diagnosis: seconds before and after the anomaly time (default: 1.0)"),
+            arg("--augment", type=int, metavar="N",
+                help="diagnosis: augment classes with fewer than N training windows"),
             arg("--rate", type=float, help="resample to this rate in Hz first"),
             arg("--channels", default="all", help="channel set, e.g. wrench+twist (default: all)"),
             arg("--skills", help="comma list of skills (default: every skill)"),
@@ -184,8 +196,14 @@ def _evaluate(args):
     from smach_introspection.models.config import load_model_config
     from smach_introspection.storage import atomic_write
 
-    known = list(METHODS) if args.kind == "identification" else sorted(DETECTORS)
-    methods = known if args.method == "all" else [m.strip() for m in args.method.split(",")]
+    from smach_introspection.introspection.classifiers import DIAGNOSERS
+
+    known = {"identification": list(METHODS), "detection": sorted(DETECTORS),
+             "diagnosis": ["features", *DIAGNOSERS]}[args.kind]
+    if args.kind == "diagnosis":
+        methods = ["features" if args.method == "all" else args.method.strip()]
+    else:
+        methods = known if args.method == "all" else [m.strip() for m in args.method.split(",")]
     bad = [m for m in methods if m not in known]
     try:
         if bad:
@@ -203,6 +221,11 @@ def _evaluate(args):
         if args.kind == "identification":
             result = evaluation.evaluate_identification(
                 data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs)
+        elif args.kind == "diagnosis":
+            method = "random_forest" if methods[0] == "features" else methods[0]
+            params = {"estimator": estimator} if method == "hmm" else None
+            result = evaluation.evaluate_diagnosis_windows(
+                data, method, args.window, args.folds, args.seed, args.augment, params)
         else:
             result = evaluation.evaluate_detection(
                 data, estimator, methods, args.folds, args.seed, args.tolerance,
@@ -215,6 +238,9 @@ def _evaluate(args):
               "rate_hz": args.rate, "channels": names, "results": result}
     if args.kind == "detection":
         report["tolerance"] = args.tolerance
+    if args.kind == "diagnosis":
+        report["window"] = args.window
+        report["augment"] = args.augment
     _print_evaluation(args.kind, result)
     if args.json:
         atomic_write(args.json, json.dumps(report, indent=2) + "\n")
@@ -222,6 +248,14 @@ def _evaluate(args):
 
 
 def _print_evaluation(kind, result):
+    if kind == "diagnosis":
+        print("%s: %d windows, accuracy %.3f, macro F1 %.3f (%d skipped)" % (
+            result["method"], result["windows"], result["accuracy"], result["macro_f1"],
+            len(result["skipped"])))
+        width = max(len(c) for c in result["classes"])
+        for label, row in zip(result["classes"], result["confusion"]):
+            print("  %-*s %s" % (width, label, " ".join("%3d" % v for v in row)))
+        return
     if kind == "identification":
         print("%-10s %10s %9s %8s %12s" % ("method", "executions", "accuracy", "samples",
                                            "reaction %"))

@@ -3,6 +3,7 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from smach_introspection.cli import main
@@ -53,3 +54,19 @@ def test_identification_needs_two_skills_worth_of_data_but_runs_on_one(birl, cap
 def test_bad_arguments_get_a_clear_error(birl, capsys, argv, message):
     assert main(["evaluate", "detection", "--dataset", birl, *argv]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_diagnosis_on_real_recordings(birl, tmp_path):
+    out = tmp_path / "diagnosis.json"
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "1.0", "--folds", "3",
+                 "--json", str(out)]) == 0
+    result = json.loads(out.read_text())["results"]
+    assert result["windows"] == 6 and result["classes"] == ["human_collision", "tool_collision"]
+    assert np.sum(result["confusion"]) == 6
+    assert result["class_counts"] == {"human_collision": 1, "tool_collision": 5}
+    assert 0.0 <= result["accuracy"] <= 1.0
+
+
+def test_diagnosis_needs_two_classes(birl, tmp_path, capsys):
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "30"]) == 2
+    assert "at least 2 anomaly classes" in capsys.readouterr().err

@@ -176,3 +176,48 @@ def load_skill_data(roots, rate_hz: float | None = None, channels: str = "all",
         if missing:
             raise ValueError(f"no trials of skills {missing} (found: {sorted(data)})")
     return data, names or []
+
+
+def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | None = None
+                      ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, list[tuple]]:
+    """One window of +-``window`` s of features around every labelled anomaly time of
+    every anomalous execution (skipped, with the reason, when too close to the start or
+    the end of the execution). Returns (windows, labels, execution ids, skipped)."""
+    from .windows import cut_window
+
+    X, y, groups, skipped = [], [], [], []
+    for skill, item in data.items():
+        for execution in item.anomalous:
+            rate = (len(execution.times) - 1) / max(execution.times[-1] - execution.times[0],
+                                                    1e-9)
+            size = length or int(round(2 * window * rate)) + 1
+            for when, label in zip(execution.anomaly_times, execution.labels):
+                cut = cut_window(execution.times, execution.features, when, window, window,
+                                 length=size)
+                if cut.skipped:
+                    skipped.append((skill, execution.name, label, when, cut.reason))
+                    continue
+                X.append(cut.values)
+                y.append(label)
+                groups.append(f"{skill}/{execution.name}")
+    return X, np.asarray(y, dtype=str), np.asarray(groups, dtype=str), skipped
+
+
+def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: float = 1.0,
+                               folds: int = 5, seed: int = 0,
+                               augment_min_count: int | None = None,
+                               method_params: dict | None = None) -> dict:
+    """Stratified k-fold over the anomaly windows (augmentation inside training folds)."""
+    from .classifiers import evaluate_diagnosis
+
+    X, y, groups, skipped = diagnosis_windows(data, window)
+    if len(set(y)) < 2:
+        raise ValueError(f"diagnosis needs windows of at least 2 anomaly classes, found "
+                         f"{sorted(set(y))} ({len(skipped)} skipped)")
+    report = evaluate_diagnosis(X, y, method, folds, seed, augment_min_count=augment_min_count,
+                                method_params=method_params)
+    return {"method": method, "windows": len(X), "skipped": [list(s) for s in skipped],
+            "accuracy": report.accuracy, "macro_f1": report.macro_f1,
+            "log_loss": report.log_loss, "classes": report.classes.tolist(),
+            "confusion": report.confusion.tolist(),
+            "class_counts": {c: int((y == c).sum()) for c in report.classes}}
