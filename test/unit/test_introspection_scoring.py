@@ -37,8 +37,8 @@ def test_early_flag_and_a_timely_one_count_both_and_the_delay_is_the_timely_one(
 
 
 def test_tally_gives_precision_recall_f1_accuracy_per_skill_and_overall():
-    outcomes = [score_execution("a", TIMES, _flags(5.2), [5.0], 1.0),     # tp
-                score_execution("a", TIMES, _flags(), [5.0], 1.0),        # fn
+    outcomes = [score_execution("a", TIMES, _flags(5.2), [5.0], 1.0, ["slip"]),   # tp
+                score_execution("a", TIMES, _flags(), [5.0], 1.0, ["bump"]),    # fn
                 score_execution("b", TIMES, _flags(2.0), [], 1.0),        # fp
                 score_execution("b", TIMES, _flags(), [], 1.0)]           # tn
     summary = tally(outcomes)
@@ -48,3 +48,5 @@ def test_tally_gives_precision_recall_f1_accuracy_per_skill_and_overall():
     assert summary["mean_detection_delay"] == pytest.approx(0.2)
     assert summary["per_skill"]["a"]["recall"] == 0.5
     assert summary["per_skill"]["b"]["precision"] == 0.0
+    assert summary["recall_per_label"] == {"bump": {"executions": 1, "recall": 0.0},
+                                           "slip": {"executions": 1, "recall": 1.0}}

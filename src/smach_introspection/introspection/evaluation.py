@@ -90,7 +90,8 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
         flags = intro.flags(scaler(execution.features))
         for m in methods:
             outcomes[m].append(score_execution(skill, execution.times, flags[m],
-                                               execution.anomaly_times, tolerance))
+                                               execution.anomaly_times, tolerance,
+                                               execution.labels))
     return outcomes
 
 

@@ -23,10 +23,12 @@ class DetectionOutcome:
     tn: int = 0
     fn: int = 0
     delay: float | None = None        # first flag in tolerance - anomaly time (s)
+    labels: tuple[str, ...] = ()      # the anomaly labels of an anomalous execution
 
 
 def score_execution(skill: str, times: np.ndarray, flags: np.ndarray,
-                    anomaly_times: Sequence[float], tolerance: float) -> DetectionOutcome:
+                    anomaly_times: Sequence[float], tolerance: float,
+                    labels: Sequence[str] = ()) -> DetectionOutcome:
     """One execution's outcome from its per-sample flags."""
     flagged = np.asarray(times)[np.asarray(flags, dtype=bool)]
     if not len(anomaly_times):
@@ -41,7 +43,7 @@ def score_execution(skill: str, times: np.ndarray, flags: np.ndarray,
             delay = float(near.min() - when)
             best = delay if best is None else min(best, delay, key=abs)
     return DetectionOutcome(skill, True, tp=int(best is not None), fn=int(best is None),
-                            fp=int(early), delay=best)
+                            fp=int(early), delay=best, labels=tuple(labels))
 
 
 @dataclass
@@ -83,11 +85,16 @@ class DetectionTally:
 
 
 def tally(outcomes: Iterable[DetectionOutcome]) -> dict:
-    """Overall and per-skill counts and rates."""
+    """Overall and per-skill counts and rates, and the recall per anomaly label."""
     outcomes = list(outcomes)
     overall, per_skill = DetectionTally(), {}
+    caught: dict[str, list[int]] = {}
     for outcome in outcomes:
         overall.add(outcome)
         per_skill.setdefault(outcome.skill, DetectionTally()).add(outcome)
+        for label in set(outcome.labels):
+            caught.setdefault(label, []).append(outcome.tp)
     return {**overall.summary(),
-            "per_skill": {s: t.summary() for s, t in sorted(per_skill.items())}}
+            "per_skill": {s: t.summary() for s, t in sorted(per_skill.items())},
+            "recall_per_label": {label: {"executions": len(v), "recall": float(np.mean(v))}
+                                 for label, v in sorted(caught.items())}}
