@@ -4,6 +4,9 @@
 same code for every model family."""
 from __future__ import annotations
 
+import logging
+from contextlib import contextmanager
+
 import numpy as np
 
 from .base import HMMBase
@@ -52,7 +55,8 @@ class GaussianHMM(HMMBase):
                                 covariance_type=self.covariance_type, n_iter=self.n_iter,
                                 tol=self.tol, min_covar=self.min_covar * level,
                                 random_state=seed)
-        model.fit(data, lengths=[len(s) for s in seqs])
+        with _quiet_em_log():
+            model.fit(data, lengths=[len(s) for s in seqs])
         # hmmlearn applies min_covar only when it initialises the covariances: a state
         # EM leaves (nearly) empty comes out singular, so floor them here as documented
         covars = model.covars_
@@ -70,6 +74,23 @@ class GaussianHMM(HMMBase):
         out._set_fitted(_probabilities(model.startprob_), _probabilities(model.transmat_),
                         EmissionParams(model.means_[:, :, None], model.covars_))
         return out
+
+
+@contextmanager
+def _quiet_em_log():
+    """hmmlearn warns at every EM step whose likelihood went down (numerical noise once
+    converged, or min_covar at work); fit results are checked here instead, so those
+    warnings are dropped during our fits only."""
+    logger = logging.getLogger("hmmlearn.base")
+
+    def drop(record: logging.LogRecord) -> bool:
+        return "not converging" not in record.getMessage()
+
+    logger.addFilter(drop)
+    try:
+        yield
+    finally:
+        logger.removeFilter(drop)
 
 
 def _probabilities(values: np.ndarray) -> np.ndarray:
