@@ -13,14 +13,18 @@ Peer, measured on the same samples in the same run: the same path written plainl
 features by the vectorised ``transform`` on one row, one ``OnlineFilter`` per skill model
 stepped one after another. Also printed: the cost over the first and the last 1000
 samples of the stream (flat = O(1) per sample) and the share of the 10 ms period of a
-100 Hz sensor that the path takes. Every figure is measured in this run.
+100 Hz sensor that the path takes. Then ``bench/buffer.py`` (its short run; skip with
+``--no-buffer``) gives the Redis buffer's sustained rate against a naive client. Every
+figure is measured in this run.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
 import sys
 import time
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
@@ -101,6 +105,8 @@ def main() -> int:
     parser.add_argument("--peer-samples", type=int, default=3000,
                         help="samples timed for the plain peer (3000)")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--no-buffer", action="store_true",
+                        help="skip the Redis buffer's rate (bench/buffer.py --quick)")
     args = parser.parse_args()
     if args.length < 2 * WINDOW or args.peer_samples < 100:
         parser.error(f"--length must be >= {2 * WINDOW} and --peer-samples >= 100")
@@ -131,6 +137,14 @@ def main() -> int:
           f"{args.length}) {late * 1e6:.1f} us: ratio late/early = {late / early:.3f}")
     print(f"share of a 100 Hz period (10 ms): {mean / 0.01:.4f}; target <= 100 us per "
           f"sample: {'met' if mean <= 100e-6 else 'NOT met'} ({mean / 100e-6:.2f} of it)")
+    if not args.no_buffer:
+        run = subprocess.run([sys.executable, str(Path(__file__).with_name("buffer.py")),
+                              "--quick"], capture_output=True, text=True, timeout=300)
+        lines = [line for line in run.stdout.splitlines() if "sustained rate" in line]
+        if run.returncode != 0 or not lines:
+            print(f"Redis buffer bench failed ({run.returncode}): {run.stderr.strip()[-500:]}")
+            return 1
+        print(lines[-1].strip() + " (bench/buffer.py --quick)")
     print(f"total {CLOCK() - started:.1f} s")
     return 0
 

@@ -9,7 +9,7 @@ BENCH = Path(__file__).resolve().parents[2] / "bench" / "introspection.py"
 
 def test_bench_prints_the_online_path_cost_against_its_peer():
     run = subprocess.run([sys.executable, str(BENCH), "--length", "2000", "--peer-samples",
-                          "200", "--repeats", "1", "--skills", "3"],
+                          "200", "--repeats", "1", "--skills", "3", "--no-buffer"],
                          capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
     out = run.stdout
