@@ -175,6 +175,9 @@ diagnosis: a window of +-window s of features around every labelled anomaly time
             arg("--seed", type=int, default=0, help="seed of folds and fits (default: 0)"),
             arg("--tolerance", type=float, default=1.0,
                 help="detection: seconds around an anomaly time (default: 1.0)"),
+            arg("--smoothing", type=float, default=0.0,
+                help="identification by gradient: exponential smoothing factor in [0, 1) "
+                     "of the increments (default: 0, the book's raw gradient)"),
             arg("--window", type=float, default=1.0,
                 help="diagnosis: seconds before and after the anomaly time (default: 1.0)"),
             arg("--augment", type=int, metavar="N",
@@ -220,7 +223,8 @@ def _evaluate(args):
         data, names = evaluation.load_skill_data(args.dataset, args.rate, args.channels, skills)
         if args.kind == "identification":
             result = evaluation.evaluate_identification(
-                data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs)
+                data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs,
+                smoothing=args.smoothing)
         elif args.kind == "diagnosis":
             method = "random_forest" if methods[0] == "features" else methods[0]
             params = {"estimator": estimator} if method == "hmm" else None
@@ -245,6 +249,40 @@ def _evaluate(args):
     if args.json:
         atomic_write(args.json, json.dumps(report, indent=2) + "\n")
     return 0
+
+
+@subcommand("train", "fit the introspection models (features, skill models, detectors, diagnoser)",
+            arg("--dataset", action="append", required=True, metavar="DIR",
+                help="dataset folder (FORMAT.md); repeat to pool folders of the same robot"),
+            arg("--out", required=True, metavar="MODELS_DIR",
+                help="bundle directory to write (replaced if it holds a bundle)"),
+            arg("--model", default="shdp-var",
+                help="model family of the config: hmm, shdp, shdp-var (default: shdp-var)"),
+            arg("--config", help="models YAML (default: config/models.yaml)"),
+            arg("--set", action="append", default=[], metavar="KEY=VALUE",
+                help="override a model parameter, e.g. --set n_iter=100 (repeatable)"),
+            arg("--rate", type=float, help="resample to this rate in Hz (default: the datasets')"),
+            arg("--smoothing", type=float, default=0.0,
+                help="identification by gradient: exponential smoothing factor in [0, 1) "
+                     "of the increments (default: 0, the book's raw gradient)"),
+            arg("--window", type=float, default=1.0,
+                help="diagnoser windows: seconds before and after each anomaly (default: 1.0)"),
+            arg("--channels", default="all", help="channel set, e.g. wrench+twist (default: all)"),
+            arg("--skills", help="comma list of skills (default: every skill)"),
+            arg("--detectors", default="gradient,hidden_state,loglik",
+                help="comma list of detectors (default: gradient,hidden_state,loglik)"),
+            arg("--calibration-folds", type=int, default=3,
+                help="held-out folds for the thresholds; 0: training traces (default: 3)"),
+            arg("--seed", type=int, default=0, help="seed of every fit (default: 0)"),
+            arg("--jobs", type=int, default=1, help="parallel calibration folds (default: 1)"),
+            description="Fit one feature pipeline (one scaler) on the nominal executions of all "
+                        "skills, one model with calibrated detectors per skill and, when the "
+                        "anomalous executions give windows of at least two classes, an HMM "
+                        "diagnoser on +-window s around the labelled anomalies; write them as "
+                        "one bundle (introspection/model_store.py) for the ROS nodes.")
+def _train(args):
+    from smach_introspection.introspection.training import run_cli
+    return run_cli(args)
 
 
 def _print_evaluation(kind, result):

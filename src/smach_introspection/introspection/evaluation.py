@@ -98,7 +98,7 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
 def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
                             methods: tuple[str, ...] = ("loglik", "gradient"), folds: int = 3,
                             seed: int = 0, scaler_factory: Callable | None = None,
-                            n_jobs: int = 1) -> dict:
+                            n_jobs: int = 1, smoothing: float = 0.0) -> dict:
     """k-fold over every skill's nominal executions: fit all skill models on the training
     folds (one scaler for all skills), identify each held-out execution."""
     skills = [s for s, item in data.items() if len(item.nominal) >= 2]
@@ -106,14 +106,15 @@ def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
     n_folds = min(len(v) for v in split.values())
     results = Parallel(n_jobs=n_jobs)(
         delayed(_identify_fold)(data, skills, split, f, estimator, methods, scaler_factory,
-                                seed * 1000 + f)
+                                seed * 1000 + f, smoothing)
         for f in range(n_folds))
     return {m: summarise([r for fold in results for r in fold[m]]) for m in methods}
 
 
-def _identify_fold(data, skills, split, fold, estimator, methods, scaler_factory, seed):
-    train = {s: [e for i, e in enumerate(data[s].nominal) if i not in set(split[s][fold].tolist())]
-             for s in skills}
+def _identify_fold(data, skills, split, fold, estimator, methods, scaler_factory, seed,
+                   smoothing=0.0):
+    held = {s: set(split[s][fold].tolist()) for s in skills}
+    train = {s: [e for i, e in enumerate(data[s].nominal) if i not in held[s]] for s in skills}
     scaler = _fit_scaler(scaler_factory, [e.features for s in skills for e in train[s]])
     models = {}
     for s in skills:
@@ -123,9 +124,10 @@ def _identify_fold(data, skills, split, fold, estimator, methods, scaler_factory
         models[s] = model.fit([scaler(e.features) for e in train[s]])
     out = {}
     for method in methods:
-        identifier = SkillIdentifier(models, method)
-        out[method] = [score_identification(s, identifier.identify(scaler(data[s].nominal[i].features)))
-                       for s in skills for i in split[s][fold]]
+        identifier = SkillIdentifier(models, method, smoothing if method == "gradient" else 0.0)
+        out[method] = [
+            score_identification(s, identifier.identify(scaler(data[s].nominal[i].features)))
+            for s in skills for i in split[s][fold]]
     return out
 
 
