@@ -187,6 +187,9 @@ diagnosis: a window of +-window s of features around every labelled anomaly time
             arg("--skills", help="comma list of skills (default: every skill)"),
             arg("--jobs", type=int, default=1, help="parallel folds (default: 1)"),
             arg("--json", metavar="OUT", help="also write the results to this file"),
+            arg("--plots", metavar="DIR",
+                help="write PNGs: detection: log-likelihood curves with thresholds and "
+                     "flags per skill, ROC over c; diagnosis: confusion matrix"),
             description=EVALUATE_HELP)
 def _evaluate(args):
     import json
@@ -231,9 +234,10 @@ def _evaluate(args):
             result = evaluation.evaluate_diagnosis_windows(
                 data, method, args.window, args.folds, args.seed, args.augment, params)
         else:
+            traces = [] if args.plots else None
             result = evaluation.evaluate_detection(
                 data, estimator, methods, args.folds, args.seed, args.tolerance,
-                n_jobs=args.jobs)
+                n_jobs=args.jobs, keep_traces=traces)
     except (ValueError, KeyError, TypeError, FileNotFoundError) as error:
         print("%s evaluate: %s" % (PROG, error), file=sys.stderr)
         return 2
@@ -246,6 +250,10 @@ def _evaluate(args):
         report["window"] = args.window
         report["augment"] = args.augment
     _print_evaluation(args.kind, result)
+    if args.plots:
+        written = _write_plots(args, result, traces if args.kind == "detection" else None)
+        report["plots"] = [str(p) for p in written]
+        print("plots: %s (%d files)" % (args.plots, len(written)))
     if args.json:
         atomic_write(args.json, json.dumps(report, indent=2) + "\n")
     return 0
@@ -283,6 +291,28 @@ def _evaluate(args):
 def _train(args):
     from smach_introspection.introspection.training import run_cli
     return run_cli(args)
+
+
+def _write_plots(args, result, traces):
+    from pathlib import Path
+
+    from smach_introspection.introspection import plots
+
+    out = Path(args.plots)
+    if args.kind == "diagnosis":
+        return [plots.plot_confusion(result["confusion"], result["classes"],
+                                     out / "diagnosis_confusion.png",
+                                     "%s: accuracy %.3f" % (result["method"], result["accuracy"]))]
+    if args.kind != "detection" or not traces:
+        return []
+    written = []
+    for skill in sorted({t.skill for t in traces}):
+        for method in result:
+            written.append(plots.plot_loglik(traces, method, out / ("%s_%s.png" % (skill, method)),
+                                             skill))
+    roc = plots.roc_over_c(traces, args.tolerance)
+    written.append(plots.plot_roc(roc, out / "roc_loglik_c.png"))
+    return written
 
 
 def _print_evaluation(kind, result):

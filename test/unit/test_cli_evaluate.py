@@ -70,3 +70,16 @@ def test_diagnosis_on_real_recordings(birl, tmp_path):
 def test_diagnosis_needs_two_classes(birl, tmp_path, capsys):
     assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "30"]) == 2
     assert "at least 2 anomaly classes" in capsys.readouterr().err
+
+
+def test_plots_are_written_as_png(birl, tmp_path):
+    plots = tmp_path / "plots"
+    assert main(["evaluate", "detection", "--dataset", birl, "--set", "n_iter=30",
+                 "--method", "loglik,gradient", "--plots", str(plots)]) == 0
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--folds", "3",
+                 "--plots", str(plots)]) == 0
+    names = sorted(p.name for p in plots.iterdir())
+    assert names == ["4_gradient.png", "4_loglik.png", "diagnosis_confusion.png",
+                     "roc_loglik_c.png"]
+    for path in plots.iterdir():
+        assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000

@@ -52,9 +52,11 @@ def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
 def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        methods: list[str], folds: int = 3, seed: int = 0,
                        tolerance: float = 1.0, calibration_folds: int = 3,
-                       scaler_factory: Callable | None = None, n_jobs: int = 1) -> dict:
+                       scaler_factory: Callable | None = None, n_jobs: int = 1,
+                       keep_traces: list | None = None) -> dict:
     """Per skill, k-fold over its nominal and its anomalous executions; one result per
-    detection method (all methods share the fitted models of a fold)."""
+    detection method (all methods share the fitted models of a fold). ``keep_traces``
+    (a list) receives a ``HeldOutTrace`` per held-out execution."""
     jobs = []
     for skill, item in data.items():
         if len(item.nominal) < 2:
@@ -75,24 +77,55 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
         for skill, train, held, anomalous, fold_seed in jobs)
     out = {}
     for method in methods:
-        out[method] = tally(o for fold in results for o in fold[method])
+        out[method] = tally(o for fold, _ in results for o in fold[method])
+    if keep_traces is not None:
+        keep_traces.extend(t for _, traces in results for t in traces)
     return out
+
+
+@dataclass
+class HeldOutTrace:
+    """What a fold's monitor did on one held-out execution (for plots and ROC)."""
+    skill: str
+    execution: Execution
+    loglik: np.ndarray
+    zscore: np.ndarray          # (mu(t) - L_t) / sigma(t) of the loglik detector
+    flags: dict[str, np.ndarray]
+    thresholds: dict[str, np.ndarray]
 
 
 def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
                  calibration_folds, scaler_factory, seed):
+    from .detectors import LogLikelihoodThreshold, Trace
+
     scaler = _fit_scaler(scaler_factory, [e.features for e in train])
     intro = SkillIntrospector(estimator, {m: {} for m in methods},
                               calibration_folds=calibration_folds, random_state=seed)
     intro.fit([scaler(e.features) for e in train])
-    outcomes = {m: [] for m in methods}
+    reference = LogLikelihoodThreshold(c=0.0).fit(intro.calibration_traces_)
+    outcomes, traces = {m: [] for m in methods}, []
     for execution in held + anomalous:
-        flags = intro.flags(scaler(execution.features))
+        features = scaler(execution.features)
+        trace = Trace.of(intro.model_, features)
+        flags = {m: d.flags(trace) for m, d in intro.detectors_.items()}
+        index = np.arange(len(trace.loglik))
+        mean = np.array([reference.threshold_at(i) for i in index])     # c = 0: mu(t)
+        sigma = np.concatenate([reference.std_, np.full(max(0, len(index) - len(reference.std_)),
+                                                         reference.std_[-1])])[:len(index)]
+        thresholds = {}
+        for m, detector in intro.detectors_.items():
+            detector.reset()
+            thresholds[m] = np.array([
+                detector.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
+                                trace.state[t] >= 0)[2] for t in index])
+            detector.reset()
+        traces.append(HeldOutTrace(skill, execution, trace.loglik, (mean - trace.loglik) / sigma,
+                                   flags, thresholds))
         for m in methods:
             outcomes[m].append(score_execution(skill, execution.times, flags[m],
                                                execution.anomaly_times, tolerance,
                                                execution.labels))
-    return outcomes
+    return outcomes, traces
 
 
 def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
