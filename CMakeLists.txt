@@ -43,4 +43,6 @@ if(CATKIN_ENABLE_TESTING)
   find_package(rostest REQUIRED)
   add_rostest(test/rostest/example.test)
   add_rostest(test/rostest/sim_topics.test)
+  # Needs trained models in $SMACH_INTROSPECTION_TEST_MODELS (test_introspection_nodes.py trains them).
+  add_rostest(test/rostest/introspection.test)
 endif()

@@ -1,0 +1,208 @@
+"""The diagnosis node (``diagnosis``): classifies an anomaly from the samples buffered in
+Redis around it.
+
+Service ``~service`` (default ``/introspection/classify``), smach_introspection/Classify:
+reads the window ``[anomaly_time - before, anomaly_time + after]`` of the feature stream
+``<robot>/features/<skill>`` (``multimodal_node.feature_stream``; ``~robot`` as the
+multimodal node's), waiting for the part after the anomaly to arrive (at most ``after``
++ ``~timeout`` s of wall time), resamples it onto the grid the diagnoser was trained on
+(``round((before + after) * rate) + 1`` points) and classifies it with the bundle's
+HMMDiagnoser (one model for all skills: the features share one scaler). ``before`` and
+``after`` both 0 mean the training window (+-``window`` of the bundle).
+
+Answers: the most probable label, its probability, and every label with its
+probability. Failures are service errors (``rospy.ServiceException`` on the caller's
+side) saying what is wrong: no diagnoser in the models (it needs training windows of at
+least two anomaly classes), a bad request, a window Redis cannot serve (expired, not
+arrived in time, Redis unreachable, samples lost: ``buffer.WindowUnavailable``), or a
+window with a hole longer than ``~max_gap`` s (sensor data that went stale upstream:
+the multimodal node drops those samples instead of inventing them).
+
+Parameters: ``~models``, ``~robot`` ("robot"), ``~timeout`` (2.0 s), ``~max_gap`` (0:
+2.5 sample periods), ``~service``, ``~redis_url`` / ``~redis_url_topic`` /
+``~redis_timeout`` (as the multimodal node).
+"""
+from __future__ import annotations
+
+import math
+import threading
+from dataclasses import dataclass, fields
+from typing import Any, Callable
+
+import numpy as np
+import rospy
+
+from smach_introspection.srv import Classify, ClassifyResponse
+
+
+@dataclass(frozen=True)
+class DiagnosisSettings:
+    models: str = ""
+    robot: str = "robot"
+    timeout: float = 2.0
+    max_gap: float = 0.0
+    service: str = "/introspection/classify"
+    redis_url: str = ""
+    redis_url_topic: str = "/introspection/redis/url"
+    redis_timeout: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.models, str) or not self.models:
+            raise ValueError("~models must name a models directory (smach-introspection train)")
+        if not isinstance(self.robot, str) or not self.robot or "/" in self.robot:
+            raise ValueError(f"~robot must be a plain name (no '/'), got {self.robot!r}")
+        for name in ("timeout", "max_gap", "redis_timeout"):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
+                and math.isfinite(value) and value >= 0
+            if not ok or (name == "redis_timeout" and value == 0):
+                raise ValueError(f"~{name} must be a number >= 0, got {value!r}")
+        for name in ("service", "redis_url_topic"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ValueError(f"~{name} must be a name, got {getattr(self, name)!r}")
+        if not isinstance(self.redis_url, str):
+            raise ValueError(f"~redis_url must be a string, got {self.redis_url!r}")
+
+    @classmethod
+    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
+                    namespace: str = "~") -> "DiagnosisSettings":
+        return cls(**{f.name: get_param(namespace + f.name, f.default) for f in fields(cls)})
+
+
+class DiagnosisError(Exception):
+    """A request that cannot be answered; the message says why."""
+
+
+@dataclass(frozen=True)
+class Diagnosis:
+    label: str
+    probability: float
+    labels: list[str]
+    probabilities: list[float]
+    samples: int  # samples of the window read from Redis
+    start: float
+    end: float
+
+
+class DiagnosisNode:
+    """The Classify service over a bundle and a SampleBuffer. rospy must be initialised."""
+
+    def __init__(self, settings: DiagnosisSettings, bundle: Any = None, buffer: Any = None) -> None:
+        from smach_introspection.introspection.model_store import load_bundle
+
+        self.settings = s = settings
+        self.bundle = bundle if bundle is not None else load_bundle(s.models)
+        self.rate = float(self.bundle.rate_hz or 100.0)
+        self.requests = 0
+        self.failures = 0
+        self._lock = threading.Lock()  # one classification at a time
+        if self.bundle.diagnoser is None:
+            rospy.logwarn("diagnosis: the models have no diagnoser (training needs windows of at "
+                          "least two anomaly classes): every request will fail")
+        self._owns_buffer = buffer is None
+        if buffer is None:
+            from smach_introspection.buffer import SampleBuffer
+            from smach_introspection.ros.redis_node import redis_url
+            buffer = SampleBuffer(redis_url(s.redis_url, s.redis_url_topic, s.redis_timeout))
+        self.buffer = buffer
+        self._service = rospy.Service(s.service, Classify, self._handle)
+
+    @property
+    def service_name(self) -> str:
+        return self._service.resolved_name
+
+    def classify(self, skill: str, t: float, before: float, after: float) -> Diagnosis:
+        """The diagnosis of the window around ``t`` in ``skill``'s feature stream."""
+        from smach_introspection.buffer import SampleBufferError, WindowUnavailable
+        from smach_introspection.introspection.windows import cut_window
+        from smach_introspection.ros.multimodal_node import feature_stream
+
+        diagnoser = self.bundle.diagnoser
+        if diagnoser is None:
+            raise DiagnosisError("no diagnoser was trained with these models (it needs windows "
+                                 "of at least two anomaly classes): retrain with more anomalies")
+        if not skill or "/" in skill:
+            raise DiagnosisError(f"skill must be a skill tag, got {skill!r}")
+        values = (t, before, after)
+        if not all(math.isfinite(v) for v in values) or t <= 0 or before < 0 or after < 0:
+            raise DiagnosisError(f"need anomaly_time > 0 and before, after >= 0 (finite), got "
+                                 f"{t!r}, {before!r}, {after!r}")
+        if before == 0 and after == 0:
+            before = after = float(self.bundle.window)
+        stream = feature_stream(self.settings.robot, skill)
+        start, end = t - before, t + after
+        try:
+            window = self.buffer.window(stream, t, before, after, timeout=after + self.settings.timeout)
+        except WindowUnavailable as error:
+            raise DiagnosisError(f"the window [{start:.3f}, {end:.3f}] s of {stream} is "
+                                 f"unavailable ({error.reason}): {error.detail}") from None
+        except (SampleBufferError, OSError) as error:
+            raise DiagnosisError(f"cannot read {stream} from Redis: {error}") from None
+        times, data = window.times, window.values
+        period = 1.0 / self.rate
+        if len(times) < 2:
+            raise DiagnosisError(f"the window [{start:.3f}, {end:.3f}] s of {stream} holds "
+                                 f"{len(times)} samples")
+        max_gap = self.settings.max_gap or 2.5 * period
+        edges = np.diff(np.concatenate([[start], times, [end]]))
+        worst = int(np.argmax(edges))
+        if edges[worst] > max_gap:
+            where = start if worst == 0 else times[worst - 1]
+            raise DiagnosisError(f"the window [{start:.3f}, {end:.3f}] s of {stream} has a hole "
+                                 f"of {edges[worst]:.3f} s after t={where:.3f} (stale sensor "
+                                 f"data upstream?): not classified")
+        length = int(round((before + after) * self.rate)) + 1
+        cut = cut_window(times, data, t, before, after, length=length, partial="pad")
+        if cut.skipped:
+            raise DiagnosisError(f"cannot cut the window: {cut.reason}")
+        with self._lock:
+            probabilities = diagnoser.predict_proba([cut.values])[0]
+        labels = [str(c) for c in diagnoser.classes_]
+        best = int(np.argmax(probabilities))
+        return Diagnosis(labels[best], float(probabilities[best]), labels,
+                         [float(p) for p in probabilities], len(times), start, end)
+
+    def _handle(self, request: Any) -> ClassifyResponse:
+        self.requests += 1
+        try:
+            result = self.classify(request.skill, float(request.anomaly_time),
+                                   float(request.before), float(request.after))
+        except DiagnosisError as error:
+            self.failures += 1
+            rospy.logwarn(f"diagnosis: classify failed: {error}")
+            raise rospy.ServiceException(str(error)) from None
+        except Exception as error:  # a service must answer, not die
+            self.failures += 1
+            rospy.logerr(f"diagnosis: classify failed: {type(error).__name__}: {error}")
+            raise rospy.ServiceException(f"{type(error).__name__}: {error}") from None
+        rospy.loginfo(f"diagnosis: {request.skill} at t={request.anomaly_time:.3f}: "
+                      f"{result.label} ({result.probability:.2f}) from {result.samples} samples")
+        return ClassifyResponse(label=result.label, probability=result.probability,
+                                labels=result.labels, probabilities=result.probabilities)
+
+    def close(self) -> None:
+        self._service.shutdown("diagnosis node closed")
+        if self._owns_buffer:
+            self.buffer.close(timeout=1.0)
+
+
+def main() -> int:
+    from smach_introspection.ros.redis_node import route_library_logs
+
+    rospy.init_node("diagnosis")
+    route_library_logs()
+    try:
+        settings = DiagnosisSettings.from_params()
+        node = DiagnosisNode(settings)
+    except (ValueError, RuntimeError, OSError) as error:
+        rospy.logfatal(f"diagnosis: {error}")
+        return 2
+    rospy.loginfo(f"diagnosis: {node.service_name} over {settings.robot}/features/<skill>"
+                  + (f"; classes {', '.join(node.bundle.classes)}" if node.bundle.diagnoser
+                     is not None else "; no diagnoser"))
+    try:
+        rospy.spin()
+    finally:
+        rospy.loginfo(f"diagnosis: {node.requests} requests, {node.failures} failed")
+        node.close()
+    return 0

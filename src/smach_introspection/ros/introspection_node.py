@@ -1,0 +1,256 @@
+"""The introspection node (``introspection``): follows the multimodal samples, monitors the
+running skill with its model and detectors, identifies the skill, and flags anomalies.
+
+In:
+    ~sample_topic    smach_introspection/MultimodalSample   /introspection/sample
+Out:
+    ~anomaly_topic   smach_introspection/AnomalyEvent   /introspection/anomaly
+    ~loglik_topic    std_msgs/Float64   /introspection/loglik: L_t, the cumulative
+                     log-likelihood of the current execution under its skill's model
+    ~threshold_topic std_msgs/Float64   /introspection/loglik_threshold: the ``loglik``
+                     detector's threshold at this sample (mu - c sigma of L_t over the
+                     nominal executions; NaN while the model is not ready, or when the
+                     bundle has no loglik detector). Both are published once per sample
+                     while a known skill runs, in sample order.
+    ~identified_topic std_msgs/String   /introspection/identified_skill: the skill the
+                     SkillIdentifier names over all skills' models (``~identify_method``:
+                     loglik, the largest L_t, or gradient, the largest dL_t smoothed by
+                     ``~identify_smoothing``), restarted at every execution, published
+                     when it changes.
+
+Executions. An execution is a run of samples with the same skill tag: when the tag
+changes, the new skill gets a fresh ``SkillMonitor`` (filter and detectors restarted,
+so the loglik threshold is indexed from the execution's first sample) and the
+identifier restarts. A tag "" means no skill: nothing is monitored. A tag the models do
+not know is logged once per tag and its samples are skipped (counted).
+
+Events. Each detector raises at most one AnomalyEvent per execution: the first sample
+it flags (``header.stamp`` = that sample's time, ``score``/``threshold`` = the
+detector's signal and threshold there, ``label`` "" until diagnosed). Later flags of the
+same detector in the same execution are counted only (``stats.repeat_flags``): an
+anomaly flags many consecutive samples, and the task reacts to the first one.
+
+Samples whose ``feature_names`` differ from the models' (another pipeline upstream),
+whose features have the wrong length or are not finite are skipped and counted, with a
+throttled warning. Parameters: ``~models`` (the bundle directory), ``~task_path`` (put
+into the events; default ""), the topic names above, ``~identify`` (true),
+``~identify_method`` ("loglik") and ``~identify_smoothing`` (0).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable
+
+import numpy as np
+import rospy
+from std_msgs.msg import Float64, String
+
+from smach_introspection.msg import AnomalyEvent, MultimodalSample
+
+_WARN_PERIOD = 5.0
+
+
+@dataclass(frozen=True)
+class IntrospectionSettings:
+    models: str = ""
+    sample_topic: str = "/introspection/sample"
+    anomaly_topic: str = "/introspection/anomaly"
+    loglik_topic: str = "/introspection/loglik"
+    threshold_topic: str = "/introspection/loglik_threshold"
+    identified_topic: str = "/introspection/identified_skill"
+    task_path: str = ""
+    identify: bool = True
+    identify_method: str = "loglik"
+    identify_smoothing: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.models, str) or not self.models:
+            raise ValueError("~models must name a models directory (smach-introspection train)")
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name.endswith("_topic") and (not isinstance(value, str) or not value):
+                raise ValueError(f"~{f.name} must be a topic name, got {value!r}")
+        if not isinstance(self.task_path, str):
+            raise ValueError(f"~task_path must be a string, got {self.task_path!r}")
+        if not isinstance(self.identify, bool):
+            raise ValueError(f"~identify must be true or false, got {self.identify!r}")
+        from smach_introspection.introspection.identification import METHODS
+        if self.identify_method not in METHODS:
+            raise ValueError(f"~identify_method must be one of {METHODS}, got {self.identify_method!r}")
+        smoothing = self.identify_smoothing
+        if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float)) \
+                or not 0.0 <= smoothing < 1.0:
+            raise ValueError(f"~identify_smoothing must be in [0, 1), got {smoothing!r}")
+
+    @classmethod
+    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
+                    namespace: str = "~") -> "IntrospectionSettings":
+        return cls(**{f.name: get_param(namespace + f.name, f.default) for f in fields(cls)})
+
+
+@dataclass
+class IntrospectionStats:
+    samples: int = 0  # monitored
+    idle: int = 0  # tagged "" (no skill)
+    unknown_skill: int = 0  # samples of skills the models do not know
+    bad_samples: int = 0  # wrong feature names / length, non-finite
+    executions: int = 0
+    events: int = 0
+    repeat_flags: int = 0
+    unknown_skills: set[str] = field(default_factory=set)
+
+
+class IntrospectionNode:
+    """Monitors the sample stream with a bundle (default: loaded from
+    ``settings.models``). rospy must be initialised."""
+
+    def __init__(self, settings: IntrospectionSettings, bundle: Any = None) -> None:
+        from smach_introspection.introspection.model_store import load_bundle
+
+        self.settings = s = settings
+        self.bundle = bundle if bundle is not None else load_bundle(s.models)
+        self.feature_names = list(self.bundle.feature_names)
+        self.stats = IntrospectionStats()
+        self._lock = threading.Lock()
+        self._identifier = (self.bundle.identifier(s.identify_method, float(s.identify_smoothing))
+                            if s.identify else None)
+        self._skill = ""
+        self._monitor: Any = None
+        self._flagged: set[str] = set()
+        self._identified: str | None = None
+        self._warned: dict[str, float] = {}
+        self._x = np.zeros(len(self.feature_names))
+        self._anomaly_pub = rospy.Publisher(s.anomaly_topic, AnomalyEvent, queue_size=100)
+        self._loglik_pub = rospy.Publisher(s.loglik_topic, Float64, queue_size=100)
+        self._threshold_pub = rospy.Publisher(s.threshold_topic, Float64, queue_size=100)
+        self._identified_pub = rospy.Publisher(s.identified_topic, String, queue_size=10, latch=True)
+        self._subscriber = rospy.Subscriber(s.sample_topic, MultimodalSample, self._on_sample,
+                                            queue_size=1000)
+
+    def _warn(self, key: str, message: str) -> None:
+        now = time.monotonic()
+        if now - self._warned.get(key, -math.inf) >= _WARN_PERIOD:
+            self._warned[key] = now
+            rospy.logwarn(f"introspection: {message}")
+
+    def _start_execution(self, skill: str) -> None:
+        self._skill = skill
+        self._flagged = set()
+        self._monitor = None
+        self._identified = None
+        if self._identifier is not None:
+            self._identifier.reset()
+        if not skill:
+            return
+        intro = self.bundle.introspectors.get(skill)
+        if intro is None:
+            if skill not in self.stats.unknown_skills:
+                self.stats.unknown_skills.add(skill)
+                rospy.logwarn(f"introspection: no model for skill {skill!r} (models: "
+                              f"{', '.join(self.bundle.skills)}): its samples are skipped")
+            return
+        self._monitor = intro.monitor()
+        self.stats.executions += 1
+        rospy.loginfo(f"introspection: monitoring {skill!r}")
+
+    def _on_sample(self, msg: MultimodalSample) -> None:
+        with self._lock:
+            self.step(msg)
+
+    def step(self, msg: MultimodalSample) -> list[AnomalyEvent]:
+        """Monitor one sample (call with the lock held or from one thread); returns the
+        events it raised (already published)."""
+        if msg.skill != self._skill:
+            self._start_execution(msg.skill)
+        if not msg.skill:
+            self.stats.idle += 1
+            return []
+        if self._monitor is None:
+            self.stats.unknown_skill += 1
+            return []
+        if list(msg.feature_names) != self.feature_names:
+            self.stats.bad_samples += 1
+            self._warn("names", f"a sample's feature_names {list(msg.feature_names)[:3]}... are "
+                       f"not the models' {self.feature_names[:3]}...: skipped "
+                       f"({self.stats.bad_samples} so far; is the multimodal node using these models?)")
+            return []
+        x = np.asarray(msg.features, dtype=float)
+        if x.shape != self._x.shape or not np.all(np.isfinite(x)):
+            self.stats.bad_samples += 1
+            self._warn("values", f"a sample with {x.size} features (expected {self._x.size}) or "
+                       f"non-finite values: skipped ({self.stats.bad_samples} so far)")
+            return []
+        self.stats.samples += 1
+        step = self._monitor.step(x)
+        self._loglik_pub.publish(Float64(step.loglik if step.ready else math.nan))
+        threshold = step.thresholds.get("loglik", math.nan)
+        self._threshold_pub.publish(Float64(threshold))
+        events = []
+        for detector, flagged in step.flags.items():
+            if not flagged:
+                continue
+            if detector in self._flagged:
+                self.stats.repeat_flags += 1
+                continue
+            self._flagged.add(detector)
+            event = AnomalyEvent(skill=self._skill, task_path=self.settings.task_path,
+                                 detector=detector, score=float(step.signals[detector]),
+                                 threshold=float(step.thresholds[detector]), label="",
+                                 probability=0.0)
+            event.header.stamp = msg.header.stamp
+            self._anomaly_pub.publish(event)
+            self.stats.events += 1
+            events.append(event)
+            rospy.logwarn(f"introspection: {detector} flagged {self._skill!r} at "
+                          f"t={msg.header.stamp.to_sec():.3f} s (score {event.score:.4g} < "
+                          f"threshold {event.threshold:.4g})")
+        if self._identifier is not None:
+            identified = self._identifier.step(x)
+            if identified is not None and identified != self._identified:
+                self._identified = identified
+                self._identified_pub.publish(String(identified))
+        return events
+
+    @property
+    def anomaly_topic(self) -> str:
+        return self._anomaly_pub.resolved_name
+
+    def summary(self) -> str:
+        s = self.stats
+        return (f"{s.samples} samples monitored in {s.executions} executions, {s.events} "
+                f"events ({s.repeat_flags} repeated flags not published), {s.idle} idle, "
+                f"{s.unknown_skill} of unknown skills {sorted(s.unknown_skills) or ''}, "
+                f"{s.bad_samples} bad samples")
+
+    def close(self) -> None:
+        self._subscriber.unregister()
+        for pub in (self._anomaly_pub, self._loglik_pub, self._threshold_pub, self._identified_pub):
+            pub.unregister()
+
+
+def main() -> int:
+    from smach_introspection.ros.redis_node import route_library_logs
+
+    rospy.init_node("introspection")
+    route_library_logs()
+    try:
+        settings = IntrospectionSettings.from_params()
+        node = IntrospectionNode(settings)
+    except (ValueError, OSError) as error:
+        rospy.logfatal(f"introspection: {error}")
+        return 2
+    detectors = sorted({d for i in node.bundle.introspectors.values() for d in i.detectors_})
+    rospy.loginfo(f"introspection: skills {', '.join(node.bundle.skills)}; detectors "
+                  f"{', '.join(detectors)}; events on {node.anomaly_topic}")
+    try:
+        rospy.spin()
+    finally:
+        rospy.loginfo(f"introspection: {node.summary()}")
+        node.close()
+    return 0
+
+
+__all__ = ["IntrospectionNode", "IntrospectionSettings", "IntrospectionStats"]
