@@ -43,6 +43,7 @@ class MNIWPrior:
     precision: np.ndarray   # K, (dx, dx): weight of the prior, in pseudo-samples
     dof: float              # nu > d - 1
     scale: np.ndarray       # Delta, (d, d)
+    min_variance: float = 0.0   # added to every covariance drawn or kept (see below)
 
     @property
     def n_features(self) -> int:
@@ -51,7 +52,7 @@ class MNIWPrior:
 
 def prior_from_data(sequences: list[np.ndarray], order: int, *, dof: float | None = None,
                     scale_factor: float = 1.0, prior_strength: float = 1.0,
-                    variance_floor: float = 1e-6) -> MNIWPrior:
+                    variance_floor: float = 1e-6, min_covar: float = 0.0) -> MNIWPrior:
     """The book's data-driven defaults (4.6.3, 3.5), made unit-free.
 
     - nu = d + 2, the smallest integer that keeps E[Sigma] finite.
@@ -67,6 +68,10 @@ def prior_from_data(sequences: list[np.ndarray], order: int, *, dof: float | Non
       presume standardised features).
     - ``variance_floor`` (relative to the mean channel variance) keeps a constant
       channel from making Delta singular.
+    - ``min_covar`` (relative to the same) is added to every state covariance drawn or
+      kept, as hmmlearn's min_covar: the posterior variance of a channel that is constant
+      in training (tactile outside a grasp) shrinks like 1/n, and a sample off by a hair
+      at run time then scored -1e35, ruining any threshold calibrated on it.
     """
     data = np.concatenate(sequences)
     dim = data.shape[1]
@@ -91,7 +96,8 @@ def prior_from_data(sequences: list[np.ndarray], order: int, *, dof: float | Non
     second_moment = np.mean(x * x, axis=0)
     second_moment[second_moment <= 0] = 1.0
     return MNIWPrior(mean=mean, precision=np.diag(prior_strength * second_moment),
-                     dof=nu, scale=dof_term * scale_factor * spread)
+                     dof=nu, scale=dof_term * scale_factor * spread,
+                     min_variance=min_covar * (level if level > 0 else 1.0))
 
 
 @dataclass
@@ -205,7 +211,8 @@ def sample_posterior(prior: MNIWPrior, stats: SufficientStats, covariance_type: 
     covars = np.empty((n_states, dim, dim))
     for k in range(n_states):
         post = _posterior(prior, stats, k)
-        covars[k] = _sample_covariance(post.scale, post.dof, covariance_type, rng)
+        covars[k] = (_sample_covariance(post.scale, post.dof, covariance_type, rng)
+                     + prior.min_variance * np.eye(dim))
         # C = M_n + L_Sigma Z L^T with L L^T = K_n^-1, i.e. L^T = chol(K_n)^-1
         noise = rng.standard_normal((dim, width))
         right = solve_triangular(post.chol_precision, noise.T, lower=True, trans="T").T
@@ -225,8 +232,8 @@ def posterior_mean(prior: MNIWPrior, stats: SufficientStats,
         post = _posterior(prior, stats, k)
         coef[k] = post.mean
         divisor = max(post.dof - dim - 1, 1.0)
-        covars[k] = (np.diag(np.diag(post.scale)) if covariance_type == "diag"
-                     else post.scale) / divisor
+        covars[k] = ((np.diag(np.diag(post.scale)) if covariance_type == "diag"
+                      else post.scale) / divisor + prior.min_variance * np.eye(dim))
     return EmissionParams(coef, covars)
 
 

@@ -59,8 +59,9 @@ class StickyHDPHMM(HMMBase):
     alpha, gamma : starting values of the concentrations, resampled under the Gamma
         (shape, rate) priors ``alpha_kappa_prior`` and ``gamma_prior`` unless
         ``resample_concentrations`` is False.
-    dof, scale_factor, prior_strength, variance_floor : the emission prior from the data,
-        see :func:`~smach_introspection.models.emissions.prior_from_data`.
+    dof, scale_factor, prior_strength, variance_floor, min_covar : the emission prior
+        from the data and the covariance floor, see
+        :func:`~smach_introspection.models.emissions.prior_from_data`.
         ``prior_strength`` is the prior's weight in samples (1: the book's NIW kappa_0;
         the book's K = 10 I for VAR on standardised features is 10, which on 6 real
         40-sample Baxter executions scored 13 nats per sample better held out, but split
@@ -78,8 +79,8 @@ class StickyHDPHMM(HMMBase):
                  gamma_prior: tuple[float, float] = (1.0, 0.01),
                  rho_prior: tuple[float, float] = (10.0, 1.0), dof: float | None = None,
                  scale_factor: float = 1.0, prior_strength: float = 1.0,
-                 variance_floor: float = 1e-6, min_occupancy: float = 0.01,
-                 random_state=None, verbose: bool = False):
+                 variance_floor: float = 1e-6, min_covar: float = 1e-3,
+                 min_occupancy: float = 0.01, random_state=None, verbose: bool = False):
         self.n_states = n_states
         self.covariance_type = covariance_type
         self.n_iter = n_iter
@@ -97,6 +98,7 @@ class StickyHDPHMM(HMMBase):
         self.scale_factor = scale_factor
         self.prior_strength = prior_strength
         self.variance_floor = variance_floor
+        self.min_covar = min_covar
         self.min_occupancy = min_occupancy
         self.random_state = random_state
         self.verbose = verbose
@@ -146,7 +148,7 @@ class StickyHDPHMM(HMMBase):
         rng = np.random.default_rng(self.random_state)
         prior = prior_from_data(seqs, order, dof=self.dof, scale_factor=self.scale_factor,
                                 prior_strength=self.prior_strength,
-                                variance_floor=self.variance_floor)
+                                variance_floor=self.variance_floor, min_covar=self.min_covar)
         _warn_constant_channels(seqs)
         pairs = [regressors(s, order) for s in seqs]
         n_states = int(self.n_states)
@@ -241,16 +243,17 @@ class StickyHDPVARHMM(StickyHDPHMM):
                  gamma_prior: tuple[float, float] = (1.0, 0.01),
                  rho_prior: tuple[float, float] = (10.0, 1.0), dof: float | None = None,
                  scale_factor: float = 1.0, prior_strength: float = 1.0,
-                 variance_floor: float = 1e-6, min_occupancy: float = 0.01,
-                 random_state=None, verbose: bool = False):
+                 variance_floor: float = 1e-6, min_covar: float = 1e-3,
+                 min_occupancy: float = 0.01, random_state=None, verbose: bool = False):
         super().__init__(
             n_states=n_states, covariance_type=covariance_type, n_iter=n_iter,
-            burn_in=burn_in, inference=inference, tol=tol, kappa=kappa, alpha=alpha, gamma=gamma,
-            resample_concentrations=resample_concentrations,
+            burn_in=burn_in, inference=inference, tol=tol, kappa=kappa, alpha=alpha,
+            gamma=gamma, resample_concentrations=resample_concentrations,
             alpha_kappa_prior=alpha_kappa_prior, gamma_prior=gamma_prior,
             rho_prior=rho_prior, dof=dof, scale_factor=scale_factor,
             prior_strength=prior_strength, variance_floor=variance_floor,
-            min_occupancy=min_occupancy, random_state=random_state, verbose=verbose)
+            min_covar=min_covar, min_occupancy=min_occupancy, random_state=random_state,
+            verbose=verbose)
         self.order = order
 
     def _ar_order(self) -> int:
