@@ -187,7 +187,7 @@ class DiagnosisNode:
 
 
 def main() -> int:
-    from smach_introspection.ros.redis_node import route_library_logs
+    from smach_introspection.ros.rosout import route_library_logs
 
     rospy.init_node("diagnosis")
     route_library_logs()

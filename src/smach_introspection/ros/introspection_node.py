@@ -232,7 +232,7 @@ class IntrospectionNode:
 
 
 def main() -> int:
-    from smach_introspection.ros.redis_node import route_library_logs
+    from smach_introspection.ros.rosout import route_library_logs
 
     rospy.init_node("introspection")
     route_library_logs()

@@ -411,7 +411,7 @@ class MultimodalNode:
 
 
 def main() -> int:
-    from smach_introspection.ros.redis_node import route_library_logs
+    from smach_introspection.ros.rosout import route_library_logs
 
     rospy.init_node("multimodal")
     route_library_logs()

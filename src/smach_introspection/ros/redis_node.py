@@ -19,13 +19,12 @@ dir), ``~persistent`` (false: an append-only file would survive restarts),
 ``~check_period`` (0.1 s), ``~url_param`` ("/introspection/redis_url"). The server is
 stopped when the node shuts down.
 
-The helpers at the end (:func:`redis_url`, :func:`route_library_logs`) are shared by the
+The helper at the end (:func:`redis_url`) is shared by the
 nodes that use the buffer.
 """
 from __future__ import annotations
 
 import json
-import logging
 import math
 import threading
 from dataclasses import dataclass, fields
@@ -178,35 +177,9 @@ def redis_url(given: str = "", topic: str = URL_TOPIC, timeout: float = 30.0) ->
     return normalize_url(got[0])
 
 
-class _RospyHandler(logging.Handler):
-    """The library's log records into rosout."""
-
-    _LEVELS = ((logging.ERROR, rospy.logerr), (logging.WARNING, rospy.logwarn),
-               (logging.INFO, rospy.loginfo))
-
-    def emit(self, record: logging.LogRecord) -> None:
-        try:
-            message = self.format(record)
-        except Exception:  # pragma: no cover - logging must not raise
-            return
-        for level, log in self._LEVELS:
-            if record.levelno >= level:
-                log(message)
-                return
-        rospy.logdebug(message)
-
-
-def route_library_logs(level: int = logging.WARNING) -> None:
-    """Send the library's (``smach_introspection.*``) log records at ``level`` and above
-    to rosout, once per process."""
-    library = logging.getLogger("smach_introspection")
-    if not any(isinstance(h, _RospyHandler) for h in library.handlers):
-        library.addHandler(_RospyHandler())
-    library.setLevel(level)
-    library.propagate = False
-
-
 def main() -> int:
+    from smach_introspection.ros.rosout import route_library_logs
+
     rospy.init_node("redis")
     route_library_logs()
     try:

@@ -654,30 +654,11 @@ def _check_params(label: str, params: object) -> None:
                              f"{', '.join(targets)}")
 
 
-class _RospyHandler(logging.Handler):
-    """The library's log records (SimRobot's warnings) into rosout."""
-
-    _LEVELS = ((logging.ERROR, rospy.logerr), (logging.WARNING, rospy.logwarn),
-               (logging.INFO, rospy.loginfo))
-
-    def emit(self, record: logging.LogRecord) -> None:
-        try:
-            message = self.format(record)
-        except Exception:  # pragma: no cover - logging must not raise
-            return
-        for level, log in self._LEVELS:
-            if record.levelno >= level:
-                log(message)
-                return
-        rospy.logdebug(message)
-
-
 def main() -> int:
+    from smach_introspection.ros.rosout import route_library_logs
+
     rospy.init_node("sim")
-    library = logging.getLogger("smach_introspection")
-    library.addHandler(_RospyHandler())
-    library.setLevel(logging.INFO)
-    library.propagate = False
+    route_library_logs(logging.INFO)
     try:
         settings = SimNodeSettings.from_params()
         config = settings.sim_config()
