@@ -60,7 +60,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .augmentation import augment_sparse_classes
 from .window_features import RelevanceSelector, WindowFeatures
-from .windows import as_window_list, to_time_series_array
+from .windows import WindowsInput, as_window_list, to_time_series_array
 
 LOG = logging.getLogger(__name__)
 
@@ -112,7 +112,7 @@ def _tslearn_knn():
     return KNeighborsTimeSeriesClassifier
 
 
-class KNNDTW(ClassifierMixin, BaseEstimator):
+class KNNDTW(WindowsInput, ClassifierMixin, BaseEstimator):
     """k nearest neighbours under DTW (``tslearn.neighbors.KNeighborsTimeSeriesClassifier``)
     on windows normalised per channel.
 
@@ -174,8 +174,6 @@ class KNNDTW(ClassifierMixin, BaseEstimator):
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
-        tags.input_tags.three_d_array = True
         tags.input_tags.allow_nan = True  # tslearn's padding of shorter windows
         return tags
 
@@ -235,7 +233,7 @@ def _align(proba: np.ndarray, model_classes, classes) -> np.ndarray:
 
 
 # --- book 5.6: features + Table 5.4 ----------------------------------------------------------
-class FeatureDiagnoser(ClassifierMixin, BaseEstimator):
+class FeatureDiagnoser(WindowsInput, ClassifierMixin, BaseEstimator):
     """Pipeline(WindowFeatures -> StandardScaler -> RelevanceSelector(k) -> classifier),
     calibrated (module docstring); ``classifier="knn_dtw"`` classifies the raw windows
     with :class:`KNNDTW` instead.
@@ -310,15 +308,9 @@ class FeatureDiagnoser(ClassifierMixin, BaseEstimator):
     def predict(self, X):
         return self.classes_[np.argmax(self.predict_proba(X), axis=1)]
 
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
-        tags.input_tags.three_d_array = True
-        return tags
-
 
 # --- book 5.5: one HMM per class -----------------------------------------------------------
-class HMMDiagnoser(ClassifierMixin, BaseEstimator):
+class HMMDiagnoser(WindowsInput, ClassifierMixin, BaseEstimator):
     """One model per anomaly class; predict = argmax log-likelihood (book Alg. 1).
 
     ``estimator``: an unfitted model of ``smach_introspection.models`` (anything with
@@ -458,12 +450,6 @@ class HMMDiagnoser(ClassifierMixin, BaseEstimator):
 
     def predict(self, X):
         return self.classes_[np.argmax(self.decision_function(X), axis=1)]
-
-    def __sklearn_tags__(self):
-        tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
-        tags.input_tags.three_d_array = True
-        return tags
 
 
 def _fit_temperature(scores: np.ndarray, truth: np.ndarray, prior_sd: float = TEMPERATURE_PRIOR_SD) -> float:

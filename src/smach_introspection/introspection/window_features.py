@@ -55,7 +55,7 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from sklearn.feature_selection import SelectorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from .windows import as_window_list
+from .windows import WindowsInput, as_window_list
 
 AR_ORDER = 10
 N_AUTOCORR_LAGS = 4
@@ -184,7 +184,7 @@ def partial_autocorrelation(x, n_lags: int = N_PACF, *, _sums: np.ndarray | None
     return out
 
 
-class WindowFeatures(TransformerMixin, BaseEstimator):
+class WindowFeatures(WindowsInput, TransformerMixin, BaseEstimator):
     """Windows (a list of (L, d) arrays, or an (n, L, d) array) -> (n, 31 d) features.
 
     ``channel_names`` name the columns (default ``ch0``, ``ch1``, ...); see
@@ -219,8 +219,6 @@ class WindowFeatures(TransformerMixin, BaseEstimator):
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
-        tags.input_tags.two_d_array = False
-        tags.input_tags.three_d_array = True
         tags.requires_fit = True
         return tags
 

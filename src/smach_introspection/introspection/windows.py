@@ -216,3 +216,13 @@ def to_time_series_array(X) -> np.ndarray:
     for i, w in enumerate(windows):
         out[i, :len(w)] = w
     return out
+
+
+class WindowsInput:
+    """scikit-learn tags for estimators that take a list of (T, d) windows (mix in first)."""
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = False
+        tags.input_tags.three_d_array = True
+        return tags
