@@ -147,8 +147,8 @@ detection: per skill, k-fold over its nominal and over its anomalous executions.
   than that also counts a false positive). false_positive labels count as nominal.
   Reports per-skill and overall tp, fp, tn, fn, precision, recall, f1, accuracy, mean
   detection delay and the share of nominal executions flagged.
-diagnosis: a window of +-window s of features around every labelled anomaly time
-  (skipped when too close to the start or end of its execution); stratified k-fold over
+diagnosis: a window of features from --window s before to --after s after every
+  labelled anomaly time (skipped when too close to the start or end of its execution); stratified k-fold over
   the windows; sparse classes augmented by DTW barycentres inside the training folds only
   (--augment N). Methods: hmm (one sticky HDP-VAR-HMM per class, argmax likelihood) or a
   window-feature classifier of the book's Table 5.4 (bernoulli_nb, gaussian_nb,
@@ -179,7 +179,10 @@ diagnosis: a window of +-window s of features around every labelled anomaly time
                 help="identification by gradient: exponential smoothing factor in [0, 1) "
                      "of the increments (default: 0, the book's raw gradient)"),
             arg("--window", type=float, default=1.0,
-                help="diagnosis: seconds before and after the anomaly time (default: 1.0)"),
+                help="diagnosis: seconds before (and, without --after, after) the anomaly "
+                     "time (default: 1.0)"),
+            arg("--after", type=float,
+                help="diagnosis: seconds after the anomaly time (default: --window)"),
             arg("--augment", type=int, metavar="N",
                 help="diagnosis: augment classes with fewer than N training windows"),
             arg("--rate", type=float, help="resample to this rate in Hz first"),
@@ -232,7 +235,8 @@ def _evaluate(args):
             method = "random_forest" if methods[0] == "features" else methods[0]
             params = {"estimator": estimator} if method == "hmm" else None
             result = evaluation.evaluate_diagnosis_windows(
-                data, method, args.window, args.folds, args.seed, args.augment, params)
+                data, method, args.window, args.folds, args.seed, args.augment, params,
+                after=args.after)
         else:
             traces = [] if args.plots else None
             result = evaluation.evaluate_detection(
@@ -248,6 +252,7 @@ def _evaluate(args):
         report["tolerance"] = args.tolerance
     if args.kind == "diagnosis":
         report["window"] = args.window
+        report["after"] = args.window if args.after is None else args.after
         report["augment"] = args.augment
     _print_evaluation(args.kind, result)
     if args.plots:

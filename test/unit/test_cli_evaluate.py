@@ -83,3 +83,12 @@ def test_plots_are_written_as_png(birl, tmp_path):
                      "roc_loglik_c.png"]
     for path in plots.iterdir():
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 5000
+
+
+def test_diagnosis_windows_can_be_asymmetric(birl, tmp_path):
+    out = tmp_path / "diagnosis.json"
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "0.5", "--after", "1.5",
+                 "--folds", "3", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert (report["window"], report["after"]) == (0.5, 1.5)
+    assert report["results"]["windows"] == 6

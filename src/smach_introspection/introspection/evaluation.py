@@ -214,11 +214,14 @@ def load_skill_data(roots, rate_hz: float | None = None, channels: str = "all",
     return data, names or []
 
 
-def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | None = None
+def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | None = None,
+                      after: float | None = None
                       ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, list[tuple]]:
-    """One window of +-``window`` s of features around every labelled anomaly time of
-    every anomalous execution (skipped, with the reason, when too close to the start or
-    the end of the execution). Returns (windows, labels, execution ids, skipped)."""
+    """One window of features, ``window`` s before and ``after`` (default: ``window``) s
+    after every labelled anomaly time of every anomalous execution (skipped, with the
+    reason, when too close to the start or the end of the execution). Returns (windows,
+    labels, execution ids, skipped)."""
+    after = window if after is None else after
     from .windows import cut_window
 
     X, y, groups, skipped = [], [], [], []
@@ -226,9 +229,9 @@ def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | N
         for execution in item.anomalous:
             rate = (len(execution.times) - 1) / max(execution.times[-1] - execution.times[0],
                                                     1e-9)
-            size = length or int(round(2 * window * rate)) + 1
+            size = length or int(round((window + after) * rate)) + 1
             for when, label in zip(execution.anomaly_times, execution.labels):
-                cut = cut_window(execution.times, execution.features, when, window, window,
+                cut = cut_window(execution.times, execution.features, when, window, after,
                                  length=size)
                 if cut.skipped:
                     skipped.append((skill, execution.name, label, when, cut.reason))
@@ -242,11 +245,12 @@ def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | N
 def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: float = 1.0,
                                folds: int = 5, seed: int = 0,
                                augment_min_count: int | None = None,
-                               method_params: dict | None = None) -> dict:
+                               method_params: dict | None = None,
+                               after: float | None = None) -> dict:
     """Stratified k-fold over the anomaly windows (augmentation inside training folds)."""
     from .classifiers import evaluate_diagnosis
 
-    X, y, groups, skipped = diagnosis_windows(data, window)
+    X, y, groups, skipped = diagnosis_windows(data, window, after=after)
     if len(set(y)) < 2:
         raise ValueError(f"diagnosis needs windows of at least 2 anomaly classes, found "
                          f"{sorted(set(y))} ({len(skipped)} skipped)")
