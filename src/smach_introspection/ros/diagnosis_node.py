@@ -26,17 +26,18 @@ from __future__ import annotations
 
 import math
 import threading
-from dataclasses import dataclass, fields
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import rospy
 
+from smach_introspection.ros.params import RosParams
 from smach_introspection.srv import Classify, ClassifyResponse
 
 
 @dataclass(frozen=True)
-class DiagnosisSettings:
+class DiagnosisSettings(RosParams):
     models: str = ""
     robot: str = "robot"
     timeout: float = 2.0
@@ -63,10 +64,6 @@ class DiagnosisSettings:
         if not isinstance(self.redis_url, str):
             raise ValueError(f"~redis_url must be a string, got {self.redis_url!r}")
 
-    @classmethod
-    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
-                    namespace: str = "~") -> "DiagnosisSettings":
-        return cls(**{f.name: get_param(namespace + f.name, f.default) for f in fields(cls)})
 
 
 class DiagnosisError(Exception):

@@ -42,19 +42,20 @@ import math
 import threading
 import time
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 import rospy
 from std_msgs.msg import Float64, String
 
 from smach_introspection.msg import AnomalyEvent, MultimodalSample
+from smach_introspection.ros.params import RosParams
 
 _WARN_PERIOD = 5.0
 
 
 @dataclass(frozen=True)
-class IntrospectionSettings:
+class IntrospectionSettings(RosParams):
     models: str = ""
     sample_topic: str = "/introspection/sample"
     anomaly_topic: str = "/introspection/anomaly"
@@ -85,10 +86,6 @@ class IntrospectionSettings:
                 or not 0.0 <= smoothing < 1.0:
             raise ValueError(f"~identify_smoothing must be in [0, 1), got {smoothing!r}")
 
-    @classmethod
-    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
-                    namespace: str = "~") -> "IntrospectionSettings":
-        return cls(**{f.name: get_param(namespace + f.name, f.default) for f in fields(cls)})
 
 
 @dataclass

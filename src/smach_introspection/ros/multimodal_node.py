@@ -59,6 +59,7 @@ from smach_introspection.features.raw import RAW_CHANNELS
 from smach_introspection.features.resample import StreamSynchronizer
 from smach_introspection.msg import MultimodalSample
 from smach_introspection.ros import conversions as conv
+from smach_introspection.ros.params import RosParams
 
 CLOCK_JUMP = 1.0  # s: a stamp this far behind the newest one restarts the synchroniser
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
@@ -94,7 +95,7 @@ def _number(value: Any, name: str, minimum: float, strict: bool = True) -> float
 
 
 @dataclass(frozen=True)
-class MultimodalSettings:
+class MultimodalSettings(RosParams):
     """The node's parameters, checked."""
 
     models: str = ""
@@ -132,10 +133,6 @@ class MultimodalSettings:
         if not isinstance(self.redis_url, str):
             raise ValueError(f"~redis_url must be a string, got {self.redis_url!r}")
 
-    @classmethod
-    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
-                    namespace: str = "~") -> "MultimodalSettings":
-        return cls(**{f.name: get_param(namespace + f.name, f.default) for f in fields(cls)})
 
 
 @dataclass

@@ -27,20 +27,21 @@ from __future__ import annotations
 import json
 import math
 import threading
-from dataclasses import dataclass, fields
-from typing import Any, Callable
+from dataclasses import dataclass
+from typing import Any
 
 import rospy
 from std_msgs.msg import String
 
 from smach_introspection.buffer import RedisServer, normalize_url
+from smach_introspection.ros.params import RosParams
 
 URL_TOPIC = "/introspection/redis/url"
 URL_PARAM = "/introspection/redis_url"
 
 
 @dataclass(frozen=True)
-class RedisNodeSettings:
+class RedisNodeSettings(RosParams):
     redis_url: str = ""
     dir: str = ""
     persistent: bool = False
@@ -63,12 +64,6 @@ class RedisNodeSettings:
         if not isinstance(self.url_param, str):
             raise ValueError(f"~url_param must be a parameter name, got {self.url_param!r}")
 
-    @classmethod
-    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
-                    namespace: str = "~") -> "RedisNodeSettings":
-        defaults = cls()
-        return cls(**{f.name: get_param(namespace + f.name, getattr(defaults, f.name))
-                      for f in fields(cls)})
 
 
 class RedisNode:

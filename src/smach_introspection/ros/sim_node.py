@@ -55,7 +55,7 @@ import math
 import queue
 import threading
 import time
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable
@@ -72,8 +72,13 @@ from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalS
 from smach_introspection.robot.interface import Pose, SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, panda
 from smach_introspection.ros import conversions as conv
-from smach_introspection.srv import (InjectAnomaly, InjectAnomalyResponse, ResetSim,
-                                     ResetSimResponse)
+from smach_introspection.ros.params import RosParams
+from smach_introspection.srv import (
+    InjectAnomaly,
+    InjectAnomalyResponse,
+    ResetSim,
+    ResetSimResponse,
+)
 
 ANOMALIES_MODULE = "smach_introspection.robot.sim.anomalies"
 LATE = 0.02  # s of wall time behind schedule that makes a step late (2 periods at 1x)
@@ -105,7 +110,7 @@ def _as_float(value: object, name: str, minimum: float, strict: bool = False) ->
 
 
 @dataclass(frozen=True)
-class SimNodeSettings:
+class SimNodeSettings(RosParams):
     """The node's parameters, checked (``from_params`` reads them from the server)."""
 
     rate_factor: float = 1.0  # simulated s per wall s; 0: as fast as possible
@@ -135,12 +140,6 @@ class SimNodeSettings:
         if not isinstance(self.config, str):
             raise ValueError(f"~config must be a path, got {self.config!r}")
 
-    @classmethod
-    def from_params(cls, get_param: Callable[[str, Any], Any] = rospy.get_param,
-                    namespace: str = "~") -> "SimNodeSettings":
-        defaults = cls()
-        return cls(**{f.name: get_param(namespace + f.name, getattr(defaults, f.name))
-                      for f in fields(cls)})
 
     def sim_config(self) -> SimConfig:
         """The simulator's configuration: the file, with ``seed`` and ``gui`` on top (and
