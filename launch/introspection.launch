@@ -10,7 +10,7 @@
        /introspection/classify; Redis URL on /introspection/redis/url (latched). -->
   <arg name="models" doc="models directory written by smach-introspection train (required)" />
   <arg name="robot" default="robot" doc="robot name: Redis streams robot/raw and robot/features/SKILL" />
-  <arg name="robot_ns" default="/sim" doc="namespace of the raw topics (wrench, pose, twist, tactile/left|right, gripper/width, command/active_skill)" />
+  <arg name="robot_ns" default="/sim" doc="namespace of the raw topics (wrench, pose, twist, tactile/left|right, gripper/width, external_torques, command/active_skill)" />
   <arg name="rate" default="0" doc="sample rate in Hz; 0: the rate the models were trained at" />
   <arg name="stale_after" default="0.2" doc="s without a message before a stream counts as stale" />
   <arg name="redis_url" default="" doc="use this Redis instead of starting a private redis-server" />
@@ -34,6 +34,7 @@
       <param name="tactile_right_topic" value="$(arg robot_ns)/tactile/right" />
       <param name="gripper_topic" value="$(arg robot_ns)/gripper/width" />
       <param name="skill_topic" value="$(arg robot_ns)/command/active_skill" />
+      <param name="external_torque_topic" value="$(arg robot_ns)/external_torques" />
     </node>
 
     <node pkg="smach_introspection" type="introspection_node.py" name="introspection" output="screen" required="true">

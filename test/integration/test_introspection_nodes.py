@@ -212,9 +212,18 @@ class _Feed:
             m.twist.linear.x = 0.01
         self.node._on_twist(_stamped(self.T, t, fill))
 
+    def torques(self, t):
+        from sensor_msgs.msg import JointState
+
+        def fill(m):
+            m.effort = [0.1, -0.2, 0.0, 0.3, 0.0, 0.0, 0.05]
+        self.node._on_external_torques(_stamped(JointState, t, fill))
+
     def frame(self, t, skip=()):
         self.now = t  # the receipt time of unstamped messages (node.clock)
-        for name in ("wrench", "pose", "twist"):
+        names = ("wrench", "pose", "twist") + (("torques",) if self.node.uses_external_torques
+                                               else ())
+        for name in names:
             if name not in skip:
                 getattr(self, name)(t)
 
@@ -225,7 +234,8 @@ def multimodal(ros_node, bundle):
 
     ns = _ns("mm")
     topics = {f"{n}_topic": f"{ns}/{n}" for n in ("wrench", "pose", "twist", "tactile_left",
-                                                  "tactile_right", "gripper", "skill", "sample")}
+                                                  "tactile_right", "gripper", "skill", "sample",
+                                                  "external_torque")}
     redisutil.require_redis_server()
     from smach_introspection.buffer import RedisServer, SampleBuffer
     with RedisServer() as server, SampleBuffer(server.url) as buffer:
@@ -288,7 +298,9 @@ def test_multimodal_node_grid_bad_and_stale_messages(ros_node, multimodal):
     assert len(window.times) == 11
     assert np.allclose(window.values[5], published[10][2])
     raw = buffer.window("mmbot/raw", float(times[10]), 0.0, 0.0, timeout=2.0)
-    assert raw.values.shape == (1, 76)
+    assert raw.values.shape == (1, 83)
+    assert node.uses_external_torques  # the bundle was trained on recordings that have them
+    assert np.allclose(raw.values[0, 76:], [0.1, -0.2, 0.0, 0.3, 0.0, 0.0, 0.05])
 
 
 def test_multimodal_node_drops_samples_when_tactile_is_stale(ros_node, multimodal):

@@ -292,7 +292,7 @@ class IntrospectionNodesTest(unittest.TestCase):
             start, end = between_grid(spans["reach"][0] + 0.1), between_grid(spans["back"][1] - 0.1)
             raw = buffer.window("%s/raw" % self.robot, start, 0.0, end - start, timeout=10.0)
             self.assertEqual(len(raw.times), grid_count(start, end))
-            self.assertEqual(raw.values.shape[1], 76)
+            self.assertEqual(raw.values.shape[1], 83)
             self.rospy.loginfo("introspection test: %d feature and %d raw samples served across "
                                "the Redis crash, none missing", len(window.times), len(raw.times))
         finally:

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from smach_introspection.features.extract import (
-    BOOK_FEATURES, POSE_FEATURES, ColumnSelector, FeatureError, FeatureExtractor,
+    BOOK_FEATURES, EXTERNAL_TORQUE_FEATURES, POSE_FEATURES, ColumnSelector, FeatureError,
+    FeatureExtractor,
     extractor_for, extractor_from_dict, trial_features)
 from smach_introspection.features.raw import RAW_CHANNELS, channel_slice
 from smach_introspection.pipeline.dataset import Dataset, DatasetInfo, DatasetWriter
@@ -30,6 +31,7 @@ def known_raw() -> np.ndarray:
     x[channel_slice("tactile.left")] = [0.0, 2.0] * 14  # mean 1, population std 1
     x[channel_slice("tactile.right")] = 5.0  # constant: std 0
     x[channel_slice("gripper")] = 0.02
+    x[channel_slice("joint.external_torque")] = [1.0, 2.0, 0.0, -2.0, 0.0, 0.0, 0.0]  # norm 3
     return x
 
 
@@ -45,9 +47,9 @@ EXPECTED = {
 
 
 def test_book_features_by_hand():
-    extractor = FeatureExtractor()
+    extractor = FeatureExtractor(include_external_torque=False)
     assert extractor.feature_names == BOOK_FEATURES == tuple(EXPECTED)
-    assert extractor.n_features == 18 and extractor.n_inputs == 76
+    assert extractor.n_features == 18 and extractor.n_inputs == 83
     row = extractor.transform(known_raw()[None, :])[0]
     np.testing.assert_allclose(row, list(EXPECTED.values()), rtol=1e-12, atol=1e-12)
     # population standard deviation (1/28, eq. 4.52), not the sample one (1/27)
@@ -55,20 +57,32 @@ def test_book_features_by_hand():
     np.testing.assert_allclose(extractor.transform_sample(known_raw()), row, rtol=1e-12, atol=1e-12)
 
 
+def test_external_torques_and_their_norm_follow_the_book_vector_by_default():
+    extractor = FeatureExtractor()
+    assert extractor.feature_names == BOOK_FEATURES + EXTERNAL_TORQUE_FEATURES
+    row = extractor.transform_sample(known_raw())
+    np.testing.assert_allclose(row[18:], [1.0, 2.0, 0.0, -2.0, 0.0, 0.0, 0.0, 3.0])
+    # a recording without them (older ones, an arm without the estimate): the book's 18
+    columns = [c for c in RAW_CHANNELS if not c.startswith("joint.")]
+    assert extractor_for(columns).feature_names == BOOK_FEATURES
+    old = extractor_from_dict({"class": "FeatureExtractor", "input_channels": list(RAW_CHANNELS)})
+    assert old.feature_names == BOOK_FEATURES  # a bundle saved before they existed
+
+
 def test_tactile_std_uses_each_pads_own_taxels():
     # eq. 4.52 writes l_i in s_r; the right pad's std must come from the right taxels
     x = known_raw()
     x[channel_slice("tactile.right")] = np.arange(28.0)
-    row = FeatureExtractor().transform_sample(x)
+    row = FeatureExtractor(include_external_torque=False).transform_sample(x)
     assert row[-1] == pytest.approx(np.arange(28.0).std())
     assert row[-2] == pytest.approx(1.0)
 
 
 def test_pose_is_appended_as_it_is_when_asked():
     extractor = FeatureExtractor(include_pose=True)
-    assert extractor.feature_names == BOOK_FEATURES + POSE_FEATURES
+    assert extractor.feature_names == BOOK_FEATURES + EXTERNAL_TORQUE_FEATURES + POSE_FEATURES
     row = extractor.transform_sample(known_raw())
-    np.testing.assert_allclose(row[18:], [0.4, 0.1, 0.9, 0.0, 0.0, 0.6, 0.8])
+    np.testing.assert_allclose(row[26:], [0.4, 0.1, 0.9, 0.0, 0.0, 0.6, 0.8])
 
 
 def test_transform_sample_equals_transform_row_for_row():
@@ -103,12 +117,12 @@ def test_wrong_input_is_a_clear_error():
     with pytest.raises(FeatureError, match=r"no column tactile\.right\.0"):
         FeatureExtractor(no_tactile)
     extractor = FeatureExtractor()
-    with pytest.raises(FeatureError, match=r"\(T, 76\)"):
+    with pytest.raises(FeatureError, match=r"\(T, 83\)"):
         extractor.transform(np.zeros((4, 75)))
-    with pytest.raises(FeatureError, match="76 input values"):
+    with pytest.raises(FeatureError, match="83 input values"):
         extractor.transform_sample(np.zeros(75))
     with pytest.raises(FeatureError, match="out must be"):
-        extractor.transform_sample(np.zeros(76), out=np.zeros(17))
+        extractor.transform_sample(np.zeros(83), out=np.zeros(17))
 
 
 def test_column_selector_takes_named_columns_as_they_are():

@@ -19,7 +19,7 @@ def frame(t: float, skill: str) -> SensorFrame:
 
 def test_frame_vector_follows_the_channel_names():
     v = frame_vector(frame(2.0, "pick"))
-    assert len(v) == len(RAW_CHANNELS) == 76
+    assert len(v) == len(RAW_CHANNELS) == 83
     named = dict(zip(RAW_CHANNELS, v))
     assert named["wrench.force.y"] == -2.0 and named["pose.position.x"] == 2.0
     assert named["pose.orientation.w"] == 1.0 and named["twist.angular.z"] == 6.0

@@ -25,7 +25,7 @@ def _frame(skill="pick", t=12.34):
                        tactile_left=rng.uniform(0, 3, (4, 7)), tactile_right=np.zeros((4, 7)),
                        gripper_width=0.042, joint_positions=rng.normal(size=7),
                        joint_velocities=rng.normal(size=7), joint_efforts=rng.normal(size=7),
-                       skill=skill)
+                       skill=skill, external_torques=rng.normal(size=7))
 
 
 def _serialized_roundtrip(msg):
@@ -127,6 +127,22 @@ def test_joint_state():
     np.testing.assert_array_equal(msg.effort, frame.joint_efforts)
     with pytest.raises(ValueError, match="6 joint names for 7"):
         conv.joint_state_msg(frame, names[:6], 2.0)
+
+
+def test_external_torques():
+    frame = _frame()
+    names = [f"panda_joint{i}" for i in range(1, 8)]
+    msg = _serialized_roundtrip(conv.external_torque_msg(frame, names, 3.0))
+    assert list(msg.name) == names and msg.header.stamp.to_sec() == 3.0 and not msg.position
+    np.testing.assert_array_equal(conv.external_torques_from_msg(msg), frame.external_torques)
+    with pytest.raises(ValueError, match="6 joint names for 7"):
+        conv.external_torque_msg(frame, names[:6], 3.0)
+    msg.effort = list(msg.effort[:6])
+    with pytest.raises(ValueError, match="6 efforts, expected 7"):
+        conv.external_torques_from_msg(msg)
+    msg.effort = [0.0] * 6 + [float("nan")]
+    with pytest.raises(ValueError, match="non-finite"):
+        conv.external_torques_from_msg(msg)
 
 
 def test_sample_round_trip():

@@ -83,6 +83,25 @@ def test_a_push_is_a_half_sine_at_the_wrist():
         assert measured[t > start + 0.35].max() < 0.5
 
 
+def test_a_push_above_the_wrist_shows_in_the_external_torques_only():
+    # the stiff arm hardly yields: the wrist sensor does not feel a push on the elbow;
+    # the joint torque estimate does, about J^T F (F = 20 N at ~0.3-0.5 m: several N m)
+    with SimRobot(SimConfig(seed=1)) as robot:
+        human = SimulatedHuman(robot.cell)
+        quiet = robot.run(0.3)
+        rest = np.array([f.external_torques for f in quiet])
+        assert rest.shape == (30, 7)
+        human.push(target="panda_link4", peak_force=20.0, duration=0.3, direction=[0.0, 1.0, 0.0],
+                   point=[0.0, 0.0, 0.0])
+        frames = robot.run(0.5)
+        torque = np.array([np.linalg.norm(f.external_torques) for f in frames])
+        force = np.array([np.linalg.norm(f.wrench.force) for f in frames])
+        baseline = np.linalg.norm(rest, axis=1).max()
+        assert baseline < 0.5
+        assert torque.max() > max(2.0, 10 * baseline) and torque[36:].max() < baseline + 0.3
+        assert force.max() < 1.0  # the wrist never felt it
+
+
 def test_push_draws_stay_in_their_ranges():
     config = HumanConfig()
     with SimRobot(SimConfig(seed=2)) as robot:

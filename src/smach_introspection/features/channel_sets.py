@@ -27,14 +27,17 @@ CHANNEL_SETS: dict[str, tuple[str, ...]] = {
     "twist": ("twist",),  # linear, angular velocity and their norms (8)
     "tactile": ("tactile",),  # per-pad taxel standard deviation (2)
     "pose": ("pose",),  # position + orientation quaternion (7, if extracted)
+    "joints": ("external_torque",),  # external joint torques and their norm (8, if recorded)
     "book": ("wrench", "twist", "tactile"),  # the 18-D vector of eq. 4.53 / 5.7
-    "norms": ("norm", "std"),  # the 6-D vector of the book's chapter 6: n_f, n_t, n_l, n_a, s_l, s_r
+    # the 6-D vector of the book's chapter 6: n_f, n_t, n_l, n_a, s_l, s_r
+    "norms": ("force.norm", "torque.norm", "linear.norm", "angular.norm", "std"),
 }
 
 #: Combinations worth comparing (Fig. 3.8 style); see :func:`available_sets`.
 COMPARISON_SETS: tuple[str, ...] = (
     "wrench", "twist", "tactile", "pose", "norms", "wrench+pose", "wrench+twist",
-    "wrench+tactile", "wrench+twist+tactile", "wrench+twist+tactile+pose",
+    "wrench+tactile", "wrench+twist+tactile", "wrench+twist+tactile+pose", "joints",
+    "wrench+joints", "book+joints",
 )
 
 

@@ -9,9 +9,15 @@
     twist.linear.norm     twist.angular.norm              n_l, n_a         (4.51 / 5.4)
     tactile.left.std      tactile.right.std               s_l, s_r         (4.52 / 5.5)
 
-with, if asked (``include_pose``), the pose as it is (``pose.position.{x,y,z}``,
-``pose.orientation.{x,y,z,w}``, a unit quaternion) appended: the wrench + pose
-combination of the book's chapter 3. The tactile feature is the population standard
+then, when the input has them (``include_external_torque``), the external joint torque
+estimate of a torque-sensing arm and its norm::
+
+    joint.external_torque.{0..6}  joint.external_torque.norm  tau_1 .. tau_7, n_tau
+
+(not in the book: Baxter's wrist sensor felt a push on its compliant arm; on a stiff arm
+a push above the wrist shows only in the joints), and, if asked (``include_pose``), the
+pose as it is (``pose.position.{x,y,z}``, ``pose.orientation.{x,y,z,w}``, a unit
+quaternion) appended: the wrench + pose combination of the book's chapter 3. The tactile feature is the population standard
 deviation (1/28) of a pad's 28 taxels; eq. 4.52 writes ``l_i`` in ``s_r`` by mistake,
 eq. 5.5 has the right ``r_i``. Scaling (the constants of eq. 4.53, or the z-score of
 eq. 5.6) is not done here: see ``scaling``.
@@ -35,7 +41,7 @@ from numba import njit
 
 from smach_introspection.robot.interface import TACTILE_SHAPE
 
-from .raw import RAW_CHANNELS
+from .raw import N_JOINTS, RAW_CHANNELS
 from .resample import Method, resample
 
 _AXES = ("x", "y", "z")
@@ -53,6 +59,9 @@ BOOK_FEATURES: tuple[str, ...] = (
     "twist.linear.norm", "twist.angular.norm",
     "tactile.left.std", "tactile.right.std",
 )
+EXTERNAL_TORQUE_FEATURES: tuple[str, ...] = (
+    *(f"joint.external_torque.{i}" for i in range(N_JOINTS)), "joint.external_torque.norm",
+)
 POSE_FEATURES: tuple[str, ...] = (
     *(f"pose.position.{a}" for a in _AXES),
     *(f"pose.orientation.{a}" for a in (*_AXES, "w")),
@@ -63,7 +72,8 @@ class FeatureError(ValueError):
     """Input that does not fit an extractor (missing columns, wrong width)."""
 
 
-def _book_spec(include_pose: bool) -> list[tuple[str, int, tuple[str, ...]]]:
+def _book_spec(include_pose: bool, include_external_torque: bool = False
+               ) -> list[tuple[str, int, tuple[str, ...]]]:
     """(feature name, operation, input channel names) for each feature, in order."""
     def vec(prefix):
         return tuple(f"{prefix}.{a}" for a in _AXES)
@@ -79,6 +89,10 @@ def _book_spec(include_pose: bool) -> list[tuple[str, int, tuple[str, ...]]]:
              ("twist.angular.norm", NORM, vec("twist.angular"))]
     for side in ("left", "right"):
         spec.append((f"tactile.{side}.std", STD, tuple(f"tactile.{side}.{i}" for i in range(_TAXELS))))
+    if include_external_torque:
+        joints = EXTERNAL_TORQUE_FEATURES[:-1]
+        spec += [(name, COPY, (name,)) for name in joints]
+        spec.append((EXTERNAL_TORQUE_FEATURES[-1], NORM, joints))
     if include_pose:
         spec += [(name, COPY, (name,)) for name in POSE_FEATURES]
     return spec
@@ -202,16 +216,20 @@ class FeatureExtractor(_PlanExtractor):
 
     ``input_channels`` names the columns of the raw vectors it is given (default
     ``RAW_CHANNELS``); it needs the wrench, twist and tactile channels (and the pose
-    ones with ``include_pose``), in any order.
+    ones with ``include_pose``, the external joint torques with
+    ``include_external_torque``), in any order.
     """
 
-    def __init__(self, input_channels: Sequence[str] = RAW_CHANNELS, include_pose: bool = False) -> None:
+    def __init__(self, input_channels: Sequence[str] = RAW_CHANNELS, include_pose: bool = False,
+                 include_external_torque: bool = True) -> None:
         self.include_pose = bool(include_pose)
-        super().__init__(input_channels, _book_spec(self.include_pose))
+        self.include_external_torque = bool(include_external_torque)
+        super().__init__(input_channels, _book_spec(self.include_pose, self.include_external_torque))
 
     def to_dict(self) -> dict:
         return {"class": "FeatureExtractor", "input_channels": list(self.input_channels),
-                "include_pose": self.include_pose}
+                "include_pose": self.include_pose,
+                "include_external_torque": self.include_external_torque}
 
 
 class ColumnSelector(_PlanExtractor):
@@ -249,9 +267,11 @@ def extractor_from_dict(data: dict) -> Extractor:
         raise FeatureError("extractor: input_channels must be a list of names")
     if kind == "FeatureExtractor":
         pose = data.get("include_pose", False)
-        if not isinstance(pose, bool):
-            raise FeatureError("extractor: include_pose must be true or false")
-        return FeatureExtractor(inputs, include_pose=pose)
+        torque = data.get("include_external_torque", False)  # absent: saved before it existed
+        if not isinstance(pose, bool) or not isinstance(torque, bool):
+            raise FeatureError("extractor: include_pose and include_external_torque must be "
+                               "true or false")
+        return FeatureExtractor(inputs, include_pose=pose, include_external_torque=torque)
     if kind == "ColumnSelector":
         columns = data.get("columns")
         if not isinstance(columns, list) or not all(isinstance(c, str) for c in columns):
@@ -261,12 +281,16 @@ def extractor_from_dict(data: dict) -> Extractor:
 
 
 def extractor_for(columns: Sequence[str], include_pose: bool = False) -> Extractor:
-    """The book's extractor if ``columns`` hold the raw channels it needs, else the
-    identity over ``columns`` (a dataset whose columns are already features)."""
-    try:
-        return FeatureExtractor(columns, include_pose=include_pose)
-    except FeatureError:
-        return ColumnSelector(columns)
+    """The book's extractor if ``columns`` hold the raw channels it needs (with the
+    external joint torques if they are there too), else the identity over ``columns``
+    (a dataset whose columns are already features)."""
+    for torque in (True, False):
+        try:
+            return FeatureExtractor(columns, include_pose=include_pose,
+                                    include_external_torque=torque)
+        except FeatureError:
+            pass
+    return ColumnSelector(columns)
 
 
 def check_columns(extractor: Extractor, info) -> None:
@@ -296,6 +320,6 @@ def trial_features(trial, info, extractor: Extractor, rate_hz: float | None = No
 
 
 __all__ = [
-    "BOOK_FEATURES", "POSE_FEATURES", "ColumnSelector", "Extractor", "FeatureError", "check_columns",
+    "BOOK_FEATURES", "EXTERNAL_TORQUE_FEATURES", "POSE_FEATURES", "ColumnSelector", "Extractor", "FeatureError", "check_columns",
     "FeatureExtractor", "extractor_for", "extractor_from_dict", "trial_features", "RAW_CHANNELS",
 ]

@@ -1,5 +1,8 @@
 """The raw channels of a sensor frame, flattened to one vector per sample.
 
+The external joint torques are NaN in the vector of a frame that has none (an arm
+without the estimate); features that do not use them are unaffected.
+
 Recordings store these raw channels (so that any feature set can be recomputed later);
 the feature extractors read them back by name.
 """
@@ -11,6 +14,8 @@ from smach_introspection.robot.interface import TACTILE_SHAPE, SensorFrame
 
 _AXES = ("x", "y", "z")
 _TAXELS = TACTILE_SHAPE[0] * TACTILE_SHAPE[1]
+#: Arm joints whose external torque estimate is recorded (a 7-joint arm).
+N_JOINTS = 7
 
 RAW_CHANNELS: tuple[str, ...] = (
     *(f"wrench.force.{a}" for a in _AXES),
@@ -22,7 +27,9 @@ RAW_CHANNELS: tuple[str, ...] = (
     *(f"tactile.left.{i}" for i in range(_TAXELS)),
     *(f"tactile.right.{i}" for i in range(_TAXELS)),
     "gripper.width",
+    *(f"joint.external_torque.{i}" for i in range(N_JOINTS)),
 )
+_EXTERNAL = 20 + 2 * _TAXELS
 
 
 def frame_vector(frame: SensorFrame, out: np.ndarray | None = None) -> np.ndarray:
@@ -37,6 +44,11 @@ def frame_vector(frame: SensorFrame, out: np.ndarray | None = None) -> np.ndarra
     vector[19 : 19 + _TAXELS] = np.ravel(frame.tactile_left)
     vector[19 + _TAXELS : 19 + 2 * _TAXELS] = np.ravel(frame.tactile_right)
     vector[19 + 2 * _TAXELS] = frame.gripper_width
+    torques = frame.external_torques
+    if len(torques) == N_JOINTS:
+        vector[_EXTERNAL:_EXTERNAL + N_JOINTS] = torques
+    else:  # an arm without the estimate (or another joint count): not measured
+        vector[_EXTERNAL:_EXTERNAL + N_JOINTS] = np.nan
     return vector
 
 

@@ -80,6 +80,10 @@ class SensorFrame:
     joint_velocities: np.ndarray
     joint_efforts: np.ndarray
     skill: str = ""
+    #: The estimated torques of external forces on the arm's joints (N m; a Franka
+    #: publishes this as ``tau_ext_hat_filtered``): how a push above the wrist sensor
+    #: shows. Empty for an arm that does not estimate it.
+    external_torques: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 class Robot(abc.ABC):

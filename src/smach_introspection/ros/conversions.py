@@ -34,8 +34,8 @@ _ROWS, _COLS = TACTILE_SHAPE
 _TAXELS = _ROWS * _COLS
 
 __all__ = [
-    "clock_msg", "frame_from_sample", "gripper_command_from_msg", "injected_anomaly_msg",
-    "joint_state_msg", "plain",
+    "clock_msg", "external_torque_msg", "external_torques_from_msg", "frame_from_sample",
+    "gripper_command_from_msg", "injected_anomaly_msg", "joint_state_msg", "plain",
     "pose_command_from_msg", "pose_from_msg", "pose_stamped_msg", "pose_to_msg",
     "sample_msg", "tactile_from_msg", "tactile_to_msg", "to_time", "twist_from_msg",
     "twist_stamped_msg", "twist_to_msg", "wrench_from_msg", "wrench_stamped_msg",
@@ -184,6 +184,28 @@ def joint_state_msg(frame: SensorFrame, names: Sequence[str], stamp: float | gen
                      effort=np.asarray(frame.joint_efforts, float).tolist())
     msg.header.stamp = to_time(stamp)
     return msg
+
+
+def external_torque_msg(frame: SensorFrame, names: Sequence[str],
+                        stamp: float | genpy.Time) -> JointState:
+    """The external joint torque estimate of ``frame`` as a JointState (``effort`` only,
+    one per joint name), the way a Franka's ``tau_ext_hat_filtered`` is republished."""
+    torques = np.asarray(frame.external_torques, float)
+    if len(names) != len(torques):
+        raise ValueError(f"{len(names)} joint names for {len(torques)} external torques")
+    msg = JointState(name=list(names), effort=torques.tolist())
+    msg.header.stamp = to_time(stamp)
+    return msg
+
+
+def external_torques_from_msg(msg: JointState, n_joints: int = 7) -> np.ndarray:
+    """The efforts of an external-torque JointState, checked (size, finite)."""
+    torques = np.asarray(msg.effort, dtype=float)
+    if torques.shape != (n_joints,):
+        raise ValueError(f"external torques: {torques.size} efforts, expected {n_joints}")
+    if not np.all(np.isfinite(torques)):
+        raise ValueError("external torques have non-finite values")
+    return torques
 
 
 # --- the multimodal sample -------------------------------------------------------------

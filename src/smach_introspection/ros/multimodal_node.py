@@ -10,14 +10,17 @@ In (topic names are parameters; defaults: the sim node's):
     ~tactile_right_topic std_msgs/Float32MultiArray    /sim/tactile/right
     ~gripper_topic       std_msgs/Float32              /sim/gripper/width
     ~skill_topic         std_msgs/String               /sim/command/active_skill
+    ~external_torque_topic sensor_msgs/JointState      /sim/external_torques (efforts;
+                         subscribed only when the models use the external joint torques)
 Out:
     ~sample_topic        smach_introspection/MultimodalSample   /introspection/sample
 
 Synchronisation. The stamped streams (wrench, pose, twist) go through a
 ``features.StreamSynchronizer`` at ``~rate`` Hz on the absolute clock of their stamps
 (``k / rate``), interpolated linearly between the two messages bracketing each grid time,
-exactly as ``train`` resamples recordings. The tactile pads and the gripper width carry
-no stamp: each grid sample takes their latest value (zero-order hold), received at most
+exactly as ``train`` resamples recordings. The external joint torques, when the models use them,
+are a fourth stamped stream (a JointState's header). The tactile pads and the gripper
+width carry no stamp: each grid sample takes their latest value (zero-order hold), received at most
 ``~stale_after`` s (ROS time of receipt) before the grid time. The skill tag of a grid
 sample is the last tag received at or before its time.
 
@@ -36,7 +39,8 @@ at (else 100 Hz); another rate is allowed with a warning.
 
 Redis (``~buffer``, default true; URL from ``~redis_url`` or the redis node's
 ``/introspection/redis/url``). Stream names, ``<robot>`` = ``~robot`` (default "robot"):
-    <robot>/raw                every grid sample's 76 raw channels (RAW_CHANNELS), any tag
+    <robot>/raw                every grid sample's 83 raw channels (RAW_CHANNELS, the
+                               external torques NaN when not subscribed), any tag
     <robot>/features/<skill>   the model features of the samples tagged <skill> (not "")
 Appending never blocks or raises (``SampleBuffer``); while Redis is away the samples are
 kept locally and written when it is back.
@@ -53,9 +57,10 @@ from typing import Any, Callable
 import numpy as np
 import rospy
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32, Float32MultiArray, String
 
-from smach_introspection.features.raw import RAW_CHANNELS
+from smach_introspection.features.raw import N_JOINTS, RAW_CHANNELS, channel_slice
 from smach_introspection.features.resample import StreamSynchronizer
 from smach_introspection.msg import MultimodalSample
 from smach_introspection.ros import conversions as conv
@@ -68,6 +73,7 @@ _TACTILE_LEFT = slice(19, 19 + _TAXELS)
 _TACTILE_RIGHT = slice(19 + _TAXELS, 19 + 2 * _TAXELS)
 _GRIPPER = 19 + 2 * _TAXELS
 _STAMPED = (("wrench", 6), ("pose", 7), ("twist", 6))  # = RAW_CHANNELS[0:19], in order
+_EXTERNAL = channel_slice("joint.external_torque")
 
 
 def raw_stream(robot: str) -> str:
@@ -109,6 +115,7 @@ class MultimodalSettings(RosParams):
     tactile_right_topic: str = "/sim/tactile/right"
     gripper_topic: str = "/sim/gripper/width"
     skill_topic: str = "/sim/command/active_skill"
+    external_torque_topic: str = "/sim/external_torques"
     sample_topic: str = "/introspection/sample"
     buffer: bool = True
     redis_url: str = ""
@@ -185,9 +192,16 @@ class MultimodalNode:
         #: the receipt time of unstamped messages (tactile, gripper, skill tags)
         self.clock: Callable[[], float] = rospy.get_time
         self._lock = threading.Lock()  # the synchroniser, held values, pipeline, counters
-        self._sync = StreamSynchronizer(dict(_STAMPED), self.rate, s.stale_after,
+        #: whether the models read the external joint torques (a fourth stamped stream)
+        self.uses_external_torques = any(c.startswith("joint.external_torque")
+                                         for c in pipeline.feature_names)
+        stamped = dict(_STAMPED)
+        if self.uses_external_torques:
+            stamped["external_torque"] = N_JOINTS
+        self._sync = StreamSynchronizer(stamped, self.rate, s.stale_after,
                                         on_sample=self._on_grid_sample)
         self._raw = np.zeros(len(RAW_CHANNELS))
+        self._raw[_EXTERNAL] = np.nan  # not measured unless subscribed
         self._model_in = np.zeros(len(self._inputs))
         self._features = np.zeros(pipeline.n_features)
         self._feature_names = list(pipeline.feature_names)
@@ -224,6 +238,9 @@ class MultimodalNode:
             rospy.Subscriber(s.gripper_topic, Float32, self._on_gripper, queue_size=q),
             rospy.Subscriber(s.skill_topic, String, self._on_skill, queue_size=q),
         ]
+        if self.uses_external_torques:
+            self._subscribers.append(rospy.Subscriber(
+                s.external_torque_topic, JointState, self._on_external_torques, queue_size=q))
 
     # --- topics and streams ------------------------------------------------------------
     @property
@@ -269,6 +286,14 @@ class MultimodalNode:
     def _on_twist(self, msg: TwistStamped) -> None:
         lin, ang = msg.twist.linear, msg.twist.angular
         self._push("twist", msg.header.stamp.to_sec(), (lin.x, lin.y, lin.z, ang.x, ang.y, ang.z))
+
+    def _on_external_torques(self, msg: JointState) -> None:
+        try:
+            torques = conv.external_torques_from_msg(msg, N_JOINTS)
+        except ValueError as error:
+            self._bad("external_torque", str(error))
+            return
+        self._push("external_torque", msg.header.stamp.to_sec(), torques)
 
     def _push(self, stream: str, stamp: float, values) -> None:
         vector = np.asarray(values, dtype=float)
@@ -341,7 +366,9 @@ class MultimodalNode:
 
     def _on_grid_sample(self, t: float, vector: np.ndarray) -> None:
         raw = self._raw
-        raw[:19] = vector
+        raw[:19] = vector[:19]
+        if self.uses_external_torques:
+            raw[_EXTERNAL] = vector[19:]
         limit = self.settings.stale_after
         for name, columns in (("tactile_left", _TACTILE_LEFT), ("tactile_right", _TACTILE_RIGHT),
                               ("gripper", slice(_GRIPPER, _GRIPPER + 1))):

@@ -10,6 +10,7 @@ per frame, 100 Hz of simulated time:
     ~tactile/right   std_msgs/Float32MultiArray
     ~gripper/width   std_msgs/Float32              m between the fingers
     ~joint_states    sensor_msgs/JointState        panda_joint1..7
+    ~external_torques sensor_msgs/JointState       effort: external joint torque estimate
     ~sample          smach_introspection/MultimodalSample, tagged with the active skill
     /clock           rosgraph_msgs/Clock           simulated time, when ~publish_clock
 and, when an injected anomaly physically starts (ground truth):
@@ -255,6 +256,8 @@ class SimNode:
             pub("tactile/right", Float32MultiArray, lambda f, t: conv.tactile_to_msg(f.tactile_right)),
             pub("gripper/width", Float32, lambda f, t: Float32(float(f.gripper_width))),
             pub("joint_states", JointState, lambda f, t: conv.joint_state_msg(f, self.joint_names, t)),
+            pub("external_torques", JointState,
+                lambda f, t: conv.external_torque_msg(f, self.joint_names, t)),
             pub("sample", MultimodalSample, lambda f, t: conv.sample_msg(f, t, s.frame_id)),
         ]
         self._clock_pub = (rospy.Publisher("/clock", Clock, queue_size=q)

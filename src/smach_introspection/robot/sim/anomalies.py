@@ -32,7 +32,8 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
     link from the elbow to the hand, a half-sine force of 5-60 N peak over 0.1-0.5 s, at
     a uniform azimuth and mostly horizontal. The wrist sensor sits between the flange
     and the hand: a push on the hand goes through it; one on the arm above it shows in
-    the joint torques (the arm is a stiff position-controlled one: it hardly gives).
+    the joint torques and their external torque estimate (the arm is a stiff
+    position-controlled one: it hardly gives).
 ``human_collision_with_object``
     The same while carrying (lift, pre_place); the push may land on the object itself.
 ``tool_collision``

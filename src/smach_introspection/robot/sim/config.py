@@ -43,6 +43,7 @@ class NoiseConfig:
     joint_position: float = 1e-4  # rad
     joint_velocity: float = 1e-3  # rad/s
     joint_effort: float = 0.05  # N m
+    external_torque: float = 0.05  # N m, of the external torque estimate
     gripper_width: float = 1e-4  # m
     # tactile pads (per taxel, N)
     tactile: float = 0.01  # white noise

@@ -22,6 +22,10 @@ follow, and the arm stops there (the command is dropped, and the same target str
 again is skipped; counted, logged once per episode). If the physics ever produced a
 non-finite state, ``step`` raises ``FloatingPointError`` instead of returning it.
 ``robot.stats`` has the counters.
+
+Sensing: every frame has the wrist wrench, the TCP pose and twist, both tactile pads,
+the gripper width, the joints (with their measured torques) and the external joint
+torque estimate (``sensors.ExternalTorqueEstimator``), each with its noise.
 """
 from __future__ import annotations
 
@@ -39,7 +43,7 @@ from . import kinematics, panda
 from .cell import KittingCell
 from .config import SimConfig
 from .kinematics import PandaIK
-from .sensors import JointSensor, PoseSensor, TactilePad, WristFTSensor
+from .sensors import ExternalTorqueEstimator, JointSensor, PoseSensor, TactilePad, WristFTSensor
 from .transforms import axis_angle_matrix, matrix_to_quat, quat_to_matrix, rotation_vector
 from .world import SimWorld
 
@@ -116,6 +120,8 @@ class SimRobot(Robot):
         self.tactile_left = TactilePad(cfg.noise, cfg.rng("tactile_left"), self.control_period)
         self.tactile_right = TactilePad(cfg.noise, cfg.rng("tactile_right"), self.control_period)
         self.joint_sensor = JointSensor(cfg.noise, cfg.rng("joints"))
+        self.external_torque = ExternalTorqueEstimator(cid, body, 7, self.control_period, cfg.noise,
+                                                       cfg.rng("external_torque"))
         self._skill = ""
         self._frame: SensorFrame | None = None
         # command state
@@ -403,9 +409,10 @@ class SimRobot(Robot):
             np.asarray(tcp[4]), np.asarray(tcp[5]), np.asarray(tcp[6]), np.asarray(tcp[7]))
         left, right = self._pad_contacts(links)
         q_arm, qd_arm, tau_arm, width = self.joint_sensor.measure(q[:7], qd[:7], tau, q[7] + q[8])
+        tau_ext = self.external_torque.measure([s[0] for s in joints], [s[1] for s in joints], tau)
         tactile_left = self.tactile_left.measure(*left)
         tactile_right = self.tactile_right.measure(*right)
-        check = np.concatenate([pos, orn, lin, ang, wrench, q_arm, qd_arm, tau_arm])
+        check = np.concatenate([pos, orn, lin, ang, wrench, q_arm, qd_arm, tau_arm, tau_ext])
         if not np.all(np.isfinite(check)):
             raise FloatingPointError(
                 f"SimRobot: the physics diverged at t={self.world.time:.3f} s (non-finite "
@@ -419,7 +426,8 @@ class SimRobot(Robot):
                         wrench=_trusted(Wrench, force=wrench[:3].copy(), torque=wrench[3:].copy()),
                         tactile_left=tactile_left, tactile_right=tactile_right,
                         gripper_width=max(0.0, width), joint_positions=q_arm,
-                        joint_velocities=qd_arm, joint_efforts=tau_arm, skill=self._skill)
+                        joint_velocities=qd_arm, joint_efforts=tau_arm, skill=self._skill,
+                        external_torques=tau_ext)
 
     def _pad_contacts(self, links: tuple) -> tuple[tuple[list, list], tuple[list, list]]:
         """Contact points (in each finger's link frame) and their normal forces, per finger.
@@ -462,7 +470,7 @@ for _cls, _names in ((Pose, {"position", "orientation"}), (Twist, {"linear", "an
                      (Wrench, {"force", "torque"}),
                      (SensorFrame, {"time", "pose", "twist", "wrench", "tactile_left", "tactile_right",
                                     "gripper_width", "joint_positions", "joint_velocities",
-                                    "joint_efforts", "skill"})):
+                                    "joint_efforts", "skill", "external_torques"})):
     if {f.name for f in dataclasses.fields(_cls)} != _names:
         raise ImportError(f"robot.interface.{_cls.__name__} changed: update sim/robot.py's frames")
 

@@ -269,3 +269,36 @@ class JointSensor:
         z = self._rng.normal(0.0, 1.0, 3 * k + 1)
         return (q + z[:k] * n.joint_position, qd + z[k:2 * k] * n.joint_velocity,
                 tau + z[2 * k:3 * k] * n.joint_effort, float(width + z[-1] * n.gripper_width))
+
+
+class ExternalTorqueEstimator:
+    """The torques external forces put on the arm's joints, as a torque-sensing arm
+    estimates them (Franka's ``tau_ext_hat``): the measured joint torques minus what the
+    rigid-body model needs for the motion, tau_ext = tau - ID(q, qd, qdd), with qdd
+    the finite difference of qd over one control period. A push above the wrist sensor,
+    which the stiff arm hardly yields to and the wrist never feels, shows here. The
+    model does not know a grasped object or finger contacts: those show too (they are
+    part of a skill's nominal signal)."""
+
+    def __init__(self, client_id: int, body: int, n_arm: int, period: float,
+                 noise: NoiseConfig, rng: np.random.Generator) -> None:
+        self._cid, self._body, self._n_arm = client_id, body, n_arm
+        self._period = period
+        self._noise = noise.external_torque
+        self._rng = rng
+        self._previous_qd: list[float] | None = None
+
+    def measure(self, q: Sequence[float], qd: Sequence[float], tau: np.ndarray) -> np.ndarray:
+        """``q``/``qd``: every movable joint (arm then fingers, true values); ``tau``:
+        the arm's measured torques."""
+        qd = list(qd)
+        previous = self._previous_qd if self._previous_qd is not None else qd
+        qdd = [(a - b) / self._period for a, b in zip(qd, previous)]
+        self._previous_qd = qd
+        model = pybullet.calculateInverseDynamics(self._body, list(q), qd, qdd,
+                                                  physicsClientId=self._cid)
+        out = tau - np.asarray(model[:self._n_arm])
+        if self._noise:
+            out += self._rng.normal(0.0, self._noise, self._n_arm)
+        return out
+
