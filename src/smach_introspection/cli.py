@@ -335,6 +335,10 @@ def _print_evaluation(kind, result):
         for method, r in result.items():
             print("%-10s %10d %9.3f %8.3f %12.2f" % (method, r["executions"], r["accuracy"],
                                                     r["sample_accuracy"], r["reaction_percent"]))
+        for method, r in result.items():
+            wrong = ["%s as %s %d" % (skill, found, n) for skill, row in r["confusion"].items()
+                     for found, n in row.items() if found != skill]
+            print("%s: misidentified: %s" % (method, ", ".join(wrong) or "none"))
         return
     print("%-18s %4s %4s %4s %4s %9s %7s %6s %8s %9s %9s" % (
         "method", "tp", "fp", "tn", "fn", "precision", "recall", "f1", "accuracy",

@@ -90,12 +90,19 @@ def score_identification(skill: str, identified: Sequence[str | None]) -> Identi
 
 
 def summarise(results: Sequence[IdentificationResult]) -> dict:
-    """Overall and per-skill accuracy (final identification) and mean reaction time."""
+    """Overall and per-skill accuracy (final identification) and mean reaction time, and
+    the confusion of the final identifications (true skill -> identified -> count; None
+    is "no model ready")."""
     def block(items):
         return {"executions": len(items),
                 "accuracy": float(np.mean([r.correct for r in items])),
                 "sample_accuracy": float(np.mean([r.sample_accuracy for r in items])),
                 "reaction_percent": float(np.mean([r.reaction for r in items]))}
     skills = sorted({r.skill for r in results})
+    confusion: dict[str, dict[str, int]] = {s: {} for s in skills}
+    for r in results:
+        row = confusion[r.skill]
+        row[str(r.final)] = row.get(str(r.final), 0) + 1
     return {**block(list(results)),
-            "per_skill": {s: block([r for r in results if r.skill == s]) for s in skills}}
+            "per_skill": {s: block([r for r in results if r.skill == s]) for s in skills},
+            "confusion": {s: dict(sorted(row.items())) for s, row in confusion.items()}}

@@ -8,6 +8,7 @@ import logging
 from contextlib import contextmanager
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from .base import HMMBase
 from .emissions import COVARIANCE_TYPES, EmissionParams
@@ -55,7 +56,9 @@ class GaussianHMM(HMMBase):
                                 covariance_type=self.covariance_type, n_iter=self.n_iter,
                                 tol=self.tol, min_covar=self.min_covar * level,
                                 random_state=seed)
-        with _quiet_em_log():
+        # one BLAS thread: EM's products are small, and a multi-threaded BLAS next to other
+        # busy processes (parallel folds, a simulator) spins and was measured 12x slower
+        with _quiet_em_log(), threadpool_limits(limits=1, user_api="blas"):
             model.fit(data, lengths=[len(s) for s in seqs])
         # hmmlearn applies min_covar only when it initialises the covariances: a state
         # EM leaves (nearly) empty comes out singular, so floor them here as documented

@@ -275,7 +275,9 @@ class ExternalTorqueEstimator:
     """The torques external forces put on the arm's joints, as a torque-sensing arm
     estimates them (Franka's ``tau_ext_hat``): the measured joint torques minus what the
     rigid-body model needs for the motion, tau_ext = tau - ID(q, qd, qdd), with qdd
-    the finite difference of qd over one control period. A push above the wrist sensor,
+    the finite difference of qd over one control period, averaged over the last two
+    periods (the servo's torque alternates from one period to the next while the arm
+    moves; a real arm's estimate is filtered too). A push above the wrist sensor,
     which the stiff arm hardly yields to and the wrist never feels, shows here. The
     model does not know a grasped object or finger contacts: those show too (they are
     part of a skill's nominal signal)."""
@@ -287,6 +289,7 @@ class ExternalTorqueEstimator:
         self._noise = noise.external_torque
         self._rng = rng
         self._previous_qd: list[float] | None = None
+        self._previous_residual: np.ndarray | None = None
 
     def measure(self, q: Sequence[float], qd: Sequence[float], tau: np.ndarray) -> np.ndarray:
         """``q``/``qd``: every movable joint (arm then fingers, true values); ``tau``:
@@ -297,7 +300,10 @@ class ExternalTorqueEstimator:
         self._previous_qd = qd
         model = pybullet.calculateInverseDynamics(self._body, list(q), qd, qdd,
                                                   physicsClientId=self._cid)
-        out = tau - np.asarray(model[:self._n_arm])
+        residual = tau - np.asarray(model[:self._n_arm])
+        last = self._previous_residual if self._previous_residual is not None else residual
+        self._previous_residual = residual
+        out = 0.5 * (residual + last)
         if self._noise:
             out += self._rng.normal(0.0, self._noise, self._n_arm)
         return out
