@@ -167,10 +167,12 @@ diagnosis: a window of features from --window s before to --after s after every
                      "(default: all); diagnosis: one of hmm, features or a classifier "
                      "name (default: features)"),
             arg("--model", default="shdp-var",
-                help="model family of the config: hmm, shdp, shdp-var (default: shdp-var)"),
+                help="model family of the config: hmm, shdp, shdp-var, a comma list of them "
+                     "or all, for a side-by-side table (default: shdp-var)"),
             arg("--config", help="models YAML (default: config/models.yaml)"),
             arg("--set", action="append", default=[], metavar="KEY=VALUE",
-                help="override a model parameter, e.g. --set n_iter=100 (repeatable)"),
+                help="override a model parameter, e.g. --set n_iter=100 (repeatable; "
+                     "applied to every family that has the parameter)"),
             arg("--folds", type=int, default=3, help="k of the k-fold (default: 3)"),
             arg("--seed", type=int, default=0, help="seed of folds and fits (default: 0)"),
             arg("--tolerance", type=float, default=1.0,
@@ -224,37 +226,55 @@ def _evaluate(args):
             if not sep or not key:
                 raise ValueError("--set needs KEY=VALUE, got %r" % item)
             overrides[key.strip()] = yaml.safe_load(value)
-        estimator = load_model_config(args.config).make(args.model, **overrides)
+        config = load_model_config(args.config)
+        families = _families(args.model, config)
+        if len(families) > 1 and args.kind == "diagnosis":
+            raise ValueError("diagnosis takes one --model (the HMM diagnoser's family)")
+        estimators = {f: config.make(f, **kept) for f, kept in
+                      _overrides_per_family(config, families, overrides).items()}
         skills = [s.strip() for s in args.skills.split(",")] if args.skills else None
         data, names = evaluation.load_skill_data(args.dataset, args.rate, args.channels, skills)
-        if args.kind == "identification":
-            result = evaluation.evaluate_identification(
-                data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs,
-                smoothing=args.smoothing)
-        elif args.kind == "diagnosis":
-            method = "random_forest" if methods[0] == "features" else methods[0]
-            params = {"estimator": estimator} if method == "hmm" else None
-            result = evaluation.evaluate_diagnosis_windows(
-                data, method, args.window, args.folds, args.seed, args.augment, params,
-                after=args.after)
-        else:
-            traces = [] if args.plots else None
-            result = evaluation.evaluate_detection(
-                data, estimator, methods, args.folds, args.seed, args.tolerance,
-                n_jobs=args.jobs, keep_traces=traces)
+        by_family, traces = {}, None
+        for family, estimator in estimators.items():
+            if args.kind == "identification":
+                result = evaluation.evaluate_identification(
+                    data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs,
+                    smoothing=args.smoothing)
+            elif args.kind == "diagnosis":
+                method = "random_forest" if methods[0] == "features" else methods[0]
+                params = {"estimator": estimator} if method == "hmm" else None
+                result = evaluation.evaluate_diagnosis_windows(
+                    data, method, args.window, args.folds, args.seed, args.augment, params,
+                    after=args.after)
+            else:
+                kept = [] if args.plots and traces is None else None  # plots: the first family
+                result = evaluation.evaluate_detection(
+                    data, estimator, methods, args.folds, args.seed, args.tolerance,
+                    n_jobs=args.jobs, keep_traces=kept)
+                traces = kept if kept is not None else traces
+            by_family[family] = result
     except (ValueError, KeyError, TypeError, FileNotFoundError) as error:
         print("%s evaluate: %s" % (PROG, error), file=sys.stderr)
         return 2
-    report = {"kind": args.kind, "datasets": args.dataset, "model": args.model,
+    result = by_family[families[0]]
+    report = {"kind": args.kind, "datasets": args.dataset, "model": families[0],
               "overrides": overrides, "folds": args.folds, "seed": args.seed,
               "rate_hz": args.rate, "channels": names, "results": result}
+    if len(families) > 1:
+        report["models"] = families
+        report["results_by_model"] = by_family
     if args.kind == "detection":
         report["tolerance"] = args.tolerance
     if args.kind == "diagnosis":
         report["window"] = args.window
         report["after"] = args.window if args.after is None else args.after
         report["augment"] = args.augment
-    _print_evaluation(args.kind, result)
+    for family in families:
+        if len(families) > 1:
+            print("== %s" % family)
+        _print_evaluation(args.kind, by_family[family])
+    if len(families) > 1 and args.kind != "diagnosis":
+        _print_comparison(args.kind, by_family)
     if args.plots:
         written = _write_plots(args, result, traces if args.kind == "detection" else None)
         report["plots"] = [str(p) for p in written]
@@ -318,6 +338,50 @@ def _write_plots(args, result, traces):
     roc = plots.roc_over_c(traces, args.tolerance)
     written.append(plots.plot_roc(roc, out / "roc_loglik_c.png"))
     return written
+
+
+def _families(spec, config):
+    """The model families a --model value names (a comma list, or all)."""
+    known = list(config.families)
+    names = known if spec.strip() == "all" else [f.strip() for f in spec.split(",") if f.strip()]
+    unknown = [f for f in names if f not in known]
+    if unknown or not names:
+        raise ValueError("unknown model family %s (known: %s)" % (unknown or [spec],
+                                                                  ", ".join(known)))
+    return list(dict.fromkeys(names))
+
+
+def _overrides_per_family(config, families, overrides):
+    """The --set overrides each family's estimator takes: all of them for one family (a
+    typo is the estimator's error); with several, each takes the ones it has, and a key
+    none of them has is an error."""
+    if len(families) == 1:
+        return {families[0]: overrides}
+    params = {f: config.make(f).get_params() for f in families}
+    unknown = [k for k in overrides if not any(k in p for p in params.values())]
+    if unknown:
+        raise ValueError("--set %s: no family of %s has it" % (", ".join(unknown),
+                                                               ", ".join(families)))
+    return {f: {k: v for k, v in overrides.items() if k in params[f]} for f in families}
+
+
+def _print_comparison(kind, by_family):
+    """Detectors x model families (the book's Tables 4.3 / 4.5) or identification
+    methods x families, side by side."""
+    if kind == "identification":
+        print("%-10s %-10s %9s %12s" % ("model", "method", "accuracy", "reaction %"))
+        for family, result in by_family.items():
+            for method, r in result.items():
+                print("%-10s %-10s %9.3f %12.2f" % (family, method, r["accuracy"],
+                                                   r["reaction_percent"]))
+        return
+    print("%-10s %-18s %9s %7s %6s %8s %9s" % ("model", "method", "precision", "recall", "f1",
+                                               "accuracy", "nom.flag"))
+    for family, result in by_family.items():
+        for method, r in result.items():
+            print("%-10s %-18s %9.3f %7.3f %6.3f %8.3f %9.3f" % (
+                family, method, r["precision"], r["recall"], r["f1"], r["accuracy"],
+                r["nominal_flagged_rate"]))
 
 
 def _print_evaluation(kind, result):

@@ -37,6 +37,29 @@ def test_detection_on_real_recordings_writes_every_method(birl, tmp_path, capsys
     assert "gradient" in capsys.readouterr().out
 
 
+def test_detection_side_by_side_over_model_families(birl, tmp_path, capsys):
+    out = tmp_path / "compare.json"
+    code = main(["evaluate", "detection", "--dataset", birl, "--model", "hmm,shdp-var",
+                 "--method", "gradient,loglik", "--set", "n_iter=30", "--set", "order=1",
+                 "--set", "covariance_type=diag", "--json", str(out)])
+    assert code == 0
+    report = json.loads(out.read_text())
+    assert report["models"] == ["hmm", "shdp-var"] and report["model"] == "hmm"
+    assert set(report["results_by_model"]) == {"hmm", "shdp-var"}
+    assert report["results"] == report["results_by_model"]["hmm"]
+    for results in report["results_by_model"].values():
+        assert set(results) == {"gradient", "loglik"}
+        assert all(r["tp"] + r["fn"] == 6 for r in results.values())
+    table = capsys.readouterr().out.split("model ")[-1].splitlines()
+    rows = [line.split()[:2] for line in table[1:] if line.strip()]
+    assert rows == [["hmm", "gradient"], ["hmm", "loglik"], ["shdp-var", "gradient"],
+                    ["shdp-var", "loglik"]]
+    # a parameter no listed family has is an error, one some of them have is fine
+    assert main(["evaluate", "detection", "--dataset", birl, "--model", "hmm,shdp",
+                 "--set", "kapa=3"]) == 2
+    assert "no family of hmm, shdp has it" in capsys.readouterr().err
+
+
 def test_identification_needs_two_skills_worth_of_data_but_runs_on_one(birl, capsys):
     assert main(["evaluate", "identification", "--dataset", birl, "--set", "n_iter=30",
                  "--method", "loglik"]) == 0
