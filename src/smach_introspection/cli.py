@@ -134,6 +134,11 @@ Measure skill identification or anomaly detection on a dataset in the layout of
 shared/datasets/FORMAT.md (the book's feature vector when the columns are raw channels,
 the columns themselves otherwise).
 
+Folds: when the trial names say which recorded run they come from (record names them
+  run<i>_seed<s>_<skill><k>), k-fold over runs: every execution of a run, of any skill,
+  nominal or anomalous, is tested in one fold, against models fitted on other runs
+  (other seeds) only; otherwise k-fold over executions as below.
+
 identification: k-fold over every skill's nominal executions; the models of all skills
   are fitted on the training folds (one scaler for all skills) and each held-out
   execution is identified sample by sample (cumulative log-likelihood or its gradient).

@@ -2,7 +2,7 @@
 import numpy as np
 
 from smach_introspection.introspection.evaluation import (
-    Execution, SkillData, evaluate_detection, evaluate_identification)
+    Execution, SkillData, _run_folds, _split, evaluate_detection, evaluate_identification)
 from smach_introspection.models import StickyHDPVARHMM
 from smach_introspection.models.synthetic import SwitchingVAR
 
@@ -53,3 +53,27 @@ def test_skills_with_too_few_nominal_runs_are_skipped():
     data["s1"].nominal = data["s1"].nominal[:1]
     result = evaluate_detection(data, StickyHDPVARHMM(n_states=4, n_iter=30), ["gradient"])
     assert set(result["gradient"]["per_skill"]) == {"s0"}
+
+
+def test_recorded_runs_are_folded_whole_across_skills_and_kinds():
+    # names as `record` writes them: every execution of a run goes to one fold, so test
+    # executions come from seeds (cells, objects, noise) their models never saw
+    data = _skills()
+    for s, item in data.items():
+        for i, e in enumerate(item.nominal + item.anomalous):
+            e.name = f"run{i % 5:03d}_seed{100 + i % 5}_{s}{i}"
+    assert data["s0"].nominal[0].run == "run000_seed100"
+    fold_of = _run_folds(data, 3, seed=0)
+    assert sorted(fold_of) == [f"run{i:03d}_seed{100 + i}" for i in range(5)]
+    assert sorted(set(fold_of.values())) == [0, 1, 2]
+    for item in data.values():
+        for executions in (item.nominal, item.anomalous):
+            folds = _split(executions, fold_of, 3)
+            assert sorted(np.concatenate(folds).tolist()) == list(range(len(executions)))
+            for f, test in enumerate(folds):
+                assert {executions[i].run for i in test} <= {r for r, g in fold_of.items() if g == f}
+    result = evaluate_detection(data, StickyHDPVARHMM(n_states=4, n_iter=30), ["gradient"])
+    assert result["gradient"]["nominal_executions"] == 12
+    # names without a run, or fewer runs than folds: folds over executions as before
+    data["s1"].nominal[0].name = "trial_7"
+    assert _run_folds(data, 3, seed=0) is None

@@ -3,11 +3,16 @@ layout, with the protocol the ``evaluate`` command states in its help.
 
 The data arrive as ``SkillData``: per skill, the feature matrices of its nominal and
 anomalous executions (see ``load_skill_data``). Every split is over executions; models,
-scalers and thresholds only ever see the training nominal executions of a fold.
+scalers and thresholds only ever see the training nominal executions of a fold. When the
+trial names tell which recorded run an execution comes from (``record`` names them
+``run<i>_seed<s>_<skill><k>``), the folds are over runs instead: every execution of a run,
+nominal or anomalous, of any skill, is in the same fold, so a test execution comes from a
+seed (a cell, objects, noise, tempo) no model of its fold was trained on.
 """
 from __future__ import annotations
 
 import logging
+import re
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -33,6 +38,15 @@ class Execution:
     labels: tuple[str, ...] = ()
     name: str = ""
 
+    @property
+    def run(self) -> str:
+        """The recorded run this execution belongs to ("" if its name does not say)."""
+        match = _RUN.match(self.name)
+        return match.group(1) if match else ""
+
+
+_RUN = re.compile(r"^(run\d+_seed\d+)_")
+
 
 @dataclass
 class SkillData:
@@ -49,6 +63,23 @@ def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
         np.arange(n))]
 
 
+def _run_folds(data: dict[str, "SkillData"], k: int, seed: int) -> dict[str, int] | None:
+    """Fold of each recorded run (shuffled, then dealt round robin into k folds), or None
+    unless every execution names its run and there are at least k runs."""
+    executions = [e for item in data.values() for e in (*item.nominal, *item.anomalous)]
+    runs = sorted({e.run for e in executions})
+    if not executions or "" in runs or len(runs) < max(k, 2):
+        return None
+    order = np.random.default_rng(seed).permutation(len(runs))
+    return {runs[i]: position % k for position, i in enumerate(order)}
+
+
+def _split(executions: list["Execution"], fold_of_run: dict[str, int], k: int
+           ) -> list[np.ndarray]:
+    return [np.array([i for i, e in enumerate(executions) if fold_of_run[e.run] == f],
+                     dtype=int) for f in range(k)]
+
+
 def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        methods: list[str], folds: int = 3, seed: int = 0,
                        tolerance: float = 1.0, calibration_folds: int = 3,
@@ -58,15 +89,24 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
     detection method (all methods share the fitted models of a fold). ``keep_traces``
     (a list) receives a ``HeldOutTrace`` per held-out execution."""
     jobs = []
+    by_run = _run_folds(data, folds, seed)
     for skill, item in data.items():
         if len(item.nominal) < 2:
             LOG.warning("skill %s: %d nominal executions, skipped (need 2)", skill,
                         len(item.nominal))
             continue
-        nominal_folds = _folds(len(item.nominal), folds, seed)
-        anomalous_folds = _folds(len(item.anomalous), len(nominal_folds), seed)
+        if by_run is not None:
+            nominal_folds = _split(item.nominal, by_run, folds)
+            anomalous_folds = _split(item.anomalous, by_run, folds)
+        else:
+            nominal_folds = _folds(len(item.nominal), folds, seed)
+            anomalous_folds = _folds(len(item.anomalous), len(nominal_folds), seed)
         for f, test in enumerate(nominal_folds):
             train = [e for i, e in enumerate(item.nominal) if i not in set(test.tolist())]
+            if len(train) < 2:
+                LOG.warning("skill %s, fold %d: %d training executions, fold skipped", skill, f,
+                            len(train))
+                continue
             held = [item.nominal[i] for i in test]
             anomalous = ([item.anomalous[i] for i in anomalous_folds[f]]
                          if f < len(anomalous_folds) else [])
@@ -135,7 +175,11 @@ def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
     """k-fold over every skill's nominal executions: fit all skill models on the training
     folds (one scaler for all skills), identify each held-out execution."""
     skills = [s for s, item in data.items() if len(item.nominal) >= 2]
-    split = {s: _folds(len(data[s].nominal), folds, seed) for s in skills}
+    by_run = _run_folds({s: data[s] for s in skills}, folds, seed)
+    if by_run is not None:
+        split = {s: _split(data[s].nominal, by_run, folds) for s in skills}
+    else:
+        split = {s: _folds(len(data[s].nominal), folds, seed) for s in skills}
     n_folds = min(len(v) for v in split.values())
     results = Parallel(n_jobs=n_jobs)(
         delayed(_identify_fold)(data, skills, split, f, estimator, methods, scaler_factory,
