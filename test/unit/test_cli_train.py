@@ -56,14 +56,14 @@ def test_train_writes_a_bundle(dataset, tmp_path, capsys):
     out = tmp_path / "models"
     assert main(["train", "--dataset", str(dataset), "--out", str(out), *FAST]) == 0
     printed = capsys.readouterr().out
-    assert "features: 26 at 100 Hz" in printed
+    assert "features: 27 at 100 Hz" in printed
     assert "diagnoser: HMM per class on +-window windows: bump 3, stall 3" in printed
     lines = {line.split()[0]: line.split() for line in printed.splitlines() if line.split()}
     assert lines["reach"][1:4] == ["3", "240", "6"] and lines["back"][1:4] == ["3", "240", "0"]
     bundle = load_bundle(out)
     assert bundle.skills == ["back", "reach"] and bundle.rate_hz == 100.0
     assert bundle.classes == ["bump", "stall"] and bundle.window == 0.2
-    assert bundle.pipeline.input_channels == RAW_CHANNELS and bundle.pipeline.n_features == 26
+    assert bundle.pipeline.input_channels == RAW_CHANNELS and bundle.pipeline.n_features == 27
     for intro in bundle.introspectors.values():
         assert sorted(intro.detectors_) == ["gradient", "hidden_state", "loglik"]
     meta = bundle.metadata

@@ -59,7 +59,7 @@ def test_errors_list_what_is_valid():
     with pytest.raises(ChannelSetError, match="'wrnch'.*matches no feature") as error:
         resolve_channels("wrench+wrnch", BOOK_FEATURES)
     message = str(error.value)
-    assert "named sets: all, wrench, twist, tactile, pose, joints, book, norms" in message
+    assert "named sets: all, wrench, twist, tactile, pose, joints, gripper, book, norms" in message
     assert "wrench.force.x" in message
     with pytest.raises(ChannelSetError, match="'pose'"):
         resolve_channels("wrench+pose", BOOK_FEATURES)  # no pose features extracted

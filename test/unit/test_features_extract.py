@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from smach_introspection.features.extract import (
-    BOOK_FEATURES, EXTERNAL_TORQUE_FEATURES, POSE_FEATURES, ColumnSelector, FeatureError,
+    BOOK_FEATURES, EXTERNAL_TORQUE_FEATURES, GRIPPER_FEATURE, POSE_FEATURES, ColumnSelector, FeatureError,
     FeatureExtractor,
     extractor_for, extractor_from_dict, trial_features)
 from smach_introspection.features.raw import RAW_CHANNELS, channel_slice
@@ -47,7 +47,7 @@ EXPECTED = {
 
 
 def test_book_features_by_hand():
-    extractor = FeatureExtractor(include_external_torque=False)
+    extractor = FeatureExtractor(include_external_torque=False, include_gripper=False)
     assert extractor.feature_names == BOOK_FEATURES == tuple(EXPECTED)
     assert extractor.n_features == 18 and extractor.n_inputs == 83
     row = extractor.transform(known_raw()[None, :])[0]
@@ -57,13 +57,15 @@ def test_book_features_by_hand():
     np.testing.assert_allclose(extractor.transform_sample(known_raw()), row, rtol=1e-12, atol=1e-12)
 
 
-def test_external_torques_and_their_norm_follow_the_book_vector_by_default():
+def test_gripper_and_external_torques_follow_the_book_vector_by_default():
     extractor = FeatureExtractor()
-    assert extractor.feature_names == BOOK_FEATURES + EXTERNAL_TORQUE_FEATURES
+    assert extractor.feature_names == BOOK_FEATURES + (GRIPPER_FEATURE,) + EXTERNAL_TORQUE_FEATURES
     row = extractor.transform_sample(known_raw())
-    np.testing.assert_allclose(row[18:], [1.0, 2.0, 0.0, -2.0, 0.0, 0.0, 0.0, 3.0])
+    np.testing.assert_allclose(row[18:], [0.02, 1.0, 2.0, 0.0, -2.0, 0.0, 0.0, 0.0, 3.0])
     # a recording without them (older ones, an arm without the estimate): the book's 18
     columns = [c for c in RAW_CHANNELS if not c.startswith("joint.")]
+    assert extractor_for(columns).feature_names == BOOK_FEATURES + (GRIPPER_FEATURE,)
+    columns.remove(GRIPPER_FEATURE)
     assert extractor_for(columns).feature_names == BOOK_FEATURES
     old = extractor_from_dict({"class": "FeatureExtractor", "input_channels": list(RAW_CHANNELS)})
     assert old.feature_names == BOOK_FEATURES  # a bundle saved before they existed
@@ -73,16 +75,17 @@ def test_tactile_std_uses_each_pads_own_taxels():
     # eq. 4.52 writes l_i in s_r; the right pad's std must come from the right taxels
     x = known_raw()
     x[channel_slice("tactile.right")] = np.arange(28.0)
-    row = FeatureExtractor(include_external_torque=False).transform_sample(x)
+    row = FeatureExtractor(include_external_torque=False, include_gripper=False).transform_sample(x)
     assert row[-1] == pytest.approx(np.arange(28.0).std())
     assert row[-2] == pytest.approx(1.0)
 
 
 def test_pose_is_appended_as_it_is_when_asked():
     extractor = FeatureExtractor(include_pose=True)
-    assert extractor.feature_names == BOOK_FEATURES + EXTERNAL_TORQUE_FEATURES + POSE_FEATURES
+    assert extractor.feature_names == (BOOK_FEATURES + (GRIPPER_FEATURE,) + EXTERNAL_TORQUE_FEATURES
+                                       + POSE_FEATURES)
     row = extractor.transform_sample(known_raw())
-    np.testing.assert_allclose(row[26:], [0.4, 0.1, 0.9, 0.0, 0.0, 0.6, 0.8])
+    np.testing.assert_allclose(row[27:], [0.4, 0.1, 0.9, 0.0, 0.0, 0.6, 0.8])
 
 
 def test_transform_sample_equals_transform_row_for_row():

@@ -28,6 +28,7 @@ CHANNEL_SETS: dict[str, tuple[str, ...]] = {
     "tactile": ("tactile",),  # per-pad taxel standard deviation (2)
     "pose": ("pose",),  # position + orientation quaternion (7, if extracted)
     "joints": ("external_torque",),  # external joint torques and their norm (8, if recorded)
+    "gripper": ("gripper",),  # the fingers' opening (1, if recorded)
     "book": ("wrench", "twist", "tactile"),  # the 18-D vector of eq. 4.53 / 5.7
     # the 6-D vector of the book's chapter 6: n_f, n_t, n_l, n_a, s_l, s_r
     "norms": ("force.norm", "torque.norm", "linear.norm", "angular.norm", "std"),
@@ -37,7 +38,7 @@ CHANNEL_SETS: dict[str, tuple[str, ...]] = {
 COMPARISON_SETS: tuple[str, ...] = (
     "wrench", "twist", "tactile", "pose", "norms", "wrench+pose", "wrench+twist",
     "wrench+tactile", "wrench+twist+tactile", "wrench+twist+tactile+pose", "joints",
-    "wrench+joints", "book+joints",
+    "wrench+joints", "book+joints", "book+gripper", "book+gripper+joints",
 )
 
 

@@ -9,16 +9,19 @@
     twist.linear.norm     twist.angular.norm              n_l, n_a         (4.51 / 5.4)
     tactile.left.std      tactile.right.std               s_l, s_r         (4.52 / 5.5)
 
-then, when the input has them (``include_external_torque``), the external joint torque
-estimate of a torque-sensing arm and its norm::
+then, when the input has them, two additions of ours (not in the book)::
 
+    gripper.width                                             w                (include_gripper)
     joint.external_torque.{0..6}  joint.external_torque.norm  tau_1 .. tau_7, n_tau
+                                                                               (include_external_torque)
 
-(not in the book: Baxter's wrist sensor felt a push on its compliant arm; on a stiff arm
-a push above the wrist shows only in the joints), and, if asked (``include_pose``), the
-pose as it is (``pose.position.{x,y,z}``, ``pose.orientation.{x,y,z,w}``, a unit
-quaternion) appended: the wrench + pose combination of the book's chapter 3. The tactile feature is the population standard
-deviation (1/28) of a pad's 28 taxels; eq. 4.52 writes ``l_i`` in ``s_r`` by mistake,
+the opening of the fingers (a grasp that closes on nothing goes further than any nominal
+one) and the external joint torque estimate of a torque-sensing arm and its norm
+(Baxter's wrist sensor felt a push on its compliant arm; on a stiff arm a push above the
+wrist shows only in the joints), and, if asked (``include_pose``), the pose as it is
+(``pose.position.{x,y,z}``, ``pose.orientation.{x,y,z,w}``, a unit quaternion): the
+wrench + pose combination of the book's chapter 3. The tactile feature is the
+population standard deviation (1/28) of a pad's 28 taxels; eq. 4.52 writes ``l_i`` in ``s_r`` by mistake,
 eq. 5.5 has the right ``r_i``. Scaling (the constants of eq. 4.53, or the z-score of
 eq. 5.6) is not done here: see ``scaling``.
 
@@ -59,6 +62,7 @@ BOOK_FEATURES: tuple[str, ...] = (
     "twist.linear.norm", "twist.angular.norm",
     "tactile.left.std", "tactile.right.std",
 )
+GRIPPER_FEATURE = "gripper.width"
 EXTERNAL_TORQUE_FEATURES: tuple[str, ...] = (
     *(f"joint.external_torque.{i}" for i in range(N_JOINTS)), "joint.external_torque.norm",
 )
@@ -72,8 +76,8 @@ class FeatureError(ValueError):
     """Input that does not fit an extractor (missing columns, wrong width)."""
 
 
-def _book_spec(include_pose: bool, include_external_torque: bool = False
-               ) -> list[tuple[str, int, tuple[str, ...]]]:
+def _book_spec(include_pose: bool, include_external_torque: bool = False,
+               include_gripper: bool = False) -> list[tuple[str, int, tuple[str, ...]]]:
     """(feature name, operation, input channel names) for each feature, in order."""
     def vec(prefix):
         return tuple(f"{prefix}.{a}" for a in _AXES)
@@ -89,6 +93,8 @@ def _book_spec(include_pose: bool, include_external_torque: bool = False
              ("twist.angular.norm", NORM, vec("twist.angular"))]
     for side in ("left", "right"):
         spec.append((f"tactile.{side}.std", STD, tuple(f"tactile.{side}.{i}" for i in range(_TAXELS))))
+    if include_gripper:
+        spec.append((GRIPPER_FEATURE, COPY, (GRIPPER_FEATURE,)))
     if include_external_torque:
         joints = EXTERNAL_TORQUE_FEATURES[:-1]
         spec += [(name, COPY, (name,)) for name in joints]
@@ -216,20 +222,23 @@ class FeatureExtractor(_PlanExtractor):
 
     ``input_channels`` names the columns of the raw vectors it is given (default
     ``RAW_CHANNELS``); it needs the wrench, twist and tactile channels (and the pose
-    ones with ``include_pose``, the external joint torques with
-    ``include_external_torque``), in any order.
+    ones with ``include_pose``, the gripper width with ``include_gripper``, the external
+    joint torques with ``include_external_torque``), in any order.
     """
 
     def __init__(self, input_channels: Sequence[str] = RAW_CHANNELS, include_pose: bool = False,
-                 include_external_torque: bool = True) -> None:
+                 include_external_torque: bool = True, include_gripper: bool = True) -> None:
         self.include_pose = bool(include_pose)
         self.include_external_torque = bool(include_external_torque)
-        super().__init__(input_channels, _book_spec(self.include_pose, self.include_external_torque))
+        self.include_gripper = bool(include_gripper)
+        super().__init__(input_channels, _book_spec(self.include_pose, self.include_external_torque,
+                                                    self.include_gripper))
 
     def to_dict(self) -> dict:
         return {"class": "FeatureExtractor", "input_channels": list(self.input_channels),
                 "include_pose": self.include_pose,
-                "include_external_torque": self.include_external_torque}
+                "include_external_torque": self.include_external_torque,
+                "include_gripper": self.include_gripper}
 
 
 class ColumnSelector(_PlanExtractor):
@@ -267,11 +276,13 @@ def extractor_from_dict(data: dict) -> Extractor:
         raise FeatureError("extractor: input_channels must be a list of names")
     if kind == "FeatureExtractor":
         pose = data.get("include_pose", False)
-        torque = data.get("include_external_torque", False)  # absent: saved before it existed
-        if not isinstance(pose, bool) or not isinstance(torque, bool):
-            raise FeatureError("extractor: include_pose and include_external_torque must be "
-                               "true or false")
-        return FeatureExtractor(inputs, include_pose=pose, include_external_torque=torque)
+        torque = data.get("include_external_torque", False)  # absent: saved before they existed
+        gripper = data.get("include_gripper", False)
+        if not all(isinstance(v, bool) for v in (pose, torque, gripper)):
+            raise FeatureError("extractor: include_pose, include_external_torque and "
+                               "include_gripper must be true or false")
+        return FeatureExtractor(inputs, include_pose=pose, include_external_torque=torque,
+                                include_gripper=gripper)
     if kind == "ColumnSelector":
         columns = data.get("columns")
         if not isinstance(columns, list) or not all(isinstance(c, str) for c in columns):
@@ -282,15 +293,15 @@ def extractor_from_dict(data: dict) -> Extractor:
 
 def extractor_for(columns: Sequence[str], include_pose: bool = False) -> Extractor:
     """The book's extractor if ``columns`` hold the raw channels it needs (with the
-    external joint torques if they are there too), else the identity over ``columns``
-    (a dataset whose columns are already features)."""
-    for torque in (True, False):
-        try:
-            return FeatureExtractor(columns, include_pose=include_pose,
-                                    include_external_torque=torque)
-        except FeatureError:
-            pass
-    return ColumnSelector(columns)
+    gripper width and the external joint torques if they are there too), else the
+    identity over ``columns`` (a dataset whose columns are already features)."""
+    names = set(columns)
+    torque = all(c in names for c in EXTERNAL_TORQUE_FEATURES[:-1])
+    try:
+        return FeatureExtractor(columns, include_pose=include_pose, include_external_torque=torque,
+                                include_gripper=GRIPPER_FEATURE in names)
+    except FeatureError:
+        return ColumnSelector(columns)
 
 
 def check_columns(extractor: Extractor, info) -> None:
@@ -320,6 +331,6 @@ def trial_features(trial, info, extractor: Extractor, rate_hz: float | None = No
 
 
 __all__ = [
-    "BOOK_FEATURES", "EXTERNAL_TORQUE_FEATURES", "POSE_FEATURES", "ColumnSelector", "Extractor", "FeatureError", "check_columns",
+    "BOOK_FEATURES", "EXTERNAL_TORQUE_FEATURES", "GRIPPER_FEATURE", "POSE_FEATURES", "ColumnSelector", "Extractor", "FeatureError", "check_columns",
     "FeatureExtractor", "extractor_for", "extractor_from_dict", "trial_features", "RAW_CHANNELS",
 ]
