@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from smach_introspection.introspection.detectors import (
-    DETECTORS, Detector, GradientThreshold, HiddenStateThreshold, LogLikelihoodThreshold,
-    Trace, make_detector)
+    DETECTORS, MIN_EXTREME_TRACES, Detector, GradientThreshold, Gumbel, HiddenStateThreshold,
+    LogLikelihoodDerivative, LogLikelihoodThreshold, Trace, make_detector)
 from smach_introspection.introspection.identification import (
     SkillIdentifier, score_identification, summarise)
 from smach_introspection.introspection.introspector import SkillIntrospector
@@ -62,7 +62,7 @@ def _traces(n=5, length=50, seed=0):
 def test_gradient_threshold_is_the_books_outlier_rule():
     traces = _traces()
     values = np.concatenate([t.increment[1:] for t in traces])
-    detector = GradientThreshold().fit(traces)
+    detector = GradientThreshold(rule="book").fit(traces)
     expected = values.min() - (values.max() - values.min()) / 2
     assert detector.threshold_ == pytest.approx(expected)
     assert detector.update(0, expected - 1e-9, 0)[0] and not detector.update(0, expected + 1e-9, 0)[0]
@@ -70,7 +70,7 @@ def test_gradient_threshold_is_the_books_outlier_rule():
 
 def test_hidden_state_thresholds_are_per_state_with_a_default_for_unseen_states():
     traces = _traces()
-    detector = HiddenStateThreshold().fit(traces)
+    detector = HiddenStateThreshold(rule="book").fit(traces)
     for k in (0, 1):
         values = np.concatenate([t.increment[t.state == k] for t in traces])
         assert detector.thresholds_[k] == pytest.approx(values.min() - np.ptp(values) / 2)
@@ -79,7 +79,7 @@ def test_hidden_state_thresholds_are_per_state_with_a_default_for_unseen_states(
 
 def test_loglik_threshold_follows_mean_minus_c_sigma_and_extends_past_the_longest_run():
     traces = _traces()
-    detector = LogLikelihoodThreshold(c=2.0).fit(traces)
+    detector = LogLikelihoodThreshold(c=2.0).fit(traces)        # a given c: either rule
     stacked = np.array([t.loglik[:50] for t in traces])
     floor = np.std(np.concatenate([t.increment[1:] for t in traces]))
     t = 30
@@ -141,11 +141,17 @@ def test_held_out_nominal_runs_pass_and_an_offset_is_caught_where_it_happens(ski
 
 def test_thresholds_from_held_out_traces_are_looser_than_from_training_traces(skills):
     _, train, _ = skills["skill2"]
-    held_out = SkillIntrospector(StickyHDPVARHMM(n_states=5, n_iter=100), {"gradient": {}},
+    book = {"gradient": {"rule": "book"}}
+    held_out = SkillIntrospector(StickyHDPVARHMM(n_states=5, n_iter=100), book,
                                  random_state=0).fit(train)
-    trained = SkillIntrospector(StickyHDPVARHMM(n_states=5, n_iter=100), {"gradient": {}},
+    trained = SkillIntrospector(StickyHDPVARHMM(n_states=5, n_iter=100), book,
                                 calibration_folds=0, random_state=0).fit(train)
     assert held_out.detectors_["gradient"].threshold_ < trained.detectors_["gradient"].threshold_
+    # extreme rule: the typical per-execution minimum is lower too (the 1 % quantile of 12
+    # executions is mostly noise)
+    typical = [GradientThreshold().fit(i.calibration_traces_).gumbel_.location
+               for i in (held_out, trained)]
+    assert typical[0] < typical[1]
     assert len(held_out.calibration_traces_) == len(train)
 
 
@@ -208,3 +214,161 @@ def test_reaction_time_is_when_the_identification_becomes_right_for_good():
     assert result.sample_accuracy == pytest.approx(0.7)
     assert score_identification("b", ["b"] * 4).reaction == 0.0
     assert not score_identification("b", ["b", "a"]).correct
+
+
+# --- the extreme-value rule -------------------------------------------------------------
+
+def _nominal(rng, n, length=80, outlier=None):
+    """Traces like those of a well-specified Gaussian model: dL = -chi2_3 / 2, scaled and
+    shifted per state (two states, blocks of 15 samples). ``outlier``: one sample of
+    that value in the first trace."""
+    out = []
+    for i in range(n):
+        state = (np.arange(length) // 15) % 2
+        x = rng.standard_normal((length, 3))
+        inc = -0.5 * (x ** 2).sum(axis=1) * np.where(state == 0, 1.0, 2.0) + state
+        if outlier is not None and i == 0:
+            inc[length // 2] = outlier
+        inc[0], state[0] = np.nan, -1
+        out.append(Trace(np.concatenate([[np.nan], np.cumsum(inc[1:])]), inc, state))
+    return out
+
+
+def _with_drop(trace, start=40, stop=44, drop=-30.0):
+    inc = trace.increment.copy()
+    inc[start:stop] = drop
+    return Trace(np.concatenate([[np.nan], np.cumsum(inc[1:])]), inc, trace.state)
+
+
+def test_gumbel_fit_recovers_location_and_scale_and_its_quantiles():
+    rng = np.random.default_rng(0)
+    maxima = rng.gumbel(5.0, 2.0, 20000)
+    fit = Gumbel.fit(maxima, "max")
+    assert fit.location == pytest.approx(5.0, abs=0.05)
+    assert fit.scale == pytest.approx(2.0, rel=0.03)
+    assert np.mean(maxima > fit.quantile(0.01)) == pytest.approx(0.01, abs=0.002)
+    minima = Gumbel.fit(-maxima, "min")
+    assert minima.location == pytest.approx(-fit.location)
+    assert minima.quantile(0.01) == pytest.approx(-fit.quantile(0.01))
+    assert Gumbel.fit([1.0, np.nan, np.inf], "max") is None          # < 3 finite values
+    spread = Gumbel.fit([1.0, 1.0, 1.0, 1.0, 2.0], "min")            # IQR 0: moment scale
+    assert spread.scale > 0 and spread.quantile(0.01) < 1.0
+    same = Gumbel.fit([1.0] * 5, "min")                              # no spread at all
+    assert 0 < same.scale < 1e-6 and same.quantile(0.01) < 1.0
+
+
+@pytest.mark.parametrize("name", ["gradient", "hidden_state", "loglik_derivative"])
+def test_one_outlier_in_calibration_blinds_the_book_rule_but_not_the_extreme_rule(name):
+    calibration = _nominal(np.random.default_rng(1), 40, outlier=-400.0)
+    fresh = _nominal(np.random.default_rng(2), 20)
+    book = make_detector(name, rule="book").fit(calibration)
+    extreme = make_detector(name).fit(calibration)
+    assert not any(extreme.flags(t).any() for t in fresh)
+    caught = [extreme.flags(_with_drop(t))[40:44].any() for t in fresh]
+    assert all(caught)
+    assert not any(book.flags(_with_drop(t)).any() for t in fresh)
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_fresh_nominal_executions_are_flagged_at_about_the_target_rate(name):
+    """200 calibration executions: the realised rate of the fitted 5 % quantile varies
+    between about 2 and 10 % from draw to draw (seen over seeds), hence the factor 2."""
+    calibration = _nominal(np.random.default_rng(3), 200)
+    fresh = _nominal(np.random.default_rng(4), 1000)
+    detector = make_detector(name, false_alarm=0.05).fit(calibration)
+    rate = np.mean([detector.flags(t).any() for t in fresh])
+    assert 0.025 <= rate <= 0.1
+    tighter = make_detector(name, false_alarm=0.005).fit(calibration)
+    assert np.mean([tighter.flags(t).any() for t in fresh]) < rate
+
+
+def test_loglik_c_is_calibrated_unless_given():
+    calibration = _nominal(np.random.default_rng(5), 50)
+    assert LogLikelihoodThreshold(rule="book").fit(calibration).c_ == 3.0
+    calibrated = LogLikelihoodThreshold().fit(calibration)
+    assert calibrated.gumbel_ is not None and calibrated.c_ != 3.0
+    assert LogLikelihoodThreshold(c=0.0).fit(calibration).c_ == 0.0      # mu(t) itself
+    derivative = LogLikelihoodDerivative().fit(calibration)
+    assert derivative.c_ == calibrated.c_ and derivative.c_gumbel_ == calibrated.gumbel_
+
+
+def test_patience_is_calibrated_as_consecutive_samples():
+    calibration = _nominal(np.random.default_rng(6), 100)
+    single, triple = GradientThreshold().fit(calibration), GradientThreshold(patience=3)
+    assert triple.fit(calibration).threshold_ > single.threshold_    # 3 in a row: rarer
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_with_one_or_two_executions_the_extreme_rule_falls_back_to_the_book_rule(name):
+    calibration = _nominal(np.random.default_rng(7), MIN_EXTREME_TRACES - 1)
+    fallback = make_detector(name).fit(calibration)
+    book = make_detector(name, rule="book").fit(calibration)
+    assert fallback.fallback_ and fallback.gumbel_ is None and not book.fallback_
+    trace = _with_drop(_nominal(np.random.default_rng(8), 1)[0])
+    np.testing.assert_array_equal(fallback.flags(trace), book.flags(trace))
+    assert fallback.to_dict()["fallback"] is True
+
+
+def test_non_finite_extremes_and_constant_increments_give_finite_thresholds():
+    calibration = _nominal(np.random.default_rng(9), 30)
+    calibration[0].increment[10] = -np.inf                 # one execution the model rejects
+    assert np.isfinite(GradientThreshold().fit(calibration).threshold_)
+    assert np.isfinite(HiddenStateThreshold().fit(calibration).thresholds_).all()
+    state = np.r_[-1, np.zeros(29, dtype=np.int64)]
+    flat = [Trace(np.r_[np.nan, np.arange(1.0, 30.0)], np.r_[np.nan, np.ones(29)], state)
+            for _ in range(5)]
+    for name in ("gradient", "hidden_state"):
+        detector = make_detector(name).fit(flat)
+        assert not detector.flags(flat[0]).any()
+        assert detector.update(0.0, 0.9, 0)[0]
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_extreme_rule_round_trips_with_its_fitted_values(name):
+    detector = make_detector(name, false_alarm=0.02, patience=2).fit(
+        _nominal(np.random.default_rng(10), 30))
+    data = json.loads(json.dumps(detector.to_dict()))
+    assert data["rule"] == "extreme" and data["false_alarm"] == 0.02
+    assert data["gumbel"]["executions"] == 30 and data["fallback"] is False
+    copy = Detector.from_dict(data)
+    assert copy.to_dict() == detector.to_dict()
+    trace = _with_drop(_nominal(np.random.default_rng(11), 1)[0], drop=-6.0)
+    np.testing.assert_array_equal(copy.flags(trace), detector.flags(trace))
+
+
+OLD_DICTS = {       # as saved before the extreme rule: no rule, false_alarm, gumbel, c_fixed
+    "gradient": {"name": "gradient", "patience": 1, "threshold": -5.0},
+    "hidden_state": {"name": "hidden_state", "patience": 2, "thresholds": [-4.0, -6.0],
+                     "default": -6.0},
+    "loglik": {"name": "loglik", "patience": 1, "c": 3.0, "tail": 20, "mean": [0.0, -1.0],
+               "std": [1.0, 1.0], "slope": -1.0},
+    "loglik_derivative": {"name": "loglik_derivative", "patience": 1, "c": 2.0, "tail": 20,
+                          "mean": [0.0, -1.0], "std": [1.0, 1.0], "slope": -1.0,
+                          "derivative_threshold": -4.0},
+}
+
+
+@pytest.mark.parametrize("name", sorted(OLD_DICTS))
+def test_dicts_saved_before_the_extreme_rule_restore_as_the_book_rule(name):
+    detector = Detector.from_dict(OLD_DICTS[name])
+    assert detector.rule == "book" and detector.gumbel_ is None and not detector.fallback_
+    if name.startswith("loglik"):
+        c = OLD_DICTS[name]["c"]
+        assert detector.c == detector.c_ == c
+        assert detector.threshold_at(3) == pytest.approx(-1.0 - 2.0 - c)
+    refit = make_detector(name, **Detector._params(detector.to_dict())).fit(_traces())
+    assert refit.rule == "book" and refit.gumbel_ is None
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_bad_arguments_and_traces_are_rejected_clearly(name):
+    with pytest.raises(ValueError, match="at least one nominal execution"):
+        make_detector(name).fit([])
+    not_ready = Trace(np.full(5, np.nan), np.full(5, np.nan), np.full(5, -1))
+    with pytest.raises(ValueError, match="no sample where the model is ready"):
+        make_detector(name).fit([not_ready])
+    for bad in (0.0, 1.0, -0.1, 1.5, float("nan"), "often", None):
+        with pytest.raises(ValueError, match=r"false_alarm must be a probability in \(0, 1\)"):
+            make_detector(name, false_alarm=bad)
+    with pytest.raises(ValueError, match="unknown threshold rule 'strict' .*book, extreme"):
+        make_detector(name, rule="strict")
