@@ -106,7 +106,10 @@ def _graph(args):
                 help="none, random, or a comma-separated list of labels (default: none)"),
             arg("--anomaly-rate", type=float, default=0.15,
                 help="probability of an anomaly per skill execution (default: 0.15)"),
-            arg("--objects", type=int, default=6, help="objects per run (default: 6)"))
+            arg("--objects", type=int, default=6, help="objects per run (default: 6)"),
+            arg("--keep-after-anomaly", action="store_true",
+                help="also write the executions that follow an anomaly in a run, as nominal "
+                     "(by default they are left out: the cell has changed)"))
 def _record(args):
     from pathlib import Path
 
@@ -115,15 +118,18 @@ def _record(args):
     try:
         config = RecordConfig(out=Path(args.out), runs=args.runs, seed=args.seed,
                               anomalies=parse_anomalies(args.anomalies), objects=args.objects,
-                              anomaly_probability=args.anomaly_rate)
+                              anomaly_probability=args.anomaly_rate,
+                              keep_after_anomaly=args.keep_after_anomaly)
     except ValueError as error:
         print("%s record: %s" % (PROG, error), file=sys.stderr)
         return 2
     summaries = record_kitting(config)
-    print("%4s %5s %10s %8s %9s  %s" % ("run", "seed", "outcome", "nominal", "anomalous", "anomalies"))
+    print("%4s %5s %10s %8s %9s %6s  %s" % ("run", "seed", "outcome", "nominal", "anomalous",
+                                            "after", "anomalies"))
     for s in summaries:
-        print("%4d %5d %10s %8d %9d  %s" % (
+        print("%4d %5d %10s %8d %9d %6d  %s" % (
             s.run, s.seed, s.outcome, s.trials.get("nominal", 0), s.trials.get("anomalous", 0),
+            s.trials.get("after_anomaly", 0),
             ", ".join("%s@%.2fs" % (a["label"], a["time"]) for a in s.anomalies) or "-"))
     print("dataset: %s" % args.out)
     return 0

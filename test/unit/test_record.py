@@ -47,6 +47,11 @@ def test_record_with_injected_anomalies_labels_the_right_trials(tmp_path, capsys
     tactile = trial.values[:, [i for i, c in enumerate(RAW_CHANNELS) if c.startswith("tactile.")]].sum(axis=1)
     before, after = tactile[trial.times < slip["time"]], tactile[trial.times > slip["time"] + 0.5]
     assert before.mean() > 1.0 and after.mean() < 0.2 * before.mean()  # the object left the fingers
+    # what follows the slip (an empty hand placing nothing) is not written as nominal
+    nominal = [t for skill in data.skills() for t in data.trials(skill, "nominal")]
+    assert all(t.times[-1] <= slip["time"] for t in nominal)
+    after_slip = runs[0]["trials"]["after_anomaly"]
+    assert after_slip >= 1 and len(nominal) + 1 + after_slip == sum(runs[0]["trials"].values())
 
 
 def test_anomaly_argument_parsing():

@@ -4,7 +4,12 @@ Each run is one seed: a new cell (objects, noise), the skills learned from their
 demonstrations, then the task with all sensors on and, if asked, anomalies injected.
 Every skill execution becomes one trial of that skill: ``anomalous`` when an anomaly's
 onset falls inside it (its label and time go to the trial's JSON), ``nominal``
-otherwise. The CSV columns are the raw channels (``features.raw.RAW_CHANNELS``), so any
+otherwise, except that an execution without an anomaly that comes after one in the
+same run is not written (``after_anomaly`` in the run's trial counts) unless
+``keep_after_anomaly``: once an anomaly happened, the cell is no longer the one the
+skills were taught in (a dropped object on the table, a raised lid, an empty hand for
+the rest of the cycle), so what follows is no evidence of nominal behaviour; measured,
+such "nominal" executions held drops as deep as collisions. The CSV columns are the raw channels (``features.raw.RAW_CHANNELS``), so any
 feature set can be computed from a recording later. A ``runs.json`` beside the dataset
 lists each run's seed, outcome and injected anomalies.
 """
@@ -58,6 +63,8 @@ class RecordConfig:
     #: Each run scales each skill's duration by a factor drawn in 1 ± this, so that
     #: nominal executions differ in speed too (as a person's tempo would).
     speed_variation: float = 0.15
+    #: Write the executions that follow an anomaly in a run as nominal (see above).
+    keep_after_anomaly: bool = False
 
     def __post_init__(self) -> None:
         if self.runs < 1 or self.objects < 1:
@@ -119,8 +126,12 @@ def record_kitting(config: RecordConfig) -> list[RunSummary]:
             summary = RunSummary(run, seed, outcome, robot.now() - start,
                                  anomalies=[{"label": label, "time": time} for label, time in truth],
                                  durations=dict(tempo.durations))
+            first = min((time for _, time in truth), default=float("inf"))
             for segment, found in label_segments(recording.log.segments(), truth):
                 kind: Kind = "anomalous" if found else "nominal"
+                if not found and segment.start > first and not config.keep_after_anomaly:
+                    summary.trials["after_anomaly"] = summary.trials.get("after_anomaly", 0) + 1
+                    continue
                 name = f"run{run:03d}_seed{seed}_{segment.skill}{segment.index}"
                 writer.write(segment.skill, kind, name, segment.times, segment.values, found)
                 summary.trials[kind] = summary.trials.get(kind, 0) + 1
