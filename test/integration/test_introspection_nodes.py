@@ -298,9 +298,50 @@ def test_multimodal_node_grid_bad_and_stale_messages(ros_node, multimodal):
     assert len(window.times) == 11
     assert np.allclose(window.values[5], published[10][2])
     raw = buffer.window("mmbot/raw", float(times[10]), 0.0, 0.0, timeout=2.0)
-    assert raw.values.shape == (1, 83)
-    assert node.uses_external_torques  # the bundle was trained on recordings that have them
-    assert np.allclose(raw.values[0, 76:], [0.1, -0.2, 0.0, 0.3, 0.0, 0.0, 0.05])
+    # the models read wrench + twist only: the external torques are neither subscribed
+    # nor buffered (76 raw channels, no NaN columns)
+    assert not node.uses_external_torques and raw.values.shape == (1, 76)
+
+
+def test_multimodal_node_synchronises_and_buffers_external_torques_when_the_models_use_them(
+        ros_node):
+    from smach_introspection.buffer import RedisServer, SampleBuffer
+    from smach_introspection.features import FeatureExtractor, FeaturePipeline, Standardizer
+    from smach_introspection.features.raw import RAW_CHANNELS
+    from smach_introspection.ros.multimodal_node import MultimodalNode, MultimodalSettings
+
+    rng = np.random.default_rng(0)
+    pipeline = FeaturePipeline(FeatureExtractor(), "wrench+joints", Standardizer(),
+                               rate_hz=100).fit([rng.normal(size=(50, len(RAW_CHANNELS)))])
+    ns = _ns("mmtau")
+    topics = {f"{n}_topic": f"{ns}/{n}" for n in ("wrench", "pose", "twist", "tactile_left",
+                                                  "tactile_right", "gripper", "skill", "sample",
+                                                  "external_torque")}
+    redisutil.require_redis_server()
+    with RedisServer() as server, SampleBuffer(server.url) as buffer:
+        node = MultimodalNode(MultimodalSettings(models="unused", robot="taubot", buffer=False,
+                                                 **topics), pipeline=pipeline, buffer=buffer)
+        try:
+            assert node.uses_external_torques
+            feed = _Feed(node, ros_node)
+            t0 = 3000.0005
+            feed.now = t0 - 0.001
+            feed.held()
+            for k in range(20):
+                feed.frame(t0 + 0.01 * k, skip=("torques",) if 8 <= k < 10 else ())
+                feed.held()
+            assert node.stats.samples > 10
+            # a torque message of the wrong size is a counted skip, not a crash
+            from sensor_msgs.msg import JointState
+            node._on_external_torques(_stamped(JointState, t0 + 0.3,
+                                               lambda m: setattr(m, "effort", [0.0] * 6)))
+            assert node.stats.bad.get("external_torque") == 1
+            assert buffer.flush(5.0)
+            raw = buffer.window("taubot/raw", t0 + 0.0595, 0.0, 0.0, timeout=2.0)
+            assert raw.values.shape == (1, 83)
+            assert np.allclose(raw.values[0, 76:], [0.1, -0.2, 0.0, 0.3, 0.0, 0.0, 0.05])
+        finally:
+            node.close()
 
 
 def test_multimodal_node_drops_samples_when_tactile_is_stale(ros_node, multimodal):

@@ -292,7 +292,9 @@ class IntrospectionNodesTest(unittest.TestCase):
             start, end = between_grid(spans["reach"][0] + 0.1), between_grid(spans["back"][1] - 0.1)
             raw = buffer.window("%s/raw" % self.robot, start, 0.0, end - start, timeout=10.0)
             self.assertEqual(len(raw.times), grid_count(start, end))
-            self.assertEqual(raw.values.shape[1], 83)
+            # the raw channels (76), and the 7 external torques if the models read them
+            torques = any(n.startswith("joint.external_torque") for n in samples[0].feature_names)
+            self.assertEqual(raw.values.shape[1], 83 if torques else 76)
             self.rospy.loginfo("introspection test: %d feature and %d raw samples served across "
                                "the Redis crash, none missing", len(window.times), len(raw.times))
         finally:

@@ -39,8 +39,8 @@ at (else 100 Hz); another rate is allowed with a warning.
 
 Redis (``~buffer``, default true; URL from ``~redis_url`` or the redis node's
 ``/introspection/redis/url``). Stream names, ``<robot>`` = ``~robot`` (default "robot"):
-    <robot>/raw                every grid sample's 83 raw channels (RAW_CHANNELS, the
-                               external torques NaN when not subscribed), any tag
+    <robot>/raw                every grid sample's raw channels (RAW_CHANNELS; without
+                               the external torques when not subscribed), any tag
     <robot>/features/<skill>   the model features of the samples tagged <skill> (not "")
 Appending never blocks or raises (``SampleBuffer``); while Redis is away the samples are
 kept locally and written when it is back.
@@ -202,6 +202,10 @@ class MultimodalNode:
                                         on_sample=self._on_grid_sample)
         self._raw = np.zeros(len(RAW_CHANNELS))
         self._raw[_EXTERNAL] = np.nan  # not measured unless subscribed
+        #: the raw channels measured (and buffered): all, or all but the external torques
+        self._raw_columns = np.array([i for i, name in enumerate(RAW_CHANNELS)
+                                      if self.uses_external_torques
+                                      or not name.startswith("joint.external_torque")])
         self._model_in = np.zeros(len(self._inputs))
         self._features = np.zeros(pipeline.n_features)
         self._feature_names = list(pipeline.feature_names)
@@ -224,7 +228,8 @@ class MultimodalNode:
             self._owns_buffer = False
         self._declared: set[str] = set()
         if self.buffer is not None:
-            self._declare(raw_stream(s.robot), len(RAW_CHANNELS), RAW_CHANNELS)
+            self._declare(raw_stream(s.robot), len(self._raw_columns),
+                          [RAW_CHANNELS[i] for i in self._raw_columns])
         self._pub = rospy.Publisher(s.sample_topic, MultimodalSample, queue_size=100)
         q = 100
         self._subscribers = [
@@ -390,7 +395,7 @@ class MultimodalNode:
         skill = self._skill_at(t)
         self._publish(t, skill, raw, features)
         if self.buffer is not None:
-            self.buffer.append(raw_stream(self.settings.robot), t, raw)
+            self.buffer.append(raw_stream(self.settings.robot), t, raw[self._raw_columns])
             if skill:
                 stream = feature_stream(self.settings.robot, skill)
                 self._declare(stream, len(features), self._feature_names)
