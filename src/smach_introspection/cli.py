@@ -159,12 +159,14 @@ detection: per skill, k-fold over its nominal and over its anomalous executions.
   Reports per-skill and overall tp, fp, tn, fn, precision, recall, f1, accuracy, mean
   detection delay and the share of nominal executions flagged.
 diagnosis: a window of features from --window s before to --after s after every
-  labelled anomaly time (skipped when too close to the start or end of its execution); stratified k-fold over
-  the windows; sparse classes augmented by DTW barycentres inside the training folds only
-  (--augment N). Methods: hmm (one sticky HDP-VAR-HMM per class, argmax likelihood) or a
-  window-feature classifier of the book's Table 5.4 (bernoulli_nb, gaussian_nb,
-  decision_tree, random_forest, linear_svc, logistic_regression, sgd, ridge, knn_dtw;
-  "features" = random_forest). Reports accuracy, macro F1 and the confusion matrix.
+  labelled anomaly time (skipped when too close to the start or end of its execution);
+  stratified k-fold over the windows; sparse classes augmented by DTW barycentres inside
+  the training folds only (--augment N). Methods: hmm (one sticky HDP-VAR-HMM per class,
+  argmax likelihood), a window-feature classifier of the book's Table 5.4 (bernoulli_nb,
+  gaussian_nb, decision_tree, random_forest, linear_svc, logistic_regression, sgd, ridge,
+  knn_dtw) or ensemble (the class-balanced soft vote of a random forest, a logistic
+  regression and an RBF SVM; "features" = ensemble). Reports accuracy, macro F1 and the
+  confusion matrix.
 """
 
 
@@ -252,7 +254,7 @@ def _evaluate(args):
                     data, estimator, tuple(methods), args.folds, args.seed, n_jobs=args.jobs,
                     smoothing=args.smoothing)
             elif args.kind == "diagnosis":
-                method = "random_forest" if methods[0] == "features" else methods[0]
+                method = "ensemble" if methods[0] == "features" else methods[0]
                 params = {"estimator": estimator} if method == "hmm" else None
                 result = evaluation.evaluate_diagnosis_windows(
                     data, method, args.window, args.folds, args.seed, args.augment, params,

@@ -82,6 +82,15 @@ def test_every_diagnoser_learns_a_separable_four_class_problem(name, separable):
     np.testing.assert_array_equal(predicted, model.classes_[p.argmax(axis=1)])
 
 
+def test_the_ensemble_is_a_class_balanced_soft_vote():
+    vote = make_classifier("ensemble", random_state=3)
+    assert vote.voting == "soft"
+    assert [name for name, _ in vote.estimators] == ["random_forest", "logistic_regression", "svc"]
+    assert all(est.class_weight == "balanced" for _, est in vote.estimators)
+    with pytest.raises(ValueError, match="ensemble"):
+        make_classifier("ensembl")
+
+
 def test_table_5_4_registry_and_settings():
     assert CLASSIFIERS == ("bernoulli_nb", "gaussian_nb", "decision_tree", "random_forest",
                            "linear_svc", "logistic_regression", "sgd", "ridge", "knn_dtw")
