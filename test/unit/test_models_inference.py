@@ -960,3 +960,19 @@ def test_ffbs_extreme_uniforms_pick_possible_states():
         _kernels.backward_sample(alpha, trans, np.full(2, u), states)
         assert alpha[1, states[1]] > 0
         assert alpha[0, states[0]] * trans[states[0], states[1]] > 0
+
+
+def test_gaussian_hmm_full_covariances_stay_positive_definite_or_fail_clearly(caplog):
+    rng = np.random.default_rng(0)
+    # states with fewer samples than dimensions: hmmlearn's own scalar prior gave a
+    # singular covariance and the next E-step failed; the diagonal prior keeps them PD
+    X = [rng.normal(size=(60, 12)) for _ in range(2)]
+    X[0][:5] += 40.0                                   # 5 samples of a 12-D cluster
+    model = GaussianHMM(n_states=3, random_state=1).fit(X)
+    assert np.all(np.linalg.eigvalsh(model.emissions_.covars) > 0)
+    # more states than there are clusters: every EM start leaves a state empty
+    centres = rng.normal(size=(2, 6)) * 10
+    tight = [np.repeat(centres, 40, axis=0) + rng.normal(size=(80, 6)) * 1e-3 for _ in range(3)]
+    with pytest.raises(ValueError, match="EM failed from 3 seeds"):
+        GaussianHMM(n_states=6, random_state=0).fit(tight)
+    assert "trying another" in caplog.text

@@ -14,6 +14,9 @@ from .base import HMMBase
 from .emissions import COVARIANCE_TYPES, EmissionParams
 from .sequences import SequencesLike, as_sequences
 
+LOG = logging.getLogger(__name__)
+FIT_ATTEMPTS = 3
+
 
 class GaussianHMM(HMMBase):
     """Gaussian-emission HMM with ``n_states`` states, fitted by EM (hmmlearn).
@@ -52,14 +55,36 @@ class GaussianHMM(HMMBase):
             seed = int(seed.integers(2**31))
         data = np.concatenate(seqs)
         level = max(float(np.mean(np.var(data, axis=0))), 1e-12)
-        model = hmm.GaussianHMM(n_components=int(self.n_states),
-                                covariance_type=self.covariance_type, n_iter=self.n_iter,
-                                tol=self.tol, min_covar=self.min_covar * level,
-                                random_state=seed)
-        # one BLAS thread: EM's products are small, and a multi-threaded BLAS next to other
-        # busy processes (parallel folds, a simulator) spins and was measured 12x slower
-        with _quiet_em_log(), threadpool_limits(limits=1, user_api="blas"):
-            model.fit(data, lengths=[len(s) for s in seqs])
+        d = data.shape[1]
+        # hmmlearn adds a scalar covars_prior to every entry of a full covariance (a
+        # rank-one term, no ridge): a state EM leaves on < d samples then became singular
+        # and the next E-step failed ("covars must be symmetric, positive-definite");
+        # a prior of min_covar x level on the diagonal keeps every M-step's covariance
+        # positive definite
+        prior = self.min_covar * level * (np.eye(d) if self.covariance_type == "full"
+                                          else 1.0)
+        # EM from k-means can still leave a state without samples (its mean becomes NaN
+        # and hmmlearn stops): start again from another seed, a few times
+        for attempt in range(FIT_ATTEMPTS):
+            model = hmm.GaussianHMM(n_components=int(self.n_states),
+                                    covariance_type=self.covariance_type, n_iter=self.n_iter,
+                                    tol=self.tol, min_covar=self.min_covar * level,
+                                    covars_prior=prior,
+                                    random_state=None if seed is None else seed + attempt)
+            # one BLAS thread: EM's products are small, and a multi-threaded BLAS next to
+            # other busy processes (parallel folds, a simulator) spins, measured 12x slower
+            try:
+                with _quiet_em_log(), threadpool_limits(limits=1, user_api="blas"):
+                    model.fit(data, lengths=[len(s) for s in seqs])
+                if np.all(np.isfinite(model.means_)) and np.all(np.isfinite(model.covars_)):
+                    break
+                error = ValueError("EM gave non-finite parameters")
+            except ValueError as failure:
+                error = failure
+            LOG.warning("GaussianHMM: EM failed from seed %s (%s); %s", seed, error,
+                        "trying another" if attempt + 1 < FIT_ATTEMPTS else "giving up")
+        else:
+            raise ValueError(f"GaussianHMM: EM failed from {FIT_ATTEMPTS} seeds: {error}")
         # hmmlearn applies min_covar only when it initialises the covariances: a state
         # EM leaves (nearly) empty comes out singular, so floor them here as documented
         covars = model.covars_
