@@ -2,8 +2,8 @@
 
 How to run: ``.venv/bin/python bench/introspection.py [--length N] [--skills S]``.
 
-Per sample of a 76-channel raw stream: the feature pipeline (the book's 18-D vector,
-standardised), skill identification over S skill models stepped together (one
+Per sample of an 83-channel raw stream: the feature pipeline (the book's 18-D vector,
+the gripper width and the 7 external joint torques with their norm: 27-D, standardised), skill identification over S skill models stepped together (one
 ``FilterBank``), and the running skill's monitor (its online filter and the gradient and
 hidden-state detectors). The skill models are sticky HDP-VAR(1)-HMMs (K = 5, the
 monitoring truncation of the book 4.6.3) fitted briefly on synthetic raw streams: their
@@ -119,7 +119,8 @@ def main() -> int:
     t0 = CLOCK()
     warm(stream[0])
     plain(pipeline, introspectors)(stream[0])
-    print(f"one core, {args.skills} skill models (sticky HDP-VAR(1)-HMM, K = 5, d = 18), "
+    print(f"one core, {args.skills} skill models (sticky HDP-VAR(1)-HMM, K = 5, "
+          f"d = {pipeline.n_features}), "
           f"gradient + hidden-state detectors; first sample (compile or cache load) "
           f"{(CLOCK() - t0) * 1e3:.0f} ms, excluded")
     cost = per_sample(lambda: ours(pipeline, introspectors), stream, args.repeats)
