@@ -71,3 +71,17 @@ def test_anomalies_are_assigned_to_the_execution_they_happen_in():
     b = Segment("lift", 0, np.array([2.01, 3.0]), np.zeros((2, 2)))
     paired = label_segments([a, b], [("object_slip", 2.5), ("human_collision", 0.5)])
     assert paired == [(a, []), (b, [Anomaly("object_slip", 2.5)])]
+
+
+def test_a_grasp_on_nothing_closes_to_the_end_inside_pick(tmp_path):
+    # the grasp waits for the fingers to stall: on air they close fully, in pick, so its
+    # trial shows the anomaly instead of ending while the fingers still move
+    out = tmp_path / "rec"
+    assert main(["record", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "no_object",
+                 "--anomaly-rate", "1", "--out", str(out)]) == 0
+    data = Dataset.open(out)
+    (trial,) = [t for skill in data.skills() for t in data.trials(skill, "anomalous")]
+    assert trial.skill == "pick" and trial.anomalies[0].label == "no_object"
+    width = trial.values[:, RAW_CHANNELS.index("gripper.width")]
+    assert width[-1] < 0.01 < 0.03 < width[trial.times <= trial.anomalies[0].time][-1]
+    assert trial.times[-1] - trial.anomalies[0].time > 0.3

@@ -23,6 +23,9 @@ GoalFn = Callable[[Any], Pose]
 GripperAction = Literal["open", "close"]
 
 SUCCEEDED, PREEMPTED, FAILED = "succeeded", "preempted", "failed"
+#: A closing grasp has stalled when the fingers moved less than this (m) in GRASP_WINDOW s.
+GRASP_STILL = 0.001
+GRASP_WINDOW = 0.05
 
 
 def _same_hemisphere(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -32,7 +35,13 @@ def _same_hemisphere(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
 class SkillState(smach.State):
     """Run ``dmp`` to ``goal(userdata)`` in ``duration`` s, then optionally act with
     the gripper. ``failed`` when the goal is not reached within ``tolerance`` (m, rad)
-    after the motion and a settling time: a blocked or colliding arm."""
+    after the motion and a settling time: a blocked or colliding arm.
+
+    A grasp (``gripper="close"``) lasts ``gripper_time`` s and then, while the fingers
+    still close (more than ``GRASP_STILL`` m in ``GRASP_WINDOW`` s), at most
+    ``grasp_timeout`` s more, like a gripper's grasp action that returns once it stalls:
+    on an object that is there the fingers stopped long before; on one that is not they
+    close to the end, and the skill's signals show it (no_object)."""
 
     def __init__(
         self,
@@ -47,6 +56,7 @@ class SkillState(smach.State):
         tolerance: tuple[float, float] = (0.01, 0.05),
         settle_time: float = 0.5,
         gripper_time: float = 0.6,
+        grasp_timeout: float = 1.0,
         converge_time: float = 0.3,
         dmp_period: float = 0.02,
     ) -> None:
@@ -62,6 +72,7 @@ class SkillState(smach.State):
         self.tolerance = tolerance
         self.settle_time = settle_time
         self.gripper_time = gripper_time
+        self.grasp_timeout = grasp_timeout
         self.converge_time = converge_time
         self.dmp_period = dmp_period
         #: The goal of the last run (where the arm was sent), for the task and for tests.
@@ -135,10 +146,19 @@ class SkillState(smach.State):
             robot.open_gripper()
         else:
             robot.close_gripper()
+        widths = []
         for _ in range(int(np.ceil(self.gripper_time / robot.control_period))):
             if self.preempt_requested():
                 return self._stop()
-            robot.step()
+            widths.append(robot.step().gripper_width)
+        if self.gripper == "close":
+            lag = max(1, int(round(GRASP_WINDOW / robot.control_period)))
+            for _ in range(int(np.ceil(self.grasp_timeout / robot.control_period))):
+                if len(widths) <= lag or widths[-1 - lag] - widths[-1] <= GRASP_STILL:
+                    break
+                if self.preempt_requested():
+                    return self._stop()
+                widths.append(robot.step().gripper_width)
         return SUCCEEDED
 
     def _stop(self) -> str:
