@@ -176,9 +176,9 @@ diagnosis: a window of features from --window s before to --after s after every
                 help="dataset folder; repeat to pool folders of the same robot"),
             arg("--method", default="all",
                 help="identification: loglik, gradient; detection: loglik, "
-                     "loglik_derivative, gradient, hidden_state; comma list or all "
-                     "(default: all); diagnosis: one of hmm, features or a classifier "
-                     "name (default: features)"),
+                     "loglik_derivative, gradient, hidden_state, or a+b (flags when a or b "
+                     "does); comma list or all (default: all); diagnosis: one of hmm, "
+                     "features or a classifier name (default: features)"),
             arg("--model", default="shdp-var",
                 help="model family of the config: hmm, shdp, shdp-var, a comma list of them "
                      "or all, for a side-by-side table (default: shdp-var)"),
@@ -228,7 +228,8 @@ def _evaluate(args):
         methods = ["features" if args.method == "all" else args.method.strip()]
     else:
         methods = known if args.method == "all" else [m.strip() for m in args.method.split(",")]
-    bad = [m for m in methods if m not in known]
+    bad = [m for m in methods
+           if not all(part in known for part in m.split("+" if args.kind == "detection" else ","))]
     try:
         if bad:
             raise ValueError("unknown method(s) %s for %s (known: %s)"

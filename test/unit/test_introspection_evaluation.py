@@ -77,3 +77,17 @@ def test_recorded_runs_are_folded_whole_across_skills_and_kinds():
     # names without a run, or fewer runs than folds: folds over executions as before
     data["s1"].nominal[0].name = "trial_7"
     assert _run_folds(data, 3, seed=0) is None
+
+
+def test_a_combined_method_flags_when_either_detector_does():
+    data = _skills()
+    traces = []
+    result = evaluate_detection(data, StickyHDPVARHMM(n_states=4, n_iter=40),
+                                ["gradient", "loglik", "gradient+loglik"], folds=3,
+                                keep_traces=traces)
+    for trace in traces:
+        either = trace.flags["gradient"] | trace.flags["loglik"]
+        assert np.array_equal(trace.flags["gradient+loglik"], either)
+    combined, parts = result["gradient+loglik"], (result["gradient"], result["loglik"])
+    assert combined["tp"] >= max(p["tp"] for p in parts)
+    assert combined["tn"] <= min(p["tn"] for p in parts)

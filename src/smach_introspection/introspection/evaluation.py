@@ -86,8 +86,9 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        scaler_factory: Callable | None = None, n_jobs: int = 1,
                        keep_traces: list | None = None) -> dict:
     """Per skill, k-fold over its nominal and its anomalous executions; one result per
-    detection method (all methods share the fitted models of a fold). ``keep_traces``
-    (a list) receives a ``HeldOutTrace`` per held-out execution."""
+    detection method (all methods share the fitted models of a fold). A method
+    ``"a+b"`` flags a sample when detector a or b does (each calibrated on its own).
+    ``keep_traces`` (a list) receives a ``HeldOutTrace`` per held-out execution."""
     jobs = []
     by_run = _run_folds(data, folds, seed)
     for skill, item in data.items():
@@ -139,7 +140,8 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
     from .detectors import LogLikelihoodThreshold, Trace
 
     scaler = _fit_scaler(scaler_factory, [e.features for e in train])
-    intro = SkillIntrospector(estimator, {m: {} for m in methods},
+    components = list(dict.fromkeys(part for m in methods for part in m.split("+")))
+    intro = SkillIntrospector(estimator, {m: {} for m in components},
                               calibration_folds=calibration_folds, random_state=seed)
     intro.fit([scaler(e.features) for e in train])
     reference = LogLikelihoodThreshold(c=0.0).fit(intro.calibration_traces_)
@@ -148,6 +150,9 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
         features = scaler(execution.features)
         trace = Trace.of(intro.model_, features)
         flags = {m: d.flags(trace) for m, d in intro.detectors_.items()}
+        for m in methods:
+            if "+" in m:
+                flags[m] = np.logical_or.reduce([flags[part] for part in m.split("+")])
         index = np.arange(len(trace.loglik))
         mean = np.array([reference.threshold_at(i) for i in index])     # c = 0: mu(t)
         sigma = np.concatenate([reference.std_, np.full(max(0, len(index) - len(reference.std_)),
