@@ -74,7 +74,9 @@ class GaussianHMM(HMMBase):
             # one BLAS thread: EM's products are small, and a multi-threaded BLAS next to
             # other busy processes (parallel folds, a simulator) spins, measured 12x slower
             try:
-                with _quiet_em_log(), threadpool_limits(limits=1, user_api="blas"):
+                # an emptied state divides 0 by 0 (checked below): no numpy warning for it
+                with _quiet_em_log(), threadpool_limits(limits=1, user_api="blas"), \
+                        np.errstate(invalid="ignore", divide="ignore", over="ignore"):
                     model.fit(data, lengths=[len(s) for s in seqs])
                 if np.all(np.isfinite(model.means_)) and np.all(np.isfinite(model.covars_)):
                     break
