@@ -11,9 +11,8 @@
 
 then, when the input has them, two additions of ours (not in the book)::
 
-    gripper.width                                             w                (include_gripper)
-    joint.external_torque.{0..6}  joint.external_torque.norm  tau_1 .. tau_7, n_tau
-                                                                               (include_external_torque)
+    gripper.width                                             w               (include_gripper)
+    joint.external_torque.{0..6}  joint.external_torque.norm  tau_1 .. n_tau  (include_external_torque)
 
 the opening of the fingers (a grasp that closes on nothing goes further than any nominal
 one) and the external joint torque estimate of a torque-sensing arm and its norm
@@ -21,9 +20,9 @@ one) and the external joint torque estimate of a torque-sensing arm and its norm
 wrist shows only in the joints), and, if asked (``include_pose``), the pose as it is
 (``pose.position.{x,y,z}``, ``pose.orientation.{x,y,z,w}``, a unit quaternion): the
 wrench + pose combination of the book's chapter 3. The tactile feature is the
-population standard deviation (1/28) of a pad's 28 taxels; eq. 4.52 writes ``l_i`` in ``s_r`` by mistake,
-eq. 5.5 has the right ``r_i``. Scaling (the constants of eq. 4.53, or the z-score of
-eq. 5.6) is not done here: see ``scaling``.
+population standard deviation (1/28) of a pad's 28 taxels; eq. 4.52 writes ``l_i`` in
+``s_r`` by mistake, eq. 5.5 has the right ``r_i``. Scaling (the constants of eq. 4.53,
+or the z-score of eq. 5.6) is not done here: see ``scaling``.
 
 :class:`ColumnSelector` is the identity/selection extractor for datasets whose columns
 are already features under other names (e.g. ``birl-kitting-skill4``): it takes named
@@ -331,6 +330,7 @@ def trial_features(trial, info, extractor: Extractor, rate_hz: float | None = No
 
 
 __all__ = [
-    "BOOK_FEATURES", "EXTERNAL_TORQUE_FEATURES", "GRIPPER_FEATURE", "POSE_FEATURES", "ColumnSelector", "Extractor", "FeatureError", "check_columns",
+    "BOOK_FEATURES", "EXTERNAL_TORQUE_FEATURES", "GRIPPER_FEATURE", "POSE_FEATURES",
+    "ColumnSelector", "Extractor", "FeatureError", "check_columns",
     "FeatureExtractor", "extractor_for", "extractor_from_dict", "trial_features", "RAW_CHANNELS",
 ]

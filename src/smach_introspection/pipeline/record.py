@@ -9,8 +9,9 @@ same run is not written (``after_anomaly`` in the run's trial counts) unless
 ``keep_after_anomaly``: once an anomaly happened, the cell is no longer the one the
 skills were taught in (a dropped object on the table, a raised lid, an empty hand for
 the rest of the cycle), so what follows is no evidence of nominal behaviour; measured,
-such "nominal" executions held drops as deep as collisions. The CSV columns are the raw channels (``features.raw.RAW_CHANNELS``), so any
-feature set can be computed from a recording later. A ``runs.json`` beside the dataset
+such "nominal" executions held drops as deep as collisions. The CSV columns are the
+raw channels (``features.raw.RAW_CHANNELS``), so any feature set can be computed from a
+recording later. A ``runs.json`` beside the dataset
 lists each run's seed, outcome and injected anomalies.
 """
 from __future__ import annotations

@@ -307,4 +307,3 @@ class ExternalTorqueEstimator:
         if self._noise:
             out += self._rng.normal(0.0, self._noise, self._n_arm)
         return out
-
