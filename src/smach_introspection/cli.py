@@ -228,8 +228,9 @@ def _evaluate(args):
         methods = ["features" if args.method == "all" else args.method.strip()]
     else:
         methods = known if args.method == "all" else [m.strip() for m in args.method.split(",")]
-    bad = [m for m in methods
-           if not all(part in known for part in m.split("+" if args.kind == "detection" else ","))]
+    bad = [m for m in methods  # detection: a+b combines detectors
+           if not all(part in known for part in (m.split("+") if args.kind == "detection"
+                                                 else [m]))]
     try:
         if bad:
             raise ValueError("unknown method(s) %s for %s (known: %s)"
