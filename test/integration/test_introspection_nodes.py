@@ -228,19 +228,23 @@ class _Feed:
                 getattr(self, name)(t)
 
 
+def _topics(name: str) -> dict[str, str]:
+    """Every topic parameter of a multimodal node, in a namespace of its own."""
+    ns = _ns(name)
+    return {f"{n}_topic": f"{ns}/{n}" for n in ("wrench", "pose", "twist", "tactile_left",
+                                                "tactile_right", "gripper", "skill", "sample",
+                                                "external_torque")}
+
+
 @pytest.fixture
 def multimodal(ros_node, bundle):
     from smach_introspection.ros.multimodal_node import MultimodalNode, MultimodalSettings
 
-    ns = _ns("mm")
-    topics = {f"{n}_topic": f"{ns}/{n}" for n in ("wrench", "pose", "twist", "tactile_left",
-                                                  "tactile_right", "gripper", "skill", "sample",
-                                                  "external_torque")}
     redisutil.require_redis_server()
     from smach_introspection.buffer import RedisServer, SampleBuffer
     with RedisServer() as server, SampleBuffer(server.url) as buffer:
         node = MultimodalNode(MultimodalSettings(models="unused", robot="mmbot", stale_after=0.2,
-                                                 buffer=False, **topics),
+                                                 buffer=False, **_topics("mm")),
                               pipeline=bundle.pipeline, buffer=buffer)
         published = []
         original = node._publish
@@ -313,14 +317,11 @@ def test_multimodal_node_synchronises_and_buffers_external_torques_when_the_mode
     rng = np.random.default_rng(0)
     pipeline = FeaturePipeline(FeatureExtractor(), "wrench+joints", Standardizer(),
                                rate_hz=100).fit([rng.normal(size=(50, len(RAW_CHANNELS)))])
-    ns = _ns("mmtau")
-    topics = {f"{n}_topic": f"{ns}/{n}" for n in ("wrench", "pose", "twist", "tactile_left",
-                                                  "tactile_right", "gripper", "skill", "sample",
-                                                  "external_torque")}
     redisutil.require_redis_server()
     with RedisServer() as server, SampleBuffer(server.url) as buffer:
         node = MultimodalNode(MultimodalSettings(models="unused", robot="taubot", buffer=False,
-                                                 **topics), pipeline=pipeline, buffer=buffer)
+                                                 **_topics("mmtau")), pipeline=pipeline,
+                              buffer=buffer)
         try:
             assert node.uses_external_torques
             feed = _Feed(node, ros_node)
