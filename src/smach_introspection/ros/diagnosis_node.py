@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import rospy
 
-from smach_introspection.ros.params import RosParams
+from smach_introspection.ros.params import RosParams, run_node
 from smach_introspection.srv import Classify, ClassifyResponse
 
 
@@ -184,22 +184,10 @@ class DiagnosisNode:
 
 
 def main() -> int:
-    from smach_introspection.ros.rosout import route_library_logs
-
-    rospy.init_node("diagnosis")
-    route_library_logs()
-    try:
-        settings = DiagnosisSettings.from_params()
-        node = DiagnosisNode(settings)
-    except (ValueError, RuntimeError, OSError) as error:
-        rospy.logfatal(f"diagnosis: {error}")
-        return 2
-    rospy.loginfo(f"diagnosis: {node.service_name} over {settings.robot}/features/<skill>"
-                  + (f"; classes {', '.join(node.bundle.classes)}" if node.bundle.diagnoser
-                     is not None else "; no diagnoser"))
-    try:
-        rospy.spin()
-    finally:
-        rospy.loginfo(f"diagnosis: {node.requests} requests, {node.failures} failed")
-        node.close()
-    return 0
+    return run_node(
+        "diagnosis", DiagnosisSettings, DiagnosisNode,
+        started=lambda node, settings: (
+            f"{node.service_name} over {settings.robot}/features/<skill>"
+            + (f"; classes {', '.join(node.bundle.classes)}" if node.bundle.diagnoser
+               is not None else "; no diagnoser")),
+        stopped=lambda node: f"{node.requests} requests, {node.failures} failed")

@@ -49,7 +49,7 @@ import rospy
 from std_msgs.msg import Float64, String
 
 from smach_introspection.msg import AnomalyEvent, MultimodalSample
-from smach_introspection.ros.params import RosParams
+from smach_introspection.ros.params import RosParams, run_node
 
 _WARN_PERIOD = 5.0
 
@@ -229,25 +229,13 @@ class IntrospectionNode:
 
 
 def main() -> int:
-    from smach_introspection.ros.rosout import route_library_logs
+    def started(node, settings) -> str:
+        detectors = sorted({d for i in node.bundle.introspectors.values() for d in i.detectors_})
+        return (f"skills {', '.join(node.bundle.skills)}; detectors {', '.join(detectors)}; "
+                f"events on {node.anomaly_topic}")
 
-    rospy.init_node("introspection")
-    route_library_logs()
-    try:
-        settings = IntrospectionSettings.from_params()
-        node = IntrospectionNode(settings)
-    except (ValueError, OSError) as error:
-        rospy.logfatal(f"introspection: {error}")
-        return 2
-    detectors = sorted({d for i in node.bundle.introspectors.values() for d in i.detectors_})
-    rospy.loginfo(f"introspection: skills {', '.join(node.bundle.skills)}; detectors "
-                  f"{', '.join(detectors)}; events on {node.anomaly_topic}")
-    try:
-        rospy.spin()
-    finally:
-        rospy.loginfo(f"introspection: {node.summary()}")
-        node.close()
-    return 0
+    return run_node("introspection", IntrospectionSettings, IntrospectionNode, started,
+                    stopped=lambda node: node.summary())
 
 
 __all__ = ["IntrospectionNode", "IntrospectionSettings", "IntrospectionStats"]

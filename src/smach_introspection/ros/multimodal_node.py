@@ -64,7 +64,7 @@ from smach_introspection.features.raw import N_JOINTS, RAW_CHANNELS, channel_sli
 from smach_introspection.features.resample import StreamSynchronizer
 from smach_introspection.msg import MultimodalSample
 from smach_introspection.ros import conversions as conv
-from smach_introspection.ros.params import RosParams
+from smach_introspection.ros.params import RosParams, run_node
 
 CLOCK_JUMP = 1.0  # s: a stamp this far behind the newest one restarts the synchroniser
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
@@ -440,22 +440,10 @@ class MultimodalNode:
 
 
 def main() -> int:
-    from smach_introspection.ros.rosout import route_library_logs
-
-    rospy.init_node("multimodal")
-    route_library_logs()
-    try:
-        settings = MultimodalSettings.from_params()
-        node = MultimodalNode(settings)
-    except (ValueError, RuntimeError, OSError) as error:
-        rospy.logfatal(f"multimodal: {error}")
-        return 2
-    rospy.loginfo(f"multimodal: {len(node._feature_names)} features at {node.rate:g} Hz on "
-                  f"{node.sample_topic}" + (f"; Redis streams {node.streams()} and "
-                  f"{settings.robot}/features/<skill>" if node.buffer is not None else ""))
-    try:
-        rospy.spin()
-    finally:
-        rospy.loginfo(f"multimodal: {node.summary()}")
-        node.close()
-    return 0
+    return run_node(
+        "multimodal", MultimodalSettings, MultimodalNode,
+        started=lambda node, settings: (
+            f"{len(node._feature_names)} features at {node.rate:g} Hz on {node.sample_topic}"
+            + (f"; Redis streams {node.streams()} and {settings.robot}/features/<skill>"
+               if node.buffer is not None else "")),
+        stopped=lambda node: node.summary())

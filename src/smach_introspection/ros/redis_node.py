@@ -34,7 +34,7 @@ import rospy
 from std_msgs.msg import String
 
 from smach_introspection.buffer import RedisServer, normalize_url
-from smach_introspection.ros.params import RosParams
+from smach_introspection.ros.params import RosParams, run_node
 
 URL_TOPIC = "/introspection/redis/url"
 URL_PARAM = "/introspection/redis_url"
@@ -173,18 +173,5 @@ def redis_url(given: str = "", topic: str = URL_TOPIC, timeout: float = 30.0) ->
 
 
 def main() -> int:
-    from smach_introspection.ros.rosout import route_library_logs
-
-    rospy.init_node("redis")
-    route_library_logs()
-    try:
-        settings = RedisNodeSettings.from_params()
-        node = RedisNode(settings)
-    except (ValueError, FileNotFoundError, RuntimeError, OSError) as error:
-        rospy.logfatal(f"redis: {error}")
-        return 2
-    try:
-        node.spin()
-    finally:
-        node.close()
-    return 0
+    return run_node("redis", RedisNodeSettings, RedisNode, started=lambda node, settings: "",
+                    spin=lambda node: node.spin())
