@@ -157,7 +157,10 @@ detection: per skill, k-fold over its nominal and over its anomalous executions.
   within +-tolerance s of a labelled anomaly time, else a false negative (a flag earlier
   than that also counts a false positive). false_positive labels count as nominal.
   Reports per-skill and overall tp, fp, tn, fn, precision, recall, f1, accuracy, mean
-  detection delay and the share of nominal executions flagged.
+  detection delay and the share of nominal executions flagged. A level watch (--level)
+  adds an order-0 model on the gripper and tactile channels: its detectors are
+  level.gradient and level.end_state ("level" = either), and "all" also reports every
+  detector combined with it ("gradient+level").
 diagnosis: a window of features from --window s before to --after s after every
   labelled anomaly time (skipped when too close to the start or end of its execution);
   stratified k-fold over the windows; sparse classes augmented by DTW barycentres inside
@@ -202,6 +205,11 @@ diagnosis: a window of features from --window s before to --after s after every
                 help="diagnosis: augment classes with fewer than N training windows"),
             arg("--rate", type=float, help="resample to this rate in Hz first"),
             arg("--channels", default="all", help="channel set, e.g. wrench+twist (default: all)"),
+            arg("--level", default="auto", metavar="CHANNELS",
+                help="detection: channels of the level watch, none, or auto (gripper and "
+                     "tactile channels, if there are any; default)"),
+            arg("--level-model", default="shdp",
+                help="detection: model family of the level watch (default: shdp)"),
             arg("--skills", help="comma list of skills (default: every skill)"),
             arg("--jobs", type=int, default=1, help="parallel folds (default: 1)"),
             arg("--json", metavar="OUT", help="also write the results to this file"),
@@ -224,17 +232,7 @@ def _evaluate(args):
 
     known = {"identification": list(METHODS), "detection": sorted(DETECTORS),
              "diagnosis": ["features", *DIAGNOSERS]}[args.kind]
-    if args.kind == "diagnosis":
-        methods = ["features" if args.method == "all" else args.method.strip()]
-    else:
-        methods = known if args.method == "all" else [m.strip() for m in args.method.split(",")]
-    bad = [m for m in methods  # detection: a+b combines detectors
-           if not all(part in known for part in (m.split("+") if args.kind == "detection"
-                                                 else [m]))]
     try:
-        if bad:
-            raise ValueError("unknown method(s) %s for %s (known: %s)"
-                             % (bad, args.kind, ", ".join(known)))
         overrides = {}
         for item in args.set:
             key, sep, value = item.partition("=")
@@ -245,10 +243,21 @@ def _evaluate(args):
         families = _families(args.model, config)
         if len(families) > 1 and args.kind == "diagnosis":
             raise ValueError("diagnosis takes one --model (the HMM diagnoser's family)")
-        estimators = {f: config.make(f, **kept) for f, kept in
-                      _overrides_per_family(config, families, overrides).items()}
+        level_families = _families(args.level_model, config) if args.kind == "detection" else []
+        per_family = _overrides_per_family(config, list(dict.fromkeys(families + level_families)),
+                                           overrides)
+        estimators = {f: config.make(f, **per_family[f]) for f in families}
         skills = [s.strip() for s in args.skills.split(",")] if args.skills else None
         data, names = evaluation.load_skill_data(args.dataset, args.rate, args.channels, skills)
+        level = None
+        if args.kind == "detection":
+            from smach_introspection.features.channel_sets import level_channels
+            from smach_introspection.introspection.introspector import LevelWatch
+            watched = level_channels(args.level, names)
+            if watched:
+                level = LevelWatch(watched, config.make(args.level_model,
+                                                        **per_family[args.level_model]))
+        methods = _methods(args, known, level is not None)
         by_family, traces = {}, None
         for family, estimator in estimators.items():
             if args.kind == "identification":
@@ -265,7 +274,7 @@ def _evaluate(args):
                 kept = [] if args.plots and traces is None else None  # plots: the first family
                 result = evaluation.evaluate_detection(
                     data, estimator, methods, args.folds, args.seed, args.tolerance,
-                    n_jobs=args.jobs, keep_traces=kept)
+                    n_jobs=args.jobs, keep_traces=kept, level=level)
                 traces = kept if kept is not None else traces
             by_family[family] = result
     except (ValueError, KeyError, TypeError, FileNotFoundError) as error:
@@ -280,6 +289,9 @@ def _evaluate(args):
         report["results_by_model"] = by_family
     if args.kind == "detection":
         report["tolerance"] = args.tolerance
+        report["level"] = None if level is None else {
+            "channels": [names[i] for i in level.channels], "model": args.level_model,
+            "detectors": list(level.detectors)}
     if args.kind == "diagnosis":
         report["window"] = args.window
         report["after"] = args.window if args.after is None else args.after
@@ -355,6 +367,28 @@ def _write_plots(args, result, traces):
     return written
 
 
+def _methods(args, known, level):
+    """The --method list; detection: a+b combines detectors, and with a level watch
+    ``level`` / ``level.<name>`` name its detectors and "all" adds each combined with it."""
+    if args.kind == "diagnosis":
+        return ["features" if args.method == "all" else args.method.strip()]
+    if args.method == "all":
+        methods = list(known)
+        if level:
+            methods += ["level"] + ["%s+level" % m for m in known]
+        return methods
+    methods = [m.strip() for m in args.method.split(",")]
+    parts = set(known)
+    if args.kind == "detection" and level:
+        parts |= {"level"} | {"level." + m for m in known}
+    bad = [m for m in methods
+           if not all(p in parts for p in (m.split("+") if args.kind == "detection" else [m]))]
+    if bad:
+        raise ValueError("unknown method(s) %s for %s (known: %s)"
+                         % (bad, args.kind, ", ".join(sorted(parts))))
+    return methods
+
+
 def _families(spec, config):
     """The model families a --model value names (a comma list, or all)."""
     known = list(config.families)
@@ -390,11 +424,11 @@ def _print_comparison(kind, by_family):
                 print("%-10s %-10s %9.3f %12.2f" % (family, method, r["accuracy"],
                                                    r["reaction_percent"]))
         return
-    print("%-10s %-18s %9s %7s %6s %8s %9s" % ("model", "method", "precision", "recall", "f1",
+    print("%-10s %-24s %9s %7s %6s %8s %9s" % ("model", "method", "precision", "recall", "f1",
                                                "accuracy", "nom.flag"))
     for family, result in by_family.items():
         for method, r in result.items():
-            print("%-10s %-18s %9.3f %7.3f %6.3f %8.3f %9.3f" % (
+            print("%-10s %-24s %9.3f %7.3f %6.3f %8.3f %9.3f" % (
                 family, method, r["precision"], r["recall"], r["f1"], r["accuracy"],
                 r["nominal_flagged_rate"]))
 
@@ -419,12 +453,12 @@ def _print_evaluation(kind, result):
                      for found, n in row.items() if found != skill]
             print("%s: misidentified: %s" % (method, ", ".join(wrong) or "none"))
         return
-    print("%-18s %4s %4s %4s %4s %9s %7s %6s %8s %9s %9s" % (
+    print("%-24s %4s %4s %4s %4s %9s %7s %6s %8s %9s %9s" % (
         "method", "tp", "fp", "tn", "fn", "precision", "recall", "f1", "accuracy",
         "delay s", "nom.flag"))
     for method, r in result.items():
         delay = r["mean_detection_delay"]
-        print("%-18s %4d %4d %4d %4d %9.3f %7.3f %6.3f %8.3f %9s %9.3f" % (
+        print("%-24s %4d %4d %4d %4d %9.3f %7.3f %6.3f %8.3f %9s %9.3f" % (
             method, r["tp"], r["fp"], r["tn"], r["fn"], r["precision"], r["recall"], r["f1"],
             r["accuracy"], "-" if delay is None else "%.3f" % delay, r["nominal_flagged_rate"]))
 

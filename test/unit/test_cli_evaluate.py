@@ -27,7 +27,10 @@ def test_detection_on_real_recordings_writes_every_method(birl, tmp_path, capsys
     assert code == 0
     report = json.loads(out.read_text())
     results = report["results"]
-    assert set(results) == {"loglik", "loglik_derivative", "gradient", "hidden_state"}
+    # no gripper or tactile channels on this robot: no level watch
+    assert set(results) == {"loglik", "loglik_derivative", "gradient", "hidden_state",
+                            "end_state"}
+    assert report["level"] is None
     for r in results.values():
         assert r["nominal_executions"] == 7 and r["anomalous_executions"] == 6
         assert r["tp"] + r["fn"] == 6 and r["tn"] <= 7
@@ -58,6 +61,29 @@ def test_detection_side_by_side_over_model_families(birl, tmp_path, capsys):
     assert main(["evaluate", "detection", "--dataset", birl, "--model", "hmm,shdp",
                  "--set", "kapa=3"]) == 2
     assert "no family of hmm, shdp has it" in capsys.readouterr().err
+
+
+def test_detection_with_a_level_watch_reports_its_detectors_and_combinations(birl, tmp_path,
+                                                                             capsys):
+    out = tmp_path / "level.json"
+    code = main(["evaluate", "detection", "--dataset", birl, "--set", "n_iter=30",
+                 "--set", "covariance_type=diag", "--level", "force.norm",
+                 "--method", "gradient,level.end_state,gradient+level", "--json", str(out)])
+    assert code == 0
+    report = json.loads(out.read_text())
+    assert report["level"] == {"channels": ["robotiq_force_sensor.wrench.force.norm.dividedby10"],
+                               "model": "shdp", "detectors": ["gradient", "end_state"]}
+    results = report["results"]
+    assert set(results) == {"gradient", "level.end_state", "gradient+level"}
+    # or-ing in more detectors can only add flags
+    assert results["gradient+level"]["tp"] >= results["gradient"]["tp"]
+    assert (results["gradient+level"]["nominal_flagged_rate"]
+            >= results["gradient"]["nominal_flagged_rate"])
+    assert main(["evaluate", "detection", "--dataset", birl, "--level", "none",
+                 "--method", "gradient+level"]) == 2
+    assert "unknown method" in capsys.readouterr().err
+    assert main(["evaluate", "detection", "--dataset", birl, "--level-model", "magic"]) == 2
+    assert "unknown model family" in capsys.readouterr().err
 
 
 def test_identification_needs_two_skills_worth_of_data_but_runs_on_one(birl, capsys):

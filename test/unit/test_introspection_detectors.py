@@ -14,6 +14,8 @@ from smach_introspection.models import StickyHDPVARHMM
 from smach_introspection.models.synthetic import SwitchingVAR
 
 ALL = {name: {} for name in DETECTORS}
+#: the detectors that judge samples (end_state judges how an execution ends)
+PER_SAMPLE = sorted(set(DETECTORS) - {"end_state"})
 
 
 @pytest.fixture(scope="module")
@@ -160,9 +162,13 @@ def test_monitor_steps_match_the_offline_flags(skills):
     sequence = _anomalous(test[1])
     monitor = intro.monitor()
     steps = [monitor.step(s) for s in sequence]
+    end = monitor.finish()
     offline = intro.flags(sequence)
     for name in DETECTORS:
-        np.testing.assert_array_equal([s.flags[name] for s in steps], offline[name])
+        online = np.array([s.flags[name] for s in steps])
+        online[-1] |= end[name][0]
+        np.testing.assert_array_equal(online, offline[name])
+        assert name == "end_state" or end[name][0] is False
     assert not steps[0].ready and not steps[0].anomalous
     monitor.reset()
     again = [monitor.step(s) for s in sequence]
@@ -269,7 +275,7 @@ def test_one_outlier_in_calibration_blinds_the_book_rule_but_not_the_extreme_rul
     assert not any(book.flags(_with_drop(t)).any() for t in fresh)
 
 
-@pytest.mark.parametrize("name", sorted(DETECTORS))
+@pytest.mark.parametrize("name", PER_SAMPLE)
 def test_fresh_nominal_executions_are_flagged_at_about_the_target_rate(name):
     """200 calibration executions: the realised rate of the fitted 5 % quantile varies
     between about 2 and 10 % from draw to draw (seen over seeds), hence the factor 2."""
@@ -298,7 +304,7 @@ def test_patience_is_calibrated_as_consecutive_samples():
     assert triple.fit(calibration).threshold_ > single.threshold_    # 3 in a row: rarer
 
 
-@pytest.mark.parametrize("name", sorted(DETECTORS))
+@pytest.mark.parametrize("name", PER_SAMPLE)
 def test_with_one_or_two_executions_the_extreme_rule_falls_back_to_the_book_rule(name):
     calibration = _nominal(np.random.default_rng(7), MIN_EXTREME_TRACES - 1)
     fallback = make_detector(name).fit(calibration)
@@ -323,7 +329,7 @@ def test_non_finite_extremes_and_constant_increments_give_finite_thresholds():
         assert detector.update(0.0, 0.9, 0)[0]
 
 
-@pytest.mark.parametrize("name", sorted(DETECTORS))
+@pytest.mark.parametrize("name", PER_SAMPLE)
 def test_extreme_rule_round_trips_with_its_fitted_values(name):
     detector = make_detector(name, false_alarm=0.02, patience=2).fit(
         _nominal(np.random.default_rng(10), 30))
@@ -372,3 +378,19 @@ def test_bad_arguments_and_traces_are_rejected_clearly(name):
             make_detector(name, false_alarm=bad)
     with pytest.raises(ValueError, match="unknown threshold rule 'strict' .*book, extreme"):
         make_detector(name, rule="strict")
+
+
+def test_calibration_folds_keep_groups_together(caplog):
+    from smach_introspection.introspection.introspector import _calibration_parts
+
+    groups = np.array(["a", "a", "b", "b", "b", "c", "d", "d"])
+    order = np.random.default_rng(0).permutation(len(groups))
+    parts = _calibration_parts(order, groups, 3, np.random.default_rng(1))
+    assert sorted(np.concatenate(parts).tolist()) == list(range(8))
+    held = [set(groups[p]) for p in parts]
+    assert all(not (a & b) for i, a in enumerate(held) for b in held[i + 1:])   # no group split
+    few = _calibration_parts(order, np.array(["a"] * 4 + ["b"] * 4), 3, np.random.default_rng(1))
+    assert len(few) == 3 and "2 groups for 3 calibration folds" in caplog.text
+    sequences = [np.random.default_rng(i).normal(size=(30, 2)) for i in range(6)]
+    with pytest.raises(ValueError, match="one label per execution"):
+        SkillIntrospector(StickyHDPVARHMM(n_states=3, n_iter=5)).fit(sequences, groups=["a"] * 5)

@@ -122,3 +122,22 @@ def available_sets(feature_names: Sequence[str],
             seen.add(names)
             found[spec] = names
     return found
+
+
+#: What a level watch follows with ``auto`` (introspector.LevelWatch): the gripper's
+#: opening and the tactile pads, whose levels say whether the hand holds something.
+LEVEL_AUTO: tuple[str, ...] = ("gripper", "tactile")
+
+
+def level_channels(spec: str, feature_names: Sequence[str]) -> tuple[int, ...]:
+    """The columns a level watch follows: ``none`` gives (), ``auto`` those of
+    ``LEVEL_AUTO`` that the features have (maybe none: a robot without gripper or
+    tactile channels gets no watch), anything else is a channel spec."""
+    spec = spec.strip()
+    if spec == "none":
+        return ()
+    if spec == "auto":
+        names = list(feature_names)
+        return tuple(i for i, name in enumerate(names)
+                     if any(matches(p, name) for p in LEVEL_AUTO))
+    return resolve_channels(spec, feature_names)

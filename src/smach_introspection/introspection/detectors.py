@@ -15,6 +15,11 @@ sample, compares one signal with a threshold, in constant time and memory:
   filtered state z_t = argmax p(z_t | y_1..t). The book groups "the log-likelihoods" by
   state without saying which; the cumulative L grows with time and cannot share one
   threshold per state, so the per-sample increment is used.
+- ``EndStateThreshold`` (not in the book): whether the execution *ends* in a hidden
+  state that nominal executions end in. Some anomalies are a missing event, not an odd
+  sample: fingers that close on nothing keep closing as they always do, just past where
+  the object would have stopped them, and end open-handed. Every sample is likely; only
+  the end is not. It flags the last sample, when ``finish()`` is called.
 
 Where the thresholds come from (``rule``):
 
@@ -176,6 +181,9 @@ class Detector(ABC):
     ``false_alarm`` is the extreme rule's target probability that a nominal execution is
     flagged."""
     name = ""
+    #: Fitted on the traces of the very model it runs with, not on held-out traces of
+    #: other fits (for detectors that read state numbers, which differ between fits).
+    own_traces = False
 
     def __init__(self, patience: int = 1, rule: str = "extreme", false_alarm: float = 0.01):
         if patience < 1:
@@ -220,14 +228,23 @@ class Detector(ABC):
         self._beyond = self._beyond + 1 if value < threshold else 0
         return self._beyond >= self.patience, value, threshold
 
+    def finish(self) -> tuple[bool, float, float]:
+        """(flag, signal, threshold) when the execution has ended; only detectors that
+        judge the whole execution (``end_state``) can flag here."""
+        return False, float("nan"), float("nan")
+
     def flags(self, trace: Trace) -> np.ndarray:
-        """Offline: the flag of every sample of one execution's trace."""
+        """Offline: the flag of every sample of one execution's trace (a flag of
+        ``finish()`` goes on the last ready sample)."""
         self.reset()
         out = np.zeros(len(trace.loglik), dtype=bool)
         for t in range(len(out)):
             ready = trace.state[t] >= 0
             out[t] = self.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
                                  ready)[0]
+        ready = np.flatnonzero(trace.state >= 0)
+        if ready.size and self.finish()[0]:
+            out[ready[-1]] = True
         self.reset()
         return out
 
@@ -526,8 +543,65 @@ class LogLikelihoodDerivative(LogLikelihoodThreshold):
         return out
 
 
+@_register
+class EndStateThreshold(Detector):
+    """Flags an execution whose last filtered state z_T is one that at most a share
+    ``false_alarm`` of the nominal calibration executions ended in (with the default
+    0.01 and tens of executions: one that none ended in). Per sample it never flags; its
+    signal is the share of the current state (what the end would score now). The
+    threshold rule does not apply: the share itself is the calibrated probability.
+
+    State numbers are the fitted model's own (another fit numbers its states otherwise),
+    so it is fitted on traces of the model it runs with (``own_traces``)."""
+    name = "end_state"
+    own_traces = True
+
+    def fit(self, traces: list[Trace]) -> "EndStateThreshold":
+        traces = _ready(self, traces)
+        ends = [int(t.state[t.state >= 0][-1]) for t in traces if np.any(t.state >= 0)]
+        counts = np.bincount(ends, minlength=max(max(ends) + 1, 1))
+        self.shares_ = counts / counts.sum()
+        self._last = -1
+        return self
+
+    def share(self, state: int) -> float:
+        return float(self.shares_[state]) if 0 <= state < len(self.shares_) else 0.0
+
+    def reset(self) -> None:
+        super().reset()
+        self._last = -1
+
+    def update(self, loglik, increment, state, ready=True):
+        self._index += 1
+        if not ready:
+            return False, float("nan"), float("nan")
+        self._last = int(state)
+        return False, self.share(self._last), self.false_alarm
+
+    def signal_and_threshold(self, index, loglik, increment, state):
+        return self.share(int(state)), self.false_alarm
+
+    def finish(self) -> tuple[bool, float, float]:
+        if self._last < 0:
+            return False, float("nan"), float("nan")
+        share = self.share(self._last)
+        return share < self.false_alarm, share, self.false_alarm
+
+    def _state(self) -> dict:
+        return {"shares": self.shares_.tolist()}
+
+    @classmethod
+    def _restore(cls, data: dict) -> "EndStateThreshold":
+        out = cls(**cls._params(data))
+        out._restore_fit(data)
+        out.shares_ = np.asarray(data["shares"], dtype=float)
+        out._last = -1
+        return out
+
+
 def make_detector(name: str, **params) -> Detector:
-    """A fresh detector by name: loglik, loglik_derivative, gradient, hidden_state."""
+    """A fresh detector by name: loglik, loglik_derivative, gradient, hidden_state,
+    end_state."""
     if name not in DETECTORS:
         raise ValueError(f"unknown detection method {name!r} (known: {sorted(DETECTORS)})")
     return DETECTORS[name](**params)

@@ -24,7 +24,7 @@ from sklearn.model_selection import KFold
 from smach_introspection.models.base import HMMBase
 
 from .identification import SkillIdentifier, score_identification, summarise
-from .introspector import SkillIntrospector
+from .introspector import LEVEL, LevelWatch, SkillIntrospector
 from .scoring import score_execution, tally
 
 LOG = logging.getLogger(__name__)
@@ -84,11 +84,15 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        methods: list[str], folds: int = 3, seed: int = 0,
                        tolerance: float = 1.0, calibration_folds: int = 3,
                        scaler_factory: Callable | None = None, n_jobs: int = 1,
-                       keep_traces: list | None = None) -> dict:
+                       keep_traces: list | None = None, level: LevelWatch | None = None) -> dict:
     """Per skill, k-fold over its nominal and its anomalous executions; one result per
     detection method (all methods share the fitted models of a fold). A method
     ``"a+b"`` flags a sample when detector a or b does (each calibrated on its own).
+    With a ``level`` watch, ``level.<name>`` names one of its detectors and ``level``
+    all of them (``"gradient+level"``: the main gradient or any level detector).
     ``keep_traces`` (a list) receives a ``HeldOutTrace`` per held-out execution."""
+    if level is None and any(_is_level(p) for m in methods for p in m.split("+")):
+        raise ValueError("level detectors asked for without a level watch")
     jobs = []
     by_run = _run_folds(data, folds, seed)
     for skill, item in data.items():
@@ -114,7 +118,7 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
             jobs.append((skill, train, held, anomalous, seed * 1000 + f))
     results = Parallel(n_jobs=n_jobs)(
         delayed(_detect_fold)(skill, train, held, anomalous, estimator, methods, tolerance,
-                              calibration_folds, scaler_factory, fold_seed)
+                              calibration_folds, scaler_factory, fold_seed, level)
         for skill, train, held, anomalous, fold_seed in jobs)
     out = {}
     for method in methods:
@@ -135,23 +139,34 @@ class HeldOutTrace:
     thresholds: dict[str, np.ndarray]
 
 
+def _is_level(component: str) -> bool:
+    return component == LEVEL or component.startswith(LEVEL + ".")
+
+
 def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
-                 calibration_folds, scaler_factory, seed):
+                 calibration_folds, scaler_factory, seed, level=None):
     from .detectors import LogLikelihoodThreshold, Trace
 
     scaler = _fit_scaler(scaler_factory, [e.features for e in train])
     components = list(dict.fromkeys(part for m in methods for part in m.split("+")))
-    intro = SkillIntrospector(estimator, {m: {} for m in components},
-                              calibration_folds=calibration_folds, random_state=seed)
-    intro.fit([scaler(e.features) for e in train])
+    main = [c for c in components if not _is_level(c)] or ["gradient"]
+    intro = SkillIntrospector(estimator, {m: {} for m in main},
+                              calibration_folds=calibration_folds, random_state=seed,
+                              level=level)
+    runs = [e.run for e in train]
+    intro.fit([scaler(e.features) for e in train], groups=runs if all(runs) else None)
     reference = LogLikelihoodThreshold(c=0.0).fit(intro.calibration_traces_)
     outcomes, traces = {m: [] for m in methods}, []
     for execution in held + anomalous:
         features = scaler(execution.features)
         trace = Trace.of(intro.model_, features)
         flags = {m: d.flags(trace) for m, d in intro.detectors_.items()}
+        level_flags = intro.level_flags(features)
+        flags.update(level_flags)
+        if level_flags:
+            flags[LEVEL] = np.logical_or.reduce(list(level_flags.values()))
         for m in methods:
-            if "+" in m:
+            if m not in flags:
                 flags[m] = np.logical_or.reduce([flags[part] for part in m.split("+")])
         index = np.arange(len(trace.loglik))
         mean = np.array([reference.threshold_at(i) for i in index])     # c = 0: mu(t)

@@ -28,7 +28,9 @@ Events. Each detector raises at most one AnomalyEvent per execution: the first s
 it flags (``header.stamp`` = that sample's time, ``score``/``threshold`` = the
 detector's signal and threshold there, ``label`` "" until diagnosed). Later flags of the
 same detector in the same execution are counted only (``stats.repeat_flags``): an
-anomaly flags many consecutive samples, and the task reacts to the first one.
+anomaly flags many consecutive samples, and the task reacts to the first one. Detectors
+that judge how an execution ends (``end_state``, ``level.end_state``) raise theirs when
+the skill tag changes, stamped with the execution's last sample.
 
 Samples whose ``feature_names`` differ from the models' (another pipeline upstream),
 whose features have the wrong length or are not finite are skipped and counted, with a
@@ -116,6 +118,7 @@ class IntrospectionNode:
                             if s.identify else None)
         self._skill = ""
         self._monitor: Any = None
+        self._last_stamp: Any = None
         self._flagged: set[str] = set()
         self._identified: str | None = None
         self._warned: dict[str, float] = {}
@@ -133,25 +136,49 @@ class IntrospectionNode:
             self._warned[key] = now
             rospy.logwarn(f"introspection: {message}")
 
-    def _start_execution(self, skill: str) -> None:
+    def _end_execution(self) -> list[AnomalyEvent]:
+        """The end-of-execution verdicts of the execution that just ended."""
+        if self._monitor is None or self._last_stamp is None:
+            return []
+        return [self._publish(detector, signal, threshold, self._last_stamp)
+                for detector, (flagged, signal, threshold) in self._monitor.finish().items()
+                if flagged and detector not in self._flagged]
+
+    def _start_execution(self, skill: str) -> list[AnomalyEvent]:
+        events = self._end_execution()
         self._skill = skill
         self._flagged = set()
         self._monitor = None
+        self._last_stamp = None
         self._identified = None
         if self._identifier is not None:
             self._identifier.reset()
         if not skill:
-            return
+            return events
         intro = self.bundle.introspectors.get(skill)
         if intro is None:
             if skill not in self.stats.unknown_skills:
                 self.stats.unknown_skills.add(skill)
                 rospy.logwarn(f"introspection: no model for skill {skill!r} (models: "
                               f"{', '.join(self.bundle.skills)}): its samples are skipped")
-            return
+            return events
         self._monitor = intro.monitor()
         self.stats.executions += 1
         rospy.loginfo(f"introspection: monitoring {skill!r}")
+        return events
+
+    def _publish(self, detector: str, score: float, threshold: float, stamp: Any) -> AnomalyEvent:
+        self._flagged.add(detector)
+        event = AnomalyEvent(skill=self._skill, task_path=self.settings.task_path,
+                             detector=detector, score=float(score), threshold=float(threshold),
+                             label="", probability=0.0)
+        event.header.stamp = stamp
+        self._anomaly_pub.publish(event)
+        self.stats.events += 1
+        rospy.logwarn(f"introspection: {detector} flagged {self._skill!r} at "
+                      f"t={stamp.to_sec():.3f} s (score {event.score:.4g}, "
+                      f"threshold {event.threshold:.4g})")
+        return event
 
     def _on_sample(self, msg: MultimodalSample) -> None:
         with self._lock:
@@ -160,14 +187,13 @@ class IntrospectionNode:
     def step(self, msg: MultimodalSample) -> list[AnomalyEvent]:
         """Monitor one sample (call with the lock held or from one thread); returns the
         events it raised (already published)."""
-        if msg.skill != self._skill:
-            self._start_execution(msg.skill)
+        events = self._start_execution(msg.skill) if msg.skill != self._skill else []
         if not msg.skill:
             self.stats.idle += 1
-            return []
+            return events
         if self._monitor is None:
             self.stats.unknown_skill += 1
-            return []
+            return events
         if list(msg.feature_names) != self.feature_names:
             self.stats.bad_samples += 1
             self._warn("names", f"a sample's feature_names {list(msg.feature_names)[:3]}... are "
@@ -179,31 +205,21 @@ class IntrospectionNode:
             self.stats.bad_samples += 1
             self._warn("values", f"a sample with {x.size} features (expected {self._x.size}) or "
                        f"non-finite values: skipped ({self.stats.bad_samples} so far)")
-            return []
+            return events
         self.stats.samples += 1
         step = self._monitor.step(x)
+        self._last_stamp = msg.header.stamp
         self._loglik_pub.publish(Float64(step.loglik if step.ready else math.nan))
         threshold = step.thresholds.get("loglik", math.nan)
         self._threshold_pub.publish(Float64(threshold))
-        events = []
         for detector, flagged in step.flags.items():
             if not flagged:
                 continue
             if detector in self._flagged:
                 self.stats.repeat_flags += 1
                 continue
-            self._flagged.add(detector)
-            event = AnomalyEvent(skill=self._skill, task_path=self.settings.task_path,
-                                 detector=detector, score=float(step.signals[detector]),
-                                 threshold=float(step.thresholds[detector]), label="",
-                                 probability=0.0)
-            event.header.stamp = msg.header.stamp
-            self._anomaly_pub.publish(event)
-            self.stats.events += 1
-            events.append(event)
-            rospy.logwarn(f"introspection: {detector} flagged {self._skill!r} at "
-                          f"t={msg.header.stamp.to_sec():.3f} s (score {event.score:.4g} < "
-                          f"threshold {event.threshold:.4g})")
+            events.append(self._publish(detector, step.signals[detector],
+                                        step.thresholds[detector], msg.header.stamp))
         if self._identifier is not None:
             identified = self._identifier.step(x)
             if identified is not None and identified != self._identified:
@@ -230,7 +246,7 @@ class IntrospectionNode:
 
 def main() -> int:
     def started(node, settings) -> str:
-        detectors = sorted({d for i in node.bundle.introspectors.values() for d in i.detectors_})
+        detectors = sorted({d for i in node.bundle.introspectors.values() for d in i.detector_names})
         return (f"skills {', '.join(node.bundle.skills)}; detectors {', '.join(detectors)}; "
                 f"events on {node.anomaly_topic}")
 
