@@ -3,11 +3,13 @@
 How to run: ``.venv/bin/python bench/introspection.py [--length N] [--skills S]``.
 
 Per sample of an 83-channel raw stream: the feature pipeline (the book's 18-D vector,
-the gripper width and the 7 external joint torques with their norm: 27-D, standardised), skill identification over S skill models stepped together (one
-``FilterBank``), and the running skill's monitor (its online filter and the gradient and
-hidden-state detectors). The skill models are sticky HDP-VAR(1)-HMMs (K = 5, the
-monitoring truncation of the book 4.6.3) fitted briefly on synthetic raw streams: their
-cost does not depend on how well they fit.
+the gripper width and the 7 external joint torques with their norm: 27-D,
+standardised), skill identification over S skill models stepped together (one
+``FilterBank``), and the running skill's monitor (its online filter with the gradient and
+hidden-state detectors, and its level watch: a sticky HDP-HMM on the gripper and tactile
+channels with its gradient and end-state detectors). The skill models are sticky
+HDP-VAR(1)-HMMs (K = 5, the monitoring truncation of the book 4.6.3) fitted briefly on
+synthetic raw streams: their cost does not depend on how well they fit.
 
 Peer, measured on the same samples in the same run: the same path written plainly —
 features by the vectorised ``transform`` on one row, one ``OnlineFilter`` per skill model
@@ -33,15 +35,17 @@ import numpy as np  # noqa: E402
 from smach_introspection.features import FeatureExtractor, FeaturePipeline  # noqa: E402
 from smach_introspection.features.raw import RAW_CHANNELS  # noqa: E402
 from smach_introspection.introspection.identification import SkillIdentifier  # noqa: E402
-from smach_introspection.introspection.introspector import SkillIntrospector  # noqa: E402
-from smach_introspection.models import StickyHDPVARHMM  # noqa: E402
+from smach_introspection.features.channel_sets import level_channels  # noqa: E402
+from smach_introspection.introspection.introspector import (  # noqa: E402
+    LevelWatch, SkillIntrospector)
+from smach_introspection.models import StickyHDPHMM, StickyHDPVARHMM  # noqa: E402
 
 CLOCK = time.perf_counter
 WINDOW = 1000
 
 
 def raw_stream(length: int, seed: int) -> np.ndarray:
-    """Smooth random raw frames (a random walk per channel), 76 channels."""
+    """Smooth random raw frames (a random walk per channel), every raw channel."""
     rng = np.random.default_rng(seed)
     steps = rng.normal(0.0, 0.05, (length, len(RAW_CHANNELS)))
     return np.cumsum(steps, axis=0) + rng.normal(0.0, 1.0, len(RAW_CHANNELS))
@@ -51,12 +55,14 @@ def build(n_skills: int, seed: int):
     pipeline = FeaturePipeline(FeatureExtractor())
     training = [raw_stream(300, seed + i) for i in range(6)]
     pipeline.fit(training)
+    level = LevelWatch(level_channels("auto", pipeline.feature_names),
+                       StickyHDPHMM(n_states=5, n_iter=20))
     introspectors = {}
     for s in range(n_skills):
         runs = [pipeline.transform(raw_stream(200, 100 * s + i)) for i in range(4)]
         introspectors[f"skill{s}"] = SkillIntrospector(
             StickyHDPVARHMM(n_states=5, n_iter=20), {"gradient": {}, "hidden_state": {}},
-            calibration_folds=0, random_state=s).fit(runs)
+            calibration_folds=0, random_state=s, level=level).fit(runs)
     return pipeline, introspectors
 
 
@@ -121,7 +127,9 @@ def main() -> int:
     plain(pipeline, introspectors)(stream[0])
     print(f"one core, {args.skills} skill models (sticky HDP-VAR(1)-HMM, K = 5, "
           f"d = {pipeline.n_features}), "
-          f"gradient + hidden-state detectors; first sample (compile or cache load) "
+          f"gradient + hidden-state detectors, level watch on "
+          f"{len(level_channels('auto', pipeline.feature_names))} channels; "
+          f"first sample (compile or cache load) "
           f"{(CLOCK() - t0) * 1e3:.0f} ms, excluded")
     cost = per_sample(lambda: ours(pipeline, introspectors), stream, args.repeats)
     peer = per_sample(lambda: plain(pipeline, introspectors), stream[:args.peer_samples],

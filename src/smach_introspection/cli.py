@@ -331,6 +331,12 @@ def _evaluate(args):
             arg("--skills", help="comma list of skills (default: every skill)"),
             arg("--detectors", default="gradient,hidden_state,loglik",
                 help="comma list of detectors (default: gradient,hidden_state,loglik)"),
+            arg("--level", default="auto", metavar="CHANNELS",
+                help="channels of the level watch (an order-0 model whose gradient and "
+                     "end_state detectors flag too), none, or auto (the gripper and tactile "
+                     "channels, if there are any; default)"),
+            arg("--level-model", default="shdp",
+                help="model family of the level watch (default: shdp)"),
             arg("--calibration-folds", type=int, default=3,
                 help="held-out folds for the thresholds; 0: training traces (default: 3)"),
             arg("--seed", type=int, default=0, help="seed of every fit (default: 0)"),

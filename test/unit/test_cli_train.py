@@ -64,9 +64,15 @@ def test_train_writes_a_bundle(dataset, tmp_path, capsys):
     assert bundle.skills == ["back", "reach"] and bundle.rate_hz == 100.0
     assert bundle.classes == ["bump", "stall"] and bundle.window == 0.2
     assert bundle.pipeline.input_channels == RAW_CHANNELS and bundle.pipeline.n_features == 27
+    watched = ["tactile.left.std", "tactile.right.std", "gripper.width"]
+    assert "level watch: " + ", ".join(watched) in printed
     for intro in bundle.introspectors.values():
         assert sorted(intro.detectors_) == ["gradient", "hidden_state", "loglik"]
+        assert intro.detector_names[3:] == ["level.gradient", "level.end_state"]
+        assert [bundle.feature_names[i] for i in intro.level_channels_] == watched
+        assert type(intro.level_.model_).__name__ == "StickyHDPHMM"
     meta = bundle.metadata
+    assert meta["level"] == {"channels": watched, "model": "shdp"}
     assert meta["model"] == "shdp-var" and meta["overrides"] == {"n_iter": 10}
     assert meta["skills"]["reach"] == {"nominal": 3, "samples": 240, "anomalous": 6}
     assert meta["diagnoser_windows"] == {"bump": 3, "stall": 3}
@@ -94,6 +100,8 @@ def test_train_pools_datasets_and_options(dataset, tmp_path, capsys):
     assert bundle.skills == ["reach"] and bundle.rate_hz == 50.0
     assert bundle.pipeline.n_features == 16
     assert list(bundle.introspectors["reach"].detectors_) == ["gradient"]
+    assert bundle.introspectors["reach"].level_ is None      # no gripper or tactile channel
+    assert "level watch: none" in capsys.readouterr().out
     assert bundle.metadata["skills"]["reach"]["nominal"] == 5
     assert bundle.metadata["diagnoser_windows"] == {"bump": 4, "stall": 3}
     assert type(bundle.introspectors["reach"].model_).__name__ == "GaussianHMM"
@@ -142,6 +150,8 @@ def test_clear_errors(dataset, tmp_path, capsys):
     _fails(capsys, [*data, "--skills", "juggle"], "no executions of skills ['juggle']")
     _fails(capsys, [*data, "--channels", "smell"], "smell")
     _fails(capsys, [*data, "--calibration-folds", "1"], "--calibration-folds")
+    _fails(capsys, [*data, "--level", "sonar"], "--level: channel spec item 'sonar'")
+    _fails(capsys, [*data, "--level-model", "nope"], "unknown model family 'nope'")
     notes = tmp_path / "notes"
     notes.mkdir()
     (notes / "keep.txt").write_text("mine")

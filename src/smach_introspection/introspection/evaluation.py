@@ -12,7 +12,6 @@ seed (a cell, objects, noise, tempo) no model of its fold was trained on.
 from __future__ import annotations
 
 import logging
-import re
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -22,6 +21,7 @@ from sklearn.base import clone
 from sklearn.model_selection import KFold
 
 from smach_introspection.models.base import HMMBase
+from smach_introspection.pipeline.dataset import recorded_run
 
 from .identification import SkillIdentifier, score_identification, summarise
 from .introspector import LEVEL, LevelWatch, SkillIntrospector
@@ -41,11 +41,7 @@ class Execution:
     @property
     def run(self) -> str:
         """The recorded run this execution belongs to ("" if its name does not say)."""
-        match = _RUN.match(self.name)
-        return match.group(1) if match else ""
-
-
-_RUN = re.compile(r"^(run\d+_seed\d+)_")
+        return recorded_run(self.name)
 
 
 @dataclass

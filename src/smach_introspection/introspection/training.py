@@ -6,8 +6,10 @@ From one or more datasets in the FORMAT.md layout (same columns), resampled to o
    the nominal executions of *all* skills, so that every skill model lives in one feature
    space and skill identification can compare their log-likelihoods;
 2. per skill with nominal executions, a SkillIntrospector (a model of the configured
-   family, detectors calibrated on held-out folds; default detectors gradient,
-   hidden_state and loglik);
+   family, detectors calibrated on held-out folds, over recorded runs when the trial
+   names say which run they come from; default detectors gradient, hidden_state and
+   loglik) with a level watch (``introspector.LevelWatch``: an order-0 model on the
+   gripper and tactile channels, if there are any; ``level``);
 3. if the anomalous executions give windows of at least two anomaly classes, an
    HMMDiagnoser on the +-``window`` s of scaled features around every labelled anomaly
    time (windows too close to an execution's start or end are skipped, with the reason);
@@ -50,6 +52,8 @@ class TrainConfig:
     channels: str = "all"
     skills: tuple[str, ...] | None = None
     detectors: tuple[str, ...] = DEFAULT_DETECTORS
+    level: str = "auto"          # channels of the level watch: auto, none or a channel spec
+    level_model: str = "shdp"    # its model family
     calibration_folds: int = 3
     seed: int = 0
     jobs: int = 1
@@ -97,6 +101,7 @@ class TrainReport:
     skipped_windows: list[tuple[str, str, float, str]] = field(default_factory=list)
     temperature: float | None = None
     seconds: float = 0.0
+    level: list[str] = field(default_factory=list)  # the level watch's channels
 
     def format(self) -> str:
         lines = [f"features: {len(self.feature_names)} at {self.rate_hz:g} Hz "
@@ -108,6 +113,8 @@ class TrainReport:
             lines.append("%-16s %7d %8d %9d %7s %8.1f  %s" % (
                 s.skill, s.nominal, s.samples, s.anomalous,
                 "-" if s.active_states is None else s.active_states, s.fit_seconds, shown))
+        lines.append(f"level watch: {', '.join(self.level)}" if self.level
+                     else "level watch: none")
         for skill, why in self.skipped_skills:
             lines.append(f"skipped skill {skill}: {why}")
         if self.skipped_trials:
@@ -134,13 +141,15 @@ class _Execution:
     raw: np.ndarray  # resampled raw columns (T, n_columns)
     times: np.ndarray
     anomalies: tuple[tuple[str, float], ...]  # real ones (not false_positive)
+    run: str = ""  # the recorded run (pipeline.dataset.recorded_run), "" if unknown
 
 
 def _load(config: TrainConfig) -> tuple[dict[str, list[_Execution]], tuple[str, ...], float,
                                         list[tuple[str, str]]]:
     """Every execution of every dataset, resampled; (by skill, columns, rate, skipped)."""
     from smach_introspection.features.resample import ResampleError, resample
-    from smach_introspection.pipeline.dataset import FALSE_POSITIVE, Dataset, DatasetError
+    from smach_introspection.pipeline.dataset import (
+        FALSE_POSITIVE, Dataset, DatasetError, recorded_run)
 
     opened = []
     for root in config.datasets:
@@ -175,7 +184,8 @@ def _load(config: TrainConfig) -> tuple[dict[str, list[_Execution]], tuple[str, 
                     continue
                 real = tuple((a.label, a.time) for a in trial.anomalies if a.label != FALSE_POSITIVE)
                 by_skill.setdefault(skill, []).append(
-                    _Execution(skill, name, grid.values, grid.times, real))
+                    _Execution(skill, name, grid.values, grid.times, real,
+                               recorded_run(trial.name)))
     if config.skills is not None:
         missing = sorted(set(config.skills) - set(by_skill))
         if missing:
@@ -188,14 +198,14 @@ def _load(config: TrainConfig) -> tuple[dict[str, list[_Execution]], tuple[str, 
 
 def train(config: TrainConfig) -> tuple[Any, TrainReport]:
     """Fit and save the bundle; returns (IntrospectionBundle, TrainReport)."""
-    from smach_introspection.features.channel_sets import ChannelSetError
+    from smach_introspection.features.channel_sets import ChannelSetError, level_channels
     from smach_introspection.features.extract import FeatureError, extractor_for
     from smach_introspection.features.feature_pipeline import FeaturePipeline
     from smach_introspection.features.scaling import Standardizer
     from smach_introspection.models.config import load_model_config
 
     from .classifiers import HMMDiagnoser
-    from .introspector import SkillIntrospector
+    from .introspector import LevelWatch, SkillIntrospector
     from .model_store import IntrospectionBundle, save_bundle
     from .windows import cut_window
 
@@ -203,6 +213,9 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
     try:
         family = load_model_config(config.model_config)
         estimator = family.make(config.model, **config.overrides)
+        level_estimator = family.make(config.level_model)
+        level_estimator.set_params(**{k: v for k, v in config.overrides.items()
+                                      if k in level_estimator.get_params()})
     except ValueError as error:
         raise TrainingError(str(error)) from None
     except KeyError as error:
@@ -227,7 +240,13 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
         pipeline.fit(all_nominal)
     except (ChannelSetError, FeatureError) as error:
         raise TrainingError(str(error)) from None
-    report = TrainReport(Path(config.out), rate, pipeline.feature_names, skipped_trials=skipped)
+    try:
+        watched = level_channels(config.level, pipeline.feature_names)
+    except ChannelSetError as error:
+        raise TrainingError(f"--level: {error}") from None
+    level = LevelWatch(watched, level_estimator) if watched else None
+    report = TrainReport(Path(config.out), rate, pipeline.feature_names, skipped_trials=skipped,
+                         level=[pipeline.feature_names[i] for i in watched])
     introspectors = {}
     for index, (skill, items) in enumerate(sorted(by_skill.items())):
         anomalous = len(items) - len(nominal[skill])
@@ -241,9 +260,10 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
         t0 = time.monotonic()
         intro = SkillIntrospector(estimator, {d: {} for d in config.detectors},
                                   calibration_folds=config.calibration_folds, n_jobs=config.jobs,
-                                  random_state=config.seed * 1000 + index)
+                                  random_state=config.seed * 1000 + index, level=level)
+        runs = [e.run for e in nominal[skill]]
         try:
-            intro.fit(sequences)
+            intro.fit(sequences, groups=runs if all(runs) else None)
         except (ValueError, TypeError) as error:
             hint = f" (check the --set values {config.overrides})" if config.overrides else ""
             raise TrainingError(f"skill {skill}: the model cannot be fitted: {error}{hint}") from None
@@ -288,6 +308,8 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
         "datasets": [str(Path(d).resolve()) for d in config.datasets], "model": config.model,
         "overrides": dict(config.overrides), "channels": config.channels,
         "detectors": list(config.detectors), "calibration_folds": config.calibration_folds,
+        "level": ({"channels": report.level, "model": config.level_model}
+                  if level is not None else None),
         "seed": config.seed,
         "skills": {s.skill: {"nominal": s.nominal, "samples": s.samples,
                              "anomalous": s.anomalous} for s in report.skills},
@@ -310,6 +332,8 @@ def _thresholds(intro: Any) -> dict[str, float]:
             out[name] = float(detector.default_)
         elif hasattr(detector, "mean_"):
             out[name] = float(detector.threshold_at(len(detector.mean_) - 1))
+    if getattr(intro, "level_", None) is not None:
+        out.update({f"level.{k}": v for k, v in _thresholds(intro.level_).items()})
     return out
 
 
@@ -345,6 +369,7 @@ def run_cli(args: Any) -> int:
             rate_hz=args.rate, window=args.window, channels=args.channels,
             skills=tuple(s.strip() for s in args.skills.split(",") if s.strip()) if args.skills else None,
             detectors=tuple(d.strip() for d in args.detectors.split(",") if d.strip()),
+            level=args.level, level_model=args.level_model,
             calibration_folds=args.calibration_folds, seed=args.seed, jobs=args.jobs)
         _, report = train(config)
     except (TrainingError, BundleError, FeatureFileError, FileNotFoundError) as error:

@@ -15,6 +15,7 @@ import io
 import json
 import logging
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +65,16 @@ class DatasetInfo:
              "features": list(self.features), "source": self.source},
             indent=1,
         )
+
+
+_RECORDED_RUN = re.compile(r"^(run\d+_seed\d+)_")
+
+
+def recorded_run(trial_name: str) -> str:
+    """The run a trial was recorded in, from the name ``record`` gives it
+    (``run<i>_seed<s>_<skill><k>`` -> ``run<i>_seed<s>``); "" for other names."""
+    match = _RECORDED_RUN.match(trial_name)
+    return match.group(1) if match else ""
 
 
 @dataclass(frozen=True)
