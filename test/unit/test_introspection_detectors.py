@@ -394,3 +394,16 @@ def test_calibration_folds_keep_groups_together(caplog):
     sequences = [np.random.default_rng(i).normal(size=(30, 2)) for i in range(6)]
     with pytest.raises(ValueError, match="one label per execution"):
         SkillIntrospector(StickyHDPVARHMM(n_states=3, n_iter=5)).fit(sequences, groups=["a"] * 5)
+
+
+def test_calibration_traces_score_held_out_but_number_states_as_the_final_model():
+    process = SwitchingVAR.random(n_modes=2, n_features=3, seed=4, noise_scale=0.3)
+    sequences = [process.sample_many(1, 120 + i, seed=20 + i)[0][0] for i in range(6)]
+    intro = SkillIntrospector(StickyHDPVARHMM(n_states=4, n_iter=30), {"hidden_state": {}},
+                              random_state=0).fit(sequences)
+    by_length = {len(s): s for s in sequences}
+    assert sorted(len(t.state) for t in intro.calibration_traces_) == sorted(by_length)
+    for trace in intro.calibration_traces_:
+        final = Trace.of(intro.model_, by_length[len(trace.state)])
+        np.testing.assert_array_equal(trace.state, final.state)
+        assert not np.allclose(trace.loglik[1:], final.loglik[1:])   # another fit's scores

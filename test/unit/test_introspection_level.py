@@ -143,3 +143,22 @@ def test_level_channels_none_auto_or_a_spec():
     assert level_channels("gripper", names) == (3,)
     with pytest.raises(ChannelSetError, match="sonar"):
         level_channels("sonar", names)
+
+
+def test_a_skill_that_keeps_the_watched_channels_still_is_not_watched(caplog):
+    caplog.set_level("INFO")
+    rng = np.random.default_rng(5)
+    still = [np.column_stack([s[:, 0], 1.0 + 1e-4 * rng.standard_normal(len(s))])
+             for s in _grasps(6, 0)]                   # an open, empty hand throughout
+    watch = LevelWatch((1,), StickyHDPHMM(n_states=3, n_iter=10))
+    intro = SkillIntrospector(StickyHDPVARHMM(n_states=3, n_iter=10), {"gradient": {}},
+                              level=watch).fit(still)
+    assert intro.level_ is None and intro.detector_names == ["gradient"]
+    assert intro.level_flags(still[0]) == {} and set(intro.flags(still[0])) == {"gradient"}
+    assert set(intro.monitor().finish()) == {"gradient"}
+    assert "keep channels [1] still" in caplog.text
+    moving = SkillIntrospector(StickyHDPVARHMM(n_states=3, n_iter=10), {"gradient": {}},
+                               level=watch).fit(_grasps(6, 0))
+    assert moving.level_ is not None
+    with pytest.raises(ValueError, match="min_spread"):
+        LevelWatch((1,), StickyHDPHMM(), min_spread=-1.0)

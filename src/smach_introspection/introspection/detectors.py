@@ -181,9 +181,6 @@ class Detector(ABC):
     ``false_alarm`` is the extreme rule's target probability that a nominal execution is
     flagged."""
     name = ""
-    #: Fitted on the traces of the very model it runs with, not on held-out traces of
-    #: other fits (for detectors that read state numbers, which differ between fits).
-    own_traces = False
 
     def __init__(self, patience: int = 1, rule: str = "extreme", false_alarm: float = 0.01):
         if patience < 1:
@@ -549,12 +546,8 @@ class EndStateThreshold(Detector):
     ``false_alarm`` of the nominal calibration executions ended in (with the default
     0.01 and tens of executions: one that none ended in). Per sample it never flags; its
     signal is the share of the current state (what the end would score now). The
-    threshold rule does not apply: the share itself is the calibrated probability.
-
-    State numbers are the fitted model's own (another fit numbers its states otherwise),
-    so it is fitted on traces of the model it runs with (``own_traces``)."""
+    threshold rule does not apply: the share itself is the calibrated probability."""
     name = "end_state"
-    own_traces = True
 
     def fit(self, traces: list[Trace]) -> "EndStateThreshold":
         traces = _ready(self, traces)

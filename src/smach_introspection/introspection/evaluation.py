@@ -86,11 +86,23 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
     ``"a+b"`` flags a sample when detector a or b does (each calibrated on its own).
     With a ``level`` watch, ``level.<name>`` names one of its detectors and ``level``
     all of them (``"gradient+level"``: the main gradient or any level detector).
-    ``keep_traces`` (a list) receives a ``HeldOutTrace`` per held-out execution."""
+    ``keep_traces`` (a list) receives a ``HeldOutTrace`` per held-out execution.
+
+    Folds over runs share one scaler per fold, fitted on the training runs' nominal
+    executions of every skill, as ``train`` fits one for all skills: a channel that a
+    skill keeps constant (an open, empty hand) is then not blown up to unit variance.
+    Folds over executions differ per skill, and so does their scaler."""
     if level is None and any(_is_level(p) for m in methods for p in m.split("+")):
         raise ValueError("level detectors asked for without a level watch")
     jobs = []
     by_run = _run_folds(data, folds, seed)
+    shared = {}
+    if by_run is not None:
+        for f in range(folds):
+            training = [e.features for item in data.values() for e in item.nominal
+                        if by_run[e.run] != f]
+            if training:
+                shared[f] = _fit_scaler(scaler_factory, training)
     for skill, item in data.items():
         if len(item.nominal) < 2:
             LOG.warning("skill %s: %d nominal executions, skipped (need 2)", skill,
@@ -111,11 +123,12 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
             held = [item.nominal[i] for i in test]
             anomalous = ([item.anomalous[i] for i in anomalous_folds[f]]
                          if f < len(anomalous_folds) else [])
-            jobs.append((skill, train, held, anomalous, seed * 1000 + f))
+            scaler = shared.get(f) or _fit_scaler(scaler_factory, [e.features for e in train])
+            jobs.append((skill, train, held, anomalous, seed * 1000 + f, scaler))
     results = Parallel(n_jobs=n_jobs)(
         delayed(_detect_fold)(skill, train, held, anomalous, estimator, methods, tolerance,
-                              calibration_folds, scaler_factory, fold_seed, level)
-        for skill, train, held, anomalous, fold_seed in jobs)
+                              calibration_folds, scaler, fold_seed, level)
+        for skill, train, held, anomalous, fold_seed, scaler in jobs)
     out = {}
     for method in methods:
         out[method] = tally(o for fold, _ in results for o in fold[method])
@@ -140,10 +153,9 @@ def _is_level(component: str) -> bool:
 
 
 def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
-                 calibration_folds, scaler_factory, seed, level=None):
+                 calibration_folds, scaler, seed, level=None):
     from .detectors import LogLikelihoodThreshold, Trace
 
-    scaler = _fit_scaler(scaler_factory, [e.features for e in train])
     components = list(dict.fromkeys(part for m in methods for part in m.split("+")))
     main = [c for c in components if not _is_level(c)] or ["gradient"]
     intro = SkillIntrospector(estimator, {m: {} for m in main},
@@ -157,9 +169,10 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
         features = scaler(execution.features)
         trace = Trace.of(intro.model_, features)
         flags = {m: d.flags(trace) for m, d in intro.detectors_.items()}
-        level_flags = intro.level_flags(features)
-        flags.update(level_flags)
-        if level_flags:
+        if level is not None:   # a skill the watch does not follow: it never flags
+            level_flags = intro.level_flags(features) or {
+                f"{LEVEL}.{d}": np.zeros(len(features), dtype=bool) for d in level.detectors}
+            flags.update(level_flags)
             flags[LEVEL] = np.logical_or.reduce(list(level_flags.values()))
         for m in methods:
             if m not in flags:

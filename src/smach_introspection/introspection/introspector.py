@@ -6,7 +6,10 @@ nominal execution scores lower and gets flagged. ``SkillIntrospector.fit`` there
 splits the nominal executions into folds, fits a model on all but one fold and records
 the filter traces of the held-out fold (as the book's Alg. 1 does for model selection),
 fits the detectors on those held-out traces, and finally fits the model used at run time
-on all executions.
+on all executions. The held-out traces keep their fold model's log-likelihoods but take
+their hidden states from the final model's filter: another fit numbers its states
+otherwise, and the detectors that read states (hidden_state's per-state thresholds,
+end_state's end states) run with the final model.
 
 A ``LevelWatch`` adds a second, order-0 model (a sticky HDP-HMM) on a few channels
 whose *level* matters: the gripper's opening and the tactile pads. The VAR model
@@ -43,16 +46,25 @@ LEVEL_DETECTORS: tuple[str, ...] = ("gradient", "end_state")
 @dataclass(frozen=True)
 class LevelWatch:
     """The level watch of a skill: ``channels`` are columns of the skill's feature
-    vector, ``estimator`` an order-0 model family, ``detectors`` its detectors."""
+    vector, ``estimator`` an order-0 model family, ``detectors`` its detectors.
+
+    A skill whose nominal executions keep every watched channel still (standard
+    deviation below ``min_spread``, in the units of features standardised over all
+    skills, as ``train`` and ``evaluate`` do: the hand open and empty throughout, as in
+    home or retract) is not watched: there is no level to keep, and standardised sensor
+    noise would only raise false alarms."""
     channels: tuple[int, ...]
     estimator: HMMBase
     detectors: tuple[str, ...] = LEVEL_DETECTORS
+    min_spread: float = 0.05
 
     def __post_init__(self) -> None:
         if not self.channels or any(int(c) < 0 for c in self.channels):
             raise ValueError(f"a level watch needs channel indices >= 0, got {self.channels!r}")
         if not self.detectors:
             raise ValueError("a level watch needs at least one detector")
+        if not self.min_spread >= 0:
+            raise ValueError(f"min_spread must be >= 0, got {self.min_spread!r}")
 
 
 @dataclass(frozen=True)
@@ -113,12 +125,18 @@ class SkillIntrospector:
             if channels.max() >= sequences[0].shape[1]:
                 raise ValueError(f"level watch channels {channels.tolist()} beyond the "
                                  f"{sequences[0].shape[1]} features")
-            seed = None if self.random_state is None else self.random_state + 1
-            self.level_ = SkillIntrospector(
-                self.level.estimator, {d: {} for d in self.level.detectors},
-                self.calibration_folds, self.n_jobs, seed).fit([s[:, channels] for s in sequences],
-                                                                groups)
-            self.level_channels_ = channels
+            spread = np.concatenate([s[:, channels] for s in sequences]).std(axis=0)
+            if spread.max() < self.level.min_spread:
+                LOG.info("level watch: the nominal executions keep channels %s still "
+                         "(spread %.3g < %g): not watched", channels.tolist(), spread.max(),
+                         self.level.min_spread)
+            else:
+                seed = None if self.random_state is None else self.random_state + 1
+                self.level_ = SkillIntrospector(
+                    self.level.estimator, {d: {} for d in self.level.detectors},
+                    self.calibration_folds, self.n_jobs, seed).fit(
+                        [s[:, channels] for s in sequences], groups)
+                self.level_channels_ = channels
         folds = min(self.calibration_folds, len(sequences))
         rng = np.random.default_rng(self.random_state)
         if folds >= 2:
@@ -132,21 +150,19 @@ class SkillIntrospector:
             traces = Parallel(n_jobs=self.n_jobs)(
                 delayed(_held_out_traces)(self.estimator, train, test, seed)
                 for train, test, seed in jobs)
-            self.calibration_traces_ = [t for fold in traces for t in fold]
             self.model_ = _fit(self.estimator, sequences, int(rng.integers(2**31)))
+            held_out = [sequences[i] for part in parts for i in part]
+            self.calibration_traces_ = [
+                Trace(t.loglik, t.increment, Trace.of(self.model_, s).state)
+                for t, s in zip((t for fold in traces for t in fold), held_out)]
         else:
             if self.calibration_folds not in (0, 1):
                 LOG.warning("only %d nominal executions: thresholds from training traces",
                             len(sequences))
             self.model_ = _fit(self.estimator, sequences, int(rng.integers(2**31)))
             self.calibration_traces_ = [Trace.of(self.model_, s) for s in sequences]
-        self.detectors_ = {name: make_detector(name, **params) for name, params in
-                           self.detectors.items()}
-        own = None
-        for detector in self.detectors_.values():
-            if detector.own_traces and own is None:
-                own = [Trace.of(self.model_, s) for s in sequences]
-            detector.fit(own if detector.own_traces else self.calibration_traces_)
+        self.detectors_ = {name: make_detector(name, **params).fit(self.calibration_traces_)
+                           for name, params in self.detectors.items()}
         return self
 
     def monitor(self) -> "SkillMonitor":
