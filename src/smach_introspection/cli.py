@@ -337,13 +337,16 @@ def _evaluate(args):
                      "channels, if there are any; default)"),
             arg("--level-model", default="shdp",
                 help="model family of the level watch (default: shdp)"),
+            arg("--diagnoser", default="features", choices=["features", "hmm"],
+                help="features: the window-feature ensemble (default); hmm: one HMM per "
+                     "anomaly class (book Alg. 1)"),
             arg("--calibration-folds", type=int, default=3,
                 help="held-out folds for the thresholds; 0: training traces (default: 3)"),
             arg("--seed", type=int, default=0, help="seed of every fit (default: 0)"),
             arg("--jobs", type=int, default=1, help="parallel calibration folds (default: 1)"),
             description="Fit one feature pipeline (one scaler) on the nominal executions of all "
                         "skills, one model with calibrated detectors per skill and, when the "
-                        "anomalous executions give windows of at least two classes, an HMM "
+                        "anomalous executions give windows of at least two classes, a "
                         "diagnoser on +-window s around the labelled anomalies; write them as "
                         "one bundle (introspection/model_store.py) for the ROS nodes.")
 def _train(args):

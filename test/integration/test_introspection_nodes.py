@@ -130,7 +130,7 @@ def trained(tmp_path_factory):
          "--out", str(root / "models"), *TRAIN_ARGS],
         capture_output=True, text=True, timeout=300, cwd=REPO)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "diagnoser: HMM per class" in out.stdout, out.stdout
+    assert "diagnoser: window-feature ensemble" in out.stdout, out.stdout
     print(f"recorded {counts} + {NOMINAL_RUNS} nominal runs in {recorded:.1f} s, trained in "
           f"{time.monotonic() - started - recorded:.1f} s:\n{out.stdout}")
     return root / "models", root / "dataset"

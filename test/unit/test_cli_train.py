@@ -57,7 +57,7 @@ def test_train_writes_a_bundle(dataset, tmp_path, capsys):
     assert main(["train", "--dataset", str(dataset), "--out", str(out), *FAST]) == 0
     printed = capsys.readouterr().out
     assert "features: 27 at 100 Hz" in printed
-    assert "diagnoser: HMM per class on +-window windows: bump 3, stall 3" in printed
+    assert "diagnoser: window-feature ensemble on +-window windows: bump 3, stall 3" in printed
     lines = {line.split()[0]: line.split() for line in printed.splitlines() if line.split()}
     assert lines["reach"][1:4] == ["3", "240", "6"] and lines["back"][1:4] == ["3", "240", "0"]
     bundle = load_bundle(out)
@@ -73,6 +73,7 @@ def test_train_writes_a_bundle(dataset, tmp_path, capsys):
         assert type(intro.level_.model_).__name__ == "StickyHDPHMM"
     meta = bundle.metadata
     assert meta["level"] == {"channels": watched, "model": "shdp"}
+    assert type(bundle.diagnoser).__name__ == "FeatureDiagnoser" and meta["diagnoser"] == "features"
     assert meta["model"] == "shdp-var" and meta["overrides"] == {"n_iter": 10}
     assert meta["skills"]["reach"] == {"nominal": 3, "samples": 240, "anomalous": 6}
     assert meta["diagnoser_windows"] == {"bump": 3, "stall": 3}
@@ -94,7 +95,8 @@ def test_train_pools_datasets_and_options(dataset, tmp_path, capsys):
     out = tmp_path / "models"
     code = main(["train", "--dataset", str(dataset), "--dataset", str(second), "--out", str(out),
                  "--skills", "reach", "--detectors", "gradient", "--channels", "wrench+twist",
-                 "--rate", "50", "--model", "hmm", "--set", "n_iter=5", "--window", "0.2"])
+                 "--rate", "50", "--model", "hmm", "--set", "n_iter=5", "--window", "0.2",
+                 "--diagnoser", "hmm"])
     assert code == 0, capsys.readouterr().err
     bundle = load_bundle(out)
     assert bundle.skills == ["reach"] and bundle.rate_hz == 50.0
@@ -105,6 +107,8 @@ def test_train_pools_datasets_and_options(dataset, tmp_path, capsys):
     assert bundle.metadata["skills"]["reach"]["nominal"] == 5
     assert bundle.metadata["diagnoser_windows"] == {"bump": 4, "stall": 3}
     assert type(bundle.introspectors["reach"].model_).__name__ == "GaussianHMM"
+    assert type(bundle.diagnoser).__name__ == "HMMDiagnoser"
+    assert bundle.metadata["diagnoser"] == "hmm"
     # training again replaces the bundle
     assert main(["train", "--dataset", str(dataset), "--out", str(out), *FAST]) == 0
     assert load_bundle(out).skills == ["back", "reach"]

@@ -6,12 +6,13 @@ import json
 
 import numpy as np
 import pytest
+from sklearn.linear_model import LogisticRegression
 
 from smach_introspection.features.extract import ColumnSelector
 from smach_introspection.features.feature_pipeline import FeaturePipeline
 from smach_introspection.features.scaling import Standardizer
 from smach_introspection.introspection import model_store
-from smach_introspection.introspection.classifiers import HMMDiagnoser
+from smach_introspection.introspection.classifiers import FeatureDiagnoser, HMMDiagnoser
 from smach_introspection.introspection.introspector import SkillIntrospector
 from smach_introspection.introspection.model_store import (BundleError, IntrospectionBundle,
                                                            load_bundle, load_diagnoser,
@@ -212,3 +213,46 @@ def test_a_bundle_checks_its_parts(bundle):
         IntrospectionBundle(narrow, bundle.introspectors)
     with pytest.raises(BundleError, match="not fitted"):
         IntrospectionBundle(bundle.pipeline, {"x": SkillIntrospector(StickyHDPVARHMM())})
+
+
+class _Homemade(LogisticRegression):
+    """A classifier type no bundle trusts."""
+
+
+def _feature_diagnoser(classifier="ensemble"):
+    rng = np.random.default_rng(3)
+    windows = [_window(rng, k) for k in ("spike", "ramp") * 6]
+    return FeatureDiagnoser(classifier, k=10, random_state=0).fit(
+        windows, np.array(["spike", "ramp"] * 6)), windows
+
+
+def test_a_feature_diagnoser_is_saved_with_skops_and_loaded_with_trusted_types(bundle, tmp_path):
+    diagnoser, windows = _feature_diagnoser()
+    path = save_diagnoser(diagnoser, tmp_path / "d")
+    meta = json.loads(path.read_text())
+    assert meta["kind"] == "features" and meta["channels"] == 3
+    assert meta["classes"] == ["ramp", "spike"] and (tmp_path / "d" / "diagnoser.skops").is_file()
+    loaded = load_diagnoser(tmp_path / "d")
+    assert isinstance(loaded, FeatureDiagnoser)
+    np.testing.assert_allclose(loaded.predict_proba(windows), diagnoser.predict_proba(windows))
+    # in a bundle: the round trip and the checksums cover it
+    with_features = IntrospectionBundle(bundle.pipeline, bundle.introspectors, diagnoser, 1.0)
+    save_bundle(with_features, tmp_path / "m")
+    again = load_bundle(tmp_path / "m").diagnoser
+    np.testing.assert_allclose(again.predict_proba(windows), diagnoser.predict_proba(windows))
+    for key, value, message in (("classes", ["ramp", "other"], "has classes"),
+                                ("channels", 4, "reads 3 channels"),
+                                ("file", "../diagnoser.skops", "plain name"),
+                                ("kind", "oracle", "unknown diagnoser kind")):
+        path.write_text(json.dumps({**meta, key: value}))
+        with pytest.raises(BundleError, match=message):
+            load_diagnoser(tmp_path / "d")
+    path.write_text(json.dumps(meta))
+    blob = tmp_path / "d" / "diagnoser.skops"
+    blob.write_bytes(blob.read_bytes()[:1000])                         # damaged
+    with pytest.raises(BundleError, match="cannot be loaded"):
+        load_diagnoser(tmp_path / "d")
+    homemade, _ = _feature_diagnoser(_Homemade(max_iter=500))
+    save_diagnoser(homemade, tmp_path / "h")
+    with pytest.raises(BundleError, match="Untrusted"):
+        load_diagnoser(tmp_path / "h")

@@ -4,16 +4,22 @@
     save_bundle(bundle, "models/kitting")
     bundle = load_bundle("models/kitting")
 
-Layout of the bundle directory (JSON + ``.npz`` only; nothing is pickled or evaluated)::
+Layout of the bundle directory (JSON, ``.npz`` and, for a window-feature diagnoser, one
+skops file; nothing is pickled or evaluated)::
 
     bundle.json                 the manifest, written last: format, version, rate, window,
                                 feature names, which file is what, a SHA-256 of every file
     features.json               the FeaturePipeline (extractor, channels, fitted scaler)
     skills/<name>.json          one SkillIntrospector per skill (its detectors) ...
     skills/<name>.model.json    ... and its model (models.persistence: .json + .npz)
-    diagnoser/diagnoser.json    the HMMDiagnoser: classes, temperature, standardisation,
-                                constructor parameters, one model file per class
-    diagnoser/class_<i>.json    the model of class i (models.persistence: .json + .npz)
+    diagnoser/diagnoser.json    the diagnoser's kind ("hmm" or "features") and classes;
+                                hmm: temperature, standardisation, constructor
+                                parameters, one model file per class
+    diagnoser/class_<i>.json    hmm: the model of class i (models.persistence: .json + .npz)
+    diagnoser/diagnoser.skops   features: the fitted FeatureDiagnoser in skops.io's format,
+                                which rebuilds objects from a schema, not by unpickling,
+                                and only of the types in ``SKOPS_TRUSTED`` (plus the
+                                scikit-learn and numpy types skops trusts itself)
 
 Saving is atomic as a whole: the bundle is written into a fresh staging directory beside
 the target, which then replaces the target by renames (a crash leaves the old bundle or
@@ -46,7 +52,7 @@ from smach_introspection.features.scaling import FeatureFileError
 from smach_introspection.models.persistence import MODEL_CLASSES, ModelFileError, load_model, save_model
 from smach_introspection.storage import atomic_write
 
-from .classifiers import HMMDiagnoser
+from .classifiers import FeatureDiagnoser, HMMDiagnoser
 from .identification import SkillIdentifier
 from .introspector import SkillIntrospector
 
@@ -62,6 +68,20 @@ _SAFE_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,99}$")
 # HMMDiagnoser constructor parameters kept in diagnoser.json (``estimator`` separately)
 _DIAGNOSER_PARAMS = ("n_states", "n_iter", "order", "selection", "standardize", "calibration",
                      "calibration_folds", "random_state")
+
+
+FEATURE_DIAGNOSER_FILE = "diagnoser.skops"
+#: The types a saved FeatureDiagnoser is made of, beyond what skops trusts by default.
+SKOPS_TRUSTED = (
+    "smach_introspection.introspection.classifiers.FeatureDiagnoser",
+    "smach_introspection.introspection.window_features.RelevanceSelector",
+    "smach_introspection.introspection.window_features.WindowFeatures",
+    "sklearn.calibration._CalibratedClassifier",
+    "sklearn.calibration._TemperatureScaling",
+    "sklearn.model_selection._split.StratifiedKFold",
+    "sklearn.tree._tree.Tree",
+    "sklearn.utils._bunch.Bunch",
+)
 
 
 class BundleError(ValueError):
@@ -95,10 +115,9 @@ class IntrospectionBundle:
                 raise BundleError(f"skill {skill!r}: its model has {model.n_features_in_} "
                                   f"features, the pipeline gives {self.pipeline.n_features}")
         if self.diagnoser is not None:
-            if not hasattr(self.diagnoser, "models_"):
-                raise BundleError("the diagnoser is not fitted")
-            if len(self.diagnoser.mean_) != self.pipeline.n_features:
-                raise BundleError(f"the diagnoser has {len(self.diagnoser.mean_)} channels, the "
+            channels = _diagnoser_channels(self.diagnoser)
+            if channels != self.pipeline.n_features:
+                raise BundleError(f"the diagnoser has {channels} channels, the "
                                   f"pipeline gives {self.pipeline.n_features}")
             if self.window is None or not (math.isfinite(self.window) and self.window > 0):
                 raise BundleError(f"a diagnoser needs its window (s > 0), got {self.window!r}")
@@ -126,6 +145,18 @@ class IntrospectionBundle:
 
 
 # --- the diagnoser ---------------------------------------------------------------------------
+def _diagnoser_channels(diagnoser: Any) -> int:
+    """How many feature channels a fitted diagnoser's windows have."""
+    if isinstance(diagnoser, HMMDiagnoser) and hasattr(diagnoser, "models_"):
+        return len(diagnoser.mean_)
+    if isinstance(diagnoser, FeatureDiagnoser) and hasattr(diagnoser, "model_"):
+        if diagnoser.features_ is not None:
+            return int(diagnoser.features_.n_channels_)
+        raise BundleError("a knn_dtw diagnoser (raw windows) cannot be stored in a bundle")
+    raise BundleError(f"the diagnoser ({type(diagnoser).__name__}) is not fitted, or not an "
+                      f"HMMDiagnoser or FeatureDiagnoser")
+
+
 def _plain(value: Any, where: str) -> Any:
     """``value`` as JSON (tuples tagged as {"__tuple__": [...]}, like models.persistence)."""
     if isinstance(value, (np.integer, np.floating, np.bool_)):
@@ -153,12 +184,21 @@ def _unplain(value: Any) -> Any:
     return value
 
 
-def save_diagnoser(diagnoser: HMMDiagnoser, directory: str | Path) -> Path:
-    """Write a fitted HMMDiagnoser into ``directory``: one model per class
-    (``class_<i>.json/.npz``) and ``diagnoser.json`` (last). Returns its path."""
-    if not hasattr(diagnoser, "models_"):
-        raise BundleError("the diagnoser is not fitted")
+def save_diagnoser(diagnoser: HMMDiagnoser | FeatureDiagnoser, directory: str | Path) -> Path:
+    """Write a fitted diagnoser into ``directory``: an HMMDiagnoser as one model per
+    class (``class_<i>.json/.npz``), a FeatureDiagnoser as ``diagnoser.skops``; then
+    ``diagnoser.json`` (last). Returns its path."""
+    channels = _diagnoser_channels(diagnoser)
     directory = Path(directory)
+    if isinstance(diagnoser, FeatureDiagnoser):
+        import skops.io
+
+        atomic_write(directory / FEATURE_DIAGNOSER_FILE, skops.io.dumps(diagnoser))
+        meta = {"format": DIAGNOSER_FORMAT, "version": DIAGNOSER_VERSION,
+                "library_version": __version__, "kind": "features",
+                "classes": [str(c) for c in diagnoser.classes_], "channels": channels,
+                "file": FEATURE_DIAGNOSER_FILE}
+        return atomic_write(directory / "diagnoser.json", json.dumps(meta, indent=1) + "\n")
     classes = [str(c) for c in diagnoser.classes_]
     models = {}
     for i, label in enumerate(diagnoser.classes_):
@@ -168,7 +208,7 @@ def save_diagnoser(diagnoser: HMMDiagnoser, directory: str | Path) -> Path:
     estimator = diagnoser.estimator
     meta = {
         "format": DIAGNOSER_FORMAT, "version": DIAGNOSER_VERSION, "library_version": __version__,
-        "classes": classes, "models": models,
+        "kind": "hmm", "classes": classes, "models": models,
         "temperature": float(diagnoser.temperature_), "calibrated": bool(diagnoser.calibrated_),
         "mean": np.asarray(diagnoser.mean_, dtype=float).tolist(),
         "scale": np.asarray(diagnoser.scale_, dtype=float).tolist(),
@@ -181,7 +221,7 @@ def save_diagnoser(diagnoser: HMMDiagnoser, directory: str | Path) -> Path:
     return atomic_write(directory / "diagnoser.json", json.dumps(meta, indent=1) + "\n")
 
 
-def load_diagnoser(path: str | Path) -> HMMDiagnoser:
+def load_diagnoser(path: str | Path) -> HMMDiagnoser | FeatureDiagnoser:
     """Read a diagnoser written by :func:`save_diagnoser` (``path``: its directory or its
     ``diagnoser.json``); BundleError says what is wrong."""
     path = Path(path)
@@ -192,10 +232,16 @@ def load_diagnoser(path: str | Path) -> HMMDiagnoser:
     if meta.get("version") != DIAGNOSER_VERSION:
         raise BundleError(f"{meta_path}: version {meta.get('version')!r} is not supported "
                           f"(reads {DIAGNOSER_VERSION}); retrain or upgrade")
-    classes, models = meta.get("classes"), meta.get("models")
+    classes = meta.get("classes")
     if not (isinstance(classes, list) and classes and all(isinstance(c, str) for c in classes)
             and len(set(classes)) == len(classes)):
         raise BundleError(f"{meta_path}: classes must be a non-empty list of distinct labels")
+    kind = meta.get("kind", "hmm")      # files written before "kind" hold an HMMDiagnoser
+    if kind == "features":
+        return _load_feature_diagnoser(meta_path, meta, classes)
+    if kind != "hmm":
+        raise BundleError(f"{meta_path}: unknown diagnoser kind {kind!r} (hmm, features)")
+    models = meta.get("models")
     if not isinstance(models, dict) or set(models) != set(classes):
         raise BundleError(f"{meta_path}: models must name one model file per class")
     try:
@@ -246,6 +292,30 @@ def load_diagnoser(path: str | Path) -> HMMDiagnoser:
     diagnoser.temperature_ = temperature
     diagnoser.calibrated_ = bool(meta.get("calibrated", False))
     diagnoser.mean_, diagnoser.scale_ = mean, scale
+    return diagnoser
+
+
+def _load_feature_diagnoser(meta_path: Path, meta: dict, classes: list[str]) -> FeatureDiagnoser:
+    import skops.io
+
+    name = meta.get("file")
+    if not isinstance(name, str) or not _SAFE_NAME.match(name):
+        raise BundleError(f"{meta_path}: the diagnoser file {name!r} must be a plain name beside it")
+    try:
+        diagnoser = skops.io.load(meta_path.with_name(name), trusted=list(SKOPS_TRUSTED))
+    except OSError as error:
+        raise BundleError(f"{meta_path}: cannot read {name} ({error})") from None
+    except Exception as error:  # skops: untrusted types, a damaged archive, ...
+        raise BundleError(f"{meta_path}: {name} cannot be loaded "
+                          f"({type(error).__name__}: {error})") from None
+    if not isinstance(diagnoser, FeatureDiagnoser) or not hasattr(diagnoser, "model_"):
+        raise BundleError(f"{meta_path}: {name} holds no fitted FeatureDiagnoser")
+    if [str(c) for c in diagnoser.classes_] != classes:
+        raise BundleError(f"{meta_path}: {name} has classes {list(diagnoser.classes_)}, "
+                          f"the file says {classes}")
+    if meta.get("channels") != _diagnoser_channels(diagnoser):
+        raise BundleError(f"{meta_path}: {name} reads {_diagnoser_channels(diagnoser)} channels, "
+                          f"the file says {meta.get('channels')!r}")
     return diagnoser
 
 

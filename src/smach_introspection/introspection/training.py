@@ -10,9 +10,12 @@ From one or more datasets in the FORMAT.md layout (same columns), resampled to o
    names say which run they come from; default detectors gradient, hidden_state and
    loglik) with a level watch (``introspector.LevelWatch``: an order-0 model on the
    gripper and tactile channels, if there are any; ``level``);
-3. if the anomalous executions give windows of at least two anomaly classes, an
-   HMMDiagnoser on the +-``window`` s of scaled features around every labelled anomaly
-   time (windows too close to an execution's start or end are skipped, with the reason);
+3. if the anomalous executions give windows of at least two anomaly classes, a
+   diagnoser on the +-``window`` s of scaled features around every labelled anomaly
+   time (windows too close to an execution's start or end are skipped, with the
+   reason): ``diagnoser="features"`` (default) the window-feature ensemble
+   (FeatureDiagnoser), the best of ``evaluate diagnosis`` (0.96 against 0.87 for the
+   HMMs on the simulated kitting set), or ``"hmm"`` one HMM per class (book Alg. 1);
 4. the bundle, written atomically (``model_store.save_bundle``).
 
 ``false_positive`` labels count as nominal (FORMAT.md). Everything is seeded.
@@ -32,6 +35,7 @@ LOG = logging.getLogger(__name__)
 
 DEFAULT_DETECTORS: tuple[str, ...] = ("gradient", "hidden_state", "loglik")
 MIN_SAMPLES = 5  # an execution shorter than this (after resampling) is skipped
+DIAGNOSER_KINDS = ("features", "hmm")
 
 
 class TrainingError(ValueError):
@@ -54,6 +58,7 @@ class TrainConfig:
     detectors: tuple[str, ...] = DEFAULT_DETECTORS
     level: str = "auto"          # channels of the level watch: auto, none or a channel spec
     level_model: str = "shdp"    # its model family
+    diagnoser: str = "features"  # features (window-feature ensemble) or hmm (one per class)
     calibration_folds: int = 3
     seed: int = 0
     jobs: int = 1
@@ -69,6 +74,9 @@ class TrainConfig:
             raise TrainingError("--calibration-folds must be 0 (training traces) or >= 2")
         if not self.detectors:
             raise TrainingError("give at least one detector")
+        if self.diagnoser not in DIAGNOSER_KINDS:
+            raise TrainingError(f"--diagnoser must be one of {', '.join(DIAGNOSER_KINDS)}, "
+                                f"got {self.diagnoser!r}")
         from .detectors import DETECTORS
         unknown = [d for d in self.detectors if d not in DETECTORS]
         if unknown:
@@ -123,7 +131,8 @@ class TrainReport:
                          + (" ..." if len(self.skipped_trials) > 5 else ""))
         if self.diagnoser_classes:
             counts = ", ".join(f"{c} {n}" for c, n in self.diagnoser_classes.items())
-            lines.append(f"diagnoser: HMM per class on +-window windows: {counts}"
+            kind = "HMM per class" if self.temperature else "window-feature ensemble"
+            lines.append(f"diagnoser: {kind} on +-window windows: {counts}"
                          + (f"; temperature {self.temperature:.3g}" if self.temperature else ""))
         if self.diagnoser_note:
             lines.append(f"diagnoser: {self.diagnoser_note}")
@@ -204,7 +213,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
     from smach_introspection.features.scaling import Standardizer
     from smach_introspection.models.config import load_model_config
 
-    from .classifiers import HMMDiagnoser
+    from .classifiers import FeatureDiagnoser, HMMDiagnoser
     from .introspector import LevelWatch, SkillIntrospector
     from .model_store import IntrospectionBundle, save_bundle
     from .windows import cut_window
@@ -293,12 +302,16 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
     classes = sorted(set(labels))
     report.diagnoser_classes = {c: labels.count(c) for c in classes}
     if len(classes) >= 2:
-        diagnoser = HMMDiagnoser(estimator=estimator, random_state=config.seed)
+        diagnoser = (HMMDiagnoser(estimator=estimator, random_state=config.seed)
+                     if config.diagnoser == "hmm" else
+                     FeatureDiagnoser("ensemble", channel_names=list(pipeline.feature_names),
+                                      random_state=config.seed))
         try:
             diagnoser.fit(windows, np.asarray(labels, dtype=str))
         except (ValueError, TypeError) as error:
             raise TrainingError(f"diagnoser: {error}") from None
-        report.temperature = float(diagnoser.temperature_)
+        if config.diagnoser == "hmm":
+            report.temperature = float(diagnoser.temperature_)
     else:
         report.diagnoser_note = (f"not trained: it needs windows of at least 2 anomaly classes, "
                                  f"found {classes or 'none'}"
@@ -313,6 +326,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
         "seed": config.seed,
         "skills": {s.skill: {"nominal": s.nominal, "samples": s.samples,
                              "anomalous": s.anomalous} for s in report.skills},
+        "diagnoser": config.diagnoser if diagnoser is not None else None,
         "diagnoser_windows": report.diagnoser_classes,
     }
     bundle = IntrospectionBundle(pipeline, introspectors, diagnoser,
@@ -369,7 +383,7 @@ def run_cli(args: Any) -> int:
             rate_hz=args.rate, window=args.window, channels=args.channels,
             skills=tuple(s.strip() for s in args.skills.split(",") if s.strip()) if args.skills else None,
             detectors=tuple(d.strip() for d in args.detectors.split(",") if d.strip()),
-            level=args.level, level_model=args.level_model,
+            level=args.level, level_model=args.level_model, diagnoser=args.diagnoser,
             calibration_folds=args.calibration_folds, seed=args.seed, jobs=args.jobs)
         _, report = train(config)
     except (TrainingError, BundleError, FeatureFileError, FileNotFoundError) as error:

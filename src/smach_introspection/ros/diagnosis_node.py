@@ -7,7 +7,7 @@ reads the window ``[anomaly_time - before, anomaly_time + after]`` of the featur
 multimodal node's), waiting for the part after the anomaly to arrive (at most ``after``
 + ``~timeout`` s of wall time), resamples it onto the grid the diagnoser was trained on
 (``round((before + after) * rate) + 1`` points) and classifies it with the bundle's
-HMMDiagnoser (one model for all skills: the features share one scaler). ``before`` and
+diagnoser (one for all skills: the features share one scaler). ``before`` and
 ``after`` both 0 mean the training window (+-``window`` of the bundle).
 
 Answers: the most probable label, its probability, and every label with its
