@@ -196,9 +196,9 @@ diagnosis: a window of features from --window s before to --after s after every
             arg("--smoothing", type=float, default=0.0,
                 help="identification by gradient: exponential smoothing factor in [0, 1) "
                      "of the increments (default: 0, the book's raw gradient)"),
-            arg("--window", type=float, default=1.0,
+            arg("--window", type=float, default=0.2,
                 help="diagnosis: seconds before (and, without --after, after) the anomaly "
-                     "time (default: 1.0)"),
+                     "time (default: 0.2)"),
             arg("--after", type=float,
                 help="diagnosis: seconds after the anomaly time (default: --window)"),
             arg("--augment", type=int, metavar="N",
@@ -325,8 +325,9 @@ def _evaluate(args):
             arg("--smoothing", type=float, default=0.0,
                 help="identification by gradient: exponential smoothing factor in [0, 1) "
                      "of the increments (default: 0, the book's raw gradient)"),
-            arg("--window", type=float, default=1.0,
-                help="diagnoser windows: seconds before and after each anomaly (default: 1.0)"),
+            arg("--window", type=float, default=0.2,
+                help="diagnoser windows: seconds before and after each anomaly (default: 0.2; "
+                     "a window must fit inside a skill execution)"),
             arg("--channels", default="all", help="channel set, e.g. wrench+twist (default: all)"),
             arg("--skills", help="comma list of skills (default: every skill)"),
             arg("--detectors", default="gradient,hidden_state,loglik",

@@ -315,7 +315,7 @@ def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | N
     return X, np.asarray(y, dtype=str), np.asarray(groups, dtype=str), skipped
 
 
-def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: float = 1.0,
+def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: float = 0.2,
                                folds: int = 5, seed: int = 0,
                                augment_min_count: int | None = None,
                                method_params: dict | None = None,

@@ -52,7 +52,10 @@ class TrainConfig:
     overrides: dict[str, Any] = field(default_factory=dict)
     model_config: Path | None = None
     rate_hz: float | None = None  # None: the datasets' rate
-    window: float = 1.0
+    #: +- s of the diagnoser's windows: contact events last tenths of a second, and a
+    #: window must fit inside one skill execution (+-1 s skipped 231 of 309 windows of
+    #: the simulated kitting set, whose skills last 1-3 s)
+    window: float = 0.2
     channels: str = "all"
     skills: tuple[str, ...] | None = None
     detectors: tuple[str, ...] = DEFAULT_DETECTORS
