@@ -113,6 +113,7 @@ class TrainReport:
     temperature: float | None = None
     seconds: float = 0.0
     level: list[str] = field(default_factory=list)  # the level watch's channels
+    diagnoser_kind: str = ""  # as TrainConfig.diagnoser, once one is trained
 
     def format(self) -> str:
         lines = [f"features: {len(self.feature_names)} at {self.rate_hz:g} Hz "
@@ -134,8 +135,10 @@ class TrainReport:
                          + (" ..." if len(self.skipped_trials) > 5 else ""))
         if self.diagnoser_classes:
             counts = ", ".join(f"{c} {n}" for c, n in self.diagnoser_classes.items())
-            kind = "HMM per class" if self.temperature else "window-feature ensemble"
-            lines.append(f"diagnoser: {kind} on +-window windows: {counts}"
+            kind = {"hmm": "HMM per class", "features": "window-feature ensemble"}.get(
+                self.diagnoser_kind)
+            lines.append((f"diagnoser: {kind} on +-window windows: " if kind
+                          else "diagnoser windows: ") + counts
                          + (f"; temperature {self.temperature:.3g}" if self.temperature else ""))
         if self.diagnoser_note:
             lines.append(f"diagnoser: {self.diagnoser_note}")
@@ -313,6 +316,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
             diagnoser.fit(windows, np.asarray(labels, dtype=str))
         except (ValueError, TypeError) as error:
             raise TrainingError(f"diagnoser: {error}") from None
+        report.diagnoser_kind = config.diagnoser
         if config.diagnoser == "hmm":
             report.temperature = float(diagnoser.temperature_)
     else:
