@@ -435,6 +435,35 @@ def test_introspection_node_events_once_per_execution(ros_node, bundle, trained,
     sub.unregister()
 
 
+def test_introspection_node_judges_the_end_of_an_execution_when_the_skill_changes(
+        ros_node, bundle, trained):
+    import copy
+
+    from smach_introspection.introspection.detectors import EndStateThreshold
+    from smach_introspection.introspection.model_store import IntrospectionBundle
+    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionSettings
+
+    intro = copy.copy(bundle.introspectors["reach"])
+    never = EndStateThreshold()
+    never.shares_ = np.zeros(1)                  # no nominal execution ended anywhere
+    intro.detectors_ = {"end_state": never}
+    ns = _ns("intro_end")
+    node = IntrospectionNode(IntrospectionSettings(models="unused", identify=False, **{
+        f"{n}_topic": f"{ns}/{n}" for n in ("sample", "anomaly", "loglik", "threshold",
+                                             "identified")}),
+        bundle=IntrospectionBundle(bundle.pipeline, {"reach": intro}))
+    try:
+        samples, _ = _samples(bundle, trained[1], "reach", "nominal")
+        assert not [e for msg in samples for e in node.step(msg)]       # never per sample
+        events = node.step(type(samples[0])(skill=""))
+        assert [e.detector for e in events] == ["end_state"]
+        assert events[0].skill == "reach" and events[0].header.stamp == samples[-1].header.stamp
+        assert (events[0].score, events[0].threshold) == (0.0, 0.01)
+        assert node.step(type(samples[0])(skill="")) == []              # judged once
+    finally:
+        node.close()
+
+
 def test_introspection_node_skips_unknown_skills_and_bad_samples(ros_node, bundle, trained,
                                                                  introspection):
     node = introspection
