@@ -64,7 +64,7 @@ def _traces(n=5, length=50, seed=0):
 def test_gradient_threshold_is_the_books_outlier_rule():
     traces = _traces()
     values = np.concatenate([t.increment[1:] for t in traces])
-    detector = GradientThreshold(rule="book").fit(traces)
+    detector = GradientThreshold(rule="book", settle=0).fit(traces)
     expected = values.min() - (values.max() - values.min()) / 2
     assert detector.threshold_ == pytest.approx(expected)
     assert detector.update(0, expected - 1e-9, 0)[0] and not detector.update(0, expected + 1e-9, 0)[0]
@@ -324,7 +324,7 @@ def test_non_finite_extremes_and_constant_increments_give_finite_thresholds():
     flat = [Trace(np.r_[np.nan, np.arange(1.0, 30.0)], np.r_[np.nan, np.ones(29)], state)
             for _ in range(5)]
     for name in ("gradient", "hidden_state"):
-        detector = make_detector(name).fit(flat)
+        detector = make_detector(name, settle=0).fit(flat)
         assert not detector.flags(flat[0]).any()
         assert detector.update(0.0, 0.9, 0)[0]
 
@@ -358,6 +358,7 @@ OLD_DICTS = {       # as saved before the extreme rule: no rule, false_alarm, gu
 def test_dicts_saved_before_the_extreme_rule_restore_as_the_book_rule(name):
     detector = Detector.from_dict(OLD_DICTS[name])
     assert detector.rule == "book" and detector.gumbel_ is None and not detector.fallback_
+    assert detector.settle == 0                   # they judged every ready sample
     if name.startswith("loglik"):
         c = OLD_DICTS[name]["c"]
         assert detector.c == detector.c_ == c
@@ -407,3 +408,25 @@ def test_calibration_traces_score_held_out_but_number_states_as_the_final_model(
         final = Trace.of(intro.model_, by_length[len(trace.state)])
         np.testing.assert_array_equal(trace.state, final.state)
         assert not np.allclose(trace.loglik[1:], final.loglik[1:])   # another fit's scores
+
+
+@pytest.mark.parametrize("name", PER_SAMPLE)
+def test_the_first_ready_sample_of_an_execution_is_neither_flagged_nor_calibrated_on(name):
+    def handed_over(trace):                    # a hand-over jolt at the first ready sample
+        first = int(np.flatnonzero(trace.state >= 0)[0])
+        return _with_drop(trace, start=first, stop=first + 1, drop=-400.0)
+
+    calibration = _nominal(np.random.default_rng(12), 40)
+    fresh = [_with_drop(t) for t in _nominal(np.random.default_rng(13), 20)]  # real drops
+    settled = make_detector(name).fit([handed_over(t) for t in calibration])
+    clean = make_detector(name).fit(calibration)
+    assert settled.settle == 1
+    for trace in fresh:                        # as if the jolts had never been there
+        np.testing.assert_array_equal(settled.flags(handed_over(trace)), clean.flags(trace))
+    if name != "loglik":                       # (the cumulative L hardly moves by 4 samples)
+        assert sum(settled.flags(t)[40:44].any() for t in fresh) >= 18
+    if name in ("gradient", "hidden_state"):   # judged, the jolts loosen the threshold
+        every = make_detector(name, settle=0).fit([handed_over(t) for t in calibration])
+        assert sum(every.flags(t)[40:44].any() for t in fresh) < 18
+    with pytest.raises(ValueError, match="settle must be an integer >= 0"):
+        make_detector(name, settle=-1)
