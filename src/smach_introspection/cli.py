@@ -203,6 +203,13 @@ diagnosis: a window of features from --window s before to --after s after every
                 help="diagnosis: seconds after the anomaly time (default: --window)"),
             arg("--augment", type=int, metavar="N",
                 help="diagnosis: augment classes with fewer than N training windows"),
+            arg("--partial", choices=("skip", "pad"), default="skip",
+                help="diagnosis: a window that overruns the execution's start or end is "
+                     "skipped (the book's protocol; default) or padded with the edge "
+                     "sample, as the live diagnosis node does"),
+            arg("--no-contact", action="store_true",
+                help="diagnosis, features: the book's 31 features per channel only, without "
+                     "the contact features (peak force, lever arm; ours)"),
             arg("--rate", type=float, help="resample to this rate in Hz first"),
             arg("--channels", default="all", help="channel set, e.g. wrench+twist (default: all)"),
             arg("--level", default="auto", metavar="CHANNELS",
@@ -266,10 +273,11 @@ def _evaluate(args):
                     smoothing=args.smoothing)
             elif args.kind == "diagnosis":
                 method = "ensemble" if methods[0] == "features" else methods[0]
-                params = {"estimator": estimator} if method == "hmm" else None
+                params = ({"estimator": estimator} if method == "hmm" else
+                          None if method == "knn_dtw" else {"contact": not args.no_contact})
                 result = evaluation.evaluate_diagnosis_windows(
                     data, method, args.window, args.folds, args.seed, args.augment, params,
-                    after=args.after)
+                    after=args.after, channel_names=names, partial=args.partial)
             else:
                 kept = [] if args.plots and traces is None else None  # plots: the first family
                 result = evaluation.evaluate_detection(
@@ -296,6 +304,8 @@ def _evaluate(args):
         report["window"] = args.window
         report["after"] = args.window if args.after is None else args.after
         report["augment"] = args.augment
+        report["partial"] = args.partial
+        report["contact"] = not args.no_contact
     for family in families:
         if len(families) > 1:
             print("== %s" % family)

@@ -141,3 +141,12 @@ def test_diagnosis_windows_can_be_asymmetric(birl, tmp_path):
     report = json.loads(out.read_text())
     assert (report["window"], report["after"]) == (0.5, 1.5)
     assert report["results"]["windows"] == 6
+
+
+def test_diagnosis_windows_can_be_padded_and_without_contact_features(birl, tmp_path):
+    out = tmp_path / "diagnosis.json"
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "30", "--partial", "pad",
+                 "--no-contact", "--folds", "3", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert (report["partial"], report["contact"]) == ("pad", False)
+    assert report["results"]["windows"] == 6 and report["results"]["skipped"] == []

@@ -224,3 +224,38 @@ def test_real_baxter_windows_run_through_every_family():
         assert 0.0 <= report.macro_f1 <= 1.0 and np.isfinite(report.log_loss)
         check_proba(report.proba, 6, 2)
         assert set(report.y_pred) <= set(report.classes)
+
+
+def _hits(n_per_class: int, seed: int):
+    """Wrench windows of two collision kinds that differ only in where the force acts:
+    the same random peak forces (5-300 N), applied 0.02 m or 0.1 m from the sensor."""
+    rng = np.random.default_rng(seed)
+    X, y = [], []
+    for label, lever in (("near", 0.02), ("far", 0.1)):
+        for _ in range(n_per_class):
+            w = 0.2 * rng.standard_normal((31, 6))
+            onset = int(rng.integers(8, 14))
+            force = rng.uniform(5.0, 300.0) * np.clip((np.arange(31) - onset) / 5.0, 0.0, 1.0)
+            direction = rng.normal(size=3)
+            direction /= np.linalg.norm(direction)
+            w[:, :3] += np.outer(force, direction)
+            arm = np.cross(rng.normal(size=3), direction)
+            arm *= lever / np.linalg.norm(arm)
+            w[:, 3:] += np.cross(arm, np.outer(force, direction))
+            X.append(w)
+            y.append(label)
+    return X, np.array(y)
+
+
+def test_contact_features_tell_where_the_hand_was_hit():
+    names = [f"wrench.{q}.{a}" for q in ("force", "torque") for a in "xyz"]
+    (X, y), (X_test, y_test) = _hits(20, seed=0), _hits(40, seed=1)
+    with_contact = FeatureDiagnoser("logistic_regression", k=20, channel_names=names,
+                                    random_state=0).fit(X, y)
+    assert list(with_contact.features_.get_feature_names_out()[-3:]) == [
+        "contact__peak_force", "contact__lever_at_peak", "contact__lever_mean"]
+    book_only = FeatureDiagnoser("logistic_regression", k=20, channel_names=names, contact=False,
+                                 random_state=0).fit(X, y)
+    accuracy = float(np.mean(with_contact.predict(X_test) == y_test))
+    book_accuracy = float(np.mean(book_only.predict(X_test) == y_test))
+    assert accuracy >= 0.95 and accuracy > book_accuracy + 0.05, (accuracy, book_accuracy)

@@ -9,10 +9,13 @@ from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
 from smach_introspection.introspection.window_features import (
+    CONTACT_FEATURE_NAMES,
     FEATURE_NAMES,
     RelevanceSelector,
     WindowFeatures,
     ar_coefficients,
+    contact_channels,
+    contact_features,
     partial_autocorrelation,
     relevance_scores,
     select_relevant,
@@ -181,3 +184,51 @@ def test_relevance_selector_in_a_pipeline():
         np.ones((2, 3))).shape == (2, 3)
     with pytest.raises(ValueError, match="k must be"):
         RelevanceSelector(k=0).fit(np.eye(4), [0, 0, 1, 1])
+
+
+WRENCH = [f"wrench.{q}.{a}" for q in ("force", "torque") for a in "xyz"]
+
+
+def _hit(lever: float, peak: float, n: int = 31) -> np.ndarray:
+    """A window of the wrench axes: a force along x rising to ``peak`` N at sample 20,
+    applied ``lever`` m from the sensor along z (torque = r x F, along y)."""
+    w = np.zeros((n, 6))
+    w[:, 0] = peak * np.exp(-0.5 * ((np.arange(n) - 20) / 3.0) ** 2)
+    w[:, 4] = lever * w[:, 0]
+    return w
+
+
+def test_contact_features_measure_the_peak_force_and_the_lever_arm():
+    w = _hit(lever=0.08, peak=200.0)
+    force, torque = contact_channels(WRENCH)
+    peak, at_peak, mean = contact_features(w, force, torque, force_floor=1.0)
+    assert peak == pytest.approx(np.log1p(200.0))
+    assert at_peak == pytest.approx(0.08 * 200.0 / np.sqrt(200.0 ** 2 + 1.0))
+    f = w[:, 0]
+    assert mean == pytest.approx(0.08 * (f @ f) / (f @ f + len(f)))
+    # a light touch: the floor keeps the lever of a vanishing force near 0
+    assert contact_features(_hit(0.08, 0.05), force, torque)[1] < 0.01
+    # from the norms, when the channels have them: the same values
+    names = WRENCH + ["wrench.force.norm", "wrench.torque.norm"]
+    with_norms = np.column_stack([w, np.abs(w[:, 0]), np.abs(w[:, 4])])
+    assert contact_channels(names) == ((6,), (7,))
+    np.testing.assert_allclose(contact_features(with_norms, *contact_channels(names)),
+                               [peak, at_peak, mean])
+
+
+def test_window_features_append_contact_features_only_when_asked_and_possible():
+    windows = [_hit(0.02, 50.0), _hit(0.1, 30.0)]
+    book = WindowFeatures(WRENCH).fit(windows)
+    assert book.contact_columns_ is None and book.transform(windows).shape == (2, 6 * 31)
+    contact = WindowFeatures(WRENCH, contact=True).fit(windows)
+    F = contact.transform(windows)
+    assert F.shape == (2, 6 * 31 + 3)
+    assert list(contact.get_feature_names_out()[-3:]) == list(CONTACT_FEATURE_NAMES)
+    np.testing.assert_array_equal(F[:, :-3], book.transform(windows))
+    assert F[0, -2] < 0.03 < 0.09 < F[1, -2]                  # where the hand was hit
+    # no wrench among the channels: the book's features alone, no error
+    other = WindowFeatures(["a", "b", "c", "d", "e", "f"], contact=True).fit(windows)
+    assert other.contact_columns_ is None and other.transform(windows).shape == (2, 6 * 31)
+    assert contact_channels(["wrench.force.norm"]) is None
+    with pytest.raises(ValueError, match="force_floor"):
+        WindowFeatures(WRENCH, contact=True, force_floor=0.0).fit(windows)

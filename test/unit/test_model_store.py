@@ -256,3 +256,23 @@ def test_a_feature_diagnoser_is_saved_with_skops_and_loaded_with_trusted_types(b
     save_diagnoser(homemade, tmp_path / "h")
     with pytest.raises(BundleError, match="Untrusted"):
         load_diagnoser(tmp_path / "h")
+
+
+def test_the_diagnoser_reads_unscaled_features_and_older_bundles_scaled_ones(bundle, tmp_path):
+    rng = np.random.default_rng(5)
+    scaled = rng.standard_normal((7, 3))
+    np.testing.assert_allclose(bundle.diagnosis_window(scaled),
+                               bundle.pipeline.scaler.inverse_transform(scaled))
+    save_bundle(bundle, tmp_path / "m")
+    manifest_path = tmp_path / "m" / "bundle.json"
+    manifest = json.loads(manifest_path.read_text())
+    assert manifest["diagnoser_input"] == "features"
+    assert load_bundle(tmp_path / "m").diagnoser_scaled is False
+    del manifest["diagnoser_input"]                          # a bundle from before the key
+    manifest_path.write_text(json.dumps(manifest))
+    old = load_bundle(tmp_path / "m")
+    assert old.diagnoser_scaled is True
+    np.testing.assert_array_equal(old.diagnosis_window(scaled), scaled)
+    manifest_path.write_text(json.dumps({**manifest, "diagnoser_input": "pixels"}))
+    with pytest.raises(BundleError, match="diagnoser_input"):
+        load_bundle(tmp_path / "m")

@@ -264,7 +264,9 @@ class FeatureDiagnoser(WindowsInput, ClassifierMixin, BaseEstimator):
     ``classifier``: a name of ``CLASSIFIERS`` or an unfitted scikit-learn classifier;
     ``classifier_params`` override its settings; ``k``: features kept (the book: 100 to
     200 of 558), ``test``: the relevance test (``window_features.relevance_scores``);
-    ``calibration``: "temperature", "sigmoid", "isotonic" or None.
+    ``calibration``: "temperature", "sigmoid", "isotonic" or None. ``contact``: add the
+    window's contact features (``window_features``, ours) when ``channel_names`` name
+    the wrench — the windows must then be in physical units (N, N m), not standardised.
     Fitted: ``classes_``, ``model_`` (the calibrated tail), ``pipeline_`` (the whole
     fitted Pipeline on windows), ``calibrated_``.
     """
@@ -272,7 +274,7 @@ class FeatureDiagnoser(WindowsInput, ClassifierMixin, BaseEstimator):
     def __init__(self, classifier="random_forest", k: int | str = 100, test: str = "kruskal",
                  calibration: str | None = "temperature", calibration_folds: int = 3,
                  channel_names=None, classifier_params: Mapping | None = None,
-                 random_state=None):
+                 contact: bool = True, random_state=None):
         self.classifier = classifier
         self.k = k
         self.test = test
@@ -280,6 +282,7 @@ class FeatureDiagnoser(WindowsInput, ClassifierMixin, BaseEstimator):
         self.calibration_folds = calibration_folds
         self.channel_names = channel_names
         self.classifier_params = classifier_params
+        self.contact = contact
         self.random_state = random_state
 
     @property
@@ -308,13 +311,19 @@ class FeatureDiagnoser(WindowsInput, ClassifierMixin, BaseEstimator):
                 self.random_state)
             self.pipeline_ = self.model_
         else:
-            self.features_ = WindowFeatures(self.channel_names).fit(windows)
+            self.features_ = WindowFeatures(self.channel_names, contact=self.contact).fit(windows)
             F = self.features_.transform(windows)
             tail = Pipeline([("scale", StandardScaler()),
                              ("select", RelevanceSelector(self.k, self.test)),
                              ("clf", self._classifier())])
-            self.model_, self.calibrated_ = _fit_calibrated(
-                tail, F, y, self.calibration, self.calibration_folds, self.random_state)
+            with warnings.catch_warnings():
+                # the ensemble's SVC(probability=True): deprecated in scikit-learn 1.9 (we pin
+                # 1.9.1); its replacement, CalibratedClassifierCV(cv=5), fails on classes of
+                # fewer than 5 windows, which libsvm's internal Platt scaling handles
+                warnings.filterwarnings("ignore", message="The `probability` parameter was deprecated",
+                                        category=FutureWarning)
+                self.model_, self.calibrated_ = _fit_calibrated(
+                    tail, F, y, self.calibration, self.calibration_folds, self.random_state)
             self.pipeline_ = Pipeline([("features", self.features_), ("model", self.model_)])
         return self
 

@@ -288,12 +288,13 @@ def load_skill_data(roots, rate_hz: float | None = None, channels: str = "all",
 
 
 def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | None = None,
-                      after: float | None = None
+                      after: float | None = None, partial: str = "skip"
                       ) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, list[tuple]]:
     """One window of features, ``window`` s before and ``after`` (default: ``window``) s
-    after every labelled anomaly time of every anomalous execution (skipped, with the
-    reason, when too close to the start or the end of the execution). Returns (windows,
-    labels, execution ids, skipped)."""
+    after every labelled anomaly time of every anomalous execution. Too close to the
+    start or the end of the execution, ``partial="skip"`` skips the window, with the
+    reason (book 5.4), ``"pad"`` repeats the edge sample (as the live diagnosis node
+    does: it must answer every flag). Returns (windows, labels, execution ids, skipped)."""
     after = window if after is None else after
     from .windows import cut_window
 
@@ -305,7 +306,7 @@ def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | N
             size = length or int(round((window + after) * rate)) + 1
             for when, label in zip(execution.anomaly_times, execution.labels):
                 cut = cut_window(execution.times, execution.features, when, window, after,
-                                 length=size)
+                                 length=size, partial=partial)
                 if cut.skipped:
                     skipped.append((skill, execution.name, label, when, cut.reason))
                     continue
@@ -319,11 +320,17 @@ def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: 
                                folds: int = 5, seed: int = 0,
                                augment_min_count: int | None = None,
                                method_params: dict | None = None,
-                               after: float | None = None) -> dict:
-    """Stratified k-fold over the anomaly windows (augmentation inside training folds)."""
+                               after: float | None = None,
+                               channel_names: list[str] | None = None,
+                               partial: str = "skip") -> dict:
+    """Stratified k-fold over the anomaly windows (augmentation inside training folds).
+    ``channel_names`` (the features' names) go to a window-feature diagnoser, which
+    needs them for its contact features."""
     from .classifiers import evaluate_diagnosis
 
-    X, y, groups, skipped = diagnosis_windows(data, window, after=after)
+    if channel_names is not None and method not in ("hmm", "knn_dtw"):
+        method_params = {"channel_names": list(channel_names), **dict(method_params or {})}
+    X, y, groups, skipped = diagnosis_windows(data, window, after=after, partial=partial)
     if len(set(y)) < 2:
         raise ValueError(f"diagnosis needs windows of at least 2 anomaly classes, found "
                          f"{sorted(set(y))} ({len(skipped)} skipped)")

@@ -8,7 +8,9 @@ Layout of the bundle directory (JSON, ``.npz`` and, for a window-feature diagnos
 skops file; nothing is pickled or evaluated)::
 
     bundle.json                 the manifest, written last: format, version, rate, window,
-                                feature names, which file is what, a SHA-256 of every file
+                                feature names, which file is what, a SHA-256 of every file,
+                                the diagnoser's input ("features": unscaled, physical
+                                units; "model_input": the scaled samples)
     features.json               the FeaturePipeline (extractor, channels, fitted scaler)
     skills/<name>.json          one SkillIntrospector per skill (its detectors) ...
     skills/<name>.model.json    ... and its model (models.persistence: .json + .npz)
@@ -93,14 +95,19 @@ class IntrospectionBundle:
     """What ``train`` produces: the features, one introspector per skill, a diagnoser.
 
     ``window``: the +- seconds of the diagnoser's training windows (None without one);
-    ``metadata``: a JSON-able summary of the training (datasets, model family, counts).
+    ``metadata``: a JSON-able summary of the training (datasets, model family, counts);
+    ``diagnoser_scaled``: whether the diagnoser reads the pipeline's scaled model input
+    (bundles without ``diagnoser_input`` in their manifest) or, by default, the unscaled
+    features in physical units
+    (its contact features need newtons): see :meth:`diagnosis_window`.
     """
 
     pipeline: FeaturePipeline
     introspectors: dict[str, SkillIntrospector]
-    diagnoser: HMMDiagnoser | None = None
+    diagnoser: HMMDiagnoser | FeatureDiagnoser | None = None
     window: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
+    diagnoser_scaled: bool = False
 
     def __post_init__(self) -> None:
         if not self.introspectors:
@@ -138,6 +145,14 @@ class IntrospectionBundle:
     def classes(self) -> list[str]:
         """The diagnoser's anomaly labels ([] without a diagnoser)."""
         return [] if self.diagnoser is None else [str(c) for c in self.diagnoser.classes_]
+
+    def diagnosis_window(self, model_input) -> np.ndarray:
+        """A window of the scaled model input (what the multimodal node streams) as the
+        diagnoser reads it: unscaled, unless the diagnoser was trained on scaled windows."""
+        window = np.asarray(model_input, dtype=float)
+        if self.diagnoser_scaled or self.pipeline.scaler is None:
+            return window
+        return self.pipeline.scaler.inverse_transform(window)
 
     def identifier(self, method: str = "loglik", smoothing: float = 0.0) -> SkillIdentifier:
         """A SkillIdentifier over every skill's model."""
@@ -388,6 +403,7 @@ def save_bundle(bundle: IntrospectionBundle, path: str | Path) -> Path:
             "rate_hz": bundle.pipeline.rate_hz, "window": bundle.window,
             "feature_names": list(bundle.pipeline.feature_names),
             "features": FEATURES_FILE, "skills": skills, "diagnoser": diagnoser,
+            "diagnoser_input": "model_input" if bundle.diagnoser_scaled else "features",
             "classes": bundle.classes,
             "metadata": _plain(bundle.metadata, "bundle metadata"),
             "files": files,
@@ -487,10 +503,15 @@ def load_bundle(path: str | Path) -> IntrospectionBundle:
         diagnoser = load_diagnoser(_member(root, meta["diagnoser"], "diagnoser"))
     window = meta.get("window")
     metadata = meta.get("metadata") or {}
+    diagnoser_input = meta.get("diagnoser_input", "model_input")  # absent in older bundles
+    if diagnoser_input not in ("model_input", "features"):
+        raise BundleError(f"{manifest_path}: diagnoser_input must be model_input or features, "
+                          f"got {diagnoser_input!r}")
     try:
         return IntrospectionBundle(pipeline, introspectors, diagnoser,
                                    None if window is None else float(window),
-                                   _unplain(metadata) if isinstance(metadata, dict) else {})
+                                   _unplain(metadata) if isinstance(metadata, dict) else {},
+                                   diagnoser_scaled=diagnoser_input == "model_input")
     except (TypeError, ValueError) as error:
         raise BundleError(f"{manifest_path}: {error}") from None
 

@@ -297,7 +297,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
         for e in items:
             if not e.anomalies:
                 continue
-            features = pipeline.transform(e.raw)
+            features = pipeline.features(e.raw)  # unscaled: see IntrospectionBundle.diagnosis_window
             for label, when in e.anomalies:
                 cut = cut_window(e.times, features, when, config.window, config.window, length=length)
                 if cut.skipped:

@@ -44,10 +44,27 @@ Fallbacks, so that every window gives finite features:
 - a Fourier coefficient below 1e-9 of sum |x| is set to exactly 0 (angle 0), so round-off
   does not give a constant or symmetric signal random angles of ±pi; windows shorter
   than 2k - 1 samples have no F_k beyond the Nyquist bin: 0.
+
+Contact features (ours, not in the book; ``WindowFeatures(contact=True)``), three per
+window, from the force and torque of the wrist's wrench in physical units (N, N m):
+
+- ``contact__peak_force``: log(1 + max_t |F_t|): how hard the hit was (it spans 1 to
+  500 N over the anomaly classes, hence the log);
+- ``contact__lever_at_peak``: |tau| / sqrt(|F|^2 + f0^2) at that sample: for a single
+  contact force, |tau| / |F| is the distance from the sensor to the force's line of
+  action, i.e. *where* on the hand or tool the contact is (f0 = ``force_floor``, 1 N,
+  keeps it near 0 when there is no contact);
+- ``contact__lever_mean``: sum |tau_t| |F_t| / sum (|F_t|^2 + f0^2), the same distance
+  weighted by force over the window (robust to one noisy peak sample).
+
+Why: the book's 31 features describe each channel alone; a hand that runs into a box
+on the table and one that catches a raised lid reach similar forces, but at different
+points of the hand (measured: lever 0.01-0.04 m against 0.07-0.13 m in pre_place).
 """
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 from scipy import stats
@@ -76,6 +93,39 @@ FEATURE_NAMES: tuple[str, ...] = (
 )
 N_FEATURES = len(FEATURE_NAMES)
 assert N_FEATURES == 31
+
+
+CONTACT_FEATURE_NAMES: tuple[str, ...] = ("contact__peak_force", "contact__lever_at_peak",
+                                           "contact__lever_mean")
+#: f0 of the contact features' lever arm, N
+FORCE_FLOOR = 1.0
+_FORCE_AXES = tuple(f"wrench.force.{a}" for a in "xyz")
+_TORQUE_AXES = tuple(f"wrench.torque.{a}" for a in "xyz")
+
+
+def contact_channels(channels) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+    """(force columns, torque columns) of a window whose channels are ``channels``: the
+    norms ``wrench.force.norm`` / ``wrench.torque.norm`` if both are there, else the
+    three axes of each; None when the channels hold neither."""
+    index = {str(c): i for i, c in enumerate(channels)}
+    if "wrench.force.norm" in index and "wrench.torque.norm" in index:
+        return (index["wrench.force.norm"],), (index["wrench.torque.norm"],)
+    if all(c in index for c in _FORCE_AXES + _TORQUE_AXES):
+        return tuple(index[c] for c in _FORCE_AXES), tuple(index[c] for c in _TORQUE_AXES)
+    return None
+
+
+def contact_features(window, force: Sequence[int], torque: Sequence[int],
+                     force_floor: float = FORCE_FLOOR) -> np.ndarray:
+    """The three contact features (module docstring) of one (L, d) window whose columns
+    ``force`` and ``torque`` hold the force and torque (one norm column or three axes)."""
+    w = np.asarray(window, dtype=float)
+    f = np.abs(w[:, force[0]]) if len(force) == 1 else np.linalg.norm(w[:, list(force)], axis=1)
+    tau = np.abs(w[:, torque[0]]) if len(torque) == 1 else np.linalg.norm(w[:, list(torque)], axis=1)
+    floor = float(force_floor) ** 2
+    peak = int(np.argmax(f))
+    return np.array([np.log1p(f[peak]), tau[peak] / np.sqrt(f[peak] ** 2 + floor),
+                     float(tau @ f) / float(f @ f + len(f) * floor)])
 
 
 def feature_names(channels) -> list[str]:
@@ -188,11 +238,18 @@ class WindowFeatures(WindowsInput, TransformerMixin, BaseEstimator):
     """Windows (a list of (L, d) arrays, or an (n, L, d) array) -> (n, 31 d) features.
 
     ``channel_names`` name the columns (default ``ch0``, ``ch1``, ...); see
-    :func:`feature_names` and the module docstring for the features.
+    :func:`feature_names` and the module docstring for the features. ``contact=True``
+    appends the three contact features when the channels name the wrench
+    (:func:`contact_channels`; windows in N and N m); ``force_floor`` is their f0.
+    Fitted: ``n_channels_``, ``contact_columns_`` ((force, torque) columns, or None),
+    ``feature_names_out_``.
     """
 
-    def __init__(self, channel_names=None):
+    def __init__(self, channel_names=None, contact: bool = False,
+                 force_floor: float = FORCE_FLOOR):
         self.channel_names = channel_names
+        self.contact = contact
+        self.force_floor = force_floor
 
     def fit(self, X, y=None):
         windows = as_window_list(X)
@@ -203,15 +260,28 @@ class WindowFeatures(WindowsInput, TransformerMixin, BaseEstimator):
                  else [f"ch{j}" for j in range(d)])
         if len(names) != d:
             raise ValueError(f"{len(names)} channel names for {d} channels")
+        if not (np.isfinite(self.force_floor) and self.force_floor > 0):
+            raise ValueError(f"force_floor must be > 0, got {self.force_floor!r}")
         self.n_channels_ = d
-        self.feature_names_out_ = np.asarray(feature_names(names), dtype=object)
+        self.contact_columns_ = contact_channels(names) if self.contact else None
+        out = feature_names(names)
+        if self.contact_columns_ is not None:
+            out += list(CONTACT_FEATURE_NAMES)
+        self.feature_names_out_ = np.asarray(out, dtype=object)
         return self
+
+    def _one(self, window: np.ndarray) -> np.ndarray:
+        book = window_features(window)
+        columns = getattr(self, "contact_columns_", None)  # None in files from before contact
+        if columns is None:
+            return book
+        return np.concatenate([book, contact_features(window, *columns, self.force_floor)])
 
     def transform(self, X):
         check_is_fitted(self, "n_channels_")
         windows = as_window_list(X, n_channels=self.n_channels_)
-        return np.vstack([window_features(w) for w in windows]) if windows else \
-            np.empty((0, N_FEATURES * self.n_channels_))
+        return np.vstack([self._one(w) for w in windows]) if windows else \
+            np.empty((0, len(self.feature_names_out_)))
 
     def get_feature_names_out(self, input_features=None):
         check_is_fitted(self, "n_channels_")

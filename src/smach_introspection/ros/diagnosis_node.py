@@ -153,7 +153,7 @@ class DiagnosisNode:
         if cut.skipped:
             raise DiagnosisError(f"cannot cut the window: {cut.reason}")
         with self._lock:
-            probabilities = diagnoser.predict_proba([cut.values])[0]
+            probabilities = diagnoser.predict_proba([self.bundle.diagnosis_window(cut.values)])[0]
         labels = [str(c) for c in diagnoser.classes_]
         best = int(np.argmax(probabilities))
         return Diagnosis(labels[best], float(probabilities[best]), labels,
