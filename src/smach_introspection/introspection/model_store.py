@@ -98,8 +98,8 @@ class IntrospectionBundle:
     ``metadata``: a JSON-able summary of the training (datasets, model family, counts);
     ``diagnoser_scaled``: whether the diagnoser reads the pipeline's scaled model input
     (bundles without ``diagnoser_input`` in their manifest) or, by default, the unscaled
-    features in physical units
-    (its contact features need newtons): see :meth:`diagnosis_window`.
+    features in physical units (its contact features need newtons): see
+    :meth:`diagnosis_window`.
     """
 
     pipeline: FeaturePipeline

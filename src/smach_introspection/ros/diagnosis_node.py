@@ -6,8 +6,9 @@ reads the window ``[anomaly_time - before, anomaly_time + after]`` of the featur
 ``<robot>/features/<skill>`` (``multimodal_node.feature_stream``; ``~robot`` as the
 multimodal node's), waiting for the part after the anomaly to arrive (at most ``after``
 + ``~timeout`` s of wall time), resamples it onto the grid the diagnoser was trained on
-(``round((before + after) * rate) + 1`` points) and classifies it with the bundle's
-diagnoser (one for all skills: the features share one scaler). ``before`` and
+(``round((before + after) * rate) + 1`` points), undoes the scaling when the diagnoser
+reads physical units (``IntrospectionBundle.diagnosis_window``) and classifies it with
+the bundle's diagnoser (one for all skills: the features share one scaler). ``before`` and
 ``after`` both 0 mean the training window (+-``window`` of the bundle).
 
 Answers: the most probable label, its probability, and every label with its
