@@ -192,3 +192,44 @@ def test_run_time_rewiring_with_set_transition():
     with pytest.raises(smach.InvalidTransitionError, match="did you mean 'B'"):
         sm.set_transition("A", "done", "BB")
     assert sm.execute() == "done"
+
+
+def test_replace_keeps_the_place_transitions_and_remapping_of_a_state():
+    class Step(smach.State):
+        def __init__(self, outcomes, mark):
+            super().__init__(outcomes=outcomes, input_keys=["log"], output_keys=["log"])
+            self.mark, self.first = mark, outcomes[0]
+
+        def execute(self, ud):
+            ud.log = ud.log + [self.mark]
+            return self.first
+
+    sm = smach.StateMachine(outcomes=["finished", "trouble"])
+    sm.userdata.trace = []
+    with sm:
+        smach.StateMachine.add("A", Step(["next"], "a"), transitions={"next": "B"},
+                               remapping={"log": "trace"})
+        smach.StateMachine.add("B", Step(["done"], "b"), transitions={"done": "finished"},
+                               remapping={"log": "trace"})
+    wrapped = Step(["anomaly", "next"], "a2")
+    old = sm.replace("A", wrapped, transitions={"anomaly": "trouble"})
+    assert old.get_registered_outcomes() == ["next"] and state_parent(old) is None
+    assert list(sm.get_children()) == ["A", "B"] and sm.get_children()["A"] is wrapped
+    assert sm.get_transitions("A") == {"anomaly": "trouble",
+                                                                          "next": "B"}
+    assert sm.execute() == "trouble" and sm.userdata.trace == ["a2"]
+    sm.replace("A", Step(["next"], "a3"))                  # "anomaly" gone with the state
+    assert sm.get_transitions("A") == {"next": "B"}
+    sm.userdata.trace = []
+    assert sm.execute() == "finished" and sm.userdata.trace == ["a3", "b"]
+    with pytest.raises(smach.InvalidStateError, match="no state 'C'"):
+        sm.replace("C", Step(["next"], "c"))
+    with pytest.raises(smach.InvalidTransitionError, match="outcome 'oops'"):
+        sm.replace("A", Step(["next"], "c"), transitions={"oops": "B"})
+    with pytest.raises(smach.InvalidTransitionError, match="neither a state"):
+        sm.replace("A", Step(["next", "x"], "c"), transitions={"x": "NOWHERE"})
+    assert sm.get_transitions("A") == {"next": "B"}        # refused: nothing changed
+
+
+def state_parent(state):
+    return state._smach_parent

@@ -157,6 +157,47 @@ class StateMachine(Container):
             self._transitions[label][outcome] = target
         self._structure_changed()
 
+    def replace(self, label: str, state: State,
+                transitions: Mapping[str, str | None] | None = None) -> State:
+        """Put ``state`` in the place of the state ``label`` (not while that one runs):
+        same label, remapping and transitions for the outcomes both have; the new
+        state's other outcomes get ``transitions`` (or fall through, SMACH's rule).
+        Wrapping a task's skills (``skills.make_introspective``) and rewriting a task
+        graph at run time use this. Returns the state it replaced, detached."""
+        transitions = dict(transitions or {})
+        with self._lock:
+            if label not in self._states:
+                raise InvalidStateError(f"no state '{label}' in {describe(state_path(self))}"
+                                        f"{suggest(label, self._states)}")
+            if self._current_label == label:
+                raise InvalidStateError(f"cannot replace '{state_path(self._states[label])}' "
+                                        f"while it runs")
+            old = self._states[label]
+            outcomes = state.get_registered_outcomes()
+            for outcome in transitions:
+                if outcome not in outcomes:
+                    raise InvalidTransitionError(
+                        f"replacing '{state_path(old)}': a transition for outcome '{outcome}', "
+                        f"but the new state's outcomes are {outcomes}{suggest(outcome, outcomes)}",
+                        state_path(old))
+            kept = {o: t for o, t in self._transitions[label].items() if o in outcomes}
+            merged = {o: transitions.get(o, kept.get(o)) for o in outcomes}
+            for outcome, target in merged.items():
+                if target is not None:
+                    self._check_outcome_target(label, outcome, target, self._states)
+            order = dict(self._states)
+            del self._states[label]          # _adopt refuses a label in use
+            try:
+                self._adopt(label, state)
+            except Exception:
+                self._states = order
+                raise
+            old._smach_parent = old._smach_label = None
+            self._states = {k: state if k == label else v for k, v in order.items()}
+            self._transitions[label] = merged
+        self._structure_changed()
+        return old
+
     # -- introspection -----------------------------------------------------------------
     def get_children(self) -> dict[str, State]:
         return dict(self._states)
