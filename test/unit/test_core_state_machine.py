@@ -215,8 +215,7 @@ def test_replace_keeps_the_place_transitions_and_remapping_of_a_state():
     old = sm.replace("A", wrapped, transitions={"anomaly": "trouble"})
     assert old.get_registered_outcomes() == ["next"] and state_parent(old) is None
     assert list(sm.get_children()) == ["A", "B"] and sm.get_children()["A"] is wrapped
-    assert sm.get_transitions("A") == {"anomaly": "trouble",
-                                                                          "next": "B"}
+    assert sm.get_transitions("A") == {"anomaly": "trouble", "next": "B"}
     assert sm.execute() == "trouble" and sm.userdata.trace == ["a2"]
     sm.replace("A", Step(["next"], "a3"))                  # "anomaly" gone with the state
     assert sm.get_transitions("A") == {"next": "B"}
