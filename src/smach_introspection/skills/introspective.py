@@ -1,0 +1,433 @@
+"""The introspection concurrency container (book 1.4, 6.3): a skill runs as a
+Concurrence of its motion (MOTION, the SkillState) and a monitor (MONITOR) that follows
+the skill's live samples in this process:
+
+- every frame the arm senses becomes the model input (the bundle's FeaturePipeline) and
+  one step of the skill's SkillMonitor (O(1) per sample);
+- on a flag, the motion is preempted (it stops within one control period, holding the
+  arm), the arm is held ``after`` s more so that the window after the flag is there (a
+  live arm goes on streaming the same way), the window is diagnosed, and the container
+  returns ``anomaly`` with an :class:`AnomalyReport` in userdata key ``anomaly``;
+- when the motion ends first, the monitor judges the whole execution (``finish``: the
+  end-state detectors) and the container returns the motion's outcome, or ``anomaly``.
+
+Wrapping is automatic and needs no change to a task's code: :func:`make_introspective`
+replaces every SkillState of a state machine tree (``StateMachine.replace``) by an
+:class:`IntrospectiveSkill` around it, and sends ``anomaly`` where the caller says.
+Under ROS the same container follows the introspection node's topic instead
+(``ros/``); the monitor here is the in-process equivalent for experiments.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+from collections import deque
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+import smach_introspection.core as smach
+from smach_introspection.features.raw import RAW_CHANNELS, frame_vector
+from smach_introspection.robot import Pose, Robot, Twist
+from smach_introspection.robot.interface import SensorFrame
+
+from .skill_state import FAILED, PREEMPTED, SkillState
+
+LOG = logging.getLogger(__name__)
+ANOMALY, NOMINAL = "anomaly", "nominal"
+MOTION, MONITOR = "MOTION", "MONITOR"
+
+
+class Subscription:
+    """One subscriber's frames. In lockstep, :meth:`SampleTap.step` returns only once
+    the subscriber has :meth:`ack`-ed every frame it was given."""
+
+    def __init__(self) -> None:
+        self._frames: queue.SimpleQueue = queue.SimpleQueue()
+        self._cond = threading.Condition()
+        self._given = self._acked = 0
+        self._closed = False
+
+    def get(self, timeout: float) -> SensorFrame:
+        """The next frame (``queue.Empty`` after ``timeout`` s without one)."""
+        return self._frames.get(timeout=timeout)
+
+    def ack(self) -> None:
+        with self._cond:
+            self._acked += 1
+            self._cond.notify_all()
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+
+    def _offer(self, frame: SensorFrame) -> None:
+        with self._cond:
+            if self._closed:
+                return
+            self._given += 1
+        self._frames.put(frame)
+
+    def _wait(self, timeout: float) -> bool:
+        with self._cond:
+            return self._cond.wait_for(lambda: self._closed or self._acked >= self._given, timeout)
+
+
+class SampleTap(Robot):
+    """A Robot that hands every frame ``step`` returns to its subscribers, so that
+    monitors in other threads see what the motion senses. ``lockstep`` (default):
+    ``step`` waits until every subscriber has handled the frame (at most
+    ``ack_timeout`` s, then a warning), so a simulated arm that runs faster than real
+    time cannot move on before its monitor has judged the last sample — as a real arm,
+    which waits for nobody, gets a monitor that keeps up with it."""
+
+    def __init__(self, robot: Robot, lockstep: bool = True, ack_timeout: float = 5.0) -> None:
+        self.inner = robot
+        self.control_period = robot.control_period
+        self.lockstep = lockstep
+        self.ack_timeout = ack_timeout
+        self._subscribers: list[Subscription] = []
+        self._lock = threading.Lock()
+
+    def subscribe(self) -> Subscription:
+        subscription = Subscription()
+        with self._lock:
+            self._subscribers.append(subscription)
+        return subscription
+
+    def unsubscribe(self, subscription: Subscription) -> None:
+        subscription.close()
+        with self._lock:
+            if subscription in self._subscribers:
+                self._subscribers.remove(subscription)
+
+    def step(self) -> SensorFrame:
+        frame = self.inner.step()
+        with self._lock:
+            subscribers = list(self._subscribers)
+        for subscription in subscribers:
+            subscription._offer(frame)
+        if self.lockstep:
+            for subscription in subscribers:
+                if not subscription._wait(self.ack_timeout):
+                    LOG.warning("a monitor did not handle the frame at t=%.3f within %.1f s",
+                                frame.time, self.ack_timeout)
+        return frame
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def read(self) -> SensorFrame:
+        return self.inner.read()
+
+    def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
+        self.inner.command_pose(pose, twist)
+
+    def hold(self) -> None:
+        self.inner.hold()
+
+    def open_gripper(self) -> None:
+        self.inner.open_gripper()
+
+    def close_gripper(self, force: float = 40.0) -> None:
+        self.inner.close_gripper(force)
+
+    def set_active_skill(self, skill: str) -> None:
+        self.inner.set_active_skill(skill)
+
+
+@dataclass(frozen=True)
+class AnomalyReport:
+    """What the container puts in userdata ``anomaly``: the skill, the flag's time (the
+    robot's clock), the detectors that flagged, and the diagnosis ("" and 0 without a
+    diagnoser) with every class's probability."""
+    skill: str
+    time: float
+    detectors: tuple[str, ...]
+    label: str = ""
+    probability: float = 0.0
+    probabilities: Mapping[str, float] = field(default_factory=dict)
+    at_end: bool = False  # flagged by an end-of-execution detector
+
+
+@dataclass(frozen=True)
+class IntrospectionSettings:
+    """``detectors``: the detectors whose flags count (None: every detector of each
+    skill's introspector); ``before``/``after``: the diagnosis window around the flag,
+    s (None: the bundle's training window); ``frame_timeout``: s without a frame, while
+    the motion runs, before the monitor gives up with an error (a stalled robot)."""
+    detectors: tuple[str, ...] | None = None
+    before: float | None = None
+    after: float | None = None
+    frame_timeout: float = 2.0
+
+    def __post_init__(self) -> None:
+        for name in ("before", "after"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{name} must be >= 0 s, got {value!r}")
+        if not (math.isfinite(self.frame_timeout) and self.frame_timeout > 0):
+            raise ValueError(f"frame_timeout must be > 0 s, got {self.frame_timeout!r}")
+
+
+class LiveIntrospection:
+    """What the monitors of one task share: the trained bundle (``train``'s output),
+    the tapped robot and the settings. Counts skipped samples (non-finite values)."""
+
+    def __init__(self, bundle: Any, robot: SampleTap,
+                 settings: IntrospectionSettings | None = None) -> None:
+        if not isinstance(robot, SampleTap):
+            raise TypeError("LiveIntrospection needs the SampleTap that the skills step")
+        self.bundle = bundle
+        self.robot = robot
+        self.settings = settings or IntrospectionSettings()
+        rate = bundle.rate_hz
+        if rate is not None and abs(rate * robot.control_period - 1.0) > 0.01:
+            raise ValueError(f"the models were trained at {rate:g} Hz, the robot steps at "
+                             f"{1.0 / robot.control_period:g} Hz: retrain at the robot's rate")
+        position = {c: i for i, c in enumerate(RAW_CHANNELS)}
+        missing = [c for c in bundle.pipeline.input_channels if c not in position]
+        if missing:
+            raise ValueError(f"the models read channels the robot's frames lack: {missing}")
+        self._inputs = np.array([position[c] for c in bundle.pipeline.input_channels])
+        self.skipped_samples = 0
+        self.before = float(self.settings.before if self.settings.before is not None
+                            else bundle.window or 0.2)
+        self.after = float(self.settings.after if self.settings.after is not None
+                           else bundle.window or 0.2)
+
+    def watches(self, skill: str) -> bool:
+        return skill in self.bundle.introspectors
+
+    def features(self, frame: SensorFrame) -> np.ndarray | None:
+        """The model input of one frame; None (counted, logged) when a value the models
+        read is NaN or infinite (a NaN in a channel they do not read does not matter)."""
+        x = self.bundle.pipeline.transform_sample(frame_vector(frame)[self._inputs])
+        if not np.all(np.isfinite(x)):
+            self.skipped_samples += 1
+            LOG.warning("skill %s: a frame with non-finite values at t=%.3f skipped (%d so far)",
+                        frame.skill, frame.time, self.skipped_samples)
+            return None
+        return x
+
+    def detectors(self, skill: str) -> tuple[str, ...]:
+        names = self.bundle.introspectors[skill].detector_names
+        wanted = self.settings.detectors
+        return tuple(names) if wanted is None else tuple(n for n in names if n in wanted)
+
+    def diagnose(self, times: np.ndarray, values: np.ndarray, t: float) -> tuple[str, float, dict]:
+        """(label, probability, all probabilities) of the window around ``t`` of the
+        model-input samples ``values`` taken at ``times``; ("", 0, {}) without a diagnoser."""
+        from smach_introspection.introspection.windows import cut_window
+
+        diagnoser = self.bundle.diagnoser
+        if diagnoser is None or len(times) < 2:
+            return "", 0.0, {}
+        length = int(round((self.before + self.after) / self.robot.control_period)) + 1
+        cut = cut_window(times, values, t, self.before, self.after, length=length, partial="pad")
+        if cut.skipped:
+            LOG.warning("diagnosis at t=%.3f: %s", t, cut.reason)
+            return "", 0.0, {}
+        p = diagnoser.predict_proba([self.bundle.diagnosis_window(cut.values)])[0]
+        labels = [str(c) for c in diagnoser.classes_]
+        best = int(np.argmax(p))
+        return labels[best], float(p[best]), dict(zip(labels, (float(x) for x in p)))
+
+
+class SkillMonitorState(smach.State):
+    """MONITOR: follows the frames of ``skill`` until a flag (``anomaly``) or until the
+    motion has ended and the execution is judged (``nominal`` or ``anomaly``)."""
+
+    def __init__(self, skill: str, live: LiveIntrospection, motion_done: threading.Event) -> None:
+        super().__init__(outcomes=[ANOMALY, NOMINAL], output_keys=["anomaly"])
+        self.skill = skill
+        self.live = live
+        self.motion_done = motion_done
+        self.motion: smach.State | None = None  # set by IntrospectiveSkill
+        #: subscribed by IntrospectiveSkill before the motion starts: no frame is missed
+        self.frames: Subscription | None = None
+
+    def execute(self, ud: Any) -> str:
+        frames = self.frames if self.frames is not None else self.live.robot.subscribe()
+        try:
+            return self._follow(ud, frames)
+        finally:
+            self.live.robot.unsubscribe(frames)
+            self.frames = None
+
+    def _follow(self, ud: Any, frames: Subscription) -> str:
+        live = self.live
+        monitor = live.bundle.introspectors[self.skill].monitor()
+        watched = live.detectors(self.skill)
+        keep = int(math.ceil((live.before + live.after) / live.robot.control_period)) + 2
+        times: deque[float] = deque(maxlen=keep)
+        values: deque[np.ndarray] = deque(maxlen=keep)
+        waited, last = 0.0, math.nan
+        while True:
+            try:
+                frame = frames.get(timeout=0.05)
+            except queue.Empty:
+                if self.motion_done.is_set():
+                    break
+                waited += 0.05
+                if waited > live.settings.frame_timeout:
+                    raise RuntimeError(f"skill {self.skill}: no frame for {waited:.1f} s while "
+                                       f"the motion runs (is the robot stepping?)")
+                continue
+            waited = 0.0
+            x = live.features(frame) if frame.skill == self.skill else None
+            if x is None:
+                frames.ack()
+                continue
+            step = monitor.step(x)
+            times.append(frame.time)
+            values.append(x.copy())
+            last = frame.time
+            fired = tuple(n for n in watched if step.flags.get(n))
+            if fired:
+                if self.motion is not None:
+                    self.motion.request_preempt()   # before the ack: the motion sees it next
+                frames.ack()
+                live.robot.unsubscribe(frames)
+                return self._anomaly(ud, times, values, frame.time, fired, at_end=False)
+            frames.ack()
+        live.robot.unsubscribe(frames)
+        ended = monitor.finish()
+        fired = tuple(n for n in watched if n in ended and ended[n][0])
+        if fired and math.isfinite(last):
+            return self._anomaly(ud, times, values, last, fired, at_end=True)
+        return NOMINAL
+
+    def _anomaly(self, ud, times, values, t, fired, at_end) -> str:
+        live, robot = self.live, self.live.robot
+        if not self.motion_done.wait(timeout=max(1.0, 10 * robot.control_period)):
+            raise RuntimeError(f"skill {self.skill}: the motion did not stop after the flag")
+        # the motion has stopped (holding): hold on and sense the window after the flag
+        robot.hold()
+        robot.set_active_skill(self.skill)
+        try:
+            while times and times[-1] < t + live.after - 0.5 * robot.control_period:
+                frame = robot.step()
+                x = live.features(frame)
+                if x is not None:
+                    times.append(frame.time)
+                    values.append(x.copy())
+        finally:
+            robot.set_active_skill("")
+        label, probability, probabilities = live.diagnose(np.array(times), np.array(values), t)
+        ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
+        LOG.info("skill %s: anomaly at t=%.3f (%s)%s", self.skill, t, ", ".join(fired),
+                 f": {label} p={probability:.2f}" if label else "")
+        return ANOMALY
+
+
+class _Motion(smach.State):
+    """MOTION: the wrapped skill, signalling when it has ended."""
+
+    def __init__(self, skill: SkillState, done: threading.Event) -> None:
+        super().__init__(outcomes=skill.get_registered_outcomes(),
+                         input_keys=skill.get_registered_input_keys(),
+                         output_keys=skill.get_registered_output_keys())
+        self.skill = skill
+        self.done = done
+
+    def execute(self, ud: Any) -> str:
+        try:
+            outcome = self.skill.execute(ud)
+            if outcome == PREEMPTED and self.preempt_requested():
+                self.service_preempt()          # the skill stopped because of it
+            return outcome
+        finally:
+            self.done.set()
+
+    def request_preempt(self) -> None:
+        super().request_preempt()
+        self.skill.request_preempt()
+
+    def recall_preempt(self) -> None:
+        super().recall_preempt()
+        self.skill.recall_preempt()
+
+
+class IntrospectiveSkill(smach.Concurrence):
+    """``skill`` (a SkillState) with its monitor: outcomes are the skill's plus
+    ``anomaly``; userdata ``anomaly`` holds the :class:`AnomalyReport`."""
+
+    def __init__(self, skill: SkillState, live: LiveIntrospection) -> None:
+        if not live.watches(skill.name):
+            raise ValueError(f"no model of skill {skill.name!r} in the bundle (it has "
+                             f"{sorted(live.bundle.introspectors)})")
+        outcomes = [*skill.get_registered_outcomes(), ANOMALY]
+        super().__init__(outcomes=outcomes, default_outcome=FAILED if FAILED in outcomes else outcomes[0],
+                         input_keys=skill.get_registered_input_keys(),
+                         output_keys=[*skill.get_registered_output_keys(), "anomaly"],
+                         outcome_cb=self._outcome, child_termination_cb=self._terminated)
+        self.skill = skill
+        self._done = threading.Event()
+        self._motion = _Motion(skill, self._done)
+        self._monitor = SkillMonitorState(skill.name, live, self._done)
+        self._monitor.motion = self._motion
+        self.add(MOTION, self._motion)
+        self.add(MONITOR, self._monitor)
+
+    def execute(self, ud: Any) -> str:
+        self._done.clear()
+        self._monitor.frames = self._monitor.live.robot.subscribe()
+        try:
+            return super().execute(ud)
+        finally:
+            if self._monitor.frames is not None:    # the monitor never ran
+                self._monitor.live.robot.unsubscribe(self._monitor.frames)
+                self._monitor.frames = None
+
+    @staticmethod
+    def _terminated(outcomes: dict[str, str | None]) -> bool | list[str]:
+        if outcomes.get(MONITOR) == ANOMALY:
+            return True
+        return [MONITOR] if outcomes.get(MOTION) is not None else False
+
+    @staticmethod
+    def _outcome(outcomes: dict[str, str | None]) -> str | None:
+        if outcomes.get(MONITOR) == ANOMALY:
+            return ANOMALY
+        return outcomes.get(MOTION)
+
+
+def make_introspective(root: smach.Container, live: LiveIntrospection,
+                       anomaly: str | Callable[[smach.StateMachine, str], str]) -> list[str]:
+    """Wrap every SkillState of the tree under ``root`` whose skill the bundle models in
+    an :class:`IntrospectiveSkill`, in place. ``anomaly``: where its ``anomaly`` outcome
+    goes — a label or outcome of the state's machine, or ``anomaly(machine, label)``
+    returning one. Skills without a model run unwatched (logged). Returns the paths
+    of the wrapped states."""
+    wrapped: list[str] = []
+    for machine in _machines(root):
+        for label, state in list(machine.get_children().items()):
+            if not isinstance(state, SkillState):
+                continue
+            if not live.watches(state.name):
+                LOG.warning("skill %s (%s): no model in the bundle, runs unwatched",
+                            state.name, smach.state_path(state))
+                continue
+            target = anomaly(machine, label) if callable(anomaly) else anomaly
+            machine.replace(label, IntrospectiveSkill(state, live), transitions={ANOMALY: target})
+            wrapped.append(smach.state_path(machine.get_children()[label]))
+    return wrapped
+
+
+def _machines(root: smach.Container) -> Iterable[smach.StateMachine]:
+    if isinstance(root, smach.StateMachine):
+        yield root
+    for child in root.get_children().values():
+        if isinstance(child, smach.Container) and not isinstance(child, IntrospectiveSkill):
+            yield from _machines(child)
+
+
+__all__ = ["ANOMALY", "AnomalyReport", "IntrospectionSettings", "IntrospectiveSkill",
+           "LiveIntrospection", "NOMINAL", "SampleTap", "SkillMonitorState", "Subscription",
+           "make_introspective"]
