@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from smach_introspection.features.raw import RAW_CHANNELS, frame_vector
-from smach_introspection.robot.interface import Pose, Robot, SensorFrame, Twist
+from smach_introspection.robot.interface import Robot, RobotWrapper, SensorFrame
 
 
 @dataclass(frozen=True)
@@ -80,36 +80,14 @@ class FrameLog:
         return found
 
 
-class RecordingRobot(Robot):
+class RecordingRobot(RobotWrapper):
     """A ``Robot`` that logs every frame of the robot it wraps."""
 
     def __init__(self, robot: Robot, log: FrameLog | None = None) -> None:
-        self.inner = robot
+        super().__init__(robot)
         self.log = log if log is not None else FrameLog()
-        self.control_period = robot.control_period
-
-    def now(self) -> float:
-        return self.inner.now()
-
-    def read(self) -> SensorFrame:
-        return self.inner.read()
 
     def step(self) -> SensorFrame:
         frame = self.inner.step()
         self.log.append(frame)
         return frame
-
-    def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
-        self.inner.command_pose(pose, twist)
-
-    def hold(self) -> None:
-        self.inner.hold()
-
-    def open_gripper(self) -> None:
-        self.inner.open_gripper()
-
-    def close_gripper(self, force: float = 40.0) -> None:
-        self.inner.close_gripper(force)
-
-    def set_active_skill(self, skill: str) -> None:
-        self.inner.set_active_skill(skill)

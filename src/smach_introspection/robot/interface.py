@@ -123,3 +123,36 @@ class Robot(abc.ABC):
     @abc.abstractmethod
     def set_active_skill(self, skill: str) -> None:
         """Tag the following sensor frames with ``skill`` ("" for none)."""
+
+
+class RobotWrapper(Robot):
+    """A Robot that forwards everything to the robot it wraps (``inner``); subclasses
+    override what they add to, e.g. ``step`` to log or hand on the frames."""
+
+    def __init__(self, robot: Robot) -> None:
+        self.inner = robot
+        self.control_period = robot.control_period
+
+    def now(self) -> float:
+        return self.inner.now()
+
+    def read(self) -> SensorFrame:
+        return self.inner.read()
+
+    def step(self) -> SensorFrame:
+        return self.inner.step()
+
+    def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
+        self.inner.command_pose(pose, twist)
+
+    def hold(self) -> None:
+        self.inner.hold()
+
+    def open_gripper(self) -> None:
+        self.inner.open_gripper()
+
+    def close_gripper(self, force: float = 40.0) -> None:
+        self.inner.close_gripper(force)
+
+    def set_active_skill(self, skill: str) -> None:
+        self.inner.set_active_skill(skill)

@@ -32,7 +32,7 @@ import numpy as np
 
 import smach_introspection.core as smach
 from smach_introspection.features.raw import RAW_CHANNELS, frame_vector
-from smach_introspection.robot import Pose, Robot, Twist
+from smach_introspection.robot import Robot, RobotWrapper
 from smach_introspection.robot.interface import SensorFrame
 
 from .skill_state import FAILED, PREEMPTED, SkillState
@@ -78,7 +78,7 @@ class Subscription:
             return self._cond.wait_for(lambda: self._closed or self._acked >= self._given, timeout)
 
 
-class SampleTap(Robot):
+class SampleTap(RobotWrapper):
     """A Robot that hands every frame ``step`` returns to its subscribers, so that
     monitors in other threads see what the motion senses. ``lockstep`` (default):
     ``step`` waits until every subscriber has handled the frame (at most
@@ -87,8 +87,7 @@ class SampleTap(Robot):
     which waits for nobody, gets a monitor that keeps up with it."""
 
     def __init__(self, robot: Robot, lockstep: bool = True, ack_timeout: float = 5.0) -> None:
-        self.inner = robot
-        self.control_period = robot.control_period
+        super().__init__(robot)
         self.lockstep = lockstep
         self.ack_timeout = ack_timeout
         self._subscribers: list[Subscription] = []
@@ -118,27 +117,6 @@ class SampleTap(Robot):
                     LOG.warning("a monitor did not handle the frame at t=%.3f within %.1f s",
                                 frame.time, self.ack_timeout)
         return frame
-
-    def now(self) -> float:
-        return self.inner.now()
-
-    def read(self) -> SensorFrame:
-        return self.inner.read()
-
-    def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
-        self.inner.command_pose(pose, twist)
-
-    def hold(self) -> None:
-        self.inner.hold()
-
-    def open_gripper(self) -> None:
-        self.inner.open_gripper()
-
-    def close_gripper(self, force: float = 40.0) -> None:
-        self.inner.close_gripper(force)
-
-    def set_active_skill(self, skill: str) -> None:
-        self.inner.set_active_skill(skill)
 
 
 @dataclass(frozen=True)
