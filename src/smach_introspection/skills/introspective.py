@@ -46,7 +46,8 @@ class Subscription:
     """One subscriber's frames. In lockstep, :meth:`SampleTap.step` returns only once
     the subscriber has :meth:`ack`-ed every frame it was given."""
 
-    def __init__(self) -> None:
+    def __init__(self, lockstep: bool = True) -> None:
+        self.lockstep = lockstep
         self._frames: queue.SimpleQueue = queue.SimpleQueue()
         self._cond = threading.Condition()
         self._given = self._acked = 0
@@ -93,8 +94,10 @@ class SampleTap(RobotWrapper):
         self._subscribers: list[Subscription] = []
         self._lock = threading.Lock()
 
-    def subscribe(self) -> Subscription:
-        subscription = Subscription()
+    def subscribe(self, lockstep: bool = True) -> Subscription:
+        """A new subscription; ``lockstep=False``: ``step`` never waits for it (a
+        recorder that reads the frames afterwards)."""
+        subscription = Subscription(lockstep)
         with self._lock:
             self._subscribers.append(subscription)
         return subscription
@@ -113,7 +116,7 @@ class SampleTap(RobotWrapper):
             subscription._offer(frame)
         if self.lockstep:
             for subscription in subscribers:
-                if not subscription._wait(self.ack_timeout):
+                if subscription.lockstep and not subscription._wait(self.ack_timeout):
                     LOG.warning("a monitor did not handle the frame at t=%.3f within %.1f s",
                                 frame.time, self.ack_timeout)
         return frame

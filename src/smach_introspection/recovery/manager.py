@@ -1,0 +1,431 @@
+"""The recovery manager (book 6.3-6.6): what the robot does when an introspective skill
+returns ``anomaly``, and how the task graph grows from it.
+
+:meth:`RecoveryManager.install` wraps the task's skills (``skills.make_introspective``)
+and adds one state, ``RECOVER``, that every ``anomaly`` outcome leads to. RECOVER reads
+the :class:`~smach_introspection.skills.AnomalyReport` and the behaviour it came from
+(the machine's last transition), then:
+
+1. a recovery taught earlier for this (label, behaviour): re-enter it, no human needed;
+2. the same anomaly came back at the same behaviour after ``max_reverse_attempts``
+   reverse executions (:class:`HumanInteractionPolicy`): ask the teacher for a
+   kinesthetic demonstration from here to the behaviour's goal, learn its DMP, add it
+   as a new state (and an exploring node of the :class:`TaskGraph`) that continues with
+   the interrupted behaviour, and re-enter it. Its first execution is recorded; Gaussian
+   copies of it train its introspection model, and it is watched from then on;
+3. otherwise reverse execution (:class:`ReverseExecutionPolicy`): re-enter one of the
+   behaviours executed since the episode started — the teacher's choice while the
+   counts are few, then the policy's; the policy learns from the teacher's choices and
+   from its own choices that worked.
+
+After every change the graph, the policies and the taught behaviours (DMP, goal, model)
+are saved atomically under ``store``; a new manager on the same store loads them and
+re-creates the taught states, so what was learned survives a restart or a crash.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import queue
+import re
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from sklearn.base import clone
+
+import smach_introspection.core as smach
+from smach_introspection.dmp import CartesianDMP
+from smach_introspection.introspection.introspector import SkillIntrospector
+from smach_introspection.robot import Pose
+from smach_introspection.skills import SkillState
+from smach_introspection.skills.introspective import (
+    ANOMALY,
+    IntrospectiveSkill,
+    LiveIntrospection,
+    make_introspective,
+)
+from smach_introspection.storage import atomic_write
+
+from .graph import TaskGraph
+from .policies import (
+    HumanInteractionPolicy,
+    ReverseExecutionPolicy,
+    policies_from_dict,
+    policies_to_dict,
+)
+
+LOG = logging.getLogger(__name__)
+RECOVER = "RECOVER"
+REENTER = "reenter:"
+GIVE_UP = "give_up"
+_TAUGHT_FORMAT = "smach_introspection.taught_behaviour"
+
+
+class Teacher(Protocol):
+    """Who answers the robot: the simulated human, or a person through ROS topics."""
+
+    def choose_reentry(self, label: str, behaviour: str, candidates: list[str]) -> str:
+        """The behaviour (one of ``candidates``) to re-enter after ``label`` in ``behaviour``."""
+
+    def demonstrate(self, behaviour: str, label: str, start: Pose,
+                    goal: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A kinesthetic demonstration from ``start`` to ``goal``: (times from 0 s,
+        positions (T, 3), quaternions (T, 4))."""
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """``alpha``, ``min_counts``: the reverse policy's prior and how many counts before
+    it acts alone; ``max_reverse_attempts``: reverse executions before a recurring
+    anomaly is persistent; ``max_recoveries``: recoveries per task run before giving up;
+    ``episode_start``: states whose start begins a new episode (the behaviours to
+    re-enter are those executed since); ``give_up``: where RECOVER goes when it gives
+    up; ``variants``/``noise``: Gaussian copies of a taught behaviour's first execution
+    and their noise, in multiples of that execution's own noise (:func:`synthetic_variants`),
+    to train its model."""
+    alpha: float = 0.5
+    min_counts: int = 3
+    max_reverse_attempts: int = 2
+    max_recoveries: int = 10
+    episode_start: tuple[str, ...] = ()
+    give_up: str = "failed"
+    variants: int = 20
+    noise: float = 1.0
+
+
+@dataclass(frozen=True)
+class RecoveryEvent:
+    """One decision of RECOVER (``action``: asked, reversed, demonstrated, taught, gave_up)."""
+    time: float
+    behaviour: str
+    label: str
+    action: str
+    target: str = ""
+
+
+@dataclass
+class _Taught:
+    label: str            # the anomaly it was taught for
+    behaviour: str        # the state it recovers (and continues with)
+    state: str            # its own state label
+    name: str             # its skill name (model key)
+    dmp: CartesianDMP
+    offset: np.ndarray    # demonstration's end - the behaviour's goal, at teaching time
+    orientation: np.ndarray
+    duration: float
+    samples: list[np.ndarray] = field(default_factory=list)
+
+
+class RecoveryManager:
+    """Install on a task machine with :meth:`install`, then run the machine."""
+
+    def __init__(self, machine: smach.StateMachine, live: LiveIntrospection, teacher: Teacher,
+                 config: RecoveryConfig | None = None, store: str | Path | None = None) -> None:
+        self.machine = machine
+        self.live = live
+        self.teacher = teacher
+        self.config = config or RecoveryConfig()
+        self.store = Path(store) if store is not None else None
+        self.reverse = ReverseExecutionPolicy(self.config.alpha, self.config.min_counts)
+        self.human = HumanInteractionPolicy(self.config.max_reverse_attempts)
+        self.graph: TaskGraph | None = None
+        self.events: list[RecoveryEvent] = []
+        self.history: list[str] = []
+        self.skills: dict[str, SkillState] = {}
+        self.taught: dict[tuple[str, str], _Taught] = {}
+        self._pending: dict[str, tuple[str, str]] = {}   # behaviour -> (label, re-entered)
+        self._recoveries = 0
+        self._lock = threading.Lock()
+
+    # -- installation -----------------------------------------------------------------
+    def install(self) -> "RecoveryManager":
+        machine = self.machine
+        self.skills = {label: s for label, s in machine.get_children().items()
+                       if isinstance(s, SkillState) and self.live.watches(s.name)}
+        if not self.skills:
+            raise ValueError("the machine has no skill state that the models know")
+        self.graph = TaskGraph.chain(list(self.skills))
+        self._recover = _RecoverState(self, [*self.skills])
+        machine.add(RECOVER, self._recover, transitions={
+            GIVE_UP: self.config.give_up, **{f"{REENTER}{s}": s for s in self.skills}})
+        make_introspective(machine, self.live, anomaly=RECOVER)
+        machine.register_start_cb(lambda ud, states: self._start_run())
+        machine.register_transition_cb(lambda ud, states: self._transition())
+        machine.register_termination_cb(lambda ud, states, outcome: self._transition())
+        self._load()
+        return self
+
+    def _start_run(self) -> None:
+        with self._lock:
+            self._recoveries = 0
+            self.history.clear()
+            self._pending.clear()
+
+    def _transition(self) -> None:
+        last = self.machine.get_last_transition()
+        if last is None:
+            return
+        source, outcome, target = last
+        with self._lock:
+            if target in self.config.episode_start:
+                self.history.clear()
+            if outcome != "succeeded":
+                return
+            taught = next((t for t in self.taught.values() if t.state == source), None)
+            if taught is not None:
+                self._after_taught_run(taught)
+                return
+            if source not in self.skills:
+                return
+            if self.history:
+                self.graph.record_transition(self._key(self.history[-1]), self._key(source))
+            self.graph.record_run(self._key(source))
+            if source not in self.history:
+                self.history.append(source)
+            self.human.passed(source)
+            pending = self._pending.pop(source, None)
+            if pending is not None:          # its own re-entry choice worked: learn from it
+                self.reverse.learn(pending[0], source, pending[1])
+            self._save()
+
+    def _key(self, label: str) -> str:
+        """The graph key of a state: the task's own behaviour for a skill's label (not
+        the continuation of it on an exploring branch), the taught behaviour's else."""
+        for b in self.graph.behaviours.values():
+            if b.name == label and (b.kind == "demonstrated" or "." not in b.start):
+                return b.key
+        raise ValueError(f"no behaviour {label!r} in the task graph")
+
+    # -- decisions --------------------------------------------------------------------
+    def decide(self, ud: Any) -> str:
+        """RECOVER's choice: an outcome ``reenter:<state>`` or ``give_up``."""
+        last = self.machine.get_last_transition()
+        report = getattr(ud, "anomaly", None) if "anomaly" in ud else None
+        behaviour = last[0] if last is not None and last[1] == ANOMALY else ""
+        label = (report.label if report is not None and report.label else "unknown")
+        t = self.live.robot.now()
+        with self._lock:
+            self._recoveries += 1
+            if behaviour not in self.skills and not any(x.state == behaviour for x in self.taught.values()):
+                return self._event(t, behaviour, label, "gave_up", GIVE_UP,
+                                   f"an anomaly in {behaviour!r}, which RECOVER does not know")
+            if self._recoveries > self.config.max_recoveries:
+                return self._event(t, behaviour, label, "gave_up", GIVE_UP,
+                                   f"more than {self.config.max_recoveries} recoveries in this run")
+            base = next((x.behaviour for x in self.taught.values() if x.state == behaviour), behaviour)
+            known = self.taught.get((label, base))
+            if known is not None and known.state != behaviour:
+                return self._event(t, behaviour, label, "taught", known.state)
+            if self.human.needs_demonstration(label, base):
+                return self._event(t, behaviour, label, "demonstrated", self._teach(ud, base, label))
+            candidates = [b for b in self.history if b in self.skills]
+            if base not in candidates:
+                candidates.append(base)
+            decision = self.reverse.decide(label, base, candidates)
+            if decision.action == "ask":
+                target = self.teacher.choose_reentry(label, base, list(decision.candidates))
+                if target not in decision.candidates:
+                    raise ValueError(f"the teacher chose {target!r}, not one of {decision.candidates}")
+                self.reverse.learn(label, base, target)
+                action = "asked"
+            else:
+                target, action = decision.behaviour, "reversed"
+                self._pending[base] = (label, target)
+            self.human.reversed(label, base)
+            self.graph.record_reversal(self._key(base), label, self._key(target))
+            return self._event(t, behaviour, label, action, target)
+
+    def _event(self, t, behaviour, label, action, target, why: str = "") -> str:
+        self.events.append(RecoveryEvent(t, behaviour, label, action, "" if target == GIVE_UP else target))
+        LOG.info("recovery at t=%.2f: %s in %s -> %s %s%s", t, label, behaviour or "?", action,
+                 target, f" ({why})" if why else "")
+        self._save()
+        return GIVE_UP if target == GIVE_UP else f"{REENTER}{target}"
+
+    # -- human interaction ------------------------------------------------------------
+    def _teach(self, ud: Any, behaviour: str, label: str) -> str:
+        skill = self.skills[behaviour]
+        start, goal = self.live.robot.read().pose, skill.goal(ud)
+        times, positions, quaternions = self.teacher.demonstrate(behaviour, label, start, goal)
+        dmp = CartesianDMP().fit(times, positions, quaternions)
+        name = _unique(f"{skill.name}_{label}", {t.name for t in self.taught.values()})
+        taught = _Taught(label, behaviour, name.upper(), name, dmp,
+                         np.asarray(positions[-1], dtype=float) - goal.position,
+                         np.asarray(quaternions[-1], dtype=float), float(times[-1]))
+        self._add_taught(taught)
+        return taught.state
+
+    def _add_taught(self, taught: _Taught) -> None:
+        skill = self.skills[taught.behaviour]
+        motion = SkillState(taught.name, skill.robot, taught.dmp, _taught_goal(skill, taught),
+                            max(skill.duration, taught.duration / 2),
+                            input_keys=tuple(skill.get_registered_input_keys()))
+        transitions = {"succeeded": taught.behaviour, "failed": self.config.give_up}
+        if taught.name in self.live.bundle.introspectors:
+            self.machine.add(taught.state, IntrospectiveSkill(motion, self.live),
+                             transitions={**transitions, ANOMALY: RECOVER})
+        else:       # no model yet: its first execution is recorded to train one
+            self.machine.add(taught.state, _FirstRun(motion, taught, self.live),
+                             transitions=transitions)
+        self._recover.register_outcomes([f"{REENTER}{taught.state}"])
+        self.machine.set_transition(RECOVER, f"{REENTER}{taught.state}", taught.state)
+        self.taught[(taught.label, taught.behaviour)] = taught
+        if not any(b.name == taught.state for b in self.graph.behaviours.values()):
+            self.graph.add_exploring_node(self._key(taught.behaviour), taught.state, taught.label)
+        self._save()
+
+    def _after_taught_run(self, taught: _Taught) -> None:
+        """After its first successful run: train the taught behaviour's model from
+        Gaussian copies of that run, and watch it from now on."""
+        if taught.name in self.live.bundle.introspectors or len(taught.samples) < 10:
+            return
+        base = self.live.bundle.introspectors[self.skills[taught.behaviour].name]
+        run = np.array(taught.samples)
+        copies = synthetic_variants(run, self.config.variants, self.config.noise,
+                                    np.random.default_rng(len(self.taught)))
+        # the skill's model family and detectors (no level watch: one run says little
+        # about the levels a behaviour may reach)
+        model = SkillIntrospector(clone(base.model_), {name: {} for name in base.detectors_},
+                                  calibration_folds=max(2, min(base.calibration_folds, 5)),
+                                  random_state=0).fit(copies)
+        self.live.bundle.introspectors[taught.name] = model
+        first = self.machine.get_children()[taught.state]
+        self.machine.replace(taught.state, IntrospectiveSkill(first.skill, self.live),
+                             transitions={ANOMALY: RECOVER})
+        LOG.info("taught behaviour %s: introspection model trained on %d copies of its first "
+                 "run (%d samples)", taught.name, self.config.variants, len(run))
+        self._save()
+
+    # -- persistence ------------------------------------------------------------------
+    def _save(self) -> None:
+        if self.store is None:
+            return
+        self.graph.save(self.store / "graph.json")
+        atomic_write(self.store / "policies.json",
+                     json.dumps(policies_to_dict(self.reverse, self.human), indent=1) + "\n")
+        for taught in self.taught.values():
+            folder = self.store / "taught"
+            meta = {"format": _TAUGHT_FORMAT, "version": 1, "label": taught.label,
+                    "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
+                    "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
+                    "duration": taught.duration, "dmp": taught.dmp.to_dict()}
+            model = self.live.bundle.introspectors.get(taught.name)
+            if model is not None:
+                model.save(folder / f"{taught.name}.introspector")
+                meta["introspector"] = f"{taught.name}.introspector.json"
+            atomic_write(folder / f"{taught.name}.taught.json", json.dumps(meta) + "\n")
+
+    def _load(self) -> None:
+        if self.store is None or not (self.store / "graph.json").exists():
+            return
+        self.graph = TaskGraph.load(self.store / "graph.json")
+        policies = self.store / "policies.json"
+        if policies.exists():
+            try:
+                self.reverse, self.human = policies_from_dict(json.loads(policies.read_text()))
+            except ValueError as error:
+                raise ValueError(f"{policies}: {error}") from None
+        for path in sorted((self.store / "taught").glob("*.taught.json")):
+            try:
+                meta = json.loads(path.read_text())
+                if meta.get("format") != _TAUGHT_FORMAT:
+                    raise ValueError(f"not a {_TAUGHT_FORMAT} file")
+                if meta["behaviour"] not in self.skills:
+                    raise ValueError(f"behaviour {meta['behaviour']!r} is not in this task")
+                taught = _Taught(str(meta["label"]), str(meta["behaviour"]), str(meta["state"]),
+                                 str(meta["name"]), CartesianDMP.from_dict(meta["dmp"]),
+                                 np.asarray(meta["offset"], dtype=float),
+                                 np.asarray(meta["orientation"], dtype=float),
+                                 float(meta["duration"]))
+                if "introspector" in meta:
+                    self.live.bundle.introspectors[taught.name] = SkillIntrospector.load(
+                        path.parent / meta["introspector"])
+            except (ValueError, KeyError, TypeError, OSError) as error:
+                raise ValueError(f"{path}: cannot load the taught behaviour ({error})") from None
+            self._add_taught(taught)
+        LOG.info("recovery: loaded %d taught behaviours and %d reverse counts from %s",
+                 len(self.taught), sum(sum(v.values()) for v in self.reverse.counts.values()),
+                 self.store)
+
+
+class _FirstRun(smach.State):
+    """A taught behaviour without a model yet: runs unwatched, keeping the model input
+    of its execution (a subscription the tap does not wait for)."""
+
+    def __init__(self, skill: SkillState, taught: _Taught, live: LiveIntrospection) -> None:
+        super().__init__(outcomes=skill.get_registered_outcomes(),
+                         input_keys=skill.get_registered_input_keys(),
+                         output_keys=skill.get_registered_output_keys())
+        self.skill, self.taught, self.live = skill, taught, live
+
+    def execute(self, ud: Any) -> str:
+        frames = self.live.robot.subscribe(lockstep=False)
+        try:
+            outcome = self.skill.execute(ud)
+        finally:
+            self.live.robot.unsubscribe(frames)
+        samples = []
+        while True:
+            try:
+                frame = frames.get(timeout=0.0)
+            except queue.Empty:
+                break
+            x = self.live.features(frame) if frame.skill == self.skill.name else None
+            if x is not None:
+                samples.append(x)
+        if outcome == "succeeded":
+            self.taught.samples = samples
+        return outcome
+
+    def request_preempt(self) -> None:
+        super().request_preempt()
+        self.skill.request_preempt()
+
+
+class _RecoverState(smach.State):
+    def __init__(self, manager: RecoveryManager, skills: Sequence[str]) -> None:
+        super().__init__(outcomes=[GIVE_UP, *(f"{REENTER}{s}" for s in skills)],
+                         input_keys=["anomaly"])
+        self.manager = manager
+
+    def execute(self, ud: Any) -> str:
+        return self.manager.decide(ud)
+
+
+def synthetic_variants(run: np.ndarray, n: int, scale: float, rng: np.random.Generator,
+                       smoothing: int = 9) -> list[np.ndarray]:
+    """``n`` executions like ``run`` (T, d) for training a model from one execution
+    (book 6.6): its smooth course (a moving average over ``smoothing`` samples) plus
+    fresh Gaussian noise with ``scale`` times the run's own noise per channel. Adding
+    noise on top of the run itself would keep its one noise realisation in every copy,
+    and the model would take the next real execution's for an anomaly."""
+    from scipy.ndimage import uniform_filter1d
+
+    smooth = uniform_filter1d(run, size=min(smoothing, len(run)), axis=0, mode="nearest")
+    spread = (run - smooth).std(axis=0)
+    return [smooth + scale * spread * rng.standard_normal(run.shape) for _ in range(n)]
+
+
+def _taught_goal(skill: SkillState, taught: _Taught):
+    """Eq. 6.5, N_g^h = P T: the demonstration's end P, carried along with the goal of
+    the behaviour it recovers (its offset from that goal is kept)."""
+    def goal(ud: Any) -> Pose:
+        return Pose(skill.goal(ud).position + taught.offset, taught.orientation)
+    return goal
+
+
+def _unique(name: str, taken: set[str]) -> str:
+    base = re.sub(r"[^a-z0-9_]+", "_", name.lower())
+    out, n = base, 1
+    while out in taken:
+        n += 1
+        out = f"{base}_{n}"
+    return out
+
+
+__all__ = ["GIVE_UP", "RECOVER", "REENTER", "RecoveryConfig", "RecoveryEvent",
+           "RecoveryManager", "Teacher"]

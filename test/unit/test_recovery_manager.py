@@ -1,0 +1,123 @@
+"""The recovery manager (``recovery/manager.py``, book 6.5-6.6) on the kinematic arm of
+``kinematic_arm.py``: reverse execution chosen by the teacher and then by the learned
+policy, a persistent obstacle solved by one demonstration that becomes a watched state,
+and what was learned surviving a restart."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import smach_introspection.core as smach
+from kinematic_arm import BACK_END, GOAL, KinematicArm, bump, fit_bundle, make_skill
+from smach_introspection.recovery.manager import RECOVER, RecoveryConfig, RecoveryManager
+from smach_introspection.skills import IntrospectiveSkill, LiveIntrospection, SampleTap
+
+WALL_X, WALL_Y, WALL_Z = (0.48, 0.52), 0.08, 0.265
+
+
+def wall(t, p):
+    """A fixed obstacle high in REACH's straight way (BACK passes beside it), which the
+    hand slides under: it pushes up."""
+    inside = WALL_X[0] <= p[0] <= WALL_X[1] and p[1] < WALL_Y and p[2] > WALL_Z
+    return np.array([0.0, 0.0, 40.0]) if inside else np.zeros(3)
+
+
+class Teacher:
+    """Answers like a person: re-enter where it happened; demonstrate a way under the wall."""
+
+    def __init__(self):
+        self.asked, self.demonstrations = [], 0
+
+    def choose_reentry(self, label, behaviour, candidates):
+        self.asked.append((label, behaviour, tuple(candidates)))
+        return behaviour
+
+    def demonstrate(self, behaviour, label, start, goal):
+        self.demonstrations += 1
+        via = [start.position, np.array([start.position[0], 0.0, 0.2]),
+               np.array([goal.position[0], goal.position[1], 0.2]), goal.position]
+        s = np.linspace(0.0, 1.0, 151)
+        legs = np.clip(s * 3 - np.arange(3)[:, None], 0.0, 1.0)          # three straight legs
+        positions = via[0] + sum(legs[i][:, None] * (via[i + 1] - via[i]) for i in range(3))
+        return 3.0 * s, positions, np.tile(goal.orientation, (len(s), 1))
+
+
+@pytest.fixture(scope="module")
+def models():
+    return fit_bundle(("reach", "back"))
+
+
+def task(models, contact, seed=7):
+    bundle, dmps = models
+    tap = SampleTap(KinematicArm(seed, contact))
+    machine = smach.StateMachine(outcomes=["done", "failed"])
+    with machine:
+        smach.StateMachine.add("REACH", make_skill(tap, dmps["reach"], "reach", GOAL),
+                               transitions={"succeeded": "BACK"})
+        smach.StateMachine.add("BACK", make_skill(tap, dmps["back"], "back", BACK_END),
+                               transitions={"succeeded": "done"})
+    return machine, LiveIntrospection(bundle, tap), tap
+
+
+def test_an_accidental_contact_is_undone_by_re_entering_the_behaviour(models, tmp_path):
+    machine, live, tap = task(models, bump(0.4, [0, 0, 1]))
+    teacher = Teacher()
+    manager = RecoveryManager(machine, live, teacher, RecoveryConfig(min_counts=1),
+                              store=tmp_path).install()
+    assert isinstance(machine.get_children()["REACH"], IntrospectiveSkill)
+    assert machine.execute() == "done"
+    assert [(e.behaviour, e.label, e.action, e.target) for e in manager.events] == [
+        ("REACH", "push_z", "asked", "REACH")]
+    assert teacher.asked == [("push_z", "REACH", ("REACH",))]
+    assert manager.reverse.counts == {("push_z", "REACH"): {"REACH": 1}}
+    assert manager.graph.behaviour("REACH").count == 1 and manager.graph.behaviour("BACK").count == 1
+    assert manager.graph.reversals == {("N0->N1:REACH", "push_z", "N0->N1:REACH"): 1}
+    saved = json.loads((tmp_path / "policies.json").read_text())
+    assert saved["reverse"]["counts"] == [["push_z", "REACH", {"REACH": 1}]]
+    # with enough counts the policy acts alone, and learns from it when it works
+    machine, live, tap = task(models, bump(0.4, [0, 0, 1]), seed=8)
+    again = RecoveryManager(machine, live, teacher, RecoveryConfig(min_counts=1),
+                            store=tmp_path).install()
+    assert machine.execute() == "done"
+    assert [e.action for e in again.events] == ["reversed"] and len(teacher.asked) == 1
+    assert again.reverse.counts == {("push_z", "REACH"): {"REACH": 2}}
+
+
+def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_path):
+    machine, live, tap = task(models, wall)
+    teacher = Teacher()
+    manager = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    assert machine.execute() == "done"
+    actions = [e.action for e in manager.events]
+    assert actions == ["asked", "asked", "demonstrated"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in manager.events]
+    assert teacher.demonstrations == 1
+    taught = manager.events[-1].target
+    assert taught in machine.get_children() and machine.get_transitions(taught)["succeeded"] == "REACH"
+    node = manager.graph.nodes["N0.1"]
+    assert node.kind == "exploring" and manager.graph.behaviour(taught).label == manager.events[-1].label
+    # its first run trained its model: it is watched from now on
+    assert taught.lower() in live.bundle.introspectors
+    assert isinstance(machine.get_children()[taught], IntrospectiveSkill)
+    assert (tmp_path / "taught" / f"{taught.lower()}.taught.json").is_file()
+    assert "N0.1" in manager.graph.to_dot()
+
+    # a restart: a new task and manager on the same store know the recovery
+    machine, live, tap = task(models, wall, seed=9)
+    restarted = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    assert taught in machine.get_children()
+    assert machine.execute() == "done"
+    assert [e.action for e in restarted.events] == ["taught"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in restarted.events]
+    assert teacher.demonstrations == 1 and len(teacher.asked) == 2
+
+
+def test_it_gives_up_after_too_many_recoveries(models):
+    machine, live, tap = task(models, wall)
+    teacher = Teacher()
+    teacher.demonstrate = lambda *a: (_ for _ in ()).throw(AssertionError("no demonstration"))
+    manager = RecoveryManager(machine, live, teacher,
+                              RecoveryConfig(max_recoveries=2, max_reverse_attempts=5)).install()
+    assert machine.execute() == "failed"
+    assert [e.action for e in manager.events] == ["asked", "asked", "gave_up"]
+    assert RECOVER in machine.get_children()
