@@ -121,3 +121,24 @@ def test_it_gives_up_after_too_many_recoveries(models):
     assert machine.execute() == "failed"
     assert [e.action for e in manager.events] == ["asked", "asked", "gave_up"]
     assert RECOVER in machine.get_children()
+
+
+def test_reverse_execution_returns_to_the_start_and_accidental_anomalies_are_never_taught(models):
+    machine, live, tap = task(models, wall)
+    teacher = Teacher()
+    teacher.demonstrate = lambda *a: (_ for _ in ()).throw(AssertionError("no demonstration"))
+    starts = []
+    original = machine.get_children()["REACH"].execute
+
+    def execute(ud):
+        starts.append(tap.read().pose.position.copy())
+        return original(ud)
+
+    machine.get_children()["REACH"].execute = execute
+    manager = RecoveryManager(machine, live, teacher, RecoveryConfig(
+        accidental=("push_z",), max_recoveries=4, min_counts=1)).install()
+    assert machine.execute() == "failed"
+    assert [e.action for e in manager.events] == ["asked", "reversed", "reversed", "reversed", "gave_up"]
+    # every re-entry of REACH starts where REACH first started, not where the wall stopped it
+    assert len(starts) == 5
+    np.testing.assert_allclose(starts, [starts[0]] * 5, atol=2e-3)

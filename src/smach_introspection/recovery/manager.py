@@ -39,8 +39,9 @@ from sklearn.base import clone
 
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
+from smach_introspection.dmp.interpolation import minimum_jerk, slerp
 from smach_introspection.introspection.introspector import SkillIntrospector
-from smach_introspection.robot import Pose
+from smach_introspection.robot import Pose, SensorFrame
 from smach_introspection.skills import SkillState
 from smach_introspection.skills.introspective import (
     ANOMALY,
@@ -62,6 +63,11 @@ LOG = logging.getLogger(__name__)
 RECOVER = "RECOVER"
 REENTER = "reenter:"
 GIVE_UP = "give_up"
+#: m: a gripper this much narrower than at a behaviour's start is opened before re-entering it
+GRIPPER_SLACK = 0.01
+#: The anomalies that pass by themselves (book 6.5; the simulator's accidental ones).
+ACCIDENTAL = ("human_collision", "human_collision_with_object", "tool_collision", "object_slip",
+              "no_object")
 _TAUGHT_FORMAT = "smach_introspection.taught_behaviour"
 
 
@@ -80,8 +86,12 @@ class Teacher(Protocol):
 @dataclass(frozen=True)
 class RecoveryConfig:
     """``alpha``, ``min_counts``: the reverse policy's prior and how many counts before
-    it acts alone; ``max_reverse_attempts``: reverse executions before a recurring
-    anomaly is persistent; ``max_recoveries``: recoveries per task run before giving up;
+    it acts alone; ``accidental``: the anomalies that pass by themselves (a person who
+    steps back, a tool taken away, a dropped object fetched again): always undone by
+    reverse execution, never taught; ``pause``: s the arm holds before it re-enters a
+    behaviour, for such a cause to go; ``return_speed``: m/s of the move back to the
+    start of the behaviour it re-enters; ``max_reverse_attempts``: reverse executions
+    before another anomaly that comes back is persistent; ``max_recoveries``: recoveries per task run before giving up;
     ``episode_start``: states whose start begins a new episode (the behaviours to
     re-enter are those executed since); ``give_up``: where RECOVER goes when it gives
     up; ``variants``/``noise``: Gaussian copies of a taught behaviour's first execution
@@ -89,6 +99,9 @@ class RecoveryConfig:
     to train its model."""
     alpha: float = 0.5
     min_counts: int = 3
+    accidental: tuple[str, ...] = ACCIDENTAL
+    pause: float = 1.0
+    return_speed: float = 0.15
     max_reverse_attempts: int = 2
     max_recoveries: int = 10
     episode_start: tuple[str, ...] = ()
@@ -138,6 +151,8 @@ class RecoveryManager:
         self.skills: dict[str, SkillState] = {}
         self.taught: dict[tuple[str, str], _Taught] = {}
         self._pending: dict[str, tuple[str, str]] = {}   # behaviour -> (label, re-entered)
+        #: the frame at which each behaviour of this run started (its start milestone)
+        self.starts: dict[str, SensorFrame] = {}
         self._recoveries = 0
         self._lock = threading.Lock()
 
@@ -149,7 +164,8 @@ class RecoveryManager:
         if not self.skills:
             raise ValueError("the machine has no skill state that the models know")
         self.graph = TaskGraph.chain(list(self.skills))
-        self._recover = _RecoverState(self, [*self.skills])
+        keys = sorted({k for skill in self.skills.values() for k in skill.get_registered_input_keys()})
+        self._recover = _RecoverState(self, [*self.skills], keys)
         machine.add(RECOVER, self._recover, transitions={
             GIVE_UP: self.config.give_up, **{f"{REENTER}{s}": s for s in self.skills}})
         make_introspective(machine, self.live, anomaly=RECOVER)
@@ -164,6 +180,10 @@ class RecoveryManager:
             self._recoveries = 0
             self.history.clear()
             self._pending.clear()
+            self.starts.clear()
+            initial = self.machine.get_initial_states()
+            if initial and initial[0] in self.skills:
+                self.starts[initial[0]] = self.live.robot.read()
 
     def _transition(self) -> None:
         last = self.machine.get_last_transition()
@@ -173,6 +193,8 @@ class RecoveryManager:
         with self._lock:
             if target in self.config.episode_start:
                 self.history.clear()
+            if target in self.skills and source != RECOVER:
+                self.starts[target] = self.live.robot.read()   # its milestone: pose, gripper
             if outcome != "succeeded":
                 return
             taught = next((t for t in self.taught.values() if t.state == source), None)
@@ -220,7 +242,7 @@ class RecoveryManager:
             known = self.taught.get((label, base))
             if known is not None and known.state != behaviour:
                 return self._event(t, behaviour, label, "taught", known.state)
-            if self.human.needs_demonstration(label, base):
+            if label not in self.config.accidental and self.human.needs_demonstration(label, base):
                 return self._event(t, behaviour, label, "demonstrated", self._teach(ud, base, label))
             candidates = [b for b in self.history if b in self.skills]
             if base not in candidates:
@@ -237,7 +259,38 @@ class RecoveryManager:
                 self._pending[base] = (label, target)
             self.human.reversed(label, base)
             self.graph.record_reversal(self._key(base), label, self._key(target))
+            self._pause()
+            self._return_to(self.starts.get(target))
             return self._event(t, behaviour, label, action, target)
+
+    def _pause(self) -> None:
+        """Hold the arm ``pause`` s (stepping it, as a live arm goes on streaming)."""
+        robot = self.live.robot
+        robot.hold()
+        for _ in range(int(round(self.config.pause / robot.control_period))):
+            robot.step()
+
+    def _return_to(self, start: SensorFrame | None) -> None:
+        """Reverse execution proper: move back to where the re-entered behaviour started
+        (a minimum-jerk line at ``return_speed``), with the gripper open again if it was
+        open there, so that the behaviour runs again from its own start, as its model
+        knows it, instead of from wherever the anomaly left the arm."""
+        if start is None:
+            return
+        robot = self.live.robot
+        pose, here = start.pose, robot.read().pose
+        if start.gripper_width > robot.read().gripper_width + GRIPPER_SLACK:
+            robot.open_gripper()
+        distance = float(np.linalg.norm(pose.position - here.position))
+        steps = max(1, int(np.ceil(max(0.5, distance / self.config.return_speed)
+                                   / robot.control_period)))
+        u = minimum_jerk(np.arange(1, steps + 1) / steps)
+        quaternions = slerp(here.orientation, pose.orientation, u)
+        for k in range(steps):
+            robot.command_pose(Pose(here.position + u[k] * (pose.position - here.position),
+                                    quaternions[k]))
+            robot.step()
+        robot.hold()
 
     def _event(self, t, behaviour, label, action, target, why: str = "") -> str:
         self.events.append(RecoveryEvent(t, behaviour, label, action, "" if target == GIVE_UP else target))
@@ -387,9 +440,9 @@ class _FirstRun(smach.State):
 
 
 class _RecoverState(smach.State):
-    def __init__(self, manager: RecoveryManager, skills: Sequence[str]) -> None:
+    def __init__(self, manager: RecoveryManager, skills: Sequence[str], keys: Sequence[str]) -> None:
         super().__init__(outcomes=[GIVE_UP, *(f"{REENTER}{s}" for s in skills)],
-                         input_keys=["anomaly"])
+                         input_keys=["anomaly", *keys])      # the skills' keys: their goals
         self.manager = manager
 
     def execute(self, ud: Any) -> str:
@@ -427,5 +480,5 @@ def _unique(name: str, taken: set[str]) -> str:
     return out
 
 
-__all__ = ["GIVE_UP", "RECOVER", "REENTER", "RecoveryConfig", "RecoveryEvent",
+__all__ = ["ACCIDENTAL", "GIVE_UP", "RECOVER", "REENTER", "RecoveryConfig", "RecoveryEvent",
            "RecoveryManager", "Teacher"]

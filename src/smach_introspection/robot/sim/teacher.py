@@ -1,0 +1,29 @@
+"""The simulated human as the recovery manager's teacher (``recovery.manager.Teacher``):
+it says which behaviour to re-enter after an anomaly and guides the arm over the raised
+lid when asked for a demonstration."""
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from smach_introspection.robot.interface import Pose
+
+from .human import SimulatedHuman, demo_arrays
+
+
+class SimulatedTeacher:
+    """``human``: the cell's simulated human; ``injector``: the anomaly injector, whose
+    raised lid (if any) the demonstrations go over."""
+
+    def __init__(self, human: SimulatedHuman, injector: Any = None) -> None:
+        self.human = human
+        self.injector = injector
+
+    def choose_reentry(self, label: str, behaviour: str, candidates: list[str]) -> str:
+        return self.human.choose_reentry(label, behaviour, list(candidates))
+
+    def demonstrate(self, behaviour: str, label: str, start: Pose,
+                    goal: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        avoid = getattr(self.injector, "wall", None)
+        return demo_arrays(self.human.demonstrate(start, goal, avoid=avoid))
