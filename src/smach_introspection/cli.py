@@ -135,6 +135,63 @@ def _record(args):
     return 0
 
 
+def _evaluate_recovery(args) -> int:
+    from pathlib import Path
+
+    from smach_introspection.pipeline.recovery_runs import (
+        RecoveryRunConfig,
+        run_recovery,
+        save_summary,
+    )
+    from smach_introspection.recovery.manager import ACCIDENTAL
+    from smach_introspection.robot.sim.anomalies import LABELS
+
+    if not args.models:
+        print("%s evaluate recovery: needs --models DIR (from train)" % PROG, file=sys.stderr)
+        return 2
+    labels = ACCIDENTAL if args.anomalies == "accidental" else tuple(
+        a.strip() for a in args.anomalies.split(",") if a.strip())
+    unknown = [a for a in labels if a not in LABELS]
+    if unknown or not labels:
+        print("%s evaluate recovery: unknown anomalies %s (known: accidental, %s)"
+              % (PROG, unknown or args.anomalies, ", ".join(LABELS)), file=sys.stderr)
+        return 2
+    store = Path(args.store) if args.store else (
+        Path(args.json).with_suffix(".store") if args.json else Path("recovery-store"))
+    try:
+        config = RecoveryRunConfig(Path(args.models), store, args.runs, args.seed, labels,
+                                   args.anomaly_rate, args.objects)
+    except ValueError as error:
+        print("%s evaluate recovery: %s" % (PROG, error), file=sys.stderr)
+        return 2
+
+    def progress(r):
+        print("run %3d seed %5d: %-9s placed %d, %2d recoveries, %d human requests" % (
+            r.run, r.seed, r.outcome, r.placed, len(r.recoveries), r.human_requests), flush=True)
+
+    from smach_introspection.introspection.model_store import BundleError
+    try:
+        summary = run_recovery(config, progress)
+    except (BundleError, ValueError) as error:
+        print("%s evaluate recovery: %s" % (PROG, error), file=sys.stderr)
+        return 2
+    after = summary["unaided_rate_after_learning"]
+    print("completion %.3f over %d runs; %d human requests; after the last one: %s" % (
+        summary["completion_rate"], summary["runs"], summary["human_requests"],
+        "%.3f over %d runs" % (after, summary["runs_after_learning"]) if after is not None
+        else "no runs"))
+    for label, counts in summary["recoveries"].items():
+        print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
+    for row in summary["reverse_distribution"]:
+        print("  reverse %-28s in %-10s %s" % (row["label"], row["behaviour"], row["probabilities"]))
+    if summary["taught"]:
+        print("  taught: %s" % ", ".join(summary["taught"]))
+    if args.json:
+        save_summary(summary, args.json)
+    print("store: %s" % store)
+    return 0
+
+
 EVALUATE_HELP = """\
 Measure skill identification or anomaly detection on a dataset in the layout of
 shared/datasets/FORMAT.md (the book's feature vector when the columns are raw channels,
@@ -173,10 +230,23 @@ diagnosis: a window of features from --window s before to --after s after every
 """
 
 
-@subcommand("evaluate", "measure skill identification, anomaly detection or diagnosis",
-            arg("kind", choices=["identification", "detection", "diagnosis"]),
-            arg("--dataset", action="append", required=True, metavar="DIR",
-                help="dataset folder; repeat to pool folders of the same robot"),
+@subcommand("evaluate", "measure skill identification, anomaly detection, diagnosis or recovery",
+            arg("kind", choices=["identification", "detection", "diagnosis", "recovery"]),
+            arg("--dataset", action="append", metavar="DIR",
+                help="dataset folder; repeat to pool folders of the same robot (all kinds "
+                     "but recovery)"),
+            arg("--models", metavar="DIR", help="recovery: the model bundle of train"),
+            arg("--runs", type=int, default=50, help="recovery: task runs (default: 50)"),
+            arg("--anomalies", default="accidental",
+                help="recovery: accidental (the five that pass by themselves), or a comma "
+                     "list of labels; wall_collision raises the lid in every run "
+                     "(default: accidental)"),
+            arg("--anomaly-rate", type=float, default=0.3,
+                help="recovery: probability of an anomaly per skill execution (default: 0.3)"),
+            arg("--objects", type=int, default=4, help="recovery: objects per run (default: 4)"),
+            arg("--store", metavar="DIR",
+                help="recovery: where the learned recoveries are kept and carried from run "
+                     "to run (default: a fresh folder beside --json, or ./recovery-store)"),
             arg("--method", default="all",
                 help="identification: loglik, gradient; detection: loglik, "
                      "loglik_derivative, gradient, hidden_state, or a+b (flags when a or b "
@@ -225,6 +295,11 @@ diagnosis: a window of features from --window s before to --after s after every
                      "flags per skill, ROC over c; diagnosis: confusion matrix"),
             description=EVALUATE_HELP)
 def _evaluate(args):
+    if args.kind == "recovery":
+        return _evaluate_recovery(args)
+    if not args.dataset:
+        print("%s evaluate: %s needs --dataset DIR" % (PROG, args.kind), file=sys.stderr)
+        return 2
     import json
 
     import yaml

@@ -110,7 +110,7 @@ class RecoveryConfig:
     noise: float = 1.0
 
 
-@dataclass(frozen=True)
+@dataclass
 class RecoveryEvent:
     """One decision of RECOVER (``action``: asked, reversed, demonstrated, taught, gave_up)."""
     time: float
@@ -118,6 +118,8 @@ class RecoveryEvent:
     label: str
     action: str
     target: str = ""
+    #: the behaviour was passed afterwards, before another anomaly in it
+    succeeded: bool = False
 
 
 @dataclass
@@ -209,6 +211,10 @@ class RecoveryManager:
             if source not in self.history:
                 self.history.append(source)
             self.human.passed(source)
+            for event in reversed(self.events):      # the latest recovery of it worked
+                if event.behaviour == source:
+                    event.succeeded = event.action != "gave_up"
+                    break
             pending = self._pending.pop(source, None)
             if pending is not None:          # its own re-entry choice worked: learn from it
                 self.reverse.learn(pending[0], source, pending[1])

@@ -1,0 +1,148 @@
+"""``evaluate recovery``: run the kitting task N times in simulation with anomalies, the
+introspection container around every skill and the recovery manager in charge, the
+learning carried from run to run (one store), as a user's robot would.
+
+Each run is a fresh cell (seed + i) with the simulated human as the teacher. Anomalies
+are drawn per skill execution (``anomaly_rate``) from the given labels; a
+``wall_collision`` in the labels is persistent: the box's lid is raised in every run's
+first pre_place, and stays up. The summary says how many runs finished the task, how
+often the human was needed, how the runs after the last human request went, the
+recoveries attempted and succeeded per label, and the learned reverse distribution.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import time
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smach_introspection.recovery.manager import ACCIDENTAL, RecoveryConfig
+from smach_introspection.storage import atomic_write
+
+LOG = logging.getLogger(__name__)
+PERSISTENT = "wall_collision"
+#: the detectors that flag in the live container: the best of ``evaluate detection``
+LIVE_DETECTORS = ("gradient", "level.gradient", "level.end_state")
+
+
+@dataclass(frozen=True)
+class RecoveryRunConfig:
+    models: Path
+    store: Path
+    runs: int = 50
+    seed: int = 0
+    anomalies: tuple[str, ...] = ACCIDENTAL
+    anomaly_rate: float = 0.3
+    objects: int = 4
+    detectors: tuple[str, ...] = LIVE_DETECTORS
+
+    def __post_init__(self) -> None:
+        if self.runs < 1:
+            raise ValueError(f"runs must be >= 1, got {self.runs}")
+        if not 0.0 <= self.anomaly_rate <= 1.0:
+            raise ValueError(f"anomaly_rate must be in [0, 1], got {self.anomaly_rate}")
+        if self.objects < 1:
+            raise ValueError(f"objects must be >= 1, got {self.objects}")
+
+
+@dataclass
+class RunResult:
+    run: int
+    seed: int
+    outcome: str
+    placed: int
+    sim_time: float
+    injected: list[str] = field(default_factory=list)
+    recoveries: list[dict[str, Any]] = field(default_factory=list)
+    human_requests: int = 0
+
+
+def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
+    """Run the experiment; returns (and the caller may save) its summary."""
+    from smach_introspection.introspection.model_store import load_bundle
+    from smach_introspection.robot.sim import anomalies
+    from smach_introspection.robot.sim.config import SimConfig
+    from smach_introspection.robot.sim.human import SimulatedHuman
+    from smach_introspection.robot.sim.robot import SimRobot
+    from smach_introspection.robot.sim.teacher import SimulatedTeacher
+    from smach_introspection.recovery.manager import RecoveryManager
+    from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
+    from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
+
+    started = time.monotonic()
+    results: list[RunResult] = []
+    manager = None
+    random_labels = tuple(a for a in config.anomalies if a != PERSISTENT)
+    for i in range(config.runs):
+        seed = config.seed + i
+        bundle = load_bundle(config.models)     # fresh each run: taught models come from the store
+        robot = SimRobot(SimConfig(seed=seed, objects=config.objects))
+        try:
+            human = SimulatedHuman(robot.cell)
+            skills = learn_kitting_skills(robot, human)
+            tempo = KittingConfig()
+            plan = [anomalies.Planned(PERSISTENT, "pre_place", execution=0)] \
+                if PERSISTENT in config.anomalies else []
+            schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]),
+                                                 config.anomaly_rate, random_labels) \
+                if random_labels and config.anomaly_rate > 0 else None
+            injector = anomalies.AnomalyInjector(robot, human, plan=plan, schedule=schedule,
+                                                 kitting=tempo)
+            tap = SampleTap(robot)
+            task = build_kitting_task(tap, human, skills, tempo)
+            live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
+            manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
+                                      RecoveryConfig(episode_start=("PRE_PICK",)),
+                                      store=config.store).install()
+            start = robot.now()
+            outcome = task.execute()
+            events = [asdict(e) for e in manager.events]
+            result = RunResult(i, seed, outcome, int(task.userdata.placed), robot.now() - start,
+                               [a.label for a in injector.log], events,
+                               sum(e["action"] in ("asked", "demonstrated") for e in events))
+        finally:
+            robot.close()
+        results.append(result)
+        LOG.info("run %d (seed %d): %s, %d placed, %d recoveries, %d human requests", i, seed,
+                 result.outcome, result.placed, len(result.recoveries), result.human_requests)
+        if progress is not None:
+            progress(result)
+    return summarise(results, manager, config, time.monotonic() - started)
+
+
+def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
+              elapsed: float) -> dict[str, Any]:
+    completed = [r.outcome == "succeeded" for r in results]
+    requests = [r.human_requests for r in results]
+    last = max((i for i, n in enumerate(requests) if n), default=-1)
+    after = completed[last + 1:]
+    attempted, succeeded = Counter(), Counter()
+    for r in results:
+        for e in r.recoveries:
+            if e["action"] == "gave_up":
+                continue
+            attempted[e["label"]] += 1
+            succeeded[e["label"]] += bool(e["succeeded"])
+    return {
+        "completion_rate": float(np.mean(completed)),
+        "human_requests": int(sum(requests)),
+        "unaided_rate_after_learning": float(np.mean(after)) if after else None,
+        "runs_after_learning": len(after),
+        "runs": len(results),
+        "recoveries": {label: {"attempted": attempted[label], "succeeded": succeeded[label]}
+                       for label in sorted(attempted)},
+        "reverse_distribution": manager.reverse.table() if manager is not None else [],
+        "taught": sorted(t.state for t in manager.taught.values()) if manager is not None else [],
+        "config": {**{k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()}},
+        "elapsed_s": round(elapsed, 1),
+        "per_run": [asdict(r) for r in results],
+    }
+
+
+def save_summary(summary: dict[str, Any], path: str | Path) -> Path:
+    return atomic_write(path, json.dumps(summary, indent=1) + "\n")
