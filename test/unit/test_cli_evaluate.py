@@ -150,3 +150,20 @@ def test_diagnosis_windows_can_be_padded_and_without_contact_features(birl, tmp_
     report = json.loads(out.read_text())
     assert (report["partial"], report["contact"]) == ("pad", False)
     assert report["results"]["windows"] == 6 and report["results"]["skipped"] == []
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["evaluate", "recovery"], "needs --models DIR"),
+    (["evaluate", "recovery", "--models", "m", "--anomalies", "meteor"], "unknown anomalies"),
+    (["evaluate", "recovery", "--models", "m", "--runs", "0"], "runs must be >= 1"),
+    (["evaluate", "detection"], "detection needs --dataset DIR"),
+])
+def test_evaluate_arguments_are_checked_per_kind(capsys, argv, message):
+    assert main(argv) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_evaluate_recovery_refuses_a_missing_bundle(tmp_path, capsys):
+    assert main(["evaluate", "recovery", "--models", str(tmp_path / "none"), "--runs", "1",
+                 "--store", str(tmp_path / "store")]) == 2
+    assert "evaluate recovery:" in capsys.readouterr().err

@@ -123,7 +123,7 @@ def test_it_gives_up_after_too_many_recoveries(models):
     assert RECOVER in machine.get_children()
 
 
-def test_reverse_execution_returns_to_the_start_and_accidental_anomalies_are_never_taught(models):
+def test_reverse_execution_returns_to_the_start_of_the_behaviour(models):
     machine, live, tap = task(models, wall)
     teacher = Teacher()
     teacher.demonstrate = lambda *a: (_ for _ in ()).throw(AssertionError("no demonstration"))
@@ -136,7 +136,7 @@ def test_reverse_execution_returns_to_the_start_and_accidental_anomalies_are_nev
 
     machine.get_children()["REACH"].execute = execute
     manager = RecoveryManager(machine, live, teacher, RecoveryConfig(
-        accidental=("push_z",), max_recoveries=4, min_counts=1)).install()
+        max_reverse_attempts=10, max_recoveries=4, min_counts=1)).install()
     assert machine.execute() == "failed"
     assert [e.action for e in manager.events] == ["asked", "reversed", "reversed", "reversed", "gave_up"]
     # every re-entry of REACH starts where REACH first started, not where the wall stopped it

@@ -72,7 +72,14 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
     from smach_introspection.robot.sim.teacher import SimulatedTeacher
     from smach_introspection.recovery.manager import RecoveryManager
     from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
-    from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
+    from smach_introspection.tasks.kitting import (
+        REENTRY_KEYS,
+        REENTRY_TARGETS,
+        KittingConfig,
+        build_kitting_task,
+        kitting_reentry,
+        learn_kitting_skills,
+    )
 
     started = time.monotonic()
     results: list[RunResult] = []
@@ -97,8 +104,9 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             task = build_kitting_task(tap, human, skills, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
             manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
-                                      RecoveryConfig(episode_start=("PRE_PICK",)),
-                                      store=config.store).install()
+                                      RecoveryConfig(), store=config.store,
+                                      reentry=kitting_reentry(human), reentry_keys=REENTRY_KEYS,
+                                      reentry_targets=REENTRY_TARGETS).install()
             start = robot.now()
             outcome = task.execute()
             events = [asdict(e) for e in manager.events]

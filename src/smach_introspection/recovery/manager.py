@@ -29,7 +29,7 @@ import logging
 import queue
 import re
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -86,12 +86,10 @@ class Teacher(Protocol):
 @dataclass(frozen=True)
 class RecoveryConfig:
     """``alpha``, ``min_counts``: the reverse policy's prior and how many counts before
-    it acts alone; ``accidental``: the anomalies that pass by themselves (a person who
-    steps back, a tool taken away, a dropped object fetched again): always undone by
-    reverse execution, never taught; ``pause``: s the arm holds before it re-enters a
-    behaviour, for such a cause to go; ``return_speed``: m/s of the move back to the
-    start of the behaviour it re-enters; ``max_reverse_attempts``: reverse executions
-    before another anomaly that comes back is persistent; ``max_recoveries``: recoveries per task run before giving up;
+    it acts alone; ``pause``: s the arm holds before it re-enters a behaviour, for the
+    cause of an accidental anomaly (a person who steps back, a tool taken away) to go;
+    ``return_speed``: m/s of the move back to the start of the behaviour it re-enters; ``max_reverse_attempts``: reverse executions
+    before an anomaly that comes back is persistent (book 6.6: whatever its label); ``max_recoveries``: recoveries per task run before giving up;
     ``episode_start``: states whose start begins a new episode (the behaviours to
     re-enter are those executed since); ``give_up``: where RECOVER goes when it gives
     up; ``variants``/``noise``: Gaussian copies of a taught behaviour's first execution
@@ -99,7 +97,6 @@ class RecoveryConfig:
     to train its model."""
     alpha: float = 0.5
     min_counts: int = 3
-    accidental: tuple[str, ...] = ACCIDENTAL
     pause: float = 1.0
     return_speed: float = 0.15
     max_reverse_attempts: int = 2
@@ -107,7 +104,7 @@ class RecoveryConfig:
     episode_start: tuple[str, ...] = ()
     give_up: str = "failed"
     variants: int = 20
-    noise: float = 1.0
+    noise: float = 3.0
 
 
 @dataclass
@@ -139,7 +136,15 @@ class RecoveryManager:
     """Install on a task machine with :meth:`install`, then run the machine."""
 
     def __init__(self, machine: smach.StateMachine, live: LiveIntrospection, teacher: Teacher,
-                 config: RecoveryConfig | None = None, store: str | Path | None = None) -> None:
+                 config: RecoveryConfig | None = None, store: str | Path | None = None, *,
+                 reentry: Callable[[Any, str], str] | None = None,
+                 reentry_keys: Sequence[str] = (), reentry_targets: Sequence[str] = ()) -> None:
+        """``reentry(ud, state)``: the task's last word before a state is re-entered
+        (e.g. look again for the object); it returns the state to go to, the one given
+        or one of ``reentry_targets``; ``reentry_keys``: the userdata it reads and writes."""
+        self.reentry = reentry
+        self.reentry_keys = tuple(reentry_keys)
+        self.reentry_targets = tuple(reentry_targets)
         self.machine = machine
         self.live = live
         self.teacher = teacher
@@ -166,10 +171,15 @@ class RecoveryManager:
         if not self.skills:
             raise ValueError("the machine has no skill state that the models know")
         self.graph = TaskGraph.chain(list(self.skills))
-        keys = sorted({k for skill in self.skills.values() for k in skill.get_registered_input_keys()})
-        self._recover = _RecoverState(self, [*self.skills], keys)
+        keys = sorted({k for skill in self.skills.values() for k in skill.get_registered_input_keys()}
+                      | set(self.reentry_keys))
+        missing = [t for t in self.reentry_targets if t not in machine.get_children()]
+        if missing:
+            raise ValueError(f"re-entry targets {missing} are not states of the machine")
+        targets = [*self.skills, *self.reentry_targets]
+        self._recover = _RecoverState(self, targets, keys, self.reentry_keys)
         machine.add(RECOVER, self._recover, transitions={
-            GIVE_UP: self.config.give_up, **{f"{REENTER}{s}": s for s in self.skills}})
+            GIVE_UP: self.config.give_up, **{f"{REENTER}{s}": s for s in targets}})
         make_introspective(machine, self.live, anomaly=RECOVER)
         machine.register_start_cb(lambda ud, states: self._start_run())
         machine.register_transition_cb(lambda ud, states: self._transition())
@@ -248,7 +258,7 @@ class RecoveryManager:
             known = self.taught.get((label, base))
             if known is not None and known.state != behaviour:
                 return self._event(t, behaviour, label, "taught", known.state)
-            if label not in self.config.accidental and self.human.needs_demonstration(label, base):
+            if self.human.needs_demonstration(label, base):
                 return self._event(t, behaviour, label, "demonstrated", self._teach(ud, base, label))
             candidates = [b for b in self.history if b in self.skills]
             if base not in candidates:
@@ -267,6 +277,14 @@ class RecoveryManager:
             self.graph.record_reversal(self._key(base), label, self._key(target))
             self._pause()
             self._return_to(self.starts.get(target))
+            if self.reentry is not None:
+                redirected = self.reentry(ud, target)
+                if redirected != target:
+                    if redirected not in (*self.skills, *self.reentry_targets):
+                        raise ValueError(f"the re-entry hook chose {redirected!r}, which RECOVER "
+                                         f"cannot go to")
+                    LOG.info("re-entry of %s redirected to %s", target, redirected)
+                    target = redirected
             return self._event(t, behaviour, label, action, target)
 
     def _pause(self) -> None:
@@ -446,9 +464,11 @@ class _FirstRun(smach.State):
 
 
 class _RecoverState(smach.State):
-    def __init__(self, manager: RecoveryManager, skills: Sequence[str], keys: Sequence[str]) -> None:
-        super().__init__(outcomes=[GIVE_UP, *(f"{REENTER}{s}" for s in skills)],
-                         input_keys=["anomaly", *keys])      # the skills' keys: their goals
+    def __init__(self, manager: RecoveryManager, targets: Sequence[str], keys: Sequence[str],
+                 writes: Sequence[str] = ()) -> None:
+        super().__init__(outcomes=[GIVE_UP, *(f"{REENTER}{s}" for s in targets)],
+                         input_keys=["anomaly", *keys],      # the skills' keys: their goals
+                         output_keys=list(writes))
         self.manager = manager
 
     def execute(self, ud: Any) -> str:

@@ -115,6 +115,31 @@ class CountPlaced(smach.State):
         return "done"
 
 
+def kitting_reentry(world: Any) -> Any:
+    """What the recovery manager calls before re-entering a state of the kitting task:
+    before PRE_PICK or PICK it looks again for the object (after a slip it may lie
+    elsewhere in the collection area); when it is gone (taken away, fallen out of
+    reach) the robot asks for the next object (NEXT_OBJECT) instead. ``world`` needs a
+    ``locate(obj)`` (the simulated human has one); without, nothing changes."""
+    locate = getattr(world, "locate", None)
+
+    def reentry(ud: Any, target: str) -> str:
+        if target not in ("PRE_PICK", "PICK") or locate is None or ud.object is None:
+            return target
+        seen = locate(ud.object)
+        if seen is None:
+            return "NEXT_OBJECT"
+        ud.object = seen
+        return target
+
+    return reentry
+
+
+#: the userdata the re-entry hook reads and writes, and the states it may send the robot to
+REENTRY_KEYS = ("object",)
+REENTRY_TARGETS = ("NEXT_OBJECT",)
+
+
 def skill_goals(world: KittingWorld, config: KittingConfig) -> dict[str, Any]:
     """For each skill, its goal as a function of the task's userdata."""
     h = config.approach_height

@@ -408,6 +408,16 @@ class SimulatedHuman:
         yaw = float(np.arctan2(m[1, 0], m[0, 0]))
         return Pose(centre.position - down + noise, _yaw_quat(yaw))
 
+    def locate(self, obj: SeenObject) -> SeenObject | None:
+        """Look again for ``obj``: where the camera sees it now if it is still in the
+        collection area (it may have fallen back there), else None (gone, or out of
+        reach on the table or in the box)."""
+        body = self.placed.get(obj.name)
+        if body is None or body not in self.cell.objects or not self.in_collection_area(body):
+            return None
+        return SeenObject(obj.name, self.cell.grasp_pose(self.seen_bottom(obj.name),
+                                                         self._by_name[obj.name]))
+
     def in_collection_area(self, body: int) -> bool:
         half = self.cell.layout.collection_size / 2 + 0.03
         center = np.asarray(self.cell.layout.collection_center)
