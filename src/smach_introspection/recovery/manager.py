@@ -353,7 +353,7 @@ class RecoveryManager:
         self.taught[(taught.label, taught.behaviour)] = taught
         if not any(b.name == taught.state for b in self.graph.behaviours.values()):
             self.graph.add_exploring_node(self._key(taught.behaviour), taught.state, taught.label)
-        self._save()
+        self._save(taught_too=True)
 
     def _after_taught_run(self, taught: _Taught) -> None:
         """After its first successful run: train the taught behaviour's model from
@@ -375,16 +375,19 @@ class RecoveryManager:
                              transitions={ANOMALY: RECOVER})
         LOG.info("taught behaviour %s: introspection model trained on %d copies of its first "
                  "run (%d samples)", taught.name, self.config.variants, len(run))
-        self._save()
+        self._save(taught_too=True)
 
     # -- persistence ------------------------------------------------------------------
-    def _save(self) -> None:
+    def _save(self, taught_too: bool = False) -> None:
+        """The graph and the policies (small: after every change); with ``taught_too``
+        the taught behaviours as well (their DMP, goal and model: when one is added or
+        its model trained)."""
         if self.store is None:
             return
         self.graph.save(self.store / "graph.json")
         atomic_write(self.store / "policies.json",
                      json.dumps(policies_to_dict(self.reverse, self.human), indent=1) + "\n")
-        for taught in self.taught.values():
+        for taught in self.taught.values() if taught_too else ():
             folder = self.store / "taught"
             meta = {"format": _TAUGHT_FORMAT, "version": 1, "label": taught.label,
                     "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
