@@ -88,14 +88,24 @@ def above(pose: Pose, height: float) -> Pose:
 
 class NextObject(smach.State):
     """Wait for the human's next object and choose its slot; ``timeout`` when none came
-    (the collection area never cleared: the last object was not picked)."""
+    (the collection area never cleared: the last object was not picked). Coming back
+    here with the current object still in the collection area (a recovery re-entered
+    the task before it was picked) takes that object again, if the world can
+    ``locate`` it."""
 
     def __init__(self, robot: Robot, world: KittingWorld, timeout: float) -> None:
-        super().__init__(outcomes=["ready", "finished", "timeout"], input_keys=["placed"],
+        super().__init__(outcomes=["ready", "finished", "timeout"], input_keys=["placed", "object"],
                          output_keys=["object", "slot", "placed"])
         self.robot, self.world, self.timeout = robot, world, timeout
 
     def execute(self, ud: Any) -> str:
+        locate = getattr(self.world, "locate", None)
+        if ud.object is not None and locate is not None:
+            again = locate(ud.object)
+            if again is not None:
+                ud.object = again
+                ud.slot = ud.placed
+                return "ready"
         if ud.placed >= self.world.n_slots or self.world.objects_left() == 0:
             return "finished"
         obj = self.world.next_object(self.robot, self.timeout)
