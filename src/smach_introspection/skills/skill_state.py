@@ -84,6 +84,10 @@ class SkillState(smach.State):
         try:
             goal = self.goal(ud)
             self.last_goal = goal
+            if self.gripper is None and self._at(goal):
+                # already there (a recovery came back to it): nothing to do, and a motion
+                # of length zero is nothing its model has seen
+                return SUCCEEDED
             outcome = self._move(goal)
             if outcome == SUCCEEDED and self.gripper is not None:
                 outcome = self._actuate_gripper()

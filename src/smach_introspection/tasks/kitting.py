@@ -89,24 +89,27 @@ def above(pose: Pose, height: float) -> Pose:
 class NextObject(smach.State):
     """Wait for the human's next object and choose its slot; ``timeout`` when none came
     (the collection area never cleared: the last object was not picked). Coming back
-    here with the current object still in the collection area (a recovery re-entered
-    the task before it was picked) takes that object again, if the world can
-    ``locate`` it."""
+    here with the current object not yet counted and still in the collection area (a
+    recovery re-entered the task before it was picked) takes that object again, if the
+    world can ``locate`` it."""
 
     def __init__(self, robot: Robot, world: KittingWorld, timeout: float) -> None:
-        super().__init__(outcomes=["ready", "finished", "timeout"], input_keys=["placed", "object"],
+        super().__init__(outcomes=["ready", "finished", "timeout"],
+                         input_keys=["placed", "object", "counted"],
                          output_keys=["object", "slot", "placed"])
         self.robot, self.world, self.timeout = robot, world, timeout
 
     def execute(self, ud: Any) -> str:
+        if ud.placed >= self.world.n_slots:
+            return "finished"
         locate = getattr(self.world, "locate", None)
-        if ud.object is not None and locate is not None:
+        if ud.object is not None and ud.object.name != ud.counted and locate is not None:
             again = locate(ud.object)
             if again is not None:
                 ud.object = again
                 ud.slot = ud.placed
                 return "ready"
-        if ud.placed >= self.world.n_slots or self.world.objects_left() == 0:
+        if self.world.objects_left() == 0:
             return "finished"
         obj = self.world.next_object(self.robot, self.timeout)
         if obj is None:
@@ -117,11 +120,15 @@ class NextObject(smach.State):
 
 
 class CountPlaced(smach.State):
+    """One more object placed (``counted``: its name, so NEXT_OBJECT does not take it again)."""
+
     def __init__(self) -> None:
-        super().__init__(outcomes=["done"], input_keys=["placed"], output_keys=["placed"])
+        super().__init__(outcomes=["done"], input_keys=["placed", "object"],
+                         output_keys=["placed", "counted"])
 
     def execute(self, ud: Any) -> str:
         ud.placed = ud.placed + 1
+        ud.counted = ud.object.name if ud.object is not None else None
         return "done"
 
 
@@ -189,6 +196,7 @@ def build_kitting_task(
     task.userdata.placed = 0
     task.userdata.object = None
     task.userdata.slot = 0
+    task.userdata.counted = None
     fail = {"failed": "failed", "preempted": "preempted"}
     with task:
         smach.StateMachine.add("HOME", skill("home"), transitions={"succeeded": "NEXT_OBJECT", **fail})
