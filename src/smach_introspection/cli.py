@@ -176,10 +176,11 @@ def _evaluate_recovery(args) -> int:
         print("%s evaluate recovery: %s" % (PROG, error), file=sys.stderr)
         return 2
     after = summary["unaided_rate_after_learning"]
-    print("completion %.3f over %d runs; %d human requests; after the last one: %s" % (
-        summary["completion_rate"], summary["runs"], summary["human_requests"],
-        "%.3f over %d runs" % (after, summary["runs_after_learning"]) if after is not None
-        else "no runs"))
+    after_text = ("%.3f over %d runs" % (after, summary["runs_after_learning"])
+                  if after is not None else "no runs")
+    print("completion %.3f over %d runs (objects placed %.3f); %d human requests; after the "
+          "last one: %s" % (summary["completion_rate"], summary["runs"], summary["placed_rate"],
+                            summary["human_requests"], after_text))
     for label, counts in summary["recoveries"].items():
         print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
     for row in summary["reverse_distribution"]:

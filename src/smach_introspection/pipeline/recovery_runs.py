@@ -138,6 +138,9 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
             succeeded[e["label"]] += bool(e["succeeded"])
     return {
         "completion_rate": float(np.mean(completed)),
+        # objects in the box over objects handed over: a run can finish with fewer (an
+        # object that slipped out of reach, or that the human took away)
+        "placed_rate": float(np.mean([r.placed for r in results])) / config.objects,
         "human_requests": int(sum(requests)),
         "unaided_rate_after_learning": float(np.mean(after)) if after else None,
         "runs_after_learning": len(after),
