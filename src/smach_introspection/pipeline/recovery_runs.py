@@ -5,7 +5,8 @@ learning carried from run to run (one store), as a user's robot would.
 Each run is a fresh cell (seed + i) with the simulated human as the teacher. Anomalies
 are drawn per skill execution (``anomaly_rate``) from the given labels; a
 ``wall_collision`` in the labels is persistent: the box's lid is raised in every run's
-first pre_place, and stays up. The summary says how many runs finished the task, how
+first pre_place, and stays up. A run completes when the task succeeds with every object
+in the box, except those the human took away. The summary says how many runs did, how
 often the human was needed, how the runs after the last human request went, the
 recoveries attempted and succeeded per label, and the learned reverse distribution.
 """
@@ -60,6 +61,8 @@ class RunResult:
     injected: list[str] = field(default_factory=list)
     recoveries: list[dict[str, Any]] = field(default_factory=list)
     human_requests: int = 0
+    taken_back: int = 0      # objects the human took away (no_object): nothing to place
+    completed: bool = False  # finished, with every object the human left in the box
 
 
 def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
@@ -105,14 +108,16 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
             manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
                                       RecoveryConfig(), store=config.store,
-                                      reentry=kitting_reentry(human), reentry_keys=REENTRY_KEYS,
+                                      reentry=kitting_reentry(human, tap), reentry_keys=REENTRY_KEYS,
                                       reentry_targets=REENTRY_TARGETS).install()
             start = robot.now()
             outcome = task.execute()
             events = [asdict(e) for e in manager.events]
-            result = RunResult(i, seed, outcome, int(task.userdata.placed), robot.now() - start,
+            placed, taken = int(task.userdata.placed), len(human.taken_back)
+            result = RunResult(i, seed, outcome, placed, robot.now() - start,
                                [a.label for a in injector.log], events,
-                               sum(e["action"] in ("asked", "demonstrated") for e in events))
+                               sum(e["action"] in ("asked", "demonstrated") for e in events),
+                               taken, outcome == "succeeded" and placed + taken >= config.objects)
         finally:
             robot.close()
         results.append(result)
@@ -125,7 +130,7 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
 
 def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
               elapsed: float) -> dict[str, Any]:
-    completed = [r.outcome == "succeeded" for r in results]
+    completed = [r.completed for r in results]
     requests = [r.human_requests for r in results]
     last = max((i for i, n in enumerate(requests) if n), default=-1)
     after = completed[last + 1:]

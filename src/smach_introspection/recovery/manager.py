@@ -29,7 +29,7 @@ import logging
 import queue
 import re
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -138,13 +138,16 @@ class RecoveryManager:
     def __init__(self, machine: smach.StateMachine, live: LiveIntrospection, teacher: Teacher,
                  config: RecoveryConfig | None = None, store: str | Path | None = None, *,
                  reentry: Callable[[Any, str], str] | None = None,
-                 reentry_keys: Sequence[str] = (), reentry_targets: Sequence[str] = ()) -> None:
+                 reentry_keys: Sequence[str] = (),
+                 reentry_targets: Mapping[str, str | None] | None = None) -> None:
         """``reentry(ud, state)``: the task's last word before a state is re-entered
-        (e.g. look again for the object); it returns the state to go to, the one given
-        or one of ``reentry_targets``; ``reentry_keys``: the userdata it reads and writes."""
+        (e.g. look again for the object); it returns the state to go to: the one given,
+        another skill, or one of ``reentry_targets`` (state -> the skill whose start
+        the arm goes back to before it, or None); ``reentry_keys``: the userdata it
+        reads and writes."""
         self.reentry = reentry
         self.reentry_keys = tuple(reentry_keys)
-        self.reentry_targets = tuple(reentry_targets)
+        self.reentry_targets = dict(reentry_targets or {})
         self.machine = machine
         self.live = live
         self.teacher = teacher
@@ -276,7 +279,6 @@ class RecoveryManager:
             self.human.reversed(label, base)
             self.graph.record_reversal(self._key(base), label, self._key(target))
             self._pause()
-            self._return_to(self.starts.get(target))
             if self.reentry is not None:
                 redirected = self.reentry(ud, target)
                 if redirected != target:
@@ -285,6 +287,7 @@ class RecoveryManager:
                                          f"cannot go to")
                     LOG.info("re-entry of %s redirected to %s", target, redirected)
                     target = redirected
+            self._return_to(self.starts.get(self.reentry_targets.get(target) or target))
             return self._event(t, behaviour, label, action, target)
 
     def _pause(self) -> None:

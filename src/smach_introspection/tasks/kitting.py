@@ -132,16 +132,26 @@ class CountPlaced(smach.State):
         return "done"
 
 
-def kitting_reentry(world: Any) -> Any:
-    """What the recovery manager calls before re-entering a state of the kitting task:
-    before PRE_PICK or PICK it looks again for the object (after a slip it may lie
-    elsewhere in the collection area); when it is gone (taken away, fallen out of
-    reach) the robot asks for the next object (NEXT_OBJECT) instead. ``world`` needs a
-    ``locate(obj)`` (the simulated human has one); without, nothing changes."""
+def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
+    """What the recovery manager calls before re-entering a state of the kitting task.
+
+    - Carrying the object (``world.holding``), going back to HOME, PRE_PICK or PICK
+      would lose it: the robot takes it on to PRE_PLACE instead.
+    - Before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
+      slip it may lie elsewhere in the collection area); when it is gone (taken away,
+      fallen out of reach) it asks for the next object (NEXT_OBJECT) instead.
+
+    Without those methods of ``world`` (or without ``robot``) nothing changes."""
     locate = getattr(world, "locate", None)
+    holding = getattr(world, "holding", None)
 
     def reentry(ud: Any, target: str) -> str:
-        if target not in ("PRE_PICK", "PICK") or locate is None or ud.object is None:
+        if ud.object is None:
+            return target
+        if (target in ("HOME", "PRE_PICK", "PICK") and holding is not None and robot is not None
+                and holding(ud.object, robot.read().pose)):
+            return "PRE_PLACE"
+        if target not in ("PRE_PICK", "PICK") or locate is None:
             return target
         seen = locate(ud.object)
         if seen is None:
@@ -152,9 +162,10 @@ def kitting_reentry(world: Any) -> Any:
     return reentry
 
 
-#: the userdata the re-entry hook reads and writes, and the states it may send the robot to
+#: the userdata the re-entry hook reads and writes, and the states beyond the skills it
+#: may send the robot to, each with the skill whose start the arm goes back to first
 REENTRY_KEYS = ("object",)
-REENTRY_TARGETS = ("NEXT_OBJECT",)
+REENTRY_TARGETS = {"NEXT_OBJECT": "PRE_PICK"}
 
 
 def skill_goals(world: KittingWorld, config: KittingConfig) -> dict[str, Any]:
