@@ -72,3 +72,36 @@ def test_a_preempted_skill_stops_within_one_control_period(cell):
     before = robot.read().pose.position
     robot.run(0.3)
     assert np.linalg.norm(robot.read().pose.position - before) < 0.02  # holding, not moving on
+
+
+def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_next():
+    from smach_introspection.tasks.kitting import SeenObject, kitting_reentry
+
+    class World:
+        def __init__(self):
+            self.where, self.held = None, False
+
+        def locate(self, obj):
+            return None if self.where is None else SeenObject(obj.name, self.where)
+
+        def holding(self, obj, tcp):
+            return self.held
+
+    class Arm:
+        def read(self):
+            return type("Frame", (), {"pose": Pose(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))})()
+
+    world = World()
+    hook = kitting_reentry(world, Arm())
+    ud = UserData()
+    ud.object = SeenObject("cube", Pose(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])))
+    world.where = Pose(np.array([0.52, 0.03, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
+    assert hook(ud, "PICK") == "PICK"                            # seen again, elsewhere
+    np.testing.assert_allclose(ud.object.grasp_pose.position, [0.52, 0.03, 0.0])
+    world.where = None
+    assert hook(ud, "PRE_PICK") == "NEXT_OBJECT"                 # gone
+    assert hook(ud, "RETRACT") == "RETRACT"                      # not about the object
+    world.held = True
+    assert hook(ud, "HOME") == "PRE_PLACE" and hook(ud, "LIFT") == "LIFT"   # carrying it
+    ud.object = None
+    assert hook(ud, "PICK") == "PICK"
