@@ -14,13 +14,18 @@ the :class:`~smach_introspection.skills.AnomalyReport` and the behaviour it came
    the interrupted behaviour, and re-enter it. Its first execution is recorded; Gaussian
    copies of it train its introspection model, and it is watched from then on;
 3. otherwise reverse execution (:class:`ReverseExecutionPolicy`): re-enter one of the
-   behaviours executed since the episode started — the teacher's choice while the
-   counts are few, then the policy's; the policy learns from the teacher's choices and
-   from its own choices that worked.
+   behaviours executed so far in this run (book 6.5: from the beginning to the current
+   one; since the last ``episode_start`` state if one is set) — the teacher's choice
+   while the counts are few, then the policy's; the policy learns from the teacher's
+   choices and from its own choices that worked. The arm holds ``pause`` s (for the
+   cause to go), the task's re-entry hook may redirect (look for the object again),
+   and the arm moves back to where that behaviour started, so that it runs from the
+   start its model knows.
 
-After every change the graph, the policies and the taught behaviours (DMP, goal, model)
-are saved atomically under ``store``; a new manager on the same store loads them and
-re-creates the taught states, so what was learned survives a restart or a crash.
+After every change the graph and the policies are saved atomically under ``store``,
+and the taught behaviours (DMP, goal, model) when one is added or trained; a new
+manager on the same store loads them and re-creates the taught states, so what was
+learned survives a restart or a crash.
 """
 from __future__ import annotations
 
