@@ -78,21 +78,20 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     from smach_introspection.tasks.kitting import SeenObject, kitting_reentry
 
     class World:
-        def __init__(self):
-            self.where, self.held = None, False
+        where = None
 
         def locate(self, obj):
             return None if self.where is None else SeenObject(obj.name, self.where)
 
-        def holding(self, obj, tcp):
-            return self.held
-
     class Arm:
-        def read(self):
-            return type("Frame", (), {"pose": Pose(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))})()
+        load = 0.0                     # N on each tactile pad
 
-    world = World()
-    hook = kitting_reentry(world, Arm())
+        def read(self):
+            pads = np.full((4, 7), self.load / 28)
+            return type("Frame", (), {"tactile_left": pads, "tactile_right": pads})()
+
+    world, arm = World(), Arm()
+    hook = kitting_reentry(world, arm)
     ud = UserData()
     ud.object = SeenObject("cube", Pose(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])))
     world.where = Pose(np.array([0.52, 0.03, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
@@ -101,7 +100,7 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     world.where = None
     assert hook(ud, "PRE_PICK") == "NEXT_OBJECT"                 # gone
     assert hook(ud, "RETRACT") == "RETRACT"                      # not about the object
-    world.held = True
+    arm.load = 2.0
     assert hook(ud, "HOME") == "PRE_PLACE" and hook(ud, "LIFT") == "LIFT"   # carrying it
     ud.object = None
     assert hook(ud, "PICK") == "PICK"

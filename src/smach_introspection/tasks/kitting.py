@@ -132,25 +132,29 @@ class CountPlaced(smach.State):
         return "done"
 
 
+#: N on both tactile pads together: above it the fingers hold something
+CARRY_TACTILE = 1.0
+
+
 def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
     """What the recovery manager calls before re-entering a state of the kitting task.
 
-    - Carrying the object (``world.holding``), going back to HOME, PRE_PICK or PICK
-      would lose it: the robot takes it on to PRE_PLACE instead.
+    - Carrying the object (the fingers' tactile pads feel it), going back to HOME,
+      PRE_PICK or PICK would lose it: the robot takes it on to PRE_PLACE instead.
     - Before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
       slip it may lie elsewhere in the collection area); when it is gone (taken away,
       fallen out of reach) it asks for the next object (NEXT_OBJECT) instead.
 
-    Without those methods of ``world`` (or without ``robot``) nothing changes."""
+    Without ``robot`` or ``world.locate`` those checks are left out."""
     locate = getattr(world, "locate", None)
-    holding = getattr(world, "holding", None)
 
     def reentry(ud: Any, target: str) -> str:
         if ud.object is None:
             return target
-        if (target in ("HOME", "PRE_PICK", "PICK") and holding is not None and robot is not None
-                and holding(ud.object, robot.read().pose)):
-            return "PRE_PLACE"
+        if target in ("HOME", "PRE_PICK", "PICK") and robot is not None:
+            frame = robot.read()
+            if float(frame.tactile_left.sum() + frame.tactile_right.sum()) > CARRY_TACTILE:
+                return "PRE_PLACE"
         if target not in ("PRE_PICK", "PICK") or locate is None:
             return target
         seen = locate(ud.object)

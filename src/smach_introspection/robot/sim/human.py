@@ -418,15 +418,6 @@ class SimulatedHuman:
         return SeenObject(obj.name, self.cell.grasp_pose(self.seen_bottom(obj.name),
                                                          self._by_name[obj.name]))
 
-    def holding(self, obj: SeenObject, tcp: Pose) -> bool:
-        """Whether ``obj`` is in the hand at ``tcp``: its centre within 8 cm of the TCP,
-        off the table."""
-        body = self.placed.get(obj.name)
-        if body is None or body not in self.cell.objects:
-            return False
-        centre = self.cell.object_pose(body).position
-        return bool(np.linalg.norm(centre - tcp.position) < 0.08)
-
     def in_collection_area(self, body: int) -> bool:
         half = self.cell.layout.collection_size / 2 + 0.03
         center = np.asarray(self.cell.layout.collection_center)
