@@ -154,7 +154,7 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
                        for label in sorted(attempted)},
         "reverse_distribution": manager.reverse.table() if manager is not None else [],
         "taught": sorted(t.state for t in manager.taught.values()) if manager is not None else [],
-        "config": {**{k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()}},
+        "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
         "elapsed_s": round(elapsed, 1),
         "per_run": [asdict(r) for r in results],
     }

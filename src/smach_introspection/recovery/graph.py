@@ -203,11 +203,11 @@ class TaskGraph:
                 if b["kind"] not in ("skill", "demonstrated"):
                     raise TaskGraphError(f"behaviour {b['name']}: unknown kind {b['kind']!r}")
                 graph.add_behaviour(Behaviour(str(b["name"]), str(b["start"]), str(b["goal"]),
-                                              b["kind"], str(b["label"]), _count(b["count"])))
+                                              b["kind"], str(b["label"]), count(b["count"])))
             for a, b, n in data["transitions"]:
-                graph.transitions[(graph.behaviour(a).key, graph.behaviour(b).key)] = _count(n)
+                graph.transitions[(graph.behaviour(a).key, graph.behaviour(b).key)] = count(n)
             for a, label, b, n in data["reversals"]:
-                graph.reversals[(graph.behaviour(a).key, str(label), graph.behaviour(b).key)] = _count(n)
+                graph.reversals[(graph.behaviour(a).key, str(label), graph.behaviour(b).key)] = count(n)
         except TaskGraphError as error:
             raise TaskGraphError(f"{where}: {error}") from None
         except (KeyError, TypeError, ValueError) as error:
@@ -280,7 +280,8 @@ def _quote(text: str) -> str:
     return '"' + str(text).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _count(value: Any) -> int:
+def count(value: Any) -> int:
+    """A stored count: an integer >= 0 (TaskGraphError, a ValueError, otherwise)."""
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise TaskGraphError(f"counts are integers >= 0, got {value!r}")
     return value

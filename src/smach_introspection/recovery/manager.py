@@ -250,7 +250,7 @@ class RecoveryManager:
     def decide(self, ud: Any) -> str:
         """RECOVER's choice: an outcome ``reenter:<state>`` or ``give_up``."""
         last = self.machine.get_last_transition()
-        report = getattr(ud, "anomaly", None) if "anomaly" in ud else None
+        report = ud.anomaly if "anomaly" in ud else None
         behaviour = last[0] if last is not None and last[1] == ANOMALY else ""
         label = (report.label if report is not None and report.label else "unknown")
         t = self.live.robot.now()

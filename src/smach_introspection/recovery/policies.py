@@ -24,6 +24,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .graph import count as _count
+
 FORMAT = "smach_introspection.recovery_policies"
 VERSION = 1
 
@@ -179,9 +181,3 @@ def _candidates(candidates: Sequence[str], behaviour: str) -> tuple[str, ...]:
     if behaviour not in out:
         out = (*out, behaviour)
     return out
-
-
-def _count(value: Any) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-        raise ValueError(f"counts are integers >= 0, got {value!r}")
-    return value

@@ -258,7 +258,7 @@ class SkillMonitorState(smach.State):
                 waited += 0.05
                 if waited > live.settings.frame_timeout:
                     raise RuntimeError(f"skill {self.skill}: no frame for {waited:.1f} s while "
-                                       f"the motion runs (is the robot stepping?)")
+                                       f"the motion runs (is the robot stepping?)") from None
                 continue
             waited = 0.0
             x = live.features(frame) if frame.skill == self.skill else None
