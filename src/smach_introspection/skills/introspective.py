@@ -185,6 +185,11 @@ class LiveIntrospection:
     def watches(self, skill: str) -> bool:
         return skill in self.bundle.introspectors
 
+    def monitor(self, skill: str, motion_done: threading.Event) -> "SkillMonitorState":
+        """The MONITOR state of ``skill``'s container (a ROS variant returns one that
+        follows the introspection node's topics instead)."""
+        return SkillMonitorState(skill, self, motion_done)
+
     def features(self, frame: SensorFrame) -> np.ndarray | None:
         """The model input of one frame; None (counted, logged) when a value the models
         read is NaN or infinite (a NaN in a channel they do not read does not matter)."""
@@ -232,6 +237,17 @@ class SkillMonitorState(smach.State):
         self.motion: smach.State | None = None  # set by IntrospectiveSkill
         #: subscribed by IntrospectiveSkill before the motion starts: no frame is missed
         self.frames: Subscription | None = None
+
+    def prepare(self) -> None:
+        """Called by the container before the motion starts: subscribe now, so that no
+        frame is missed."""
+        self.frames = self.live.robot.subscribe()
+
+    def release(self) -> None:
+        """Called by the container when it ends (the monitor may never have run)."""
+        if self.frames is not None:
+            self.live.robot.unsubscribe(self.frames)
+            self.frames = None
 
     def execute(self, ud: Any) -> str:
         frames = self.frames if self.frames is not None else self.live.robot.subscribe()
@@ -351,20 +367,18 @@ class IntrospectiveSkill(smach.Concurrence):
         self.skill = skill
         self._done = threading.Event()
         self._motion = _Motion(skill, self._done)
-        self._monitor = SkillMonitorState(skill.name, live, self._done)
+        self._monitor = live.monitor(skill.name, self._done)
         self._monitor.motion = self._motion
         self.add(MOTION, self._motion)
         self.add(MONITOR, self._monitor)
 
     def execute(self, ud: Any) -> str:
         self._done.clear()
-        self._monitor.frames = self._monitor.live.robot.subscribe()
+        self._monitor.prepare()
         try:
             return super().execute(ud)
         finally:
-            if self._monitor.frames is not None:    # the monitor never ran
-                self._monitor.live.robot.unsubscribe(self._monitor.frames)
-                self._monitor.frames = None
+            self._monitor.release()
 
     @staticmethod
     def _terminated(outcomes: dict[str, str | None]) -> bool | list[str]:
