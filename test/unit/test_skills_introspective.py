@@ -123,3 +123,17 @@ def test_non_finite_samples_are_counted_and_skipped(bundle, monkeypatch):
     ud = smach.UserData()
     assert IntrospectiveSkill(make_skill(tap, dmp), live).execute(ud) == "succeeded"
     assert 4 <= live.skipped_samples <= 6
+
+
+def test_a_motion_that_fails_is_reported_as_an_anomaly(bundle, monkeypatch):
+    live, tap, dmp = _live(bundle)
+    motion = make_skill(tap, dmp)
+    monkeypatch.setattr(motion, "_at", lambda goal: False)     # never gets there: blocked
+    ud = smach.UserData()
+    assert IntrospectiveSkill(motion, live).execute(ud) == ANOMALY
+    report = ud.anomaly
+    assert report.detectors == ("goal_not_reached",) and report.at_end
+    assert report.label in ("push_x", "push_z")       # diagnosed on the window at its end
+    # unless asked not to: then the failure is the container's outcome
+    plain = LiveIntrospection(live.bundle, tap, IntrospectionSettings(failure_is_anomaly=False))
+    assert IntrospectiveSkill(motion, plain).execute(smach.UserData()) == "failed"

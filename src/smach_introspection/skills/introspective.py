@@ -39,6 +39,8 @@ from .skill_state import FAILED, PREEMPTED, SkillState
 
 LOG = logging.getLogger(__name__)
 ANOMALY, NOMINAL = "anomaly", "nominal"
+#: the "detector" of a motion that ended without reaching its goal
+GOAL_NOT_REACHED = "goal_not_reached"
 MOTION, MONITOR = "MOTION", "MONITOR"
 
 
@@ -141,11 +143,16 @@ class IntrospectionSettings:
     """``detectors``: the detectors whose flags count (None: every detector of each
     skill's introspector); ``before``/``after``: the diagnosis window around the flag,
     s (None: the bundle's training window); ``frame_timeout``: s without a frame, while
-    the motion runs, before the monitor gives up with an error (a stalled robot)."""
+    the motion runs, before the monitor gives up with an error (a stalled robot);
+    ``failure_is_anomaly``: a motion that ends ``failed`` (its goal not reached: a
+    blocked arm the detectors missed) is reported as an anomaly too (detector
+    ``goal_not_reached``, diagnosed on the window before its end), so that a recovery
+    gets the chance a plain failure would not."""
     detectors: tuple[str, ...] | None = None
     before: float | None = None
     after: float | None = None
     frame_timeout: float = 2.0
+    failure_is_anomaly: bool = True
 
     def __post_init__(self) -> None:
         for name in ("before", "after"):
@@ -296,6 +303,8 @@ class SkillMonitorState(smach.State):
         live.robot.unsubscribe(frames)
         ended = monitor.finish()
         fired = tuple(n for n in watched if n in ended and ended[n][0])
+        if getattr(self.motion, "outcome", None) == FAILED and live.settings.failure_is_anomaly:
+            fired = (*fired, GOAL_NOT_REACHED)
         if fired and math.isfinite(last):
             return self._anomaly(ud, times, values, last, fired, at_end=True)
         return NOMINAL
@@ -332,12 +341,15 @@ class _Motion(smach.State):
                          output_keys=skill.get_registered_output_keys())
         self.skill = skill
         self.done = done
+        self.outcome: str | None = None   # of the last run, for the monitor
 
     def execute(self, ud: Any) -> str:
+        self.outcome = None
         try:
             outcome = self.skill.execute(ud)
             if outcome == PREEMPTED and self.preempt_requested():
                 self.service_preempt()          # the skill stopped because of it
+            self.outcome = outcome
             return outcome
         finally:
             self.done.set()
