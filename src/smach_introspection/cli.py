@@ -187,6 +187,8 @@ def _evaluate_recovery(args) -> int:
         print("  reverse %-28s in %-10s %s" % (row["label"], row["behaviour"], row["probabilities"]))
     if summary["taught"]:
         print("  taught: %s" % ", ".join(summary["taught"]))
+    for when, files in summary["graphs"].items():
+        print("  task graph %s: %s" % (when, files.get("png", files["dot"])))
     if args.json:
         save_summary(summary, args.json)
     print("store: %s" % store)

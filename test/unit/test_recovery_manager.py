@@ -97,6 +97,7 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     assert taught in machine.get_children() and machine.get_transitions(taught)["succeeded"] == "REACH"
     node = manager.graph.nodes["N0.1"]
     assert node.kind == "exploring" and manager.graph.behaviour(taught).label == manager.events[-1].label
+    assert manager.graph.behaviour(taught).count == 1      # its traversal is counted
     # its first run trained its model: it is watched from now on
     assert taught.lower() in live.bundle.introspectors
     assert isinstance(machine.get_children()[taught], IntrospectiveSkill)
@@ -110,6 +111,7 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     assert machine.execute() == "done"
     assert [e.action for e in restarted.events] == ["taught"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in restarted.events]
     assert teacher.demonstrations == 1 and len(teacher.asked) == 2
+    assert restarted.graph.behaviour(taught).count == 2
 
 
 def test_it_gives_up_after_too_many_recoveries(models):

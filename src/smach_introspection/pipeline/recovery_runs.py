@@ -9,6 +9,8 @@ first pre_place, and stays up. A run completes when the task succeeds with every
 in the box, except those the human took away. The summary says how many runs did, how
 often the human was needed, how the runs after the last human request went, the
 recoveries attempted and succeeded per label, and the learned reverse distribution.
+The task graph is drawn into the store before the first run and after the last
+(``graph_before``/``graph_after`` .dot and .png).
 """
 from __future__ import annotations
 
@@ -110,6 +112,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
                                       RecoveryConfig(), store=config.store,
                                       reentry=kitting_reentry(human, tap), reentry_keys=REENTRY_KEYS,
                                       reentry_targets=REENTRY_TARGETS).install()
+            if i == 0:
+                graphs = {"before": _draw(manager.graph, config.store, "graph_before")}
             start = robot.now()
             outcome = task.execute()
             events = [asdict(e) for e in manager.events]
@@ -125,7 +129,24 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
                  result.outcome, result.placed, len(result.recoveries), result.human_requests)
         if progress is not None:
             progress(result)
-    return summarise(results, manager, config, time.monotonic() - started)
+    if manager is not None:
+        graphs["after"] = _draw(manager.graph, config.store, "graph_after")
+    summary = summarise(results, manager, config, time.monotonic() - started)
+    summary["graphs"] = graphs
+    return summary
+
+
+def _draw(graph, folder: Path, name: str) -> dict[str, str]:
+    """The task graph as ``folder/name.dot`` and, with Graphviz installed, ``.png``."""
+    from smach_introspection.recovery.graph import TaskGraphError, render_png
+
+    dot = graph.to_dot()
+    out = {"dot": str(atomic_write(folder / f"{name}.dot", dot))}
+    try:
+        out["png"] = str(render_png(dot, folder / f"{name}.png"))
+    except TaskGraphError as error:
+        LOG.warning("task graph %s: no PNG (%s)", name, error)
+    return out
 
 
 def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,

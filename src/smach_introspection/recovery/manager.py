@@ -219,7 +219,9 @@ class RecoveryManager:
                 return
             taught = next((t for t in self.taught.values() if t.state == source), None)
             if taught is not None:
+                self.graph.record_run(self._key(source))
                 self._after_taught_run(taught)
+                self._save()
                 return
             if source not in self.skills:
                 return
