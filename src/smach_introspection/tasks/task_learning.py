@@ -242,6 +242,36 @@ def record_whole_task_demos(config: DemoConfig | None = None,
     return demos
 
 
+_DEMO_ARRAYS = ("times", "positions", "quaternions", "velocities", "gripper", "skills")
+
+
+def save_demos(demos: Sequence[WholeTaskDemo], path: Any) -> Any:
+    """Write demonstrations to one ``.npz`` (plain arrays, no pickles), atomically."""
+    import io
+
+    from smach_introspection.storage import atomic_write
+
+    arrays = {"seeds": np.array([d.seed for d in demos], dtype=np.int64)}
+    for i, demo in enumerate(demos):
+        for name in _DEMO_ARRAYS:
+            value = getattr(demo, name)
+            arrays[f"{name}_{i}"] = value.astype(str) if name == "skills" else value
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, **arrays)
+    return atomic_write(path, buffer.getvalue())
+
+
+def load_demos(path: Any) -> list[WholeTaskDemo]:
+    """The demonstrations of :func:`save_demos` (ValueError for another file)."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            seeds = data["seeds"]
+            return [WholeTaskDemo(*(data[f"{name}_{i}"] for name in _DEMO_ARRAYS), seed=int(seed))
+                    for i, seed in enumerate(seeds)]
+    except (KeyError, OSError, ValueError) as error:
+        raise ValueError(f"{path}: not a file of whole-task demonstrations ({error})") from None
+
+
 # --- 2. segmentation --------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -249,13 +279,19 @@ class SegmentationConfig:
     """The model and the post-processing of the segmentation."""
 
     signals: tuple[str, ...] = ("position", "velocity", "gripper")
-    rate_hz: float = 20.0          # downsampled rate the model sees
+    rate_hz: float = 10.0          # downsampled rate the model sees
     family: str = "shdp-var"       # of config/models.yaml; the keys below override it
     n_states: int = 12             # weak-limit truncation K (more than the 7 skills)
     n_iter: int = 150
     kappa: float = 50.0
-    prior_strength: float = 10.0   # the book's K = 10 I (models.yaml)
-    min_duration: float = 0.3      # s: shorter runs of a state are merged away
+    #: weight (in samples) of the MNIW prior's mean M = 0 on the VAR coefficients. The
+    #: book's 10 (K = 10 I) lets smooth 10-20 Hz data make every state a near random walk
+    #: (A ~ I), blind to where the hand is and how wide the gripper: pick (down) and lift
+    #: (up) then share one state. 300 pulls A towards 0, so a state's intercept (its
+    #: level) counts too. Chosen on the demonstrations of seeds 0-5 (2 objects), checked
+    #: on seeds 100-105 (see README).
+    prior_strength: float = 300.0
+    min_duration: float = 0.5      # s: shorter runs of a state are merged away
     decoder: str = "viterbi"       # or "posterior" (the book's eq. 6.1, per-sample argmax)
     seed: int = 0
     model_config: str | None = None   # path of a models.yaml (None: the package's)
@@ -462,13 +498,14 @@ def fit_primitive_dmp(demo: WholeTaskDemo, segment: Segment) -> CartesianDMP:
     return CartesianDMP().fit(times, demo.positions[sl], demo.quaternions[sl])
 
 
-def dmp_rmse(dmp: CartesianDMP, demo: WholeTaskDemo, segment: Segment) -> float:
-    """Position RMSE (m) between the DMP run from the segment's start to its goal, over
-    its duration, and the segment (both on the segment's normalised time)."""
+def dmp_rmse(dmp: CartesianDMP, demo: WholeTaskDemo, segment: Segment, dt: float = 0.02) -> float:
+    """Position RMSE (m) between the DMP run (integration step ``dt``) from the
+    segment's start to its goal, over its duration, and the segment (both on the
+    segment's normalised time)."""
     sl = slice(segment.start, segment.end)
     p, q = demo.positions[sl], demo.quaternions[sl]
     duration = float(demo.times[segment.end - 1] - demo.times[segment.start])
-    t, x, *_ = dmp.rollout((p[0], q[0]), (p[-1], q[-1]), duration=duration, dt=0.01,
+    t, x, *_ = dmp.rollout((p[0], q[0]), (p[-1], q[-1]), duration=duration, dt=dt,
                            t_end=duration)
     u = np.linspace(0.0, 1.0, len(p))
     ut = t / max(t[-1], 1e-9)
@@ -477,9 +514,11 @@ def dmp_rmse(dmp: CartesianDMP, demo: WholeTaskDemo, segment: Segment) -> float:
 
 
 def learn_task_graph(demos: Sequence[WholeTaskDemo], paths: Sequence[np.ndarray],
-                     min_duration: float = 0.3, min_dmp_samples: int = 10) -> LearnedTaskGraph:
+                     min_duration: float = 0.5, min_dmp_samples: int = 10,
+                     max_checked: int = 4) -> LearnedTaskGraph:
     """Segments, primitives, transition counts, graph and one DMP per primitive from
-    the state paths of ``segment_demos``."""
+    the state paths of ``segment_demos``. The DMP is checked on at most
+    ``max_checked`` other instances (a rollout each)."""
     dt = float(np.median(np.diff(demos[0].times)))
     segments = segments_from_labels(paths, max(1, int(round(min_duration / dt))))
     names = primitive_names(segments)
@@ -495,7 +534,7 @@ def learn_task_graph(demos: Sequence[WholeTaskDemo], paths: Sequence[np.ndarray]
         if exemplar.length < 3:
             continue   # a sliver left by a tiny min_duration: nothing to learn a motion from
         dmp = fit_primitive_dmp(demos[exemplar.demo], exemplar)
-        others = [s for s in usable if s != exemplar and s.length >= 3]
+        others = [s for s in usable if s != exemplar and s.length >= 3][:max_checked]
         primitives[name] = Primitive(
             name, state, instances, exemplar, dmp, dmp_rmse(dmp, demos[exemplar.demo], exemplar),
             float(np.mean([dmp_rmse(dmp, demos[s.demo], s) for s in others])) if others else float("nan"))
@@ -616,7 +655,8 @@ def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGra
     skills_used = sorted(set(SKILLS) & {s for t in true_frames for s in t})
     return {
         "tolerance_s": tolerance,
-        "n_primitives": len(learned.primitives), "n_skills": len(skills_used),
+        "n_primitives": len({p for seq in learned.sequences for p in seq}),
+        "n_skills": len(skills_used),
         "boundaries": {"true": n_true, "found": n_found, "hits": hits, **prf(hits, n_true, n_found),
                        "mean_offset_s": float(np.mean(offsets)) if offsets else None},
         "mapping": mapping,
@@ -660,7 +700,7 @@ def learn_from_demonstrations(demo_config: DemoConfig | None = None,
     if demos is None:
         demo_config = demo_config or DemoConfig()
         demos = record_whole_task_demos(demo_config, lambda i, d: say(
-            f"demonstration {i + 1}/{demo_config.n_demos} (seed {d.seed}): {len(d) * 0.01:.1f} s"))
+            f"demonstration {i + 1}/{demo_config.n_demos} (seed {d.seed}): {d.times[-1]:.1f} s"))
     demos = list(demos)
     seconds["record"] = time.perf_counter() - started
     started = time.perf_counter()
