@@ -224,7 +224,12 @@ def test_comparison_with_the_hand_written_task_by_hand():
     assert (b["true"], b["found"], b["hits"]) == (7, 8, 6)
     assert worse["frame_accuracy"] == pytest.approx((400 - 40) / 400)   # 40 lift frames under pick
     assert worse["mapping"]["P9"] == "pre_place" and worse["n_primitives"] == 8
-    assert kitting_transitions() >= {("home", "pre_pick"), ("retract", "home")}
+
+
+def test_the_hand_written_transitions_are_read_off_the_kitting_state_machine():
+    chain = ["pre_pick", "pick", "lift", "pre_place", "place", "retract"]
+    assert kitting_transitions() == {("home", "pre_pick"), *zip(chain, chain[1:]),
+                                     ("retract", "pre_pick"), ("retract", "home")}
 
 
 # --- files and the CLI ------------------------------------------------------------------

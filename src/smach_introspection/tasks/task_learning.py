@@ -544,13 +544,35 @@ def learn_task_graph(demos: Sequence[WholeTaskDemo], paths: Sequence[np.ndarray]
 
 # --- 4. comparison with the hand-written graph ------------------------------------------
 
-def kitting_transitions(skills: Sequence[str] = PER_OBJECT) -> set[tuple[str, str]]:
-    """The skill-to-skill transitions of ``build_kitting_task``: home to the first
-    per-object skill, along the chain, the last back to the first (next object) and to
-    home (the end; NEXT_OBJECT and COUNT move no arm and are left out)."""
-    chain = list(skills)
-    edges = {("home", chain[0]), (chain[-1], chain[0]), (chain[-1], "home")}
-    return edges | set(zip(chain, chain[1:]))
+def kitting_transitions() -> set[tuple[str, str]]:
+    """The skill-to-skill transitions of the hand-written task, read off
+    ``build_kitting_task``'s state machine: from each skill state's ``succeeded``, through
+    the states that move no arm (NEXT_OBJECT, COUNT), to the next skill states. (Built
+    with placeholder robot, world and DMPs: only its wiring is read.) Home -> Home (a
+    task with no objects) is left out: a skill repeated back to back is one segment, so
+    no segmentation can show a transition from a skill to itself."""
+    from smach_introspection.skills import SkillState
+
+    from .kitting import build_kitting_task
+
+    task = build_kitting_task(None, None, {s: CartesianDMP() for s in SKILLS})  # type: ignore[arg-type]
+    children = task.get_children()
+
+    def reached(label: str | None, seen: set[str]) -> set[str]:
+        if label is None or label not in children or label in seen:
+            return set()           # a container outcome, or a loop of arm-less states
+        state = children[label]
+        if isinstance(state, SkillState):
+            return {state.name}
+        seen = seen | {label}
+        return set().union(*(reached(t, seen) for t in task.get_transitions(label).values()))
+
+    edges = set()
+    for label, state in children.items():
+        if isinstance(state, SkillState):
+            target = task.get_transitions(label).get("succeeded")
+            edges |= {(state.name, b) for b in reached(target, set()) if b != state.name}
+    return edges
 
 
 def boundaries(labels: Sequence[Any]) -> list[int]:
