@@ -26,11 +26,16 @@ demonstrations, and its structure is learned from them:
    primitive is fitted on its exemplar: the instance of median duration.
 4. **Comparison** (:func:`compare_with_kitting`) with the hand-written graph, see there.
 
-Deviations from the book: demonstrations are scripted and streamed to the simulated arm
-(kinesthetic teaching in spirit: what is recorded is what the arm did), the human's
-waiting times between objects are not recorded (the arm is at rest then), and no F/T or
-tactile signals are used (the book segments on kinematics too and keeps the others for
-introspection).
+Deviations from the book:
+- the demonstrations are scripted and streamed to the simulated arm. That is
+  kinesthetic teaching in spirit, since what is recorded is what the arm did;
+- the human's waiting times between objects are not recorded (the arm is at rest then);
+- no F/T or tactile signals are used. The book segments on kinematics too and keeps
+  the others for introspection;
+- the VAR prior is stronger than the book's K = 10 I (``prior_strength``, see
+  ``SegmentationConfig``);
+- the decoder is Viterbi, not eq. 6.1's per-sample argmax (``decoder="posterior"``);
+- T counts transitions instead of marking them 0/1.
 """
 from __future__ import annotations
 
@@ -46,7 +51,7 @@ from smach_introspection.dmp import CartesianDMP
 from smach_introspection.dmp.quaternion import quat_make_continuous
 from smach_introspection.robot import Pose, Robot
 
-from .demonstrations import Demonstration, via_point_path
+from .demonstrations import Demonstration, move_to, via_point_path
 from .kitting import SKILLS, KittingConfig, above
 
 #: the skill order of the hand-written task, per object (``build_kitting_task``)
@@ -166,8 +171,6 @@ def record_whole_task_demo(robot: Robot, world: Any, config: DemoConfig | None =
         for _ in range(int(math.ceil(seconds / robot.control_period))):
             frames.append((robot.step(), skill))
 
-    from .demonstrations import move_to
-
     home = world.home_pose
     angle = float(rng.uniform(0, 2 * np.pi))
     start = Pose(home.position + config.start_offset * np.array([np.cos(angle), np.sin(angle), 0.0]),
@@ -175,18 +178,10 @@ def record_whole_task_demo(robot: Robot, world: Any, config: DemoConfig | None =
     robot.open_gripper()
     if not move_to(robot, start):
         raise RuntimeError(f"the arm did not reach the demonstration's start {start.position}")
-    here = start
-    waiting = []
-    for k in range(n_objects + 1):
-        if k == 0:
-            goal = home
-            stream(_skill_path("home", here, goal, duration("home"), 0.0), "home")
-            here = goal
-        if k == n_objects:
-            break
-        mark = len(frames)
+    stream(_skill_path("home", start, home, duration("home"), 0.0), "home")
+    here = home
+    for k in range(n_objects):
         obj = world.next_object(robot, config.object_timeout)   # not recorded: the arm waits
-        waiting.append(mark)
         if obj is None:
             raise RuntimeError(f"object {k + 1} did not come within {config.object_timeout} s")
         grasp, release = obj.grasp_pose, world.release_pose(obj, k)
@@ -197,7 +192,7 @@ def record_whole_task_demo(robot: Robot, world: Any, config: DemoConfig | None =
         for name in PER_OBJECT:
             stream(_skill_path(name, here, goals[name], duration(name), top), name)
             here = goals[name]
-            if name == "pick":
+            if name == "pick":          # the gripper acts at the skill's end, as in SkillState
                 robot.close_gripper()
                 still(config.grasp_time, name)
             elif name == "place":
