@@ -279,12 +279,13 @@ class SegmentationConfig:
     n_states: int = 12             # weak-limit truncation K (more than the 7 skills)
     n_iter: int = 150
     kappa: float = 50.0
-    #: weight (in samples) of the MNIW prior's mean M = 0 on the VAR coefficients. The
-    #: book's 10 (K = 10 I) lets smooth 10-20 Hz data make every state a near random walk
+    #: weight (in samples) of the MNIW prior's mean M = 0 on the VAR coefficients. With
+    #: the book's 10 (K = 10 I) smooth 10-20 Hz data can make a state a near random walk
     #: (A ~ I), blind to where the hand is and how wide the gripper: pick (down) and lift
-    #: (up) then share one state. 300 pulls A towards 0, so a state's intercept (its
-    #: level) counts too. Chosen on the demonstrations of seeds 0-5 (2 objects), checked
-    #: on seeds 100-105 (see README).
+    #: (up) then share one state (3 of 4 fits on seeds 0-5 lost a skill so). 300 pulls A
+    #: towards 0, so a state's intercept (its level) counts too (0 of 8 fits lost one).
+    #: Chosen on the demonstrations of seeds 0-5 (2 objects), checked on seeds 100-105
+    #: (README).
     prior_strength: float = 300.0
     min_duration: float = 0.5      # s: shorter runs of a state are merged away
     decoder: str = "viterbi"       # or "posterior" (the book's eq. 6.1, per-sample argmax)
