@@ -674,10 +674,13 @@ def _learn_graph(args):
           "demonstrations (mean edit distance %.3f)" % (
               comparison["frame_accuracy"], comparison["sequences_equal"], comparison["n_demos"],
               comparison["mean_edit_distance"]))
-    print("transitions vs the hand-written task: precision %.3f, recall %.3f; structure %s%s%s" % (
-        t["precision"], t["recall"], "matches" if comparison["structure_matches"] else "differs",
-        "; missing " + ", ".join("%s->%s" % e for e in t["missing"]) if t["missing"] else "",
-        "; extra " + ", ".join("%s->%s" % e for e in t["extra"]) if t["extra"] else ""))
+    def edges(key, text):
+        return "; %s %s" % (text, ", ".join("%s->%s" % e for e in t[key])) if t[key] else ""
+
+    print("transitions vs the hand-written task: precision %.3f, recall %.3f; structure %s%s%s%s"
+          % (t["precision"], t["recall"], "matches" if comparison["structure_matches"] else
+             "differs", edges("missing", "missing"), edges("extra", "extra"),
+             edges("not_demonstrated", "never demonstrated")))
     print("%-5s %-10s %9s %10s %12s %12s" % ("prim", "skill", "instances", "duration s",
                                             "DMP rmse mm", "others mm"))
     for name, p in learned.primitives.items():

@@ -214,6 +214,7 @@ def test_comparison_with_the_hand_written_task_by_hand():
     assert result["sequences_equal"] == 1 and result["mean_edit_distance"] == 0.0
     # one object: retract -> pre_pick is never shown, the rest is the hand-written chain
     assert result["transitions"]["missing"] == [("retract", "pre_pick")]
+    assert result["transitions"]["not_demonstrated"] == [("retract", "pre_pick")]
     assert result["transitions"]["precision"] == 1.0 and not result["structure_matches"]
     # pick's end found 0.4 s late (beyond 0.25 s) and pre_place split in two
     shifted = [renamed[s] for s in labels]

@@ -644,7 +644,9 @@ def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGra
       collapsed) against its true skill sequence (``sequences_equal``, mean normalised
       edit distance), and the set of learned skill transitions against the hand-written
       ones (``kitting_transitions``): precision/recall, missing, extra, and
-      ``structure_matches`` when the two sets are equal.
+      ``structure_matches`` when the two sets are equal. ``not_demonstrated``: the
+      hand-written transitions the demonstrations never show (retract -> pre_pick with
+      one object), which no learning could find.
     """
     dt = learned.dt
     found_frames = []
@@ -668,6 +670,7 @@ def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGra
     mapped = [_collapse([mapping[p] for p in seq]) for seq in learned.sequences]
     truth = [[s for s, _, _ in true_segments(t)] for t in true_frames]
     learned_edges = {(a, b) for seq in mapped for a, b in zip(seq, seq[1:])}
+    shown = {(a, b) for seq in truth for a, b in zip(seq, seq[1:])}
     written = kitting_transitions()
     edge_hits = len(learned_edges & written)
     skills_used = sorted(set(SKILLS) & {s for t in true_frames for s in t})
@@ -687,7 +690,8 @@ def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGra
         "mapped_sequences": mapped,
         "transitions": {**prf(edge_hits, len(written), len(learned_edges)),
                         "missing": sorted(written - learned_edges),
-                        "extra": sorted(learned_edges - written)},
+                        "extra": sorted(learned_edges - written),
+                        "not_demonstrated": sorted(written - shown)},
         "structure_matches": learned_edges == written,
     }
 
