@@ -648,7 +648,7 @@ def _learn_graph(args):
     learned, comparison = result.learned, result.comparison
     comparison["seconds"] = {**{k: round(v, 2) for k, v in result.seconds.items()},
                              "total": round(time.perf_counter() - started, 2)}
-    atomic_write(out / "learned_graph.json", json.dumps(learned.to_dict(), indent=1) + "\n")
+    learned.save(out / "learned_graph.json")
     atomic_write(out / "comparison.json", json.dumps(comparison, indent=1) + "\n")
     written = ["learned_graph.json", "comparison.json"]
     if not args.load_demos:

@@ -137,6 +137,21 @@ def test_each_primitive_dmp_reproduces_its_segments(loops):
         assert primitive.dmp.duration_ == pytest.approx((e.length - 1) * 0.01)
 
 
+def test_the_learned_graph_file_gives_back_its_dmps_and_task_graph(loops, tmp_path):
+    from smach_introspection.dmp import CartesianDMP
+    from smach_introspection.recovery.graph import TaskGraph
+
+    demos, paths, _ = loops
+    learned = learn_task_graph(demos, paths, min_duration=0.5)
+    data = json.loads(learned.save(tmp_path / "g.json").read_text())
+    assert set(data["primitives"]) == set(learned.primitives)
+    for name, primitive in learned.primitives.items():
+        dmp = CartesianDMP.from_dict(data["primitives"][name]["dmp"])
+        np.testing.assert_allclose(dmp.position_weights_, primitive.dmp.position_weights_)
+    assert TaskGraph.from_dict(data["task_graph"]).to_dict() == learned.graph.to_dict()
+    assert data["sequences"] == learned.sequences
+
+
 def test_dmp_of_a_segment_and_its_error_on_another_motion():
     rng = np.random.default_rng(0)
     demo = synthetic_demo(loop_plan()[:2], rng, noise=0.0)

@@ -432,6 +432,14 @@ class LearnedTaskGraph:
                              for n, s in self.segments],
                 "task_graph": self.graph.to_dict()}
 
+    def save(self, path: Any) -> Any:
+        """Write :meth:`to_dict` as JSON, atomically. Each primitive's DMP loads back
+        with ``CartesianDMP.from_dict``, the graph with ``TaskGraph.from_dict``."""
+        import json
+
+        from smach_introspection.storage import atomic_write
+        return atomic_write(path, json.dumps(self.to_dict(), indent=1) + "\n")
+
 
 def primitive_names(segments: Sequence[Segment]) -> dict[int, str]:
     """State -> "P<k>", numbered in order of first appearance (demonstration by
