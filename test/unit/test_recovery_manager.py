@@ -100,8 +100,9 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     assert manager.graph.behaviour(taught).count == 1      # its traversal is counted
     # its first run trained its model: it is watched from now on
     assert taught.lower() in live.bundle.introspectors
-    assert isinstance(machine.get_children()[taught], IntrospectiveSkill)
+    assert isinstance(machine.get_children()[taught].inner, IntrospectiveSkill)
     assert (tmp_path / "taught" / f"{taught.lower()}.taught.json").is_file()
+    assert (tmp_path / "taught" / f"{taught.lower()}.runs.npz").is_file()
     assert "N0.1" in manager.graph.to_dot()
 
     # a restart: a new task and manager on the same store know the recovery
@@ -112,6 +113,9 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     assert [e.action for e in restarted.events] == ["taught"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in restarted.events]
     assert teacher.demonstrations == 1 and len(teacher.asked) == 2
     assert restarted.graph.behaviour(taught).count == 2
+    # its second run that worked: the model is retrained on both
+    again = restarted.taught[next(iter(restarted.taught))]
+    assert len(again.runs) == 2 and again.trained_on == 2
 
 
 def test_it_gives_up_after_too_many_recoveries(models):

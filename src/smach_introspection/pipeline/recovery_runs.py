@@ -60,7 +60,7 @@ class RunResult:
     outcome: str
     placed: int
     sim_time: float
-    injected: list[str] = field(default_factory=list)
+    injected: list[dict[str, Any]] = field(default_factory=list)  # label, onset, skill
     recoveries: list[dict[str, Any]] = field(default_factory=list)
     human_requests: int = 0
     taken_back: int = 0      # objects the human took away (no_object): nothing to place
@@ -119,7 +119,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             events = [asdict(e) for e in manager.events]
             placed, taken = int(task.userdata.placed), len(human.taken_back)
             result = RunResult(i, seed, outcome, placed, robot.now() - start,
-                               [a.label for a in injector.log], events,
+                               [{"label": a.label, "time": round(a.time, 3), "skill": a.skill}
+                                for a in injector.log], events,
                                sum(e["action"] in ("asked", "demonstrated") for e in events),
                                taken, outcome == "succeeded" and placed + taken >= config.objects)
         finally:

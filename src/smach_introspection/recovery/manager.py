@@ -29,6 +29,7 @@ learned survives a restart or a crash.
 """
 from __future__ import annotations
 
+import io
 import json
 import logging
 import queue
@@ -99,7 +100,11 @@ class RecoveryConfig:
     re-enter are those executed since); ``give_up``: where RECOVER goes when it gives
     up; ``variants``/``noise``: Gaussian copies of a taught behaviour's first execution
     and their noise, in multiples of that execution's own noise (:func:`synthetic_variants`),
-    to train its model."""
+    to train its model; ``taught_runs``: the real runs of a taught behaviour its model
+    is retrained on, one more after each that works (a model from one run knows one
+    start, and a taught behaviour starts wherever the anomaly left the arm);
+    ``taught_settle``: s at the start of a taught behaviour its detectors do not judge
+    (it starts right after an anomaly, from a state no two runs share)."""
     alpha: float = 0.5
     min_counts: int = 3
     pause: float = 1.0
@@ -110,6 +115,8 @@ class RecoveryConfig:
     give_up: str = "failed"
     variants: int = 20
     noise: float = 3.0
+    taught_runs: int = 5
+    taught_settle: float = 0.3
 
 
 @dataclass
@@ -134,7 +141,9 @@ class _Taught:
     offset: np.ndarray    # demonstration's end - the behaviour's goal, at teaching time
     orientation: np.ndarray
     duration: float
-    samples: list[np.ndarray] = field(default_factory=list)
+    #: the model input of its real runs that worked (the first ``taught_runs``)
+    runs: list[np.ndarray] = field(default_factory=list)
+    trained_on: int = 0   # how many of them its model was trained on
 
 
 class RecoveryManager:
@@ -353,10 +362,11 @@ class RecoveryManager:
                             input_keys=tuple(skill.get_registered_input_keys()))
         transitions = {"succeeded": taught.behaviour, "failed": self.config.give_up}
         if taught.name in self.live.bundle.introspectors:
-            self.machine.add(taught.state, IntrospectiveSkill(motion, self.live),
+            self.machine.add(taught.state, _TaughtRun(IntrospectiveSkill(motion, self.live),
+                                                      taught, self.live),
                              transitions={**transitions, ANOMALY: RECOVER})
         else:       # no model yet: its first execution is recorded to train one
-            self.machine.add(taught.state, _FirstRun(motion, taught, self.live),
+            self.machine.add(taught.state, _TaughtRun(motion, taught, self.live),
                              transitions=transitions)
         self._recover.register_outcomes([f"{REENTER}{taught.state}"])
         self.machine.set_transition(RECOVER, f"{REENTER}{taught.state}", taught.state)
@@ -366,25 +376,38 @@ class RecoveryManager:
         self._save(taught_too=True)
 
     def _after_taught_run(self, taught: _Taught) -> None:
-        """After its first successful run: train the taught behaviour's model from
-        Gaussian copies of that run, and watch it from now on."""
-        if taught.name in self.live.bundle.introspectors or len(taught.samples) < 10:
+        """After each of its first ``taught_runs`` successful runs: (re)train the taught
+        behaviour's model on Gaussian copies of every such run so far (book 6.6: from
+        its first), and watch it from then on."""
+        del taught.runs[self.config.taught_runs:]
+        runs = taught.runs
+        if len(runs) <= taught.trained_on:
             return
         base = self.live.bundle.introspectors[self.skills[taught.behaviour].name]
-        run = np.array(taught.samples)
-        copies = synthetic_variants(run, self.config.variants, self.config.noise,
-                                    np.random.default_rng(len(self.taught)))
-        # the skill's model family and detectors (no level watch: one run says little
-        # about the levels a behaviour may reach)
-        model = SkillIntrospector(clone(base.model_), {name: {} for name in base.detectors_},
+        rng = np.random.default_rng([len(self.taught), len(runs)])
+        per_run = max(2, int(np.ceil(self.config.variants / len(runs))))
+        copies, groups = [], []
+        for k, run in enumerate(runs):
+            copies += synthetic_variants(run, per_run, self.config.noise, rng)
+            groups += [k] * per_run
+        settle = max(1, int(round(self.config.taught_settle / self.live.robot.control_period)))
+        # the skill's model family and detectors (no level watch: a few runs say little
+        # about the levels a behaviour may reach); with two runs or more the thresholds
+        # are set on copies of a run the fold's model never saw
+        model = SkillIntrospector(clone(base.model_),
+                                  {name: {"settle": settle} for name in base.detectors_},
                                   calibration_folds=max(2, min(base.calibration_folds, 5)),
-                                  random_state=0).fit(copies)
+                                  random_state=0).fit(copies, groups if len(runs) > 1 else None)
+        watched = taught.name in self.live.bundle.introspectors
         self.live.bundle.introspectors[taught.name] = model
-        first = self.machine.get_children()[taught.state]
-        self.machine.replace(taught.state, IntrospectiveSkill(first.skill, self.live),
-                             transitions={ANOMALY: RECOVER})
-        LOG.info("taught behaviour %s: introspection model trained on %d copies of its first "
-                 "run (%d samples)", taught.name, self.config.variants, len(run))
+        taught.trained_on = len(runs)
+        if not watched:
+            first = self.machine.get_children()[taught.state]
+            self.machine.replace(taught.state, _TaughtRun(IntrospectiveSkill(first.inner, self.live),
+                                                          taught, self.live),
+                                 transitions={ANOMALY: RECOVER})
+        LOG.info("taught behaviour %s: introspection model trained on %d copies of %d real "
+                 "runs", taught.name, len(copies), len(runs))
         self._save(taught_too=True)
 
     # -- persistence ------------------------------------------------------------------
@@ -402,7 +425,13 @@ class RecoveryManager:
             meta = {"format": _TAUGHT_FORMAT, "version": 1, "label": taught.label,
                     "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
                     "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
-                    "duration": taught.duration, "dmp": taught.dmp.to_dict()}
+                    "duration": taught.duration, "dmp": taught.dmp.to_dict(),
+                    "trained_on": taught.trained_on}
+            if taught.runs:
+                meta["runs"] = f"{taught.name}.runs.npz"
+                buffer = io.BytesIO()
+                np.savez(buffer, *[np.asarray(r, dtype=float) for r in taught.runs])
+                atomic_write(folder / meta["runs"], buffer.getvalue())
             model = self.live.bundle.introspectors.get(taught.name)
             if model is not None:
                 model.save(folder / f"{taught.name}.introspector")
@@ -431,9 +460,13 @@ class RecoveryManager:
                                  np.asarray(meta["offset"], dtype=float),
                                  np.asarray(meta["orientation"], dtype=float),
                                  float(meta["duration"]))
+                taught.trained_on = int(meta.get("trained_on", 1 if "introspector" in meta else 0))
+                if "runs" in meta:
+                    with np.load(path.parent / _plain_name(meta["runs"]), allow_pickle=False) as runs:
+                        taught.runs = [runs[k] for k in sorted(runs.files, key=lambda k: int(k.split("_")[1]))]
                 if "introspector" in meta:
                     self.live.bundle.introspectors[taught.name] = SkillIntrospector.load(
-                        path.parent / meta["introspector"])
+                        path.parent / _plain_name(meta["introspector"]))
             except (ValueError, KeyError, TypeError, OSError) as error:
                 raise ValueError(f"{path}: cannot load the taught behaviour ({error})") from None
             self._add_taught(taught)
@@ -442,20 +475,22 @@ class RecoveryManager:
                  self.store)
 
 
-class _FirstRun(smach.State):
-    """A taught behaviour without a model yet: runs unwatched, keeping the model input
-    of its execution (a subscription the tap does not wait for)."""
+class _TaughtRun(smach.State):
+    """A taught behaviour: ``inner`` (its SkillState, unwatched until it has a model,
+    then its IntrospectiveSkill), keeping the model input of each execution that works
+    (a subscription the tap does not wait for) to train its model on."""
 
-    def __init__(self, skill: SkillState, taught: _Taught, live: LiveIntrospection) -> None:
-        super().__init__(outcomes=skill.get_registered_outcomes(),
-                         input_keys=skill.get_registered_input_keys(),
-                         output_keys=skill.get_registered_output_keys())
-        self.skill, self.taught, self.live = skill, taught, live
+    def __init__(self, inner: smach.State, taught: _Taught, live: LiveIntrospection) -> None:
+        super().__init__(outcomes=inner.get_registered_outcomes(),
+                         input_keys=inner.get_registered_input_keys(),
+                         output_keys=inner.get_registered_output_keys())
+        self.inner, self.taught, self.live = inner, taught, live
+        self.name = taught.name
 
     def execute(self, ud: Any) -> str:
         frames = self.live.robot.subscribe(lockstep=False)
         try:
-            outcome = self.skill.execute(ud)
+            outcome = self.inner.execute(ud)
         finally:
             self.live.robot.unsubscribe(frames)
         samples = []
@@ -464,16 +499,16 @@ class _FirstRun(smach.State):
                 frame = frames.get(timeout=0.0)
             except queue.Empty:
                 break
-            x = self.live.features(frame) if frame.skill == self.skill.name else None
+            x = self.live.features(frame) if frame.skill == self.name else None
             if x is not None:
                 samples.append(x)
-        if outcome == "succeeded":
-            self.taught.samples = samples
+        if outcome == "succeeded" and len(samples) >= 10:
+            self.taught.runs.append(np.array(samples))
         return outcome
 
     def request_preempt(self) -> None:
         super().request_preempt()
-        self.skill.request_preempt()
+        self.inner.request_preempt()
 
 
 class _RecoverState(smach.State):
@@ -508,6 +543,13 @@ def _taught_goal(skill: SkillState, taught: _Taught):
     def goal(ud: Any) -> Pose:
         return Pose(skill.goal(ud).position + taught.offset, taught.orientation)
     return goal
+
+
+def _plain_name(name: Any) -> str:
+    """A file name from a taught behaviour's metadata: no directories in it."""
+    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name.startswith("."):
+        raise ValueError(f"bad file name {name!r}")
+    return name
 
 
 def _unique(name: str, taken: set[str]) -> str:
