@@ -60,6 +60,37 @@ def test_hands_over_the_first_objects_and_takes_one_back():
         assert human.objects_left() == 0 and human.next_object(robot, timeout=1.0) is None
 
 
+def _drop(robot, body, xy):
+    """Put the object down on the table at ``xy`` (as if it fell there) and let it rest."""
+    c = robot.cell.world.client
+    z = robot.cell.object_pose(body).position[2]
+    c.resetBasePositionAndOrientation(body, [xy[0], xy[1], z], [0.0, 0.0, 0.0, 1.0])
+    for _ in range(30):
+        robot.step()
+
+
+def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left():
+    with SimRobot(SimConfig(seed=4)) as robot:
+        human = SimulatedHuman(robot.cell, n_objects=2)
+        first = human.next_object(robot, timeout=5.0)
+        assert human.locate(first) is not None            # still where it was put
+        _drop(robot, human.placed[first.name], (0.15, 0.0))  # on the table, out of the area
+        assert human.locate(first) is None
+        assert human.returned == [first.name] and first.name not in human.placed
+        assert human.objects_left() == 2                   # handed again, after the other
+        second = human.next_object(robot, timeout=5.0)
+        assert second.name == robot.cell.specs[1].name
+        box = robot.cell.layout.box.center
+        _drop(robot, human.placed[second.name], box)       # fell into the box: left there
+        assert human.locate(second) is None and human.returned == [first.name]
+        assert human.next_object(robot, timeout=5.0).name == first.name
+        # a human told not to help leaves a dropped object where it is
+        lazy = SimulatedHuman(robot.cell, HumanConfig(return_dropped=False))
+        lazy.placed[first.name] = human.placed[first.name]
+        _drop(robot, lazy.placed[first.name], (0.15, 0.0))
+        assert lazy.locate(first) is None and lazy.returned == [] and first.name in lazy.placed
+
+
 # --- pushes ---------------------------------------------------------------------------------------------
 
 def test_a_push_is_a_half_sine_at_the_wrist():

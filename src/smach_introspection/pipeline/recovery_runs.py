@@ -6,7 +6,8 @@ Each run is a fresh cell (seed + i) with the simulated human as the teacher. Ano
 are drawn per skill execution (``anomaly_rate``) from the given labels; a
 ``wall_collision`` in the labels is persistent: the box's lid is raised in every run's
 first pre_place, and stays up. A run completes when the task succeeds with every object
-in the box, except those the human took away. The summary says how many runs did, how
+in the box, except those the human took away (an object the robot dropped on the
+table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
 often the human was needed, how the runs after the last human request went, the
 recoveries attempted and succeeded per label, and the learned reverse distribution.
 The task graph is drawn into the store before the first run and after the last
@@ -64,6 +65,7 @@ class RunResult:
     recoveries: list[dict[str, Any]] = field(default_factory=list)
     human_requests: int = 0
     taken_back: int = 0      # objects the human took away (no_object): nothing to place
+    returned: int = 0        # objects the robot dropped that the human handed again
     completed: bool = False  # finished, with every object the human left in the box
 
 
@@ -122,7 +124,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
                                [{"label": a.label, "time": round(a.time, 3), "skill": a.skill}
                                 for a in injector.log], events,
                                sum(e["action"] in ("asked", "demonstrated") for e in events),
-                               taken, outcome == "succeeded" and placed + taken >= config.objects)
+                               taken, len(human.returned),
+                               outcome == "succeeded" and placed + taken >= config.objects)
         finally:
             robot.close()
         results.append(result)

@@ -80,6 +80,10 @@ class HumanConfig:
     demo_tremor: float = 0.0003  # m, physiological tremor (8-12 Hz) amplitude per axis
     demo_tremor_rotation: float = 0.001  # rad
     demo_end_error: float = 0.001  # m, std of where the hand stops around the goal
+    # --- helping ----------------------------------------------------------------------
+    #: an object the robot dropped on the table (outside the collection area and the
+    #: box) is picked up by the human, who hands it again after the others
+    return_dropped: bool = True
 
 
 def _yaw_quat(yaw: float) -> np.ndarray:
@@ -354,6 +358,8 @@ class SimulatedHuman:
         self.placed: dict[str, int] = {}
         #: names of the objects the human took back out of the collection area
         self.taken_back: list[str] = []
+        #: names of the objects the robot dropped that the human picked up to hand again
+        self.returned: list[str] = []
         #: every push the human made (``HumanPush``), in order
         self.pushes: list[HumanPush] = []
         self._active_pushes: list[HumanPush] = []
@@ -410,10 +416,18 @@ class SimulatedHuman:
 
     def locate(self, obj: SeenObject) -> SeenObject | None:
         """Look again for ``obj``: where the camera sees it now if it is still in the
-        collection area (it may have fallen back there), else None (gone, or out of
-        reach on the table or in the box)."""
+        collection area (it may have fallen back there), else None: gone, in the box, or
+        dropped on the table — then, with ``return_dropped``, the human picks it up and
+        hands it again after the others (a co-worker does not leave it lying there)."""
         body = self.placed.get(obj.name)
-        if body is None or body not in self.cell.objects or not self.in_collection_area(body):
+        if body is None or body not in self.cell.objects:
+            return None
+        if not self.in_collection_area(body):
+            if self.config.return_dropped and not self.in_box(body) and not self._held(body):
+                self.cell.remove_object(body)
+                del self.placed[obj.name]
+                self._queue.append(self._by_name[obj.name])
+                self.returned.append(obj.name)
             return None
         return SeenObject(obj.name, self.cell.grasp_pose(self.seen_bottom(obj.name),
                                                          self._by_name[obj.name]))
@@ -423,6 +437,18 @@ class SimulatedHuman:
         center = np.asarray(self.cell.layout.collection_center)
         p = self.cell.object_pose(body).position
         return bool(np.all(np.abs(p[:2] - center) < half) and p[2] > -0.05)
+
+    def in_box(self, body: int) -> bool:
+        """Whether the object lies over the box's footprint (walls included)."""
+        box = self.cell.layout.box
+        half = np.array(box.inner_size) / 2 + box.wall_thickness
+        p = self.cell.object_pose(body).position
+        return bool(np.all(np.abs(p[:2] - np.asarray(box.center)) < half))
+
+    def _held(self, body: int) -> bool:
+        """Whether the object touches the robot (in its fingers): not the human's to take."""
+        c = self.cell.world.client
+        return bool(c.getContactPoints(bodyA=body, bodyB=self.cell.robot_id))
 
     def _area_clear(self) -> bool:
         return not any(self.in_collection_area(body) for body in self.cell.objects)
