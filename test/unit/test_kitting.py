@@ -79,9 +79,13 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
 
     class World:
         where = None
+        boxed = False
 
         def locate(self, obj):
             return None if self.where is None else SeenObject(obj.name, self.where)
+
+        def object_in_box(self, obj):
+            return self.boxed
 
     class Arm:
         load = 0.0                     # N on each tactile pad
@@ -100,7 +104,14 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     world.where = None
     assert hook(ud, "PRE_PICK") == "NEXT_OBJECT"                 # gone
     assert hook(ud, "RETRACT") == "RETRACT"                      # not about the object
+    # not carrying it: released in the box already (go on), or lost (fetch it again)
+    assert hook(ud, "PLACE") == "NEXT_OBJECT"                    # lost, and gone
+    world.where = Pose(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
+    assert hook(ud, "PRE_PLACE") == "PRE_PICK"                   # lost, seen again
+    world.boxed = True
+    assert hook(ud, "PLACE") == "RETRACT" and hook(ud, "LIFT") == "RETRACT"
     arm.load = 2.0
     assert hook(ud, "HOME") == "PRE_PLACE" and hook(ud, "LIFT") == "LIFT"   # carrying it
+    assert hook(ud, "PLACE") == "PLACE"
     ud.object = None
     assert hook(ud, "PICK") == "PICK"

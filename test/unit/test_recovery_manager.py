@@ -94,10 +94,12 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     assert actions == ["asked", "asked", "demonstrated"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in manager.events]
     assert teacher.demonstrations == 1
     taught = manager.events[-1].target
-    assert taught in machine.get_children() and machine.get_transitions(taught)["succeeded"] == "REACH"
+    # the demonstration ends at REACH's goal: it does REACH's job, and the task goes on
+    assert taught in machine.get_children() and machine.get_transitions(taught)["succeeded"] == "BACK"
     node = manager.graph.nodes["N0.1"]
     assert node.kind == "exploring" and manager.graph.behaviour(taught).label == manager.events[-1].label
     assert manager.graph.behaviour(taught).count == 1      # its traversal is counted
+    assert [(b.name, b.count) for b in manager.graph.leaving("N0.1")] == [("REACH", 1)]
     # its first run trained its model: it is watched from now on
     assert taught.lower() in live.bundle.introspectors
     assert isinstance(machine.get_children()[taught].inner, IntrospectiveSkill)

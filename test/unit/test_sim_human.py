@@ -83,8 +83,21 @@ def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left()
         box = robot.cell.layout.box.center
         _drop(robot, human.placed[second.name], box)       # fell into the box: left there
         assert human.locate(second) is None and human.returned == [first.name]
-        assert human.next_object(robot, timeout=5.0).name == first.name
+        assert human.object_in_box(second) and not human.object_in_box(first)
+        # handed again: one that falls back into the collection area lying on its side is
+        # handed again too
+        third = human.next_object(robot, timeout=5.0)
+        assert third.name == first.name and human.locate(third) is not None
+        body = human.placed[third.name]
+        c = robot.cell.world.client
+        where = robot.cell.object_pose(body).position
+        c.resetBasePositionAndOrientation(body, [where[0], where[1], 0.06],
+                                          [0.7071068, 0.0, 0.0, 0.7071068])
+        for _ in range(30):
+            robot.step()
+        assert human.locate(third) is None and human.returned == [first.name, first.name]
         # a human told not to help leaves a dropped object where it is
+        assert human.next_object(robot, timeout=5.0).name == first.name
         lazy = SimulatedHuman(robot.cell, HumanConfig(return_dropped=False))
         lazy.placed[first.name] = human.placed[first.name]
         _drop(robot, lazy.placed[first.name], (0.15, 0.0))

@@ -111,7 +111,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             task = build_kitting_task(tap, human, skills, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
             manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
-                                      RecoveryConfig(), store=config.store,
+                                      RecoveryConfig(episode_start=("NEXT_OBJECT",)),
+                                      store=config.store,
                                       reentry=kitting_reentry(human, tap), reentry_keys=REENTRY_KEYS,
                                       reentry_targets=REENTRY_TARGETS).install()
             if i == 0:

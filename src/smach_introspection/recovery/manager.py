@@ -49,8 +49,10 @@ from smach_introspection.dmp.interpolation import minimum_jerk, slerp
 from smach_introspection.introspection.introspector import SkillIntrospector
 from smach_introspection.robot import Pose, SensorFrame
 from smach_introspection.skills import SkillState
+from smach_introspection.skills.skill_state import FAILED
 from smach_introspection.skills.introspective import (
     ANOMALY,
+    GOAL_NOT_REACHED,
     IntrospectiveSkill,
     LiveIntrospection,
     make_introspective,
@@ -91,20 +93,26 @@ class Teacher(Protocol):
 
 @dataclass(frozen=True)
 class RecoveryConfig:
-    """``alpha``, ``min_counts``: the reverse policy's prior and how many counts before
-    it acts alone; ``pause``: s the arm holds before it re-enters a behaviour, for the
-    cause of an accidental anomaly (a person who steps back, a tool taken away) to go;
-    ``return_speed``: m/s of the move back to the start of the behaviour it re-enters; ``max_reverse_attempts``: reverse executions
-    before an anomaly that comes back is persistent (book 6.6: whatever its label); ``max_recoveries``: recoveries per task run before giving up;
-    ``episode_start``: states whose start begins a new episode (the behaviours to
-    re-enter are those executed since); ``give_up``: where RECOVER goes when it gives
-    up; ``variants``/``noise``: Gaussian copies of a taught behaviour's first execution
-    and their noise, in multiples of that execution's own noise (:func:`synthetic_variants`),
-    to train its model; ``taught_runs``: the real runs of a taught behaviour its model
-    is retrained on, one more after each that works (a model from one run knows one
-    start, and a taught behaviour starts wherever the anomaly left the arm);
-    ``taught_settle``: s at the start of a taught behaviour its detectors do not judge
-    (it starts right after an anomaly, from a state no two runs share)."""
+    """How RECOVER decides.
+
+    - ``alpha``, ``min_counts``: the reverse policy's prior, and how many counts a case
+      needs before the robot chooses alone;
+    - ``pause``: s the arm holds before it re-enters a behaviour, for the cause of an
+      accidental anomaly (a person who steps back, a tool taken away) to go;
+    - ``return_speed``: m/s of the move back to the start of the re-entered behaviour;
+    - ``max_reverse_attempts``: reverse executions of one (label, behaviour) before it
+      counts as persistent and the human is asked for a demonstration (book 6.6);
+    - ``max_recoveries``: recoveries per task run before giving up (to ``give_up``);
+    - ``episode_start``: states whose start begins a new episode: the behaviours to
+      re-enter are those executed since, and the starts to return to are this episode's;
+    - ``variants``/``noise``: Gaussian copies of a taught behaviour's runs and their
+      noise, in multiples of a run's own noise (:func:`synthetic_variants`), to train its
+      model on;
+    - ``taught_runs``: the real runs of a taught behaviour its model is retrained on,
+      one more after each that works (a model from one run knows one start, and a
+      taught behaviour starts wherever the anomaly left the arm);
+    - ``taught_settle``: s at the start of a taught behaviour its detectors do not
+      judge (it starts right after an anomaly, from a state no two runs share)."""
     alpha: float = 0.5
     min_counts: int = 3
     pause: float = 1.0
@@ -222,6 +230,7 @@ class RecoveryManager:
         with self._lock:
             if target in self.config.episode_start:
                 self.history.clear()
+                self.starts.clear()     # where this episode's behaviours start is not known yet
             if target in self.skills and source != RECOVER:
                 self.starts[target] = self.live.robot.read()   # its milestone: pose, gripper
             if outcome != "succeeded":
@@ -230,24 +239,37 @@ class RecoveryManager:
             if taught is not None:
                 self.graph.record_run(self._key(source))
                 self._after_taught_run(taught)
+                if target != taught.behaviour:   # it reached the behaviour's goal: done
+                    self._passed(taught.behaviour, self._continuation(taught))
                 self._save()
                 return
-            if source not in self.skills:
-                return
-            if self.history:
-                self.graph.record_transition(self._key(self.history[-1]), self._key(source))
-            self.graph.record_run(self._key(source))
-            if source not in self.history:
-                self.history.append(source)
-            self.human.passed(source)
-            for event in reversed(self.events):      # the latest recovery of it worked
-                if event.behaviour == source:
-                    event.succeeded = event.action != "gave_up"
-                    break
-            pending = self._pending.pop(source, None)
-            if pending is not None:          # its own re-entry choice worked: learn from it
-                self.reverse.learn(pending[0], source, pending[1])
-            self._save()
+            if source in self.skills:
+                self._passed(source, self._key(source))
+                self._save()
+
+    def _passed(self, behaviour: str, key: str) -> None:
+        """``behaviour`` succeeded (``key``: the graph's behaviour that was traversed):
+        count it, reset its persistence count, mark its last recovery as having worked,
+        and learn from the re-entry the policy chose for it, if any."""
+        if self.history:
+            self.graph.record_transition(self._key(self.history[-1]), key)
+        self.graph.record_run(key)
+        if behaviour not in self.history:
+            self.history.append(behaviour)
+        self.human.passed(behaviour)
+        for event in reversed(self.events):      # the latest recovery of it worked
+            if event.behaviour == behaviour:
+                event.succeeded = event.action != "gave_up"
+                break
+        pending = self._pending.pop(behaviour, None)
+        if pending is not None:          # its own re-entry choice worked: learn from it
+            self.reverse.learn(pending[0], behaviour, pending[1])
+
+    def _continuation(self, taught: _Taught) -> str:
+        """The graph key of the interrupted behaviour from the taught one's node on."""
+        node = self.graph.behaviour(self._key(taught.state)).goal
+        return next(b.key for b in self.graph.behaviours.values()
+                    if b.start == node and b.name == taught.behaviour)
 
     def _key(self, label: str) -> str:
         """The graph key of a state: the task's own behaviour for a skill's label (not
@@ -262,8 +284,11 @@ class RecoveryManager:
         """RECOVER's choice: an outcome ``reenter:<state>`` or ``give_up``."""
         last = self.machine.get_last_transition()
         report = ud.anomaly if "anomaly" in ud else None
-        behaviour = last[0] if last is not None and last[1] == ANOMALY else ""
-        label = (report.label if report is not None and report.label else "unknown")
+        behaviour = last[0] if last is not None and last[1] in (ANOMALY, FAILED) else ""
+        if last is not None and last[1] == FAILED:     # a taught motion that did not get there
+            label = GOAL_NOT_REACHED
+        else:
+            label = report.label if report is not None and report.label else "unknown"
         t = self.live.robot.now()
         with self._lock:
             self._recoveries += 1
@@ -357,10 +382,16 @@ class RecoveryManager:
 
     def _add_taught(self, taught: _Taught) -> None:
         skill = self.skills[taught.behaviour]
+        # a demonstration that ends at the behaviour's goal does the behaviour's job (with
+        # its gripper action): the task goes on from there; one that stops short hands
+        # over to the behaviour, which goes on from where it ends
+        done = float(np.linalg.norm(taught.offset)) < skill.tolerance[0]
         motion = SkillState(taught.name, skill.robot, taught.dmp, _taught_goal(skill, taught),
                             max(skill.duration, taught.duration / 2),
+                            gripper=skill.gripper if done else None,
                             input_keys=tuple(skill.get_registered_input_keys()))
-        transitions = {"succeeded": taught.behaviour, "failed": self.config.give_up}
+        after = self.machine.get_transitions(taught.behaviour).get("succeeded") if done else None
+        transitions = {"succeeded": after or taught.behaviour, FAILED: RECOVER}
         if taught.name in self.live.bundle.introspectors:
             self.machine.add(taught.state, _TaughtRun(IntrospectiveSkill(motion, self.live),
                                                       taught, self.live),

@@ -141,20 +141,30 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
 
     - Carrying the object (the fingers' tactile pads feel it), going back to HOME,
       PRE_PICK or PICK would lose it: the robot takes it on to PRE_PLACE instead.
-    - Before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
+    - Not carrying it, LIFT, PRE_PLACE and PLACE have nothing to do: if the object is
+      in the box already (released before the anomaly was flagged) the robot goes on
+      with RETRACT; else it lost the object, and fetches it again like this:
+    - before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
       slip it may lie elsewhere in the collection area); when it is gone (taken away,
-      fallen out of reach) it asks for the next object (NEXT_OBJECT) instead.
+      dropped out of reach) it asks for the next object (NEXT_OBJECT) instead.
 
-    Without ``robot`` or ``world.locate`` those checks are left out."""
+    Without ``robot`` the carrying checks are left out; without ``world.locate`` the
+    looking again; without ``world.object_in_box`` the box check."""
     locate = getattr(world, "locate", None)
+    in_box = getattr(world, "object_in_box", None)
 
     def reentry(ud: Any, target: str) -> str:
         if ud.object is None:
             return target
-        if target in ("HOME", "PRE_PICK", "PICK") and robot is not None:
+        if robot is not None:
             frame = robot.read()
-            if float(frame.tactile_left.sum() + frame.tactile_right.sum()) > CARRY_TACTILE:
+            carrying = float(frame.tactile_left.sum() + frame.tactile_right.sum()) > CARRY_TACTILE
+            if carrying and target in ("HOME", "PRE_PICK", "PICK"):
                 return "PRE_PLACE"
+            if not carrying and target in ("LIFT", "PRE_PLACE", "PLACE"):
+                if in_box is not None and in_box(ud.object):
+                    return "RETRACT"
+                target = "PRE_PICK"
         if target not in ("PRE_PICK", "PICK") or locate is None:
             return target
         seen = locate(ud.object)

@@ -416,13 +416,14 @@ class SimulatedHuman:
 
     def locate(self, obj: SeenObject) -> SeenObject | None:
         """Look again for ``obj``: where the camera sees it now if it is still in the
-        collection area (it may have fallen back there), else None: gone, in the box, or
-        dropped on the table — then, with ``return_dropped``, the human picks it up and
-        hands it again after the others (a co-worker does not leave it lying there)."""
+        collection area (it may have fallen back there) and standing, else None: gone,
+        in the box, or dropped on the table or tipped over — then, with
+        ``return_dropped``, the human picks it up and hands it again after the others (a
+        co-worker does not leave it lying there; the top grasp cannot take a tipped one)."""
         body = self.placed.get(obj.name)
         if body is None or body not in self.cell.objects:
             return None
-        if not self.in_collection_area(body):
+        if not self.in_collection_area(body) or not self._upright(body):
             if self.config.return_dropped and not self.in_box(body) and not self._held(body):
                 self.cell.remove_object(body)
                 del self.placed[obj.name]
@@ -444,6 +445,16 @@ class SimulatedHuman:
         half = np.array(box.inner_size) / 2 + box.wall_thickness
         p = self.cell.object_pose(body).position
         return bool(np.all(np.abs(p[:2] - np.asarray(box.center)) < half))
+
+    def object_in_box(self, obj: SeenObject) -> bool:
+        """Whether ``obj`` lies in (or on) the box: released there, or dropped into it."""
+        body = self.placed.get(obj.name)
+        return body is not None and body in self.cell.objects and self.in_box(body)
+
+    def _upright(self, body: int, tilt: float = 0.35) -> bool:
+        """Whether the object stands (its up axis within ``tilt`` rad of vertical)."""
+        m = quat_to_matrix(self.cell.object_pose(body).orientation)
+        return bool(m[2, 2] > math.cos(tilt))
 
     def _held(self, body: int) -> bool:
         """Whether the object touches the robot (in its fingers): not the human's to take."""
