@@ -4,6 +4,7 @@ policy, a persistent obstacle solved by one demonstration that becomes a watched
 and what was learned surviving a restart."""
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -50,7 +51,9 @@ def models():
 
 
 def task(models, contact, seed=7):
+    """The two-skill task, with a bundle of its own (the managers add taught models to it)."""
     bundle, dmps = models
+    bundle = dataclasses.replace(bundle, introspectors=dict(bundle.introspectors))
     tap = SampleTap(KinematicArm(seed, contact))
     machine = smach.StateMachine(outcomes=["done", "failed"])
     with machine:
@@ -88,7 +91,8 @@ def test_an_accidental_contact_is_undone_by_re_entering_the_behaviour(models, tm
 def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_path):
     machine, live, tap = task(models, wall)
     teacher = Teacher()
-    manager = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    watch_first = RecoveryConfig(watch_after=1)       # the book's: watched from its first run
+    manager = RecoveryManager(machine, live, teacher, watch_first, store=tmp_path).install()
     assert machine.execute() == "done"
     actions = [e.action for e in manager.events]
     assert actions == ["asked", "asked", "demonstrated"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in manager.events]
@@ -109,7 +113,7 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
 
     # a restart: a new task and manager on the same store know the recovery
     machine, live, tap = task(models, wall, seed=9)
-    restarted = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    restarted = RecoveryManager(machine, live, teacher, watch_first, store=tmp_path).install()
     assert taught in machine.get_children()
     assert machine.execute() == "done"
     assert [e.action for e in restarted.events] == ["taught"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in restarted.events]
@@ -150,3 +154,24 @@ def test_reverse_execution_returns_to_the_start_of_the_behaviour(models):
     # every re-entry of REACH starts where REACH first started, not where the wall stopped it
     assert len(starts) == 5
     np.testing.assert_allclose(starts, [starts[0]] * 5, atol=2e-3)
+
+
+def test_by_default_a_taught_behaviour_is_watched_after_three_runs(models, tmp_path):
+    teacher = Teacher()
+    for run in range(3):
+        machine, live, tap = task(models, wall, seed=20 + run)
+        manager = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+        assert machine.execute() == "done"
+        taught = next(iter(manager.taught.values()))
+        assert len(taught.runs) == run + 1
+        watched = taught.name in live.bundle.introspectors
+        assert watched == (run == 2), run
+        assert isinstance(machine.get_children()[taught.state].inner, IntrospectiveSkill) == watched
+    assert teacher.demonstrations == 1
+
+
+@pytest.mark.parametrize("bad", [{"watch_after": 0}, {"watch_after": 6}, {"taught_runs": 0},
+                                 {"alpha": 0.0}, {"pause": -1.0}, {"max_recoveries": True}])
+def test_bad_recovery_configs_are_refused(bad):
+    with pytest.raises(ValueError):
+        RecoveryConfig(**bad)

@@ -112,7 +112,13 @@ class RecoveryConfig:
       one more after each that works (a model from one run knows one start, and a
       taught behaviour starts wherever the anomaly left the arm);
     - ``taught_settle``: s at the start of a taught behaviour its detectors do not
-      judge (it starts right after an anomaly, from a state no two runs share)."""
+      judge (it starts right after an anomaly, from a state no two runs share);
+    - ``watch_after``: real runs of a taught behaviour before its model watches it
+      (until then a run that does not reach its goal is its only anomaly). The book
+      watches it from its first run, on copies of that one; measured in simulation, a
+      model of copies of one run flags the next run within 0.3 s of judging it;
+    - ``taught_probability``: the diagnosis probability at which a recovery taught for
+      another label is used (see :meth:`RecoveryManager._taught_for`)."""
     alpha: float = 0.5
     min_counts: int = 3
     pause: float = 1.0
@@ -125,6 +131,25 @@ class RecoveryConfig:
     noise: float = 3.0
     taught_runs: int = 5
     taught_settle: float = 0.3
+    watch_after: int = 3
+    taught_probability: float = 0.2
+
+    def __post_init__(self) -> None:
+        for name in ("min_counts", "max_reverse_attempts", "max_recoveries", "variants",
+                     "taught_runs", "watch_after"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < (0 if name == "min_counts" else 1):
+                raise ValueError(f"RecoveryConfig.{name} must be a positive integer, got {value!r}")
+        if self.watch_after > self.taught_runs:
+            raise ValueError(f"watch_after ({self.watch_after}) must be <= taught_runs "
+                             f"({self.taught_runs})")
+        for name in ("alpha", "pause", "return_speed", "noise", "taught_settle",
+                     "taught_probability"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value >= 0 and value == value):
+                raise ValueError(f"RecoveryConfig.{name} must be >= 0, got {value!r}")
+        if self.alpha <= 0 or self.return_speed <= 0:
+            raise ValueError("RecoveryConfig.alpha and return_speed must be > 0")
 
 
 @dataclass
@@ -299,7 +324,7 @@ class RecoveryManager:
                 return self._event(t, behaviour, label, "gave_up", GIVE_UP,
                                    f"more than {self.config.max_recoveries} recoveries in this run")
             base = next((x.behaviour for x in self.taught.values() if x.state == behaviour), behaviour)
-            known = self.taught.get((label, base))
+            known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour:
                 return self._event(t, behaviour, label, "taught", known.state)
             if self.human.needs_demonstration(label, base):
@@ -330,6 +355,19 @@ class RecoveryManager:
                     target = redirected
             self._return_to(self.starts.get(self.reentry_targets.get(target) or target))
             return self._event(t, behaviour, label, action, target)
+
+    def _taught_for(self, label: str, behaviour: str, report: Any) -> _Taught | None:
+        """The recovery taught for ``label`` at ``behaviour``; else, when the diagnosis
+        was unsure, the one taught for the likeliest other label that has at least
+        ``taught_probability`` (one persistent cause is not always given one name: a
+        raised lid's rim may be taken for a tool)."""
+        known = self.taught.get((label, behaviour))
+        if known is not None or report is None:
+            return known
+        probabilities = dict(getattr(report, "probabilities", {}) or {})
+        others = [(p, t) for (lbl, b), t in self.taught.items() if b == behaviour
+                  for p in [probabilities.get(lbl, 0.0)] if p >= self.config.taught_probability]
+        return max(others, key=lambda pair: pair[0])[1] if others else None
 
     def _pause(self) -> None:
         """Hold the arm ``pause`` s (stepping it, as a live arm goes on streaming)."""
@@ -407,12 +445,15 @@ class RecoveryManager:
         self._save(taught_too=True)
 
     def _after_taught_run(self, taught: _Taught) -> None:
-        """After each of its first ``taught_runs`` successful runs: (re)train the taught
-        behaviour's model on Gaussian copies of every such run so far (book 6.6: from
-        its first), and watch it from then on."""
+        """After its ``watch_after``-th successful run and each one more up to
+        ``taught_runs``: (re)train the taught behaviour's model on Gaussian copies of
+        every such run so far (book 6.6: of its first), and watch it from then on."""
+        kept = len(taught.runs) <= self.config.taught_runs     # this run is one to keep
         del taught.runs[self.config.taught_runs:]
         runs = taught.runs
-        if len(runs) <= taught.trained_on:
+        if len(runs) <= taught.trained_on or len(runs) < self.config.watch_after:
+            if kept:
+                self._save(taught_too=True)
             return
         base = self.live.bundle.introspectors[self.skills[taught.behaviour].name]
         rng = np.random.default_rng([len(self.taught), len(runs)])
