@@ -97,6 +97,7 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     world, arm = World(), Arm()
     hook = kitting_reentry(world, arm)
     ud = UserData()
+    ud.counted = None
     ud.object = SeenObject("cube", Pose(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])))
     world.where = Pose(np.array([0.52, 0.03, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
     assert hook(ud, "PICK") == "PICK"                            # seen again, elsewhere
@@ -108,8 +109,11 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     assert hook(ud, "PLACE") == "NEXT_OBJECT"                    # lost, and gone
     world.where = Pose(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
     assert hook(ud, "PRE_PLACE") == "PRE_PICK"                   # lost, seen again
-    world.boxed = True
-    assert hook(ud, "PLACE") == "RETRACT" and hook(ud, "LIFT") == "RETRACT"
+    world.boxed = True            # placed, not counted: finish its cycle, whatever was chosen
+    assert [hook(ud, s) for s in ("PLACE", "LIFT", "HOME", "PRE_PICK", "RETRACT")] == ["RETRACT"] * 5
+    ud.counted = "cube"           # counted: the next object's business
+    assert hook(ud, "HOME") == "HOME"
+    world.boxed = False
     arm.load = 2.0
     assert hook(ud, "HOME") == "PRE_PLACE" and hook(ud, "LIFT") == "LIFT"   # carrying it
     assert hook(ud, "PLACE") == "PLACE"

@@ -175,3 +175,12 @@ def test_by_default_a_taught_behaviour_is_watched_after_three_runs(models, tmp_p
 def test_bad_recovery_configs_are_refused(bad):
     with pytest.raises(ValueError):
         RecoveryConfig(**bad)
+
+
+def test_an_episode_start_forgets_the_behaviours_before_it(models):
+    machine, live, tap = task(models, None)
+    manager = RecoveryManager(machine, live, Teacher(), RecoveryConfig(episode_start=("BACK",))).install()
+    assert machine.execute() == "done"
+    # REACH succeeded into BACK, which starts an episode: only BACK is left to re-enter
+    assert manager.history == ["BACK"] and list(manager.starts) == ["BACK"]
+    assert manager.graph.behaviour("REACH").count == 1

@@ -253,24 +253,25 @@ class RecoveryManager:
             return
         source, outcome, target = last
         with self._lock:
+            if outcome == "succeeded":
+                self._succeeded(source, target)
             if target in self.config.episode_start:
                 self.history.clear()
                 self.starts.clear()     # where this episode's behaviours start is not known yet
             if target in self.skills and source != RECOVER:
                 self.starts[target] = self.live.robot.read()   # its milestone: pose, gripper
-            if outcome != "succeeded":
-                return
-            taught = next((t for t in self.taught.values() if t.state == source), None)
-            if taught is not None:
-                self.graph.record_run(self._key(source))
-                self._after_taught_run(taught)
-                if target != taught.behaviour:   # it reached the behaviour's goal: done
-                    self._passed(taught.behaviour, self._continuation(taught))
-                self._save()
-                return
-            if source in self.skills:
-                self._passed(source, self._key(source))
-                self._save()
+
+    def _succeeded(self, source: str, target: str | None) -> None:
+        taught = next((t for t in self.taught.values() if t.state == source), None)
+        if taught is not None:
+            self.graph.record_run(self._key(source))
+            self._after_taught_run(taught)
+            if target != taught.behaviour:   # it reached the behaviour's goal: done
+                self._passed(taught.behaviour, self._continuation(taught))
+            self._save()
+        elif source in self.skills:
+            self._passed(source, self._key(source))
+            self._save()
 
     def _passed(self, behaviour: str, key: str) -> None:
         """``behaviour`` succeeded (``key``: the graph's behaviour that was traversed):

@@ -141,9 +141,12 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
 
     - Carrying the object (the fingers' tactile pads feel it), going back to HOME,
       PRE_PICK or PICK would lose it: the robot takes it on to PRE_PLACE instead.
-    - Not carrying it, LIFT, PRE_PLACE and PLACE have nothing to do: if the object is
-      in the box already (released before the anomaly was flagged) the robot goes on
-      with RETRACT; else it lost the object, and fetches it again like this:
+    - Not carrying it, with the object in the box but not counted yet (released before
+      the anomaly was flagged, or the anomaly came in RETRACT): the robot goes on with
+      RETRACT whatever was chosen, so that the object is counted and the next one goes
+      to the next slot, not onto this one.
+    - Not carrying it otherwise, LIFT, PRE_PLACE and PLACE have nothing to do: it lost
+      the object, and fetches it again like this:
     - before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
       slip it may lie elsewhere in the collection area); when it is gone (taken away,
       dropped out of reach) it asks for the next object (NEXT_OBJECT) instead.
@@ -161,9 +164,10 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
             carrying = float(frame.tactile_left.sum() + frame.tactile_right.sum()) > CARRY_TACTILE
             if carrying and target in ("HOME", "PRE_PICK", "PICK"):
                 return "PRE_PLACE"
+            if not carrying and in_box is not None and in_box(ud.object) \
+                    and ud.counted != ud.object.name and target != "RETRACT":
+                return "RETRACT"    # placed, not counted yet: finish its cycle first
             if not carrying and target in ("LIFT", "PRE_PLACE", "PLACE"):
-                if in_box is not None and in_box(ud.object):
-                    return "RETRACT"
                 target = "PRE_PICK"
         if target not in ("PRE_PICK", "PICK") or locate is None:
             return target
@@ -178,7 +182,7 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
 
 #: the userdata the re-entry hook reads and writes, and the states beyond the skills it
 #: may send the robot to, each with the skill whose start the arm goes back to first
-REENTRY_KEYS = ("object",)
+REENTRY_KEYS = ("object", "counted")
 REENTRY_TARGETS = {"NEXT_OBJECT": "PRE_PICK"}
 
 
