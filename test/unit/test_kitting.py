@@ -89,10 +89,12 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
 
     class Arm:
         load = 0.0                     # N on each tactile pad
+        one_side = False               # only the left pad is pressed (a bump, not a grasp)
 
         def read(self):
             pads = np.full((4, 7), self.load / 28)
-            return type("Frame", (), {"tactile_left": pads, "tactile_right": pads})()
+            right = np.zeros((4, 7)) if self.one_side else pads
+            return type("Frame", (), {"tactile_left": pads, "tactile_right": right})()
 
     world, arm = World(), Arm()
     hook = kitting_reentry(world, arm)
@@ -117,5 +119,7 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     arm.load = 2.0
     assert hook(ud, "HOME") == "PRE_PLACE" and hook(ud, "LIFT") == "LIFT"   # carrying it
     assert hook(ud, "PLACE") == "PLACE"
+    arm.one_side = True           # a tool against one finger is not a grasp
+    assert hook(ud, "PICK") == "PICK"
     ud.object = None
     assert hook(ud, "PICK") == "PICK"

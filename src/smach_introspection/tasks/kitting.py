@@ -132,8 +132,9 @@ class CountPlaced(smach.State):
         return "done"
 
 
-#: N on both tactile pads together: above it the fingers hold something
-CARRY_TACTILE = 1.0
+#: N on each tactile pad above which the fingers hold something: a grasp presses both
+#: pads, a tool or a hand that bumps into the fingers mostly one
+CARRY_TACTILE = 0.5
 
 
 def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
@@ -161,7 +162,7 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
             return target
         if robot is not None:
             frame = robot.read()
-            carrying = float(frame.tactile_left.sum() + frame.tactile_right.sum()) > CARRY_TACTILE
+            carrying = min(float(frame.tactile_left.sum()), float(frame.tactile_right.sum())) > CARRY_TACTILE
             if carrying and target in ("HOME", "PRE_PICK", "PICK"):
                 return "PRE_PLACE"
             if not carrying and in_box is not None and in_box(ud.object) \
