@@ -132,9 +132,10 @@ class CountPlaced(smach.State):
         return "done"
 
 
-#: N on each tactile pad above which the fingers hold something: a grasp presses both
-#: pads, a tool or a hand that bumps into the fingers mostly one
-CARRY_TACTILE = 0.5
+#: N on each tactile pad above which the fingers hold something: a 40 N grasp presses both
+#: pads with 30-40 N each (measured on the nominal lifts); a tool or a hand that bumps
+#: into the fingers mostly presses one
+CARRY_TACTILE = 2.0
 
 
 def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
