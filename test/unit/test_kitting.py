@@ -116,7 +116,7 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     ud.counted = "cube"           # counted: the next object's business
     assert hook(ud, "HOME") == "HOME"
     world.boxed = False
-    arm.load = 2.0
+    arm.load = 35.0
     assert hook(ud, "HOME") == "PRE_PLACE" and hook(ud, "LIFT") == "LIFT"   # carrying it
     assert hook(ud, "PLACE") == "PLACE"
     arm.one_side = True           # a tool against one finger is not a grasp
