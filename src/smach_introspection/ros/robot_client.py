@@ -1,0 +1,160 @@
+"""A :class:`~smach_introspection.robot.Robot` over ROS topics: the task runs in its own
+node and drives the arm (the sim node, or a real arm's driver with the same topics).
+
+Frames come from one ``MultimodalSample`` topic (the sim node's ``~sample``: wrench,
+pose, twist, tactile pads, gripper width and skill tag of one control period in one
+message, so a frame is never assembled from topics of different periods). ``step()``
+returns the next frame in order (a client that fell behind catches up frame by frame, so
+a skill's set-points stay on the arm's clock; more than ``backlog`` queued frames are
+dropped, oldest first, with a warning), waiting for it if it has not come; the robot's
+clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
+out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
+``command/active_skill``. No frame for ``stale_after`` s of wall time: ``step()`` and
+``read()`` raise :class:`StaleTopicError` naming the topic, instead of running a skill
+on an old pose.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import rospy
+from geometry_msgs.msg import PoseStamped
+from std_msgs.msg import String
+
+from smach_introspection.msg import GripperCommand, MultimodalSample
+from smach_introspection.robot.interface import Pose, Robot, SensorFrame, Twist
+from smach_introspection.ros import conversions as conv
+
+
+RESUME = 5  # control periods without a step() after which stepping starts afresh
+
+
+class StaleTopicError(RuntimeError):
+    """No (new) frame on the robot's sample topic for too long."""
+
+
+class RosRobot(Robot):
+    """The arm behind the topics under ``namespace`` (e.g. ``/sim``). rospy must be
+    initialised. ``control_period``: the arm's frame period (s); ``stale_after``: wall
+    s without a new frame before an error; ``frame_id``: the pose commands' frame."""
+
+    def __init__(self, namespace: str = "/sim", control_period: float = 0.01,
+                 stale_after: float = 1.0, frame_id: str = "world", backlog: int = 50) -> None:
+        if not control_period > 0 or not stale_after > 0:
+            raise ValueError("control_period and stale_after must be > 0 s")
+        ns = namespace.rstrip("/")
+        self.control_period = control_period
+        self.stale_after = stale_after
+        self.frame_id = frame_id
+        self.sample_topic = f"{ns}/sample"
+        self._cond = threading.Condition()
+        self._frame: SensorFrame | None = None
+        self._received = 0.0  # monotonic time of the newest frame
+        self._returned = -1.0  # stamp of the last frame step() returned
+        self._queue: deque[SensorFrame] = deque(maxlen=backlog)
+        self.dropped_frames = 0
+        self._stepped = -float("inf")  # monotonic time of the last step()
+        self.bad_samples = 0
+        self._last_pose: Pose | None = None
+        self._pose_pub = rospy.Publisher(f"{ns}/command/pose", PoseStamped, queue_size=10)
+        self._gripper_pub = rospy.Publisher(f"{ns}/command/gripper", GripperCommand, queue_size=10)
+        self._skill_pub = rospy.Publisher(f"{ns}/command/active_skill", String, queue_size=10,
+                                          latch=True)
+        self._sub = rospy.Subscriber(self.sample_topic, MultimodalSample, self._on_sample,
+                                     queue_size=100, tcp_nodelay=True)
+
+    # -- input ----------------------------------------------------------------------
+    def _on_sample(self, msg: MultimodalSample) -> None:
+        try:
+            frame = conv.frame_from_sample(msg)
+        except (ValueError, TypeError) as error:
+            self.bad_samples += 1
+            rospy.logwarn_throttle(5.0, f"robot client: skipped a bad sample on "
+                                        f"{self.sample_topic} ({error}); {self.bad_samples} so far")
+            return
+        with self._cond:
+            if self._frame is not None and frame.time <= self._frame.time:
+                return  # a stamp that goes back: not a new period
+            if len(self._queue) == self._queue.maxlen:
+                self.dropped_frames += 1
+                rospy.logwarn_throttle(5.0, f"robot client: more than {self._queue.maxlen} frames "
+                                            f"behind: dropping ({self.dropped_frames} so far)")
+            self._queue.append(frame)
+            self._frame, self._received = frame, time.monotonic()
+            self._cond.notify_all()
+
+    def wait_ready(self, timeout: float = 30.0) -> "RosRobot":
+        """Wait for a first frame and for the sim to subscribe to the commands."""
+        deadline = time.monotonic() + timeout
+        while not (self._frame is not None and self._pose_pub.get_num_connections()
+                   and self._skill_pub.get_num_connections()):
+            if time.monotonic() > deadline or rospy.is_shutdown():
+                raise StaleTopicError(f"no frame on {self.sample_topic} or nobody listening to "
+                                      f"the commands within {timeout:.0f} s: is the robot running?")
+            time.sleep(0.02)
+        return self
+
+    def _stale(self, what: str) -> StaleTopicError:
+        age = "never" if self._frame is None else f"{time.monotonic() - self._received:.2f} s ago"
+        return StaleTopicError(f"{what}: no new frame on {self.sample_topic} for "
+                               f"{self.stale_after:g} s (last {age})")
+
+    def read(self) -> SensorFrame:
+        with self._cond:
+            if self._frame is None or time.monotonic() - self._received > self.stale_after:
+                raise self._stale("read")
+            return self._frame
+
+    def now(self) -> float:
+        return self.read().time
+
+    def step(self) -> SensorFrame:
+        """The next frame after the one the last ``step()`` returned; after a pause
+        of stepping (the first call, or more than ``RESUME`` control periods since the
+        last one: nobody was driving the arm) the next one to arrive, so that a motion
+        never starts by replaying old frames."""
+        with self._cond:
+            idle = time.monotonic() - self._stepped > RESUME * self.control_period
+            if self._returned < 0 or idle:
+                self._returned = self._frame.time if self._frame is not None else 0.0
+            while self._queue and self._queue[0].time <= self._returned + 1e-9:
+                self._queue.popleft()
+            if not self._cond.wait_for(lambda: bool(self._queue) or rospy.is_shutdown(),
+                                       self.stale_after):
+                raise self._stale("step")
+            if rospy.is_shutdown():
+                raise StaleTopicError("step: ROS is shutting down")
+            frame = self._queue.popleft()
+            self._returned, self._stepped = frame.time, time.monotonic()
+            return frame
+
+    # -- output ---------------------------------------------------------------------
+    def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
+        """Publish the set-point (the twist is not sent: the sim's controller follows
+        the pose stream)."""
+        stamp = rospy.Time.now()
+        self._pose_pub.publish(conv.pose_stamped_msg(pose, stamp, self.frame_id))
+        self._last_pose = pose
+
+    def hold(self) -> None:
+        """Keep the measured pose: a set-point there (the sim also holds by itself once
+        the stream stops, but only after its command timeout)."""
+        self.command_pose(self.read().pose)
+
+    def open_gripper(self) -> None:
+        self._gripper_pub.publish(GripperCommand(command=GripperCommand.OPEN, force=0.0))
+
+    def close_gripper(self, force: float = 40.0) -> None:
+        self._gripper_pub.publish(GripperCommand(command=GripperCommand.CLOSE, force=float(force)))
+
+    def set_active_skill(self, skill: str) -> None:
+        self._skill_pub.publish(String(skill))
+
+    def close(self) -> None:
+        for handle in (self._sub, self._pose_pub, self._gripper_pub, self._skill_pub):
+            handle.unregister()
+
+
+__all__ = ["RosRobot", "StaleTopicError"]

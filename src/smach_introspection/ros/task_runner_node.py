@@ -1,0 +1,190 @@
+"""The task runner node (``task_runner``): runs a task on the arm behind ROS topics, with
+every skill inside its introspection container and the recovery manager in charge —
+the live SPAIR loop of the ROS shell.
+
+The skills drive the arm through :class:`~smach_introspection.ros.robot_client.RosRobot`
+(``~robot_ns``: the sim node's topics, or a real arm's with the same layout), their
+monitors follow the introspection node's ``/introspection/anomaly`` and ask
+``/introspection/classify`` (:class:`~smach_introspection.ros.live.RosIntrospection`),
+and the human is reached by :class:`~smach_introspection.ros.teacher.RosTeacher`
+(demonstration requests and the kinesthetic demo topic, re-entry choices from
+``~reentry``). The task is run ``~runs`` times; what was learned (graph, policies,
+taught behaviours) is kept in ``~store`` and loaded from it at start.
+
+Out: ``~outcome`` (std_msgs/String, JSON per run: run, outcome, the recovery events of
+the run, sim and wall seconds) and ``~done`` (latched JSON once all runs are over: the
+outcomes, the taught behaviours). The node then stays up (``~exit_when_done`` false) so
+that a launch file's other nodes are not torn down with it.
+
+Parameters: ``~models`` (required: the directory the introspection nodes load),
+``~task`` (``reach_back``), ``~runs`` (1), ``~store`` ("" = nothing kept),
+``~robot_ns`` (/sim), ``~stale_after`` (1.0 s), ``~detectors`` (comma-separated, "" =
+all), ``~max_reverse_attempts`` (2), ``~min_counts`` (3), ``~pause`` (1.0 s),
+``~start_timeout`` (30 s) and ``~demo_timeout`` (120 s) of the teacher, ``~end_wait``
+(0.5 s), ``~wait_for_subscribers`` (0: outcome subscribers to wait for before the first
+run), ``~ready_timeout`` (60 s), ``~exit_when_done`` (false). Bad values: exit 2 with
+a fatal log naming the parameter.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import rospy
+from std_msgs.msg import String
+
+from smach_introspection.ros.params import RosParams
+
+TASKS = ("reach_back",)
+
+
+@dataclass(frozen=True)
+class TaskRunnerSettings(RosParams):
+    models: str = ""
+    task: str = "reach_back"
+    runs: int = 1
+    store: str = ""
+    robot_ns: str = "/sim"
+    stale_after: float = 1.0
+    detectors: str = ""
+    max_reverse_attempts: int = 2
+    min_counts: int = 3
+    pause: float = 1.0
+    start_timeout: float = 30.0
+    demo_timeout: float = 120.0
+    end_wait: float = 0.5
+    wait_for_subscribers: int = 0
+    ready_timeout: float = 60.0
+    exit_when_done: bool = False
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.models, str) or not self.models:
+            raise ValueError("~models must name a models directory (smach-introspection train)")
+        if self.task not in TASKS:
+            raise ValueError(f"~task must be one of {TASKS}, got {self.task!r}")
+        for name, low in (("runs", 1), ("max_reverse_attempts", 1), ("min_counts", 0),
+                          ("wait_for_subscribers", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"~{name} must be an integer >= {low}, got {value!r}")
+        for name in ("stale_after", "pause", "start_timeout", "demo_timeout", "end_wait",
+                     "ready_timeout"):
+            value = getattr(self, name)
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+            if not ok or value < 0 or (value == 0 and name not in ("pause", "end_wait")):
+                raise ValueError(f"~{name} must be a number of seconds > 0, got {value!r}")
+        if not isinstance(self.detectors, str) or not isinstance(self.store, str):
+            raise ValueError("~detectors and ~store must be strings")
+
+    def detector_names(self) -> tuple[str, ...] | None:
+        names = tuple(n.strip() for n in self.detectors.split(",") if n.strip())
+        return names or None
+
+
+class TaskRunner:
+    """Builds the task, the ROS robot, introspection and teacher, and the recovery
+    manager; :meth:`run` executes the task ``settings.runs`` times."""
+
+    def __init__(self, settings: TaskRunnerSettings) -> None:
+        from smach_introspection.introspection.model_store import load_bundle
+        from smach_introspection.recovery.manager import RecoveryConfig, RecoveryManager
+        from smach_introspection.ros.live import RosIntrospection
+        from smach_introspection.ros.robot_client import RosRobot
+        from smach_introspection.ros.teacher import RosTeacher
+        from smach_introspection.skills import IntrospectionSettings, SampleTap
+        from smach_introspection.tasks import reach_back
+
+        self.settings = s = settings
+        path = Path(s.models)
+        if not path.is_dir():
+            raise ValueError(f"~models: no such models directory {s.models!r}")
+        bundle = load_bundle(path)
+        self.client = RosRobot(s.robot_ns, stale_after=s.stale_after)
+        self.robot = SampleTap(self.client)
+        self.live = RosIntrospection(bundle, self.robot, IntrospectionSettings(
+            detectors=s.detector_names(), frame_timeout=max(2.0, s.stale_after)),
+            end_wait=s.end_wait)
+        self.teacher = RosTeacher(start_timeout=s.start_timeout, demo_timeout=s.demo_timeout)
+        self.outcome_pub = rospy.Publisher("~outcome", String, queue_size=10, latch=True)
+        self.done_pub = rospy.Publisher("~done", String, queue_size=1, latch=True)
+        self._reach_back = reach_back
+        self._manager_cls, self._config = RecoveryManager, RecoveryConfig(
+            max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause)
+        self.manager: Any = None
+        self.results: list[dict[str, Any]] = []
+
+    def prepare(self) -> None:
+        """Wait for the arm and the introspection nodes; measure home; build the task."""
+        s = self.settings
+        self.client.wait_ready(s.ready_timeout)
+        self.live.wait_ready(s.ready_timeout)
+        deadline = time.monotonic() + s.ready_timeout
+        while self.outcome_pub.get_num_connections() < s.wait_for_subscribers:
+            if time.monotonic() > deadline or rospy.is_shutdown():
+                raise RuntimeError(f"~wait_for_subscribers: {s.wait_for_subscribers} outcome "
+                                   f"subscribers not there within {s.ready_timeout:g} s")
+            time.sleep(0.05)
+        home = self._reach_back.measure_home(self.robot)
+        task = self._reach_back.build_task(self.robot, home)
+        self.manager = self._manager_cls(task, self.live, self.teacher, self._config,
+                                         store=s.store or None).install()
+        rospy.loginfo(f"task_runner: {s.task} ready, home {home.position.round(3).tolist()}; "
+                      f"{len(self.manager.taught)} taught behaviours loaded")
+
+    def run(self) -> list[dict[str, Any]]:
+        for run in range(self.settings.runs):
+            if rospy.is_shutdown():
+                break
+            before = len(self.manager.events)
+            started, sim_start = time.monotonic(), self.robot.now()
+            try:
+                outcome = self.manager.machine.execute()
+                error = ""
+            except Exception as exc:  # a failed run is reported, the next one may work
+                outcome, error = "error", f"{type(exc).__name__}: {exc}"
+                rospy.logerr(f"task_runner: run {run} failed: {error}")
+                self.robot.hold()
+            result = {"run": run, "outcome": outcome, "error": error,
+                      "events": [asdict(e) for e in self.manager.events[before:]],
+                      "sim_time": round(self.robot.now() - sim_start, 3),
+                      "wall_time": round(time.monotonic() - started, 3)}
+            self.results.append(result)
+            self.outcome_pub.publish(String(json.dumps(result)))
+            rospy.loginfo(f"task_runner: run {run}: {outcome} after {result['sim_time']:.1f} s; "
+                          f"recoveries {[(e['label'], e['action'], e['target']) for e in result['events']]}")
+        taught = sorted(t.state for t in self.manager.taught.values())
+        self.done_pub.publish(String(json.dumps({"outcomes": [r["outcome"] for r in self.results],
+                                                 "taught": taught})))
+        return self.results
+
+    def close(self) -> None:
+        for thing in (self.teacher, self.live, self.client):
+            thing.close()
+
+
+def main() -> int:
+    from smach_introspection.ros.rosout import route_library_logs
+
+    rospy.init_node("task_runner")
+    route_library_logs()
+    try:
+        settings = TaskRunnerSettings.from_params()
+        runner = TaskRunner(settings)
+    except (ValueError, RuntimeError, OSError) as error:
+        rospy.logfatal(f"task_runner: {error}")
+        return 2
+    try:
+        runner.prepare()
+        runner.run()
+        if not settings.exit_when_done:
+            rospy.spin()
+    except (RuntimeError, rospy.ROSException) as error:
+        rospy.logfatal(f"task_runner: {error}")
+        return 1
+    finally:
+        runner.close()
+    return 0

@@ -1,0 +1,145 @@
+"""The live path of recovery (issue #6): sim, multimodal, introspection, diagnosis and
+redis nodes, the task runner node and a simulated human on a rostest master
+(test/rostest/recovery.test, driven by test/rostest/recovery_nodes_test.py).
+
+The module fixture records, in process and seeded, executions of the task the runner
+runs (tasks/reach_back.py: the same SkillStates on the same simulator, so the models
+describe exactly what the live task does) — nominal ones and ones with a human or a
+static tool collision in ``reach`` — and trains them with ``smach-introspection train``
+(the options of test_introspection_nodes.py). The rostest then checks that a human
+collision is detected, diagnosed and reversed, and that a static tool in the way of
+every ``reach`` of a run makes it fail twice, asks for a demonstration, learns it from
+the kinesthetic topic and finishes the task with it.
+"""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from integration.rosutil import REPO
+
+pytestmark = pytest.mark.integration
+
+NOMINAL_RUNS = 8
+RUNS_PER_CLASS = 20
+MIN_WINDOWS = 15
+TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
+              "--set", "covariance_type=diag", "--seed", "0"]
+
+
+def record_run(seed: int, plan=(), reach_only: bool = False):
+    """One execution of the reach_back task (``reach_only``: its REACH state alone) in a
+    fresh cell, home measured as the runner does. Returns ({skill: (times, raw)},
+    [(label, onset)]) of the skills that ran."""
+    from smach_introspection.features.raw import frame_vector
+    from smach_introspection.robot import RobotWrapper
+    from smach_introspection.robot.sim import SimConfig, SimRobot
+    from smach_introspection.robot.sim.anomalies import AnomalyInjector
+    from smach_introspection.robot.sim.human import SimulatedHuman
+    from smach_introspection.tasks import reach_back
+
+    class Recorder(RobotWrapper):
+        def __init__(self, robot):
+            super().__init__(robot)
+            self.rows: dict[str, tuple[list, list]] = {}
+
+        def step(self):
+            frame = self.inner.step()
+            if frame.skill:
+                times, raw = self.rows.setdefault(frame.skill, ([], []))
+                times.append(frame.time)
+                raw.append(frame_vector(frame))
+            return frame
+
+    robot = SimRobot(SimConfig.from_yaml(None, seed=seed))
+    try:
+        injector = AnomalyInjector(robot, SimulatedHuman(robot.cell), plan=list(plan))
+        recorder = Recorder(robot)
+        home = reach_back.measure_home(recorder)
+        task = reach_back.build_task(recorder, home)
+        if reach_only:
+            task.get_children()["REACH"].execute(task.userdata)
+        else:
+            task.execute()
+        segments = {s: (np.array(t), np.array(r)) for s, (t, r) in recorder.rows.items()}
+        return segments, [(a.label, a.time) for a in injector.log]
+    finally:
+        robot.close()
+
+
+def record_dataset(root: Path) -> dict:
+    from smach_introspection.features.raw import RAW_CHANNELS
+    from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
+    from smach_introspection.robot.sim.anomalies import Planned
+
+    writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
+                                             source="test_recovery_nodes.py"))
+    for i in range(NOMINAL_RUNS):
+        segments, _ = record_run(100 + i)
+        for skill, (times, raw) in segments.items():
+            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
+    rng = np.random.default_rng(0)
+    counts = {"human_collision": 0, "tool_collision": 0}
+    for label, base in (("human_collision", 200), ("tool_collision", 300)):
+        for i in range(RUNS_PER_CLASS):
+            if label == "human_collision":
+                plan = Planned(label, "reach", at=float(rng.uniform(0.5, 1.1)), params={
+                    "target": "panda_hand", "peak_force": float(rng.uniform(25.0, 50.0)),
+                    "duration": float(rng.uniform(0.2, 0.4))})
+            else:
+                plan = Planned(label, "reach", at=float(rng.uniform(0.35, 0.8)),
+                               params={"static": True})
+            segments, truth = record_run(base + i, [plan], reach_only=True)
+            if truth and "reach" in segments:
+                times, raw = segments["reach"]
+                writer.write("reach", "anomalous", f"{label}{i}", times, raw,
+                             [Anomaly(truth[0][0], truth[0][1])])
+                counts[label] += 1
+    return counts
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("recovery_nodes")
+    started = time.monotonic()
+    counts = record_dataset(root / "dataset")
+    recorded = time.monotonic() - started
+    assert all(n >= MIN_WINDOWS for n in counts.values()), f"too few anomalies happened: {counts}"
+    out = subprocess.run(
+        [sys.executable, "-m", "smach_introspection", "train", "--dataset", str(root / "dataset"),
+         "--out", str(root / "models"), *TRAIN_ARGS],
+        capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert out.returncode == 0, out.stderr[-3000:]
+    print(f"recorded {counts} + {NOMINAL_RUNS} nominal runs in {recorded:.1f} s, trained in "
+          f"{time.monotonic() - started - recorded:.1f} s:\n{out.stdout}")
+    return root / "models", root
+
+
+@pytest.mark.timeout(300)
+def test_recovery_rostest(trained, rostest, ros_env, record_property):
+    models, root = trained
+    store = root / "store"
+    started = time.monotonic()
+    out = rostest("smach_introspection", "recovery.test", f"models:={models}", f"store:={store}",
+                  timeout=240)
+    wall = time.monotonic() - started
+    assert out.returncode == 0, out.stdout[-8000:]
+    assert "* RESULT: SUCCESS" in out.stdout, out.stdout[-4000:]
+    logs = sorted(Path(ros_env["ROS_HOME"], "log").glob("*/recovery_nodes-*-stdout.log"),
+                  key=lambda p: p.stat().st_mtime)
+    lines = re.findall(r"recovery test: (.*)", logs[-1].read_text()) if logs else []
+    for line in lines:
+        print(line)
+    record_property("rostest_log", " | ".join(lines))
+    # what was learned is kept: the taught behaviour and its exploring node
+    graph = json.loads((store / "graph.json").read_text())
+    assert "REACH_TOOL_COLLISION" in json.dumps(graph)
+    assert list((store / "taught").glob("*.taught.json"))
+    print(f"rostest {wall:.1f} s")
