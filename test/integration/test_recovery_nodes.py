@@ -27,17 +27,20 @@ from integration.rosutil import REPO
 
 pytestmark = pytest.mark.integration
 
-NOMINAL_RUNS = 8
+NOMINAL_RUNS = 6  # x 2 executions of the task each
 RUNS_PER_CLASS = 20
 MIN_WINDOWS = 15
+LATE = 0.05  # share of set-points that arrive one period late over ROS (see Recorder)
 TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
               "--set", "covariance_type=diag", "--seed", "0"]
 
 
-def record_run(seed: int, plan=(), reach_only: bool = False):
-    """One execution of the reach_back task (``reach_only``: its REACH state alone) in a
-    fresh cell, home measured as the runner does. Returns ({skill: (times, raw)},
-    [(label, onset)]) of the skills that ran."""
+def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
+    """``repeats`` executions of the reach_back task (``reach_only``: one of its REACH
+    state alone) in a fresh cell, home measured as the runner does. Returns
+    ({skill: [(times, raw) per execution]}, [(label, onset)]). Two in a row: the live
+    task runs REACH after BACK and after a recovery's move back too, where the arm
+    rests a little differently than at the start (a small jolt as a skill starts)."""
     from smach_introspection.features.raw import frame_vector
     from smach_introspection.robot import RobotWrapper
     from smach_introspection.robot.sim import SimConfig, SimRobot
@@ -46,29 +49,55 @@ def record_run(seed: int, plan=(), reach_only: bool = False):
     from smach_introspection.tasks import reach_back
 
     class Recorder(RobotWrapper):
-        def __init__(self, robot):
+        """Drives the arm as ros/robot_client.py does — the sim node's command topic is a
+        pose stream (no velocity feed-forward), hold = the last set-point again, and a
+        set-point now and then one period late (``LATE``: a task process that missed
+        the sim's period) — and keeps every tagged frame."""
+
+        def __init__(self, robot, rng):
             super().__init__(robot)
-            self.rows: dict[str, tuple[list, list]] = {}
+            self.rows: dict[str, list[tuple[list, list]]] = {}
+            self.rng, self.last, self.late, self.tag = rng, None, None, ""
+
+        def command_pose(self, pose, twist=None):
+            self.last = pose
+            if self.rng.random() < LATE:
+                self.late = pose      # arrives after the period started: applied next time
+                return
+            self.late = None
+            self.inner.command_pose(pose)
+
+        def hold(self):
+            self.late = None
+            self.inner.command_pose(self.last if self.last is not None else self.inner.read().pose)
 
         def step(self):
             frame = self.inner.step()
+            if self.late is not None:
+                self.inner.command_pose(self.late)
+                self.late = None
             if frame.skill:
-                times, raw = self.rows.setdefault(frame.skill, ([], []))
+                if frame.skill != self.tag:
+                    self.rows.setdefault(frame.skill, []).append(([], []))
+                times, raw = self.rows[frame.skill][-1]
                 times.append(frame.time)
                 raw.append(frame_vector(frame))
+            self.tag = frame.skill
             return frame
 
     robot = SimRobot(SimConfig.from_yaml(None, seed=seed))
     try:
         injector = AnomalyInjector(robot, SimulatedHuman(robot.cell), plan=list(plan))
-        recorder = Recorder(robot)
+        recorder = Recorder(robot, np.random.default_rng(seed))
         home = reach_back.measure_home(recorder)
         task = reach_back.build_task(recorder, home)
         if reach_only:
             task.get_children()["REACH"].execute(task.userdata)
         else:
-            task.execute()
-        segments = {s: (np.array(t), np.array(r)) for s, (t, r) in recorder.rows.items()}
+            for _ in range(repeats):
+                task.execute()
+        segments = {s: [(np.array(t), np.array(r)) for t, r in runs]
+                    for s, runs in recorder.rows.items()}
         return segments, [(a.label, a.time) for a in injector.log]
     finally:
         robot.close()
@@ -83,8 +112,9 @@ def record_dataset(root: Path) -> dict:
                                              source="test_recovery_nodes.py"))
     for i in range(NOMINAL_RUNS):
         segments, _ = record_run(100 + i)
-        for skill, (times, raw) in segments.items():
-            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
+        for skill, runs in segments.items():
+            for k, (times, raw) in enumerate(runs):
+                writer.write(skill, "nominal", f"run{i}_{k}_{skill}", times, raw)
     rng = np.random.default_rng(0)
     counts = {"human_collision": 0, "tool_collision": 0}
     for label, base in (("human_collision", 200), ("tool_collision", 300)):
@@ -98,7 +128,7 @@ def record_dataset(root: Path) -> dict:
                                params={"static": True})
             segments, truth = record_run(base + i, [plan], reach_only=True)
             if truth and "reach" in segments:
-                times, raw = segments["reach"]
+                times, raw = segments["reach"][0]
                 writer.write("reach", "anomalous", f"{label}{i}", times, raw,
                              [Anomaly(truth[0][0], truth[0][1])])
                 counts[label] += 1

@@ -126,6 +126,20 @@ class RecoveryNodesTest(unittest.TestCase):
                              keep(cls.outcomes, lambda m: json.loads(m.data)), queue_size=10),
         ]
         rospy.wait_for_service("/sim/inject_anomaly", timeout=60.0)
+        import os
+        if os.environ.get("RECOVERY_TEST_DUMP"):
+            from smach_introspection.msg import MultimodalSample
+            cls.dump = []
+            cls.subscribers.append(rospy.Subscriber("/sim/sample", MultimodalSample, lambda m: cls.dump.append(
+                (m.header.stamp.to_sec(), m.skill, m.pose.position.x, m.pose.position.y, m.pose.position.z,
+                 m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)), queue_size=1000))
+
+    @classmethod
+    def tearDownClass(cls):
+        import os
+        if os.environ.get("RECOVERY_TEST_DUMP"):
+            with open(os.environ["RECOVERY_TEST_DUMP"], "w") as f:
+                json.dump(cls.dump, f)
 
     def outcome(self, run):
         wait_until(lambda: len(self.outcomes) > run, RUN_TIMEOUT * 2, "the outcome of run %d" % run)

@@ -9,7 +9,15 @@ a skill's set-points stay on the arm's clock; more than ``backlog`` queued frame
 dropped, oldest first, with a warning), waiting for it if it has not come; the robot's
 clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
 out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
-``command/active_skill``. No frame for ``stale_after`` s of wall time: ``step()`` and
+``command/active_skill``. A new skill tag goes out right after the next frame arrives
+(``step()``), not when it is set: the multimodal node tags the samples from the time it
+receives the tag, and a skill's first set-point (sent before that step) moves the arm
+in the period that frame shows — so its first tagged sample is its first moving one,
+as in-process (where the models' training data come from). A tag nobody steps after
+goes out ``FLUSH`` control periods later. While nobody commands (the task thinks, waits
+for a person, trains a model) the last set-point is sent again every ``KEEPALIVE`` s:
+the sim node (like an arm's driver) holds by itself when the stream goes quiet, at
+the joints it has, and the next command would then jump by the arm's tracking error. No frame for ``stale_after`` s of wall time: ``step()`` and
 ``read()`` raise :class:`StaleTopicError` naming the topic, instead of running a skill
 on an old pose.
 """
@@ -29,6 +37,8 @@ from smach_introspection.ros import conversions as conv
 
 
 RESUME = 5  # control periods without a step() after which stepping starts afresh
+FLUSH = 10  # control periods a changed skill tag waits for a step() before it goes out
+KEEPALIVE = 0.2  # s without a command after which the last set-point is sent again
 
 
 class StaleTopicError(RuntimeError):
@@ -62,8 +72,16 @@ class RosRobot(Robot):
         self._gripper_pub = rospy.Publisher(f"{ns}/command/gripper", GripperCommand, queue_size=10)
         self._skill_pub = rospy.Publisher(f"{ns}/command/active_skill", String, queue_size=10,
                                           latch=True)
+        self._command_lock = threading.Lock()
+        self._commanded = 0.0  # monotonic time of the last pose command
+        self._tag_lock = threading.Lock()
+        self._wanted_tag = self._sent_tag = None  # type: str | None
+        self._tag_set = 0.0  # monotonic time the wanted tag was set
+        self._flusher = threading.Thread(target=self._flush_loop, name="tag-flush", daemon=True)
+        self._closed = threading.Event()
         self._sub = rospy.Subscriber(self.sample_topic, MultimodalSample, self._on_sample,
                                      queue_size=100, tcp_nodelay=True)
+        self._flusher.start()
 
     # -- input ----------------------------------------------------------------------
     def _on_sample(self, msg: MultimodalSample) -> None:
@@ -128,20 +146,23 @@ class RosRobot(Robot):
                 raise StaleTopicError("step: ROS is shutting down")
             frame = self._queue.popleft()
             self._returned, self._stepped = frame.time, time.monotonic()
-            return frame
+        self._send_tag()
+        return frame
 
     # -- output ---------------------------------------------------------------------
     def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
         """Publish the set-point (the twist is not sent: the sim's controller follows
         the pose stream)."""
-        stamp = rospy.Time.now()
-        self._pose_pub.publish(conv.pose_stamped_msg(pose, stamp, self.frame_id))
-        self._last_pose = pose
+        with self._command_lock:
+            self._pose_pub.publish(conv.pose_stamped_msg(pose, rospy.Time.now(), self.frame_id))
+            self._last_pose, self._commanded = pose, time.monotonic()
 
     def hold(self) -> None:
-        """Keep the measured pose: a set-point there (the sim also holds by itself once
-        the stream stops, but only after its command timeout)."""
-        self.command_pose(self.read().pose)
+        """Stop where the last set-point was (the arm is there, or one period short of
+        it: stopping within a period); without one, at the measured pose. Not at the
+        measured pose always: its noise and the controller's offset would make every
+        hold a small jump."""
+        self.command_pose(self._last_pose if self._last_pose is not None else self.read().pose)
 
     def open_gripper(self) -> None:
         self._gripper_pub.publish(GripperCommand(command=GripperCommand.OPEN, force=0.0))
@@ -150,9 +171,33 @@ class RosRobot(Robot):
         self._gripper_pub.publish(GripperCommand(command=GripperCommand.CLOSE, force=float(force)))
 
     def set_active_skill(self, skill: str) -> None:
-        self._skill_pub.publish(String(skill))
+        with self._tag_lock:
+            self._wanted_tag, self._tag_set = skill, time.monotonic()
+
+    def _send_tag(self) -> None:
+        with self._tag_lock:
+            tag = self._wanted_tag
+            if tag is None or tag == self._sent_tag:
+                return
+            self._sent_tag = tag
+        self._skill_pub.publish(String(tag))
+
+    def _flush_loop(self) -> None:
+        period = FLUSH * self.control_period
+        while not self._closed.wait(period / 2):
+            with self._tag_lock:
+                due = (self._wanted_tag is not None and self._wanted_tag != self._sent_tag
+                       and time.monotonic() - max(self._tag_set, self._stepped) > period)
+            if due:
+                self._send_tag()
+            with self._command_lock:
+                if self._last_pose is not None and time.monotonic() - self._commanded > KEEPALIVE:
+                    self._pose_pub.publish(conv.pose_stamped_msg(self._last_pose, rospy.Time.now(),
+                                                                 self.frame_id))
+                    self._commanded = time.monotonic()
 
     def close(self) -> None:
+        self._closed.set()
         for handle in (self._sub, self._pose_pub, self._gripper_pub, self._skill_pub):
             handle.unregister()
 

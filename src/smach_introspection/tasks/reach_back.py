@@ -26,8 +26,8 @@ DURATION = 2.0  # s per skill
 REACH_OFFSET = (0.22, 0.0, -0.16)  # m from home: forward (+x) and down
 SKILLS = ("reach", "back")
 HOME_SAMPLES = 20  # held frames averaged for the home pose
-REST_SPEED = 0.005  # m/s: the hand is at rest below this ...
-REST_FRAMES = 5  # ... for this many frames in a row
+REST_SPEED = 0.002  # m/s: the hand is at rest below this ...
+REST_FRAMES = 10  # ... for this many frames in a row
 REST_TIMEOUT = 1.0  # s: start anyway after this long
 
 
