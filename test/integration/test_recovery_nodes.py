@@ -27,10 +27,10 @@ from integration.rosutil import REPO
 
 pytestmark = pytest.mark.integration
 
-NOMINAL_RUNS = 6  # x 2 executions of the task each
+NOMINAL_RUNS = 8  # x 2 executions of the task each
 RUNS_PER_CLASS = 20
 MIN_WINDOWS = 15
-LATE = 0.05  # share of set-points that arrive one period late over ROS (see Recorder)
+LATE = 0.1  # share of set-points that arrive one period late over ROS (see Recorder)
 TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
               "--set", "covariance_type=diag", "--seed", "0"]
 
@@ -173,3 +173,33 @@ def test_recovery_rostest(trained, rostest, ros_env, record_property):
     assert "REACH_TOOL_COLLISION" in json.dumps(graph)
     assert list((store / "taught").glob("*.taught.json"))
     print(f"rostest {wall:.1f} s")
+
+
+# --- in process, on the session's master: timeouts and stale topics ------------------------
+def test_teacher_times_out_with_a_clear_error(ros_node):
+    from smach_introspection.robot import Pose
+    from smach_introspection.ros.teacher import DemonstrationTimeout, RosTeacher
+
+    teacher = RosTeacher(request_topic="/rr_test/request", demo_topic="/rr_test/demo",
+                         start_timeout=0.3, demo_timeout=1.0, reentry=lambda: {"x": "B"})
+    try:
+        with pytest.raises(DemonstrationTimeout, match="no START of demonstration .* within 0.3 s"):
+            teacher.demonstrate("REACH", "x", Pose([0.3, 0, 0.4]), Pose([0.5, 0, 0.3]))
+        assert teacher.choose_reentry("x", "A", ["A", "B"]) == "B"
+    finally:
+        teacher.close()
+
+
+def test_robot_client_reports_a_stale_topic(ros_node):
+    from smach_introspection.ros.robot_client import RosRobot, StaleTopicError
+
+    robot = RosRobot("/rr_nobody", stale_after=0.2)
+    try:
+        with pytest.raises(StaleTopicError, match="no new frame on /rr_nobody/sample for 0.2 s"):
+            robot.step()
+        with pytest.raises(StaleTopicError, match="read"):
+            robot.read()
+        with pytest.raises(StaleTopicError, match="is the robot running"):
+            robot.wait_ready(timeout=0.2)
+    finally:
+        robot.close()

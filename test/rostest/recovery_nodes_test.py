@@ -21,7 +21,7 @@ import threading
 import time
 import unittest
 
-HUMAN = "{target: panda_hand, peak_force: 40.0, duration: 0.3, direction: [0.0, 1.0, 0.0]}"
+HUMAN = "{target: panda_hand, peak_force: 50.0, duration: 0.3, direction: [0.0, 1.0, 0.0]}"
 TOOL = "{static: true}"
 #: s after the reach tag (as in the training data); the diagnosis window reaches 0.5 s
 #: back from the flag, into the skill's own samples
