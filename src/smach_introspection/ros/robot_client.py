@@ -95,10 +95,12 @@ class RosRobot(Robot):
         with self._cond:
             if self._frame is not None and frame.time <= self._frame.time:
                 return  # a stamp that goes back: not a new period
-            if len(self._queue) == self._queue.maxlen:
+            stepping = time.monotonic() - self._stepped <= RESUME * self.control_period
+            if len(self._queue) == self._queue.maxlen and stepping:   # (idle: nobody is behind)
                 self.dropped_frames += 1
-                rospy.logwarn_throttle(5.0, f"robot client: more than {self._queue.maxlen} frames "
-                                            f"behind: dropping ({self.dropped_frames} so far)")
+                rospy.logwarn_throttle(5.0, f"robot client: the task is more than "
+                                            f"{self._queue.maxlen} frames behind the arm: dropping "
+                                            f"the oldest ({self.dropped_frames} so far)")
             self._queue.append(frame)
             self._frame, self._received = frame, time.monotonic()
             self._cond.notify_all()

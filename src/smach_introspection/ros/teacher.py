@@ -23,8 +23,6 @@ import os
 import threading
 import time
 from collections.abc import Callable, Mapping
-from typing import Any
-
 import numpy as np
 import rospy
 
