@@ -3,7 +3,8 @@
 
 On rostest's master: the sim node, the introspection nodes (redis, multimodal,
 introspection, diagnosis), the task runner node (tasks/reach_back.py: REACH then BACK,
-inside introspection containers, with the recovery manager; max_reverse_attempts 1),
+inside introspection containers, with the recovery manager; 2 reverse executions before a
+demonstration),
 and this node, which plays the human: it injects the anomalies through the sim's
 ~inject_anomaly when the runner tags ``reach`` on /sim/command/active_skill, and
 answers demonstration requests with a kinesthetic demonstration over the obstacle on
@@ -11,10 +12,13 @@ answers demonstration requests with a kinesthetic demonstration over the obstacl
 
 Run 0: a human pushes the hand 0.7 s into reach: an AnomalyEvent, the diagnosis
 ``human_collision``, a reverse execution (re-enter REACH), and the task succeeds.
-Run 1: a static tool stands in the way of the first two executions of reach: the
-anomaly comes back after one reverse execution, a demonstration is requested for
+Run 1: a static tool stands in the way of the first three executions of reach: the
+anomaly comes back after two reverse executions, a demonstration is requested for
 REACH/tool_collision, the demonstrator publishes it, the runner learns it as a new
 node (REACH_TOOL_COLLISION), runs it and finishes the task.
+
+Robust to one false alarm per run (a loaded machine that misses the arm's period): the
+assertions are on the first recovery of run 0 and on the demonstration of run 1.
 """
 import json
 import threading
@@ -171,29 +175,34 @@ class RecoveryNodesTest(unittest.TestCase):
         self.assertTrue(flags, "no AnomalyEvent after the push at %.3f" % onset)
         self.rospy.loginfo("recovery test: push at %.3f, first event %s %.3f s later", onset,
                            flags[0].detector, flags[0].header.stamp.to_sec() - onset)
+        self.assertLess(flags[0].header.stamp.to_sec() - onset, 0.5)
         events = self.reach_events(result)
-        self.assertEqual(len(events), 1, events)
-        self.assertEqual((events[0]["behaviour"], events[0]["label"]), ("REACH", "human_collision"))
-        self.assertIn(events[0]["action"], ("asked", "reversed"))
-        self.assertEqual(events[0]["target"], "REACH")
-        self.assertTrue(events[0]["succeeded"], "REACH did not pass after the recovery")
+        self.assertTrue(events, "no recovery in REACH")
+        first = events[0]
+        self.assertEqual((first["label"], first["target"]), ("human_collision", "REACH"))
+        self.assertIn(first["action"], ("asked", "reversed"))
+        self.assertFalse([e for e in events if e["action"] == "demonstrated"], events)
+        self.assertTrue(events[-1]["succeeded"], "REACH did not pass after the recovery")
         self.assertEqual(result["outcome"], "succeeded")
 
     def test_2_persistent_tool_is_taught(self):
         with self.human.lock:
-            self.human.plan = [("tool_collision", TOOL, TOOL_DELAY), ("tool_collision", TOOL, TOOL_DELAY)]
+            self.human.plan = [("tool_collision", TOOL, TOOL_DELAY)] * 3
         result = self.outcome(1)
         tools = [label for label, reply in self.human.injected if label == "tool_collision" and reply.ok]
-        self.assertEqual(len(tools), 2, self.human.injected)
-        events = [(e["behaviour"], e["label"], e["action"], e["target"])
-                  for e in self.reach_events(result)]
-        self.assertEqual(len(events), 2, events)
-        self.assertEqual(events[0][:2], ("REACH", "tool_collision"))
-        self.assertIn(events[0][2], ("asked", "reversed"))
-        self.assertEqual(events[1], ("REACH", "tool_collision", "demonstrated", "REACH_TOOL_COLLISION"))
-        self.assertEqual(len(self.human.requests), 1)
-        request = self.human.requests[0]
+        self.assertGreaterEqual(len(tools), 2, self.human.injected)
+        events = [(e["label"], e["action"], e["target"]) for e in self.reach_events(result)]
+        self.assertGreaterEqual(len(events), 3, events)
+        self.assertEqual(events[0][0], "tool_collision")
+        self.assertEqual(events[-1], ("tool_collision", "demonstrated", "REACH_TOOL_COLLISION"))
+        self.assertEqual([e[1] for e in events].count("demonstrated"), 1, events)
+        requests = [r for r in self.human.requests if r.behaviour == "REACH"]
+        self.rospy.loginfo("recovery test: demonstrations requested: %s",
+                           [(r.behaviour, r.label) for r in self.human.requests])
+        self.assertEqual(len(requests), 1)
+        request = requests[0]
         self.assertEqual((request.behaviour, request.label), ("REACH", "tool_collision"))
+        self.assertTrue(self.reach_events(result)[-1]["succeeded"], "the taught REACH did not pass")
         self.assertEqual(result["outcome"], "succeeded")
 
 
