@@ -30,7 +30,7 @@ pytestmark = pytest.mark.integration
 NOMINAL_RUNS = 8  # x 2 executions of the task each
 RUNS_PER_CLASS = 20
 MIN_WINDOWS = 15
-LATE = 0.1  # share of set-points that arrive one period late over ROS (see Recorder)
+LATE = 0.05  # share of frames the task process misses over ROS (see Recorder)
 TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
               "--set", "covariance_type=diag", "--seed", "0"]
 
@@ -50,32 +50,30 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
 
     class Recorder(RobotWrapper):
         """Drives the arm as ros/robot_client.py does — the sim node's command topic is a
-        pose stream (no velocity feed-forward), hold = the last set-point again, and a
-        set-point now and then one period late (``LATE``: a task process that missed
-        the sim's period) — and keeps every tagged frame."""
+        pose stream (no velocity feed-forward), hold = the last set-point again, and now
+        and then (``LATE``) a frame the task process missed: the arm holds the set-point
+        one period longer and the skill goes on from the newer frame — and keeps every
+        tagged frame (the multimodal node sees them all)."""
 
         def __init__(self, robot, rng):
             super().__init__(robot)
             self.rows: dict[str, list[tuple[list, list]]] = {}
-            self.rng, self.last, self.late, self.tag = rng, None, None, ""
+            self.rng, self.last, self.tag = rng, None, ""
 
         def command_pose(self, pose, twist=None):
             self.last = pose
-            if self.rng.random() < LATE:
-                self.late = pose      # arrives after the period started: applied next time
-                return
-            self.late = None
             self.inner.command_pose(pose)
 
         def hold(self):
-            self.late = None
             self.inner.command_pose(self.last if self.last is not None else self.inner.read().pose)
 
         def step(self):
-            frame = self.inner.step()
-            if self.late is not None:
-                self.inner.command_pose(self.late)
-                self.late = None
+            frame = self._keep(self.inner.step())
+            if self.rng.random() < LATE:
+                frame = self._keep(self.inner.step())
+            return frame
+
+        def _keep(self, frame):
             if frame.skill:
                 if frame.skill != self.tag:
                     self.rows.setdefault(frame.skill, []).append(([], []))

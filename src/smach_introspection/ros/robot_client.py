@@ -4,9 +4,10 @@ node and drives the arm (the sim node, or a real arm's driver with the same topi
 Frames come from one ``MultimodalSample`` topic (the sim node's ``~sample``: wrench,
 pose, twist, tactile pads, gripper width and skill tag of one control period in one
 message, so a frame is never assembled from topics of different periods). ``step()``
-returns the next frame in order (a client that fell behind catches up frame by frame, so
-a skill's set-points stay on the arm's clock; more than ``backlog`` queued frames are
-dropped, oldest first, with a warning), waiting for it if it has not come; the robot's
+returns the newest frame after the one it returned last, waiting for one if none has
+come: a client that fell behind skips the frames it missed instead of replaying them —
+a burst of set-points for past periods would reach the arm as one jump, while a skipped
+frame only holds the set-point one period longer (``missed_frames`` counts them); the robot's
 clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
 out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
 ``command/active_skill``. A new skill tag goes out right after the next frame arrives
@@ -51,7 +52,7 @@ class RosRobot(Robot):
     s without a new frame before an error; ``frame_id``: the pose commands' frame."""
 
     def __init__(self, namespace: str = "/sim", control_period: float = 0.01,
-                 stale_after: float = 1.0, frame_id: str = "world", backlog: int = 50) -> None:
+                 stale_after: float = 1.0, frame_id: str = "world", backlog: int = 100) -> None:
         if not control_period > 0 or not stale_after > 0:
             raise ValueError("control_period and stale_after must be > 0 s")
         ns = namespace.rstrip("/")
@@ -64,7 +65,7 @@ class RosRobot(Robot):
         self._received = 0.0  # monotonic time of the newest frame
         self._returned = -1.0  # stamp of the last frame step() returned
         self._queue: deque[SensorFrame] = deque(maxlen=backlog)
-        self.dropped_frames = 0
+        self.missed_frames = 0  # frames step() skipped: the task was late for them
         self._stepped = -float("inf")  # monotonic time of the last step()
         self.bad_samples = 0
         self._last_pose: Pose | None = None
@@ -95,12 +96,6 @@ class RosRobot(Robot):
         with self._cond:
             if self._frame is not None and frame.time <= self._frame.time:
                 return  # a stamp that goes back: not a new period
-            stepping = time.monotonic() - self._stepped <= RESUME * self.control_period
-            if len(self._queue) == self._queue.maxlen and stepping:   # (idle: nobody is behind)
-                self.dropped_frames += 1
-                rospy.logwarn_throttle(5.0, f"robot client: the task is more than "
-                                            f"{self._queue.maxlen} frames behind the arm: dropping "
-                                            f"the oldest ({self.dropped_frames} so far)")
             self._queue.append(frame)
             self._frame, self._received = frame, time.monotonic()
             self._cond.notify_all()
@@ -146,7 +141,10 @@ class RosRobot(Robot):
                 raise self._stale("step")
             if rospy.is_shutdown():
                 raise StaleTopicError("step: ROS is shutting down")
-            frame = self._queue.popleft()
+            frame = self._queue.pop()
+            if self._queue and self._returned > 0 and not idle:
+                self.missed_frames += len(self._queue)
+            self._queue.clear()
             self._returned, self._stepped = frame.time, time.monotonic()
         self._send_tag()
         return frame
