@@ -12,7 +12,7 @@ answers demonstration requests with a kinesthetic demonstration over the obstacl
 
 Run 0: a human pushes the hand 0.7 s into reach: an AnomalyEvent, the diagnosis
 ``human_collision``, a reverse execution (re-enter REACH), and the task succeeds.
-Run 1: a static tool stands in the way of the first three executions of reach: the
+Run 1: a static tool stands in the way of the executions of reach: the
 anomaly comes back after two reverse executions, a demonstration is requested for
 REACH/tool_collision, the demonstrator publishes it, the runner learns it as a new
 node (REACH_TOOL_COLLISION), runs it and finishes the task.
@@ -187,13 +187,16 @@ class RecoveryNodesTest(unittest.TestCase):
 
     def test_2_persistent_tool_is_taught(self):
         with self.human.lock:
-            self.human.plan = [("tool_collision", TOOL, TOOL_DELAY)] * 3
+            # three reach executions with the tool are needed; more in the plan in case a
+            # false alarm ends one before its tool appears (leftovers never run: the taught
+            # behaviour has a tag of its own)
+            self.human.plan = [("tool_collision", TOOL, TOOL_DELAY)] * 5
         result = self.outcome(1)
         tools = [label for label, reply in self.human.injected if label == "tool_collision" and reply.ok]
         self.assertGreaterEqual(len(tools), 2, self.human.injected)
         events = [(e["label"], e["action"], e["target"]) for e in self.reach_events(result)]
         self.assertGreaterEqual(len(events), 3, events)
-        self.assertEqual(events[0][0], "tool_collision")
+        self.assertGreaterEqual([e[0] for e in events].count("tool_collision"), 3, events)
         self.assertEqual(events[-1], ("tool_collision", "demonstrated", "REACH_TOOL_COLLISION"))
         self.assertEqual([e[1] for e in events].count("demonstrated"), 1, events)
         requests = [r for r in self.human.requests if r.behaviour == "REACH"]
