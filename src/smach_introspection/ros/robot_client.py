@@ -7,8 +7,8 @@ message, so a frame is never assembled from topics of different periods). ``step
 returns the newest frame after the one it returned last, waiting for one if none has
 come: a client that fell behind skips the frames it missed instead of replaying them —
 a burst of set-points for past periods would reach the arm as one jump, while a skipped
-frame only holds the set-point one period longer (``missed_frames`` counts them); the robot's
-clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
+frame only holds the set-point one period longer (``missed_frames`` counts them). The
+robot's clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
 out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
 ``command/active_skill``. A new skill tag goes out right after the next frame arrives
 (``step()``), not when it is set: the multimodal node tags the samples from the time it
@@ -18,9 +18,9 @@ as in-process (where the models' training data come from). A tag nobody steps af
 goes out ``FLUSH`` control periods later. While nobody commands (the task thinks, waits
 for a person, trains a model) the last set-point is sent again every ``KEEPALIVE`` s:
 the sim node (like an arm's driver) holds by itself when the stream goes quiet, at
-the joints it has, and the next command would then jump by the arm's tracking error. No frame for ``stale_after`` s of wall time: ``step()`` and
-``read()`` raise :class:`StaleTopicError` naming the topic, instead of running a skill
-on an old pose.
+the joints it has, and the next command would then jump by the arm's tracking error.
+No frame for ``stale_after`` s of wall time: ``step()`` and ``read()`` raise
+:class:`StaleTopicError` naming the topic, instead of running a skill on an old pose.
 """
 from __future__ import annotations
 
