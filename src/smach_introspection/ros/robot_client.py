@@ -1,0 +1,205 @@
+"""A :class:`~smach_introspection.robot.Robot` over ROS topics: the task runs in its own
+node and drives the arm (the sim node, or a real arm's driver with the same topics).
+
+Frames come from one ``MultimodalSample`` topic (the sim node's ``~sample``: wrench,
+pose, twist, tactile pads, gripper width and skill tag of one control period in one
+message, so a frame is never assembled from topics of different periods). ``step()``
+returns the newest frame after the one it returned last, waiting for one if none has
+come: a client that fell behind skips the frames it missed instead of replaying them —
+a burst of set-points for past periods would reach the arm as one jump, while a skipped
+frame only holds the set-point one period longer (``missed_frames`` counts them). The
+robot's clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
+out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
+``command/active_skill``. A new skill tag goes out right after the next frame arrives
+(``step()``), not when it is set: the multimodal node tags the samples from the time it
+receives the tag, and a skill's first set-point (sent before that step) moves the arm
+in the period that frame shows — so its first tagged sample is its first moving one,
+as in-process (where the models' training data come from). A tag nobody steps after
+goes out ``FLUSH`` control periods later. While nobody commands (the task thinks, waits
+for a person, trains a model) the last set-point is sent again every ``KEEPALIVE`` s:
+the sim node (like an arm's driver) holds by itself when the stream goes quiet, at
+the joints it has, and the next command would then jump by the arm's tracking error.
+No frame for ``stale_after`` s of wall time: ``step()`` and ``read()`` raise
+:class:`StaleTopicError` naming the topic, instead of running a skill on an old pose.
+"""
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+
+import rospy
+from geometry_msgs.msg import PoseStamped
+from std_msgs.msg import String
+
+from smach_introspection.msg import GripperCommand, MultimodalSample
+from smach_introspection.robot.interface import Pose, Robot, SensorFrame, Twist
+from smach_introspection.ros import conversions as conv
+
+
+RESUME = 5  # control periods without a step() after which stepping starts afresh
+FLUSH = 10  # control periods a changed skill tag waits for a step() before it goes out
+KEEPALIVE = 0.2  # s without a command after which the last set-point is sent again
+
+
+class StaleTopicError(RuntimeError):
+    """No (new) frame on the robot's sample topic for too long."""
+
+
+class RosRobot(Robot):
+    """The arm behind the topics under ``namespace`` (e.g. ``/sim``). rospy must be
+    initialised. ``control_period``: the arm's frame period (s); ``stale_after``: wall
+    s without a new frame before an error; ``frame_id``: the pose commands' frame."""
+
+    def __init__(self, namespace: str = "/sim", control_period: float = 0.01,
+                 stale_after: float = 1.0, frame_id: str = "world", backlog: int = 100) -> None:
+        if not control_period > 0 or not stale_after > 0:
+            raise ValueError("control_period and stale_after must be > 0 s")
+        ns = namespace.rstrip("/")
+        self.control_period = control_period
+        self.stale_after = stale_after
+        self.frame_id = frame_id
+        self.sample_topic = f"{ns}/sample"
+        self._cond = threading.Condition()
+        self._frame: SensorFrame | None = None
+        self._received = 0.0  # monotonic time of the newest frame
+        self._returned = -1.0  # stamp of the last frame step() returned
+        self._queue: deque[SensorFrame] = deque(maxlen=backlog)
+        self.missed_frames = 0  # frames step() skipped: the task was late for them
+        self._stepped = -float("inf")  # monotonic time of the last step()
+        self.bad_samples = 0
+        self._last_pose: Pose | None = None
+        self._pose_pub = rospy.Publisher(f"{ns}/command/pose", PoseStamped, queue_size=10)
+        self._gripper_pub = rospy.Publisher(f"{ns}/command/gripper", GripperCommand, queue_size=10)
+        self._skill_pub = rospy.Publisher(f"{ns}/command/active_skill", String, queue_size=10,
+                                          latch=True)
+        self._command_lock = threading.Lock()
+        self._commanded = 0.0  # monotonic time of the last pose command
+        self._tag_lock = threading.Lock()
+        self._wanted_tag = self._sent_tag = None  # type: str | None
+        self._tag_set = 0.0  # monotonic time the wanted tag was set
+        self._flusher = threading.Thread(target=self._flush_loop, name="tag-flush", daemon=True)
+        self._closed = threading.Event()
+        self._sub = rospy.Subscriber(self.sample_topic, MultimodalSample, self._on_sample,
+                                     queue_size=100, tcp_nodelay=True)
+        self._flusher.start()
+
+    # -- input ----------------------------------------------------------------------
+    def _on_sample(self, msg: MultimodalSample) -> None:
+        try:
+            frame = conv.frame_from_sample(msg)
+        except (ValueError, TypeError) as error:
+            self.bad_samples += 1
+            rospy.logwarn_throttle(5.0, f"robot client: skipped a bad sample on "
+                                        f"{self.sample_topic} ({error}); {self.bad_samples} so far")
+            return
+        with self._cond:
+            if self._frame is not None and frame.time <= self._frame.time:
+                return  # a stamp that goes back: not a new period
+            self._queue.append(frame)
+            self._frame, self._received = frame, time.monotonic()
+            self._cond.notify_all()
+
+    def wait_ready(self, timeout: float = 30.0) -> "RosRobot":
+        """Wait for a first frame and for the sim to subscribe to the commands."""
+        deadline = time.monotonic() + timeout
+        while not (self._frame is not None and self._pose_pub.get_num_connections()
+                   and self._skill_pub.get_num_connections()):
+            if time.monotonic() > deadline or rospy.is_shutdown():
+                raise StaleTopicError(f"no frame on {self.sample_topic} or nobody listening to "
+                                      f"the commands within {timeout:.0f} s: is the robot running?")
+            time.sleep(0.02)
+        return self
+
+    def _stale(self, what: str) -> StaleTopicError:
+        age = "never" if self._frame is None else f"{time.monotonic() - self._received:.2f} s ago"
+        return StaleTopicError(f"{what}: no new frame on {self.sample_topic} for "
+                               f"{self.stale_after:g} s (last {age})")
+
+    def read(self) -> SensorFrame:
+        with self._cond:
+            if self._frame is None or time.monotonic() - self._received > self.stale_after:
+                raise self._stale("read")
+            return self._frame
+
+    def now(self) -> float:
+        return self.read().time
+
+    def step(self) -> SensorFrame:
+        """The next frame after the one the last ``step()`` returned; after a pause
+        of stepping (the first call, or more than ``RESUME`` control periods since the
+        last one: nobody was driving the arm) the next one to arrive, so that a motion
+        never starts by replaying old frames."""
+        with self._cond:
+            idle = time.monotonic() - self._stepped > RESUME * self.control_period
+            if self._returned < 0 or idle:
+                self._returned = self._frame.time if self._frame is not None else 0.0
+            while self._queue and self._queue[0].time <= self._returned + 1e-9:
+                self._queue.popleft()
+            if not self._cond.wait_for(lambda: bool(self._queue) or rospy.is_shutdown(),
+                                       self.stale_after):
+                raise self._stale("step")
+            if rospy.is_shutdown():
+                raise StaleTopicError("step: ROS is shutting down")
+            frame = self._queue.pop()
+            if self._queue and self._returned > 0 and not idle:
+                self.missed_frames += len(self._queue)
+            self._queue.clear()
+            self._returned, self._stepped = frame.time, time.monotonic()
+        self._send_tag()
+        return frame
+
+    # -- output ---------------------------------------------------------------------
+    def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
+        """Publish the set-point (the twist is not sent: the sim's controller follows
+        the pose stream)."""
+        with self._command_lock:
+            self._pose_pub.publish(conv.pose_stamped_msg(pose, rospy.Time.now(), self.frame_id))
+            self._last_pose, self._commanded = pose, time.monotonic()
+
+    def hold(self) -> None:
+        """Stop where the last set-point was (the arm is there, or one period short of
+        it: stopping within a period); without one, at the measured pose. Not at the
+        measured pose always: its noise and the controller's offset would make every
+        hold a small jump."""
+        self.command_pose(self._last_pose if self._last_pose is not None else self.read().pose)
+
+    def open_gripper(self) -> None:
+        self._gripper_pub.publish(GripperCommand(command=GripperCommand.OPEN, force=0.0))
+
+    def close_gripper(self, force: float = 40.0) -> None:
+        self._gripper_pub.publish(GripperCommand(command=GripperCommand.CLOSE, force=float(force)))
+
+    def set_active_skill(self, skill: str) -> None:
+        with self._tag_lock:
+            self._wanted_tag, self._tag_set = skill, time.monotonic()
+
+    def _send_tag(self) -> None:
+        with self._tag_lock:
+            tag = self._wanted_tag
+            if tag is None or tag == self._sent_tag:
+                return
+            self._sent_tag = tag
+        self._skill_pub.publish(String(tag))
+
+    def _flush_loop(self) -> None:
+        period = FLUSH * self.control_period
+        while not self._closed.wait(period / 2):
+            with self._tag_lock:
+                due = (self._wanted_tag is not None and self._wanted_tag != self._sent_tag
+                       and time.monotonic() - max(self._tag_set, self._stepped) > period)
+            if due:
+                self._send_tag()
+            with self._command_lock:
+                if self._last_pose is not None and time.monotonic() - self._commanded > KEEPALIVE:
+                    self._pose_pub.publish(conv.pose_stamped_msg(self._last_pose, rospy.Time.now(),
+                                                                 self.frame_id))
+                    self._commanded = time.monotonic()
+
+    def close(self) -> None:
+        self._closed.set()
+        for handle in (self._sub, self._pose_pub, self._gripper_pub, self._skill_pub):
+            handle.unregister()
+
+
+__all__ = ["RosRobot", "StaleTopicError"]

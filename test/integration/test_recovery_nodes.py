@@ -1,0 +1,203 @@
+"""The live path of recovery (issue #6): sim, multimodal, introspection, diagnosis and
+redis nodes, the task runner node and a simulated human on a rostest master
+(test/rostest/recovery.test, driven by test/rostest/recovery_nodes_test.py).
+
+The module fixture records, in process and seeded, executions of the task the runner
+runs (tasks/reach_back.py: the same SkillStates on the same simulator, so the models
+describe exactly what the live task does) — nominal ones and ones with a human or a
+static tool collision in ``reach`` — and trains them with ``smach-introspection train``
+(the options of test_introspection_nodes.py). The rostest then checks that a human
+collision is detected, diagnosed and reversed, and that a static tool in the way of
+every ``reach`` of a run makes it fail twice, asks for a demonstration, learns it from
+the kinesthetic topic and finishes the task with it.
+"""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from integration.rosutil import REPO
+
+pytestmark = pytest.mark.integration
+
+NOMINAL_RUNS = 8  # x 2 executions of the task each
+RUNS_PER_CLASS = 20
+MIN_WINDOWS = 15
+LATE = 0.05  # share of frames the task process misses over ROS (see Recorder)
+TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
+              "--set", "covariance_type=diag", "--seed", "0"]
+
+
+def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
+    """``repeats`` executions of the reach_back task (``reach_only``: one of its REACH
+    state alone) in a fresh cell, home measured as the runner does. Returns
+    ({skill: [(times, raw) per execution]}, [(label, onset)]). Two in a row: the live
+    task runs REACH after BACK and after a recovery's move back too, where the arm
+    rests a little differently than at the start (a small jolt as a skill starts)."""
+    from smach_introspection.features.raw import frame_vector
+    from smach_introspection.robot import RobotWrapper
+    from smach_introspection.robot.sim import SimConfig, SimRobot
+    from smach_introspection.robot.sim.anomalies import AnomalyInjector
+    from smach_introspection.robot.sim.human import SimulatedHuman
+    from smach_introspection.tasks import reach_back
+
+    class Recorder(RobotWrapper):
+        """Drives the arm as ros/robot_client.py does — the sim node's command topic is a
+        pose stream (no velocity feed-forward), hold = the last set-point again, and now
+        and then (``LATE``) a frame the task process missed: the arm holds the set-point
+        one period longer and the skill goes on from the newer frame — and keeps every
+        tagged frame (the multimodal node sees them all)."""
+
+        def __init__(self, robot, rng):
+            super().__init__(robot)
+            self.rows: dict[str, list[tuple[list, list]]] = {}
+            self.rng, self.last, self.tag = rng, None, ""
+
+        def command_pose(self, pose, twist=None):
+            self.last = pose
+            self.inner.command_pose(pose)
+
+        def hold(self):
+            self.inner.command_pose(self.last if self.last is not None else self.inner.read().pose)
+
+        def step(self):
+            frame = self._keep(self.inner.step())
+            if self.rng.random() < LATE:
+                frame = self._keep(self.inner.step())
+            return frame
+
+        def _keep(self, frame):
+            if frame.skill:
+                if frame.skill != self.tag:
+                    self.rows.setdefault(frame.skill, []).append(([], []))
+                times, raw = self.rows[frame.skill][-1]
+                times.append(frame.time)
+                raw.append(frame_vector(frame))
+            self.tag = frame.skill
+            return frame
+
+    robot = SimRobot(SimConfig.from_yaml(None, seed=seed))
+    try:
+        injector = AnomalyInjector(robot, SimulatedHuman(robot.cell), plan=list(plan))
+        recorder = Recorder(robot, np.random.default_rng(seed))
+        home = reach_back.measure_home(recorder)
+        task = reach_back.build_task(recorder, home)
+        if reach_only:
+            task.get_children()["REACH"].execute(task.userdata)
+        else:
+            for _ in range(repeats):
+                task.execute()
+        segments = {s: [(np.array(t), np.array(r)) for t, r in runs]
+                    for s, runs in recorder.rows.items()}
+        return segments, [(a.label, a.time) for a in injector.log]
+    finally:
+        robot.close()
+
+
+def record_dataset(root: Path) -> dict:
+    from smach_introspection.features.raw import RAW_CHANNELS
+    from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
+    from smach_introspection.robot.sim.anomalies import Planned
+
+    writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
+                                             source="test_recovery_nodes.py"))
+    for i in range(NOMINAL_RUNS):
+        segments, _ = record_run(100 + i)
+        for skill, runs in segments.items():
+            for k, (times, raw) in enumerate(runs):
+                writer.write(skill, "nominal", f"run{i}_{k}_{skill}", times, raw)
+    rng = np.random.default_rng(0)
+    counts = {"human_collision": 0, "tool_collision": 0}
+    for label, base in (("human_collision", 200), ("tool_collision", 300)):
+        for i in range(RUNS_PER_CLASS):
+            if label == "human_collision":
+                plan = Planned(label, "reach", at=float(rng.uniform(0.5, 1.1)), params={
+                    "target": "panda_hand", "peak_force": float(rng.uniform(25.0, 50.0)),
+                    "duration": float(rng.uniform(0.2, 0.4))})
+            else:
+                plan = Planned(label, "reach", at=float(rng.uniform(0.35, 0.8)),
+                               params={"static": True})
+            segments, truth = record_run(base + i, [plan], reach_only=True)
+            if truth and "reach" in segments:
+                times, raw = segments["reach"][0]
+                writer.write("reach", "anomalous", f"{label}{i}", times, raw,
+                             [Anomaly(truth[0][0], truth[0][1])])
+                counts[label] += 1
+    return counts
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    root = tmp_path_factory.mktemp("recovery_nodes")
+    started = time.monotonic()
+    counts = record_dataset(root / "dataset")
+    recorded = time.monotonic() - started
+    assert all(n >= MIN_WINDOWS for n in counts.values()), f"too few anomalies happened: {counts}"
+    out = subprocess.run(
+        [sys.executable, "-m", "smach_introspection", "train", "--dataset", str(root / "dataset"),
+         "--out", str(root / "models"), *TRAIN_ARGS],
+        capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert out.returncode == 0, out.stderr[-3000:]
+    print(f"recorded {counts} + {NOMINAL_RUNS} nominal runs in {recorded:.1f} s, trained in "
+          f"{time.monotonic() - started - recorded:.1f} s:\n{out.stdout}")
+    return root / "models", root
+
+
+@pytest.mark.timeout(300)
+def test_recovery_rostest(trained, rostest, ros_env, record_property):
+    models, root = trained
+    store = root / "store"
+    started = time.monotonic()
+    out = rostest("smach_introspection", "recovery.test", f"models:={models}", f"store:={store}",
+                  timeout=240)
+    wall = time.monotonic() - started
+    assert out.returncode == 0, out.stdout[-8000:]
+    assert "* RESULT: SUCCESS" in out.stdout, out.stdout[-4000:]
+    logs = sorted(Path(ros_env["ROS_HOME"], "log").glob("*/recovery_nodes-*-stdout.log"),
+                  key=lambda p: p.stat().st_mtime)
+    lines = re.findall(r"recovery test: (.*)", logs[-1].read_text()) if logs else []
+    for line in lines:
+        print(line)
+    record_property("rostest_log", " | ".join(lines))
+    # what was learned is kept: the taught behaviour and its exploring node
+    graph = json.loads((store / "graph.json").read_text())
+    assert "REACH_TOOL_COLLISION" in json.dumps(graph)
+    assert list((store / "taught").glob("*.taught.json"))
+    print(f"rostest {wall:.1f} s")
+
+
+# --- in process, on the session's master: timeouts and stale topics ------------------------
+def test_teacher_times_out_with_a_clear_error(ros_node):
+    from smach_introspection.robot import Pose
+    from smach_introspection.ros.teacher import DemonstrationTimeout, RosTeacher
+
+    teacher = RosTeacher(request_topic="/rr_test/request", demo_topic="/rr_test/demo",
+                         start_timeout=0.3, demo_timeout=1.0, reentry=lambda: {"x": "B"})
+    try:
+        with pytest.raises(DemonstrationTimeout, match="no START of demonstration .* within 0.3 s"):
+            teacher.demonstrate("REACH", "x", Pose([0.3, 0, 0.4]), Pose([0.5, 0, 0.3]))
+        assert teacher.choose_reentry("x", "A", ["A", "B"]) == "B"
+    finally:
+        teacher.close()
+
+
+def test_robot_client_reports_a_stale_topic(ros_node):
+    from smach_introspection.ros.robot_client import RosRobot, StaleTopicError
+
+    robot = RosRobot("/rr_nobody", stale_after=0.2)
+    try:
+        with pytest.raises(StaleTopicError, match="no new frame on /rr_nobody/sample for 0.2 s"):
+            robot.step()
+        with pytest.raises(StaleTopicError, match="read"):
+            robot.read()
+        with pytest.raises(StaleTopicError, match="is the robot running"):
+            robot.wait_ready(timeout=0.2)
+    finally:
+        robot.close()

@@ -1,0 +1,120 @@
+"""The ROS-free parts of the live recovery path: the kinesthetic demo stream assembled
+into arrays (ros/demonstration.py), re-entry choices (ros/teacher.py), the runner's
+settings, and the reach_back task. Messages are plain genpy objects: no master."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smach_introspection.msg import KinestheticDemo  # generated: make msgs
+from smach_introspection.robot import Pose
+from smach_introspection.ros.demonstration import DemoAssembler, DemoError, demo_messages, detour_path
+from smach_introspection.ros.teacher import choose_reentry
+
+START = Pose([0.4, 0.0, 0.45], [1.0, 0.0, 0.0, 0.0])
+GOAL = Pose([0.52, 0.0, 0.33], [1.0, 0.0, 0.0, 0.0])
+
+
+def _demo(demo_id="d1"):
+    times, positions, quaternions = detour_path(START, GOAL, clearance=0.05, duration=2.0)
+    messages = demo_messages(demo_id, times, positions, quaternions, t0=100.0)
+    return messages, (times, positions, quaternions)
+
+
+def test_a_demo_stream_becomes_the_arrays_a_dmp_is_fitted_on():
+    messages, (times, positions, quaternions) = _demo()
+    assert [m.phase for m in messages[:2]] == [KinestheticDemo.START, KinestheticDemo.SAMPLE]
+    assert messages[-1].phase == KinestheticDemo.STOP
+    assembler = DemoAssembler("d1")
+    other = demo_messages("someone-else", [0.0, 0.1], positions[:2], quaternions[:2], t0=99.0)
+    done = [assembler.add(m) for m in other[:1] + messages + other[1:]]
+    assert done[-1] and assembler.ignored == 2 and done.count(True) == 2
+    t, p, q = assembler.arrays()
+    assert t[0] == 0.0 and t[-1] == pytest.approx(times[-1], abs=1e-6)
+    assert np.allclose(p, positions, atol=1e-9)
+    assert np.allclose(np.abs(np.sum(q * quaternions, axis=1)), 1.0)
+    # the detour rises over the way and ends on the goal
+    assert p[:, 2].max() >= max(START.position[2], GOAL.position[2]) + 0.05 - 1e-6
+    assert np.allclose(p[-1], GOAL.position) and np.allclose(p[0], START.position)
+
+
+@pytest.mark.parametrize("mangle, message", [
+    (lambda ms: ms[1:], "SAMPLE before START"),
+    (lambda ms: ms[:1] + ms[:1] + ms[1:], "second START"),
+    (lambda ms: ms[:3] + ms[2:3] + ms[3:], "does not follow"),
+    (lambda ms: ms[:1] + ms[-1:], "at least 10 needed"),
+])
+def test_a_malformed_demo_stream_is_an_error(mangle, message):
+    messages, _ = _demo()
+    assembler = DemoAssembler("d1")
+    with pytest.raises(DemoError, match=message):
+        for m in mangle(messages):
+            assembler.add(m)
+
+
+def test_bad_poses_phases_and_incomplete_demos_are_errors():
+    messages, _ = _demo()
+    assembler = DemoAssembler("d1")
+    assembler.add(messages[0])
+    bad = messages[1]
+    bad.pose.position.x = float("nan")
+    with pytest.raises(DemoError, match="non-finite"):
+        assembler.add(bad)
+    with pytest.raises(DemoError, match="not complete"):
+        assembler.arrays()
+    odd = demo_messages("d2", [0.0, 0.1], [START.position] * 2, [START.orientation] * 2, 1.0)[0]
+    odd.phase = 7
+    with pytest.raises(DemoError, match="unknown phase"):
+        DemoAssembler("d2").add(odd)
+    zero = demo_messages("d3", [0.0, 0.1], [START.position] * 2, [START.orientation] * 2, 1.0)[0]
+    zero.pose.orientation.x = zero.pose.orientation.w = 0.0
+    with pytest.raises(DemoError, match="all zero"):
+        DemoAssembler("d3").add(zero)
+    done = DemoAssembler("d1")
+    for m in _demo()[0]:
+        done.add(m)
+    with pytest.raises(DemoError, match="after its STOP"):
+        done.add(_demo()[0][0])
+    with pytest.raises(ValueError):
+        DemoAssembler("")
+
+
+def test_reentry_choices():
+    candidates = ["REACH", "BACK"]
+    assert choose_reentry(None, "tool_collision", "BACK", candidates) == "BACK"
+    assert choose_reentry({}, "x", "LIFT", candidates) == "BACK"          # the last candidate
+    assert choose_reentry({"x": "REACH"}, "x", "BACK", candidates) == "REACH"
+    assert choose_reentry({"x": "REACH", "x/BACK": "BACK"}, "x", "BACK", candidates) == "BACK"
+    with pytest.raises(ValueError, match="not one of"):
+        choose_reentry({"x": "PICK"}, "x", "BACK", candidates)
+    with pytest.raises(ValueError, match="no behaviour"):
+        choose_reentry(None, "x", "BACK", [])
+
+
+def test_task_runner_settings_are_checked():
+    from smach_introspection.ros.task_runner_node import TaskRunnerSettings
+
+    assert TaskRunnerSettings(models="m", detectors="gradient, loglik").detector_names() == (
+        "gradient", "loglik")
+    assert TaskRunnerSettings(models="m").detector_names() is None
+    for kwargs, message in (({}, "~models"), ({"task": "juggle"}, "~task"),
+                            ({"runs": 0}, "~runs"), ({"max_reverse_attempts": True}, "~max_reverse"),
+                            ({"stale_after": 0}, "~stale_after"), ({"pause": -1}, "~pause")):
+        with pytest.raises(ValueError, match=message):
+            TaskRunnerSettings(**{"models": "m", **kwargs} if kwargs else {})
+
+
+def test_reach_back_runs_in_the_simulator_and_starts_from_rest():
+    from smach_introspection.robot.sim import SimConfig, SimRobot
+    from smach_introspection.tasks import reach_back
+
+    robot = SimRobot(SimConfig.from_yaml(None, seed=3))
+    try:
+        home = reach_back.measure_home(robot)
+        task = reach_back.build_task(robot, home)
+        assert task.execute() == "succeeded"
+        assert np.linalg.norm(robot.read().pose.position - home.position) < 0.01
+        reach = task.get_children()["REACH"]
+        assert np.allclose(reach.last_goal.position, home.position + reach_back.REACH_OFFSET)
+    finally:
+        robot.close()
