@@ -46,6 +46,7 @@ from sklearn.base import clone
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
 from smach_introspection.dmp.interpolation import minimum_jerk, slerp
+from smach_introspection.dmp.quaternion import quat_conjugate, quat_multiply
 from smach_introspection.introspection.introspector import SkillIntrospector
 from smach_introspection.robot import Pose, SensorFrame
 from smach_introspection.skills import SkillState
@@ -171,12 +172,16 @@ class _Taught:
     state: str            # its own state label
     name: str             # its skill name (model key)
     dmp: CartesianDMP
-    offset: np.ndarray    # demonstration's end - the behaviour's goal, at teaching time
+    #: the demonstration's end in the frame of the behaviour's goal at teaching time:
+    #: position and rotation (with ``relative`` False, as stores of format version 1
+    #: kept them: the world offset from the goal, and the absolute orientation)
+    offset: np.ndarray
     orientation: np.ndarray
     duration: float
     #: the model input of its real runs that worked (the first ``taught_runs``)
     runs: list[np.ndarray] = field(default_factory=list)
     trained_on: int = 0   # how many of them its model was trained on
+    relative: bool = True
 
 
 class RecoveryManager:
@@ -413,9 +418,11 @@ class RecoveryManager:
         times, positions, quaternions = self.teacher.demonstrate(behaviour, label, start, goal)
         dmp = CartesianDMP().fit(times, positions, quaternions)
         name = _unique(f"{skill.name}_{label}", {t.name for t in self.taught.values()})
-        taught = _Taught(label, behaviour, name.upper(), name, dmp,
-                         np.asarray(positions[-1], dtype=float) - goal.position,
-                         np.asarray(quaternions[-1], dtype=float), float(times[-1]))
+        inverse = quat_conjugate(goal.orientation)
+        offset = _rotate(inverse, np.asarray(positions[-1], dtype=float) - goal.position)
+        rotation = quat_multiply(inverse, np.asarray(quaternions[-1], dtype=float))
+        taught = _Taught(label, behaviour, name.upper(), name, dmp, offset, rotation,
+                         float(times[-1]))
         self._add_taught(taught)
         return taught.state
 
@@ -495,7 +502,8 @@ class RecoveryManager:
                      json.dumps(policies_to_dict(self.reverse, self.human), indent=1) + "\n")
         for taught in self.taught.values() if taught_too else ():
             folder = self.store / "taught"
-            meta = {"format": _TAUGHT_FORMAT, "version": 1, "label": taught.label,
+            meta = {"format": _TAUGHT_FORMAT, "version": 2 if taught.relative else 1,
+                    "label": taught.label,
                     "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
                     "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
                     "duration": taught.duration, "dmp": taught.dmp.to_dict(),
@@ -526,6 +534,8 @@ class RecoveryManager:
                 meta = json.loads(path.read_text())
                 if meta.get("format") != _TAUGHT_FORMAT:
                     raise ValueError(f"not a {_TAUGHT_FORMAT} file")
+                if meta.get("version") not in (1, 2):
+                    raise ValueError(f"version {meta.get('version')!r} is not supported (reads 1, 2)")
                 if meta["behaviour"] not in self.skills:
                     raise ValueError(f"behaviour {meta['behaviour']!r} is not in this task")
                 taught = _Taught(str(meta["label"]), str(meta["behaviour"]), str(meta["state"]),
@@ -534,6 +544,7 @@ class RecoveryManager:
                                  np.asarray(meta["orientation"], dtype=float),
                                  float(meta["duration"]))
                 taught.trained_on = int(meta.get("trained_on", 1 if "introspector" in meta else 0))
+                taught.relative = meta["version"] == 2
                 if "runs" in meta:
                     with np.load(path.parent / _plain_name(meta["runs"]), allow_pickle=False) as runs:
                         taught.runs = [runs[k] for k in sorted(runs.files, key=lambda k: int(k.split("_")[1]))]
@@ -611,11 +622,21 @@ def synthetic_variants(run: np.ndarray, n: int, scale: float, rng: np.random.Gen
 
 
 def _taught_goal(skill: SkillState, taught: _Taught):
-    """Eq. 6.5, N_g^h = P T: the demonstration's end P, carried along with the goal of
-    the behaviour it recovers (its offset from that goal is kept)."""
+    """Eq. 6.5, N_g^h = P T: the demonstration's end P, kept in the frame T of the goal
+    of the behaviour it recovers, so that it moves and turns with that goal (a grasp
+    taught on one object's yaw fits the next object's)."""
     def goal(ud: Any) -> Pose:
-        return Pose(skill.goal(ud).position + taught.offset, taught.orientation)
+        frame = skill.goal(ud)
+        if not taught.relative:
+            return Pose(frame.position + taught.offset, taught.orientation)
+        return Pose(frame.position + _rotate(frame.orientation, taught.offset),
+                    quat_multiply(frame.orientation, taught.orientation))
     return goal
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``v`` rotated by the unit quaternion ``q`` (x, y, z, w)."""
+    return quat_multiply(quat_multiply(q, np.append(v, 0.0)), quat_conjugate(q))[:3]
 
 
 def _plain_name(name: Any) -> str:
