@@ -181,6 +181,9 @@ def _evaluate_recovery(args) -> int:
     print("completion %.3f over %d runs (objects placed %.3f); %d human requests; after the "
           "last one: %s" % (summary["completion_rate"], summary["runs"], summary["placed_rate"],
                             summary["human_requests"], after_text))
+    if summary["unaided_after_demonstration_rate"] is not None:
+        print("runs after the first demonstration completed with nobody asked: %.3f of %d" % (
+            summary["unaided_after_demonstration_rate"], summary["runs_after_demonstration"]))
     for label, counts in summary["recoveries"].items():
         print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
     for row in summary["reverse_distribution"]:

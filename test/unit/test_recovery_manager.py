@@ -208,3 +208,22 @@ def test_a_taught_goal_moves_and_turns_with_the_behaviours_goal():
     old = _Taught("push_z", "REACH", "T", "t", None, np.array([0.02, 0.0, 0.0]), yaw, 1.0,
                   relative=False)
     np.testing.assert_allclose(_taught_goal(skill, old)(1).position, [0.32, 0.4, 0.1])
+
+
+def test_before_asking_again_it_tries_what_was_taught_there_for_another_label(models, tmp_path):
+    machine, live, tap = task(models, wall)
+    teacher = Teacher()
+    manager = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    assert machine.execute() == "done" and teacher.demonstrations == 1
+    taught = manager.taught.pop(("push_z", "REACH"))      # as if the wall had been called push_x
+    taught.label = "push_x"
+    manager.taught[("push_x", "REACH")] = taught
+    manager._save(taught_too=True)
+    (tmp_path / "taught" / f"{taught.name}.taught.json").write_text(
+        (tmp_path / "taught" / f"{taught.name}.taught.json").read_text().replace('"push_z"', '"push_x"'))
+    machine, live, tap = task(models, wall, seed=11)
+    again = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    assert machine.execute() == "done"
+    assert [(e.label, e.action) for e in again.events] == [
+        ("push_z", "asked"), ("push_z", "reversed"), ("push_z", "taught")], again.events
+    assert teacher.demonstrations == 1

@@ -160,6 +160,11 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
     requests = [r.human_requests for r in results]
     last = max((i for i, n in enumerate(requests) if n), default=-1)
     after = completed[last + 1:]
+    # the runs after the first that needed a demonstration: completed with nobody asked
+    taught_in = next((i for i, r in enumerate(results)
+                      if any(e["action"] == "demonstrated" for e in r.recoveries)), None)
+    following = [] if taught_in is None else [
+        r.completed and r.human_requests == 0 for r in results[taught_in + 1:]]
     attempted, succeeded = Counter(), Counter()
     for r in results:
         for e in r.recoveries:
@@ -175,6 +180,8 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
         "human_requests": int(sum(requests)),
         "unaided_rate_after_learning": float(np.mean(after)) if after else None,
         "runs_after_learning": len(after),
+        "unaided_after_demonstration_rate": float(np.mean(following)) if following else None,
+        "runs_after_demonstration": len(following),
         "runs": len(results),
         "recoveries": {label: {"attempted": attempted[label], "succeeded": succeeded[label]}
                        for label in sorted(attempted)},

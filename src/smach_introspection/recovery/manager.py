@@ -6,13 +6,17 @@ and adds one state, ``RECOVER``, that every ``anomaly`` outcome leads to. RECOVE
 the :class:`~smach_introspection.skills.AnomalyReport` and the behaviour it came from
 (the machine's last transition), then:
 
-1. a recovery taught earlier for this (label, behaviour): re-enter it, no human needed;
+1. a recovery taught earlier for this (label, behaviour) — or, when the diagnosis was
+   unsure, for another label it found likely: re-enter it, no human needed;
 2. the same anomaly came back at the same behaviour after ``max_reverse_attempts``
-   reverse executions (:class:`HumanInteractionPolicy`): ask the teacher for a
-   kinesthetic demonstration from here to the behaviour's goal, learn its DMP, add it
-   as a new state (and an exploring node of the :class:`TaskGraph`) that continues with
-   the interrupted behaviour, and re-enter it. Its first execution is recorded; Gaussian
-   copies of it train its introspection model, and it is watched from then on;
+   reverse executions (:class:`HumanInteractionPolicy`): first a recovery taught at
+   this behaviour for another label, not yet tried in this episode (one cause is not
+   always given one name); else ask the teacher for a kinesthetic demonstration from
+   here to the behaviour's goal, learn its DMP, add it as a new state (and an
+   exploring node of the :class:`TaskGraph`) and re-enter it. Ending at the
+   behaviour's goal, it does the behaviour's job and the task goes on from there; its
+   runs are recorded, and once it has ``watch_after`` of them, Gaussian copies of them
+   train its introspection model, which watches it from then on;
 3. otherwise reverse execution (:class:`ReverseExecutionPolicy`): re-enter one of the
    behaviours executed so far in this run (book 6.5: from the beginning to the current
    one; since the last ``episode_start`` state if one is set) — the teacher's choice
@@ -216,6 +220,7 @@ class RecoveryManager:
         #: the frame at which each behaviour of this run started (its start milestone)
         self.starts: dict[str, SensorFrame] = {}
         self._recoveries = 0
+        self._tried: set[str] = set()   # taught states re-entered in this episode
         self._lock = threading.Lock()
 
     # -- installation -----------------------------------------------------------------
@@ -245,6 +250,7 @@ class RecoveryManager:
     def _start_run(self) -> None:
         with self._lock:
             self._recoveries = 0
+            self._tried.clear()
             self.history.clear()
             self._pending.clear()
             self.starts.clear()
@@ -263,6 +269,7 @@ class RecoveryManager:
             if target in self.config.episode_start:
                 self.history.clear()
                 self.starts.clear()     # where this episode's behaviours start is not known yet
+                self._tried.clear()
             if target in self.skills and source != RECOVER:
                 self.starts[target] = self.live.robot.read()   # its milestone: pose, gripper
 
@@ -332,8 +339,16 @@ class RecoveryManager:
             base = next((x.behaviour for x in self.taught.values() if x.state == behaviour), behaviour)
             known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour:
+                self._tried.add(known.state)
                 return self._event(t, behaviour, label, "taught", known.state)
             if self.human.needs_demonstration(label, base):
+                # before asking the human again, what was taught here for another label
+                untried = [x for (_, b), x in self.taught.items()
+                           if b == base and x.state not in self._tried and x.state != behaviour]
+                if untried:
+                    self._tried.add(untried[0].state)
+                    return self._event(t, behaviour, label, "taught", untried[0].state,
+                                       "taught for another label, not tried in this episode")
                 return self._event(t, behaviour, label, "demonstrated", self._teach(ud, base, label))
             candidates = [b for b in self.history if b in self.skills]
             if base not in candidates:

@@ -1,0 +1,45 @@
+"""``evaluate recovery``'s summary (pipeline/recovery_runs.py): the rates it reports,
+computed on hand-made run results."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from smach_introspection.pipeline.recovery_runs import RecoveryRunConfig, RunResult, summarise
+
+
+def run(i, completed, events=(), placed=4):
+    recoveries = [{"label": label, "action": action, "succeeded": ok} for label, action, ok in events]
+    return RunResult(i, 100 + i, "succeeded" if completed else "failed", placed, 60.0, [],
+                     recoveries, sum(a in ("asked", "demonstrated") for _, a, _ in events),
+                     completed=completed)
+
+
+def test_the_rates_count_the_right_runs():
+    results = [
+        run(0, False, [("wall", "asked", False), ("wall", "asked", False), ("wall", "demonstrated", True)]),
+        run(1, True, [("wall", "taught", True)]),
+        run(2, True, [("wall", "taught", True), ("tool", "asked", True)]),
+        run(3, False, [("wall", "taught", False)], placed=2),
+        run(4, True, [("wall", "taught", True)]),
+    ]
+    config = RecoveryRunConfig(Path("m"), Path("s"), runs=5)
+    summary = summarise(results, None, config, 1.0)
+    assert summary["completion_rate"] == pytest.approx(3 / 5)
+    assert summary["placed_rate"] == pytest.approx((4 * 4 + 2) / 5 / 4)
+    assert summary["human_requests"] == 4
+    # after the last request (run 2): runs 3 and 4
+    assert summary["unaided_rate_after_learning"] == pytest.approx(0.5) and summary["runs_after_learning"] == 2
+    # after the first demonstration (run 0): runs 1-4, completed with nobody asked: 1 and 4
+    assert summary["unaided_after_demonstration_rate"] == pytest.approx(0.5)
+    assert summary["runs_after_demonstration"] == 4
+    assert summary["recoveries"]["wall"] == {"attempted": 7, "succeeded": 4}
+    assert summary["recoveries"]["tool"] == {"attempted": 1, "succeeded": 1}
+
+
+def test_without_a_demonstration_there_is_no_after():
+    summary = summarise([run(0, True), run(1, True)], None,
+                        RecoveryRunConfig(Path("m"), Path("s"), runs=2), 1.0)
+    assert summary["unaided_after_demonstration_rate"] is None
+    assert summary["unaided_rate_after_learning"] == 1.0 and summary["runs_after_learning"] == 2
