@@ -324,7 +324,7 @@ class RecoveryManager:
         report = ud.anomaly if "anomaly" in ud else None
         behaviour = last[0] if last is not None and last[1] in (ANOMALY, FAILED) else ""
         if last is not None and last[1] == FAILED:     # a taught motion that did not get there
-            label = GOAL_NOT_REACHED
+            label, report = GOAL_NOT_REACHED, None     # (userdata holds an older report)
         else:
             label = report.label if report is not None and report.label else "unknown"
         t = self.live.robot.now()
