@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import smach_introspection.core as smach
+from smach_introspection.core.introspection import Observer
 from kinematic_arm import BACK_END, GOAL, KinematicArm, bump, fit_bundle, make_skill
 from smach_introspection.recovery.manager import RECOVER, RecoveryConfig, RecoveryManager
 from smach_introspection.skills import IntrospectiveSkill, LiveIntrospection, SampleTap
@@ -93,6 +94,8 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     teacher = Teacher()
     watch_first = RecoveryConfig(watch_after=1)       # the book's: watched from its first run
     manager = RecoveryManager(machine, live, teacher, watch_first, store=tmp_path).install()
+    published = []          # what an introspection server would publish
+    Observer(machine, on_status=lambda event: None, on_structure=published.append)
     assert machine.execute() == "done"
     actions = [e.action for e in manager.events]
     assert actions == ["asked", "asked", "demonstrated"], [(e.time, e.behaviour, e.label, e.action, e.target) for e in manager.events]
@@ -110,6 +113,10 @@ def test_a_persistent_obstacle_is_taught_once_and_then_passed_alone(models, tmp_
     assert (tmp_path / "taught" / f"{taught.lower()}.taught.json").is_file()
     assert (tmp_path / "taught" / f"{taught.lower()}.runs.npz").is_file()
     assert "N0.1" in manager.graph.to_dot()
+    # the structure published after the change holds the new state and its edges
+    top = next(info for info in published[-1] if info.path == "")
+    assert taught in top.children
+    assert (RECOVER, f"reenter:{taught}", taught) in top.edges and (taught, "succeeded", "BACK") in top.edges
 
     # a restart: a new task and manager on the same store know the recovery
     machine, live, tap = task(models, wall, seed=9)
