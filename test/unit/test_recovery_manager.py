@@ -191,6 +191,12 @@ def test_an_episode_start_forgets_the_behaviours_before_it(models):
     # REACH succeeded into BACK, which starts an episode: only BACK is left to re-enter
     assert manager.history == ["BACK"] and list(manager.starts) == ["BACK"]
     assert manager.graph.behaviour("REACH").count == 1
+    # the recoveries of REACH's episode do not count towards BACK's limit
+    machine, live, tap = task(models, bump(0.4, [0, 0, 1]))
+    manager = RecoveryManager(machine, live, Teacher(), RecoveryConfig(
+        episode_start=("BACK",), max_recoveries=1)).install()
+    assert machine.execute() == "done"
+    assert [e.action for e in manager.events] == ["asked"] and manager._recoveries == 0
 
 
 def test_a_taught_goal_moves_and_turns_with_the_behaviours_goal():

@@ -107,7 +107,9 @@ class RecoveryConfig:
     - ``return_speed``: m/s of the move back to the start of the re-entered behaviour;
     - ``max_reverse_attempts``: reverse executions of one (label, behaviour) before it
       counts as persistent and the human is asked for a demonstration (book 6.6);
-    - ``max_recoveries``: recoveries per task run before giving up (to ``give_up``);
+    - ``max_recoveries``: recoveries per episode (the run, or since the last
+      ``episode_start``) before giving up (to ``give_up``): a guard against a loop,
+      which a persistent anomaly met once per object must not trip;
     - ``episode_start``: states whose start begins a new episode: the behaviours to
       re-enter are those executed since, and the starts to return to are this episode's;
     - ``variants``/``noise``: Gaussian copies of a taught behaviour's runs and their
@@ -270,6 +272,7 @@ class RecoveryManager:
                 self.history.clear()
                 self.starts.clear()     # where this episode's behaviours start is not known yet
                 self._tried.clear()
+                self._recoveries = 0
             if target in self.skills and source != RECOVER:
                 self.starts[target] = self.live.robot.read()   # its milestone: pose, gripper
 
@@ -335,7 +338,7 @@ class RecoveryManager:
                                    f"an anomaly in {behaviour!r}, which RECOVER does not know")
             if self._recoveries > self.config.max_recoveries:
                 return self._event(t, behaviour, label, "gave_up", GIVE_UP,
-                                   f"more than {self.config.max_recoveries} recoveries in this run")
+                                   f"more than {self.config.max_recoveries} recoveries in this episode")
             base = next((x.behaviour for x in self.taught.values() if x.state == behaviour), behaviour)
             known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour:
