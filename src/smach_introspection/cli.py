@@ -182,8 +182,10 @@ def _evaluate_recovery(args) -> int:
           "last one: %s" % (summary["completion_rate"], summary["runs"], summary["placed_rate"],
                             summary["human_requests"], after_text))
     if summary["unaided_after_demonstration_rate"] is not None:
-        print("runs after the first demonstration completed with nobody asked: %.3f of %d" % (
-            summary["unaided_after_demonstration_rate"], summary["runs_after_demonstration"]))
+        print("runs after the first demonstration: %d; completed with nobody asked %.3f, "
+              "completed without another demonstration %.3f" % (
+                  summary["runs_after_demonstration"], summary["unaided_after_demonstration_rate"],
+                  summary["no_demonstration_after_demonstration_rate"]))
     for label, counts in summary["recoveries"].items():
         print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
     for row in summary["reverse_distribution"]:

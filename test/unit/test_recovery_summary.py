@@ -34,6 +34,8 @@ def test_the_rates_count_the_right_runs():
     # after the first demonstration (run 0): runs 1-4, completed with nobody asked: 1 and 4
     assert summary["unaided_after_demonstration_rate"] == pytest.approx(0.5)
     assert summary["runs_after_demonstration"] == 4
+    # ... and completed without another demonstration: 1, 2 and 4
+    assert summary["no_demonstration_after_demonstration_rate"] == pytest.approx(0.75)
     assert summary["recoveries"]["wall"] == {"attempted": 7, "succeeded": 4}
     assert summary["recoveries"]["tool"] == {"attempted": 1, "succeeded": 1}
 

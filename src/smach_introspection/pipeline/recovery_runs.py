@@ -163,8 +163,13 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
     # the runs after the first that needed a demonstration: completed with nobody asked
     taught_in = next((i for i, r in enumerate(results)
                       if any(e["action"] == "demonstrated" for e in r.recoveries)), None)
-    following = [] if taught_in is None else [
-        r.completed and r.human_requests == 0 for r in results[taught_in + 1:]]
+    later = [] if taught_in is None else results[taught_in + 1:]
+    following = [r.completed and r.human_requests == 0 for r in later]
+    # ... completed without another demonstration (the persistent anomaly passed with
+    # what was taught; the human may still have been asked where to resume after
+    # another anomaly)
+    untaught = [r.completed and not any(e["action"] == "demonstrated" for e in r.recoveries)
+                for r in later]
     attempted, succeeded = Counter(), Counter()
     for r in results:
         for e in r.recoveries:
@@ -182,6 +187,7 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
         "runs_after_learning": len(after),
         "unaided_after_demonstration_rate": float(np.mean(following)) if following else None,
         "runs_after_demonstration": len(following),
+        "no_demonstration_after_demonstration_rate": float(np.mean(untaught)) if untaught else None,
         "runs": len(results),
         "recoveries": {label: {"attempted": attempted[label], "succeeded": succeeded[label]}
                        for label in sorted(attempted)},
