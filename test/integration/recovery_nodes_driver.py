@@ -10,6 +10,11 @@ static tool collision in ``reach`` — and trains them with ``smach-introspectio
 collision is detected, diagnosed and reversed, and that a static tool in the way of
 every ``reach`` of a run makes it fail twice, asks for a demonstration, learns it from
 the kinesthetic topic and finishes the task with it.
+
+Not collected by ``make test`` yet (run it by hand: ``python -m pytest
+test/integration/recovery_nodes_driver.py``): it failed 2 of 4 runs in session 6 (the
+injected tool collisions did not all start before REACH ended; a false alarm in BACK
+under load), and must be made deterministic first.
 """
 from __future__ import annotations
 
