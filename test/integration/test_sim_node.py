@@ -93,7 +93,6 @@ def test_bad_commands_are_counted_and_skipped(ros_node, sim):
            _pose_command((0.4, 0.0, 0.3), q, frame_id="camera")]
     for msg in bad:
         poses.publish(msg)
-        time.sleep(0.02)  # queue_size=1 on the sim side: one at a time
     for msg in (GripperCommand(command="squeeze"), GripperCommand(command="close", force=-1.0),
                 GripperCommand(command="close", force=math.nan)):
         gripper.publish(msg)
@@ -121,6 +120,47 @@ def test_a_pose_stream_moves_the_arm_and_a_stale_one_holds_it(ros_node, sim):
     assert sim.stats.stale_holds == 1  # 0.3 s without a new set-point: holding
     assert np.linalg.norm(sim.robot.setpoint.position - frames[-1].pose.position) < 3e-3
     assert sim.stats.bad_commands == 0
+
+
+def test_stamped_set_points_wait_for_their_time(ros_node, sim):
+    """A set-point stamped ahead is applied at the first period at or after its stamp
+    (of those due together the latest stamp wins); stamp 0 applies at once and drops
+    what was scheduled; a stamp too far ahead is refused."""
+    from geometry_msgs.msg import PoseStamped
+    poses = _publisher(ros_node, sim.topic("command/pose"), PoseStamped)
+    home = sim.robot.read().pose
+    q = home.orientation.tolist()
+    sim.step_once()  # the node knows its time
+
+    def stamped(position, stamp):
+        msg = _pose_command(position, q)
+        msg.header.stamp = ros_node.Time.from_sec(stamp)
+        return msg
+
+    due = ros_node.get_time() + 0.4  # no /clock here: stamps are ROS (wall) time
+    early, late = home.position + [0.0, 0.0, -0.004], home.position + [0.0, 0.0, -0.008]  # < 1 cm: one period
+    poses.publish(stamped(early, due - 0.01))
+    poses.publish(stamped(late, due))
+    wait_for(lambda: len(sim._scheduled) == 2, 5.0, "two set-points scheduled")
+    while ros_node.get_time() < due - 0.05:
+        sim.step_once()
+        time.sleep(0.01)
+    assert sim.stats.pose_commands == 0  # not yet
+    time.sleep(max(0.0, due - ros_node.get_time()) + 0.01)
+    sim.step_once()
+    assert sim.stats.pose_commands == 1 and sim.stats.superseded_pose_commands == 1
+    np.testing.assert_allclose(sim.robot.setpoint.position, late)
+
+    poses.publish(stamped(early, ros_node.get_time() + 5.0))
+    wait_for(lambda: len(sim._scheduled) == 1, 5.0, "one set-point scheduled")
+    poses.publish(_pose_command(home.position, q))  # stamp 0: now, and the plan is dropped
+    _step_until(sim, lambda _: sim.stats.pose_commands == 2, "the unstamped command applied")
+    assert sim._scheduled == []
+    np.testing.assert_allclose(sim.robot.setpoint.position, home.position)
+
+    poses.publish(stamped(early, ros_node.get_time() + 60.0))
+    wait_for(lambda: sim.stats.bad_pose_commands == 1, 5.0, "a stamp a minute ahead refused")
+    assert sim._scheduled == []
 
 
 def test_gripper_and_skill_commands(ros_node, sim):

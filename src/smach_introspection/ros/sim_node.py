@@ -20,8 +20,15 @@ Stamps are simulated time when ``~publish_clock`` is set (run the other nodes wi
 
 Topics in:
     ~command/pose          geometry_msgs/PoseStamped (frame ``world`` or ""): a streamed
-                           Cartesian set-point. No new one for ``~command_timeout`` s of
-                           simulated time (0.5): the arm holds where it is.
+                           Cartesian set-point, applied at the start of the first control
+                           period at or after ``header.stamp`` (the time of the newest frame
+                           then); among those due in one period the latest stamp wins. A
+                           client can thus send set-points ahead of time, and a hiccup of
+                           the transport (or of the sim's pacing) does not hold the arm for a
+                           period. Stamp 0: at the next period, and the set-points still
+                           scheduled are dropped (a hold after a preemption). No new one for
+                           ``~command_timeout`` s of simulated time (0.5): the arm holds where
+                           it is.
     ~command/gripper       smach_introspection/GripperCommand ("open" / "close", force)
     ~command/active_skill  std_msgs/String: tags the following frames ("" for none)
 Bad commands (NaN, no unit quaternion, another frame, unknown gripper command) are
@@ -50,6 +57,7 @@ loop gives up catching up (``stats.resyncs``) and runs slower than asked.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import importlib
 import logging
 import math
@@ -84,8 +92,11 @@ from smach_introspection.srv import (
 ANOMALIES_MODULE = "smach_introspection.robot.sim.anomalies"
 LATE = 0.02  # s of wall time behind schedule that makes a step late (2 periods at 1x)
 MAX_LAG = 0.1  # s of wall time behind schedule after which the loop stops catching up
+MAX_SCHEDULED = 1000  # pose set-points waiting for their stamp; more are counted and dropped
+MAX_AHEAD = 10.0  # s: a set-point stamped further ahead is refused as a bad command
 SERVICE_TIMEOUT = 30.0  # s of wall time a service call waits for the loop
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
+_STAMP_TOLERANCE = 1e-6  # s: a set-point stamped at a frame's time is due in the period after it
 
 
 def _as_bool(value: object, name: str) -> bool:
@@ -160,6 +171,8 @@ class SimNodeStats:
     bad_pose_commands: int = 0
     bad_gripper_commands: int = 0
     pose_commands: int = 0
+    superseded_pose_commands: int = 0  # due in a period with a later-stamped one: never applied
+    dropped_pose_commands: int = 0  # the schedule was full
     stale_holds: int = 0
     late_steps: int = 0
     resyncs: int = 0
@@ -223,7 +236,10 @@ class SimNode:
             namespace += "/"
         self._ns = namespace
         self._lock = threading.Lock()  # guards the pending commands and the counters
-        self._pending_pose: Pose | None = None
+        self._pending_pose: Pose | None = None  # stamp 0: the next period's
+        self._scheduled: list[tuple[float, int, Pose]] = []  # heap of (stamp, arrival, pose)
+        self._arrivals = 0
+        self._latest_stamp = 0.0  # the time the last period started at (for MAX_AHEAD)
         self._pending_gripper: tuple[str, float | None] | None = None
         self._pending_skill: str | None = None
         self._requests: "queue.Queue[_Request]" = queue.Queue()
@@ -264,7 +280,7 @@ class SimNode:
                            if s.publish_clock else None)
         self._injected_pub = rospy.Publisher(ns + "injected_anomalies", InjectedAnomaly, queue_size=q)
         self._subscribers = [
-            rospy.Subscriber(ns + "command/pose", PoseStamped, self._on_pose, queue_size=1),
+            rospy.Subscriber(ns + "command/pose", PoseStamped, self._on_pose, queue_size=100),
             rospy.Subscriber(ns + "command/gripper", GripperCommand, self._on_gripper, queue_size=10),
             rospy.Subscriber(ns + "command/active_skill", String, self._on_skill, queue_size=10),
         ]
@@ -287,6 +303,10 @@ class SimNode:
         """Simulated time (s) as published: continues across resets."""
         return self._time_offset + self.robot.now()
 
+    def _stamp_now(self) -> float:
+        """The time the frames are stamped in: simulated with ~publish_clock, else ROS time."""
+        return self.sim_time() if self._clock_pub is not None else rospy.get_time()
+
     # --- callbacks (rospy threads): hand over, never touch the simulator ---------------
     def _count(self, name: str) -> None:
         with self._lock:
@@ -300,8 +320,23 @@ class SimNode:
             rospy.logwarn_throttle(_WARN_PERIOD, f"sim: skipped a bad pose command ({error}); "
                                    f"{self.stats.bad_pose_commands} so far")
             return
+        stamp = msg.header.stamp.to_sec()
         with self._lock:
-            self._pending_pose = pose
+            if stamp == 0.0:
+                self._pending_pose, self._scheduled = pose, []
+                return
+            if self._latest_stamp and stamp > self._latest_stamp + MAX_AHEAD:
+                self.stats.bad_pose_commands += 1
+                rospy.logwarn_throttle(_WARN_PERIOD, f"sim: skipped a pose command stamped "
+                                       f"{stamp - self._latest_stamp:.1f} s ahead (> {MAX_AHEAD:g} s)")
+                return
+            if len(self._scheduled) >= MAX_SCHEDULED:
+                self.stats.dropped_pose_commands += 1
+                rospy.logwarn_throttle(_WARN_PERIOD, f"sim: {MAX_SCHEDULED} pose set-points are "
+                                       f"waiting for their stamps; dropped one")
+                return
+            self._arrivals += 1
+            heapq.heappush(self._scheduled, (stamp, self._arrivals, pose))
 
     def _on_gripper(self, msg: GripperCommand) -> None:
         try:
@@ -372,8 +407,16 @@ class SimNode:
                 item.done.set()
 
     def _apply_commands(self) -> None:
+        period_start = self._stamp_now()
         with self._lock:
+            self._latest_stamp = period_start
             pose, self._pending_pose = self._pending_pose, None
+            due = []
+            while self._scheduled and self._scheduled[0][0] <= period_start + _STAMP_TOLERANCE:
+                due.append(heapq.heappop(self._scheduled))
+            if due:
+                pose = max(due)[2]  # the latest stamp; of equal ones, the last to arrive
+                self.stats.superseded_pose_commands += len(due) - 1
             gripper, self._pending_gripper = self._pending_gripper, None
             skill, self._pending_skill = self._pending_skill, None
         robot = self.robot
@@ -517,6 +560,7 @@ class SimNode:
         self.skill = ""
         with self._lock:
             self._pending_pose = self._pending_gripper = self._pending_skill = None
+            self._scheduled = []
         self._reschedule = True
         self._count("resets")
         rospy.loginfo(f"sim: fresh episode (seed {config.seed}) at t={self.sim_time():.2f} s")
