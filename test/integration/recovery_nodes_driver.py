@@ -48,6 +48,7 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
     rests a little differently than at the start (a small jolt as a skill starts)."""
     from smach_introspection.features.raw import frame_vector
     from smach_introspection.robot import RobotWrapper
+    from smach_introspection.robot.extrapolation import extrapolate_pose
     from smach_introspection.robot.sim import SimConfig, SimRobot
     from smach_introspection.robot.sim.anomalies import AnomalyInjector
     from smach_introspection.robot.sim.human import SimulatedHuman
@@ -56,25 +57,28 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
     class Recorder(RobotWrapper):
         """Drives the arm as ros/robot_client.py does — the sim node's command topic is a
         pose stream (no velocity feed-forward), hold = the last set-point again, and now
-        and then (``LATE``) a frame the task process missed: the arm holds the set-point
-        one period longer and the skill goes on from the newer frame — and keeps every
-        tagged frame (the multimodal node sees them all)."""
+        and then (``LATE``) a frame the task process missed: the arm goes on for a period
+        with the set-point's continuation at its velocity, and the skill goes on from the
+        newer frame — and keeps every tagged frame (the multimodal node sees them all)."""
 
         def __init__(self, robot, rng):
             super().__init__(robot)
             self.rows: dict[str, list[tuple[list, list]]] = {}
-            self.rng, self.last, self.tag = rng, None, ""
+            self.rng, self.before, self.last, self.tag = rng, None, None, ""
 
         def command_pose(self, pose, twist=None):
-            self.last = pose
+            self.before, self.last = self.last, pose
             self.inner.command_pose(pose)
 
         def hold(self):
+            self.before = None  # the client's hold drops the continuation
             self.inner.command_pose(self.last if self.last is not None else self.inner.read().pose)
 
         def step(self):
             frame = self._keep(self.inner.step())
             if self.rng.random() < LATE:
+                if self.before is not None:
+                    self.inner.command_pose(extrapolate_pose(self.before, self.last, 1.0))
                 frame = self._keep(self.inner.step())
             return frame
 

@@ -531,6 +531,26 @@ def test_diagnosis_node_classifies_a_buffered_window(ros_node, bundle, trained, 
     assert list(answer.probabilities) == pytest.approx(result.probabilities)
 
 
+def test_diagnosis_node_cuts_the_window_at_the_skill_start(ros_node, bundle, trained, diagnosis):
+    """A flag 0.2 s into an execution: the 0.3 s before the execution are no hole when
+    the request says when it began, and an earlier execution's samples are left out."""
+    from smach_introspection.ros.diagnosis_node import DiagnosisError
+
+    node, writer = diagnosis
+    samples, _ = _samples(bundle, trained[1], "reach", "anomalous", index=2)
+    times = [m.header.stamp.to_sec() for m in samples]
+    first = 60  # the previous "execution" ends at 40, this one begins at 60
+    _write_execution(writer, samples, skip=set(range(40, first)))
+    began, flag = times[first] - 0.15, times[first] + 0.2  # it waited 0.15 s before moving
+    with pytest.raises(DiagnosisError, match="hole of 0.2"):
+        node.classify("reach", flag, 0.5, 0.5)
+    result = node.classify("reach", flag, 0.5, 0.5, skill_start=began)
+    assert result.samples == 71  # 0.2 s before the flag (and the flag's own) + 0.5 s after
+    assert result.label in bundle.classes and sum(result.probabilities) == pytest.approx(1.0)
+    with pytest.raises(DiagnosisError, match="skill_start"):
+        node.classify("reach", flag, 0.5, 0.5, skill_start=flag + 1.0)
+
+
 def test_diagnosis_node_errors(ros_node, bundle, trained, diagnosis):
     from smach_introspection.introspection.model_store import IntrospectionBundle
     from smach_introspection.ros.diagnosis_node import DiagnosisError

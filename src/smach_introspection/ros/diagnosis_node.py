@@ -109,8 +109,10 @@ class DiagnosisNode:
     def service_name(self) -> str:
         return self._service.resolved_name
 
-    def classify(self, skill: str, t: float, before: float, after: float) -> Diagnosis:
-        """The diagnosis of the window around ``t`` in ``skill``'s feature stream."""
+    def classify(self, skill: str, t: float, before: float, after: float,
+                 skill_start: float = 0.0) -> Diagnosis:
+        """The diagnosis of the window around ``t`` in ``skill``'s feature stream;
+        ``skill_start`` (> 0): the execution began then, and the window is cut there."""
         from smach_introspection.buffer import SampleBufferError, WindowUnavailable
         from smach_introspection.introspection.windows import cut_window
         from smach_introspection.ros.multimodal_node import feature_stream
@@ -121,10 +123,12 @@ class DiagnosisNode:
                                  "of at least two anomaly classes): retrain with more anomalies")
         if not skill or "/" in skill:
             raise DiagnosisError(f"skill must be a skill tag, got {skill!r}")
-        values = (t, before, after)
-        if not all(math.isfinite(v) for v in values) or t <= 0 or before < 0 or after < 0:
-            raise DiagnosisError(f"need anomaly_time > 0 and before, after >= 0 (finite), got "
-                                 f"{t!r}, {before!r}, {after!r}")
+        values = (t, before, after, skill_start)
+        if (not all(math.isfinite(v) for v in values) or t <= 0 or before < 0 or after < 0
+                or skill_start < 0 or skill_start > t):
+            raise DiagnosisError(f"need anomaly_time > 0, before, after >= 0 and 0 <= skill_start "
+                                 f"<= anomaly_time (finite), got {t!r}, {before!r}, {after!r}, "
+                                 f"{skill_start!r}")
         if before == 0 and after == 0:
             before = after = float(self.bundle.window)
         stream = feature_stream(self.settings.robot, skill)
@@ -138,11 +142,19 @@ class DiagnosisNode:
             raise DiagnosisError(f"cannot read {stream} from Redis: {error}") from None
         times, data = window.times, window.values
         period = 1.0 / self.rate
+        began = start
+        if skill_start > 0:
+            # the execution's first tagged sample comes when its motion starts, which
+            # may be well after it began (a skill that waits for the arm to rest, the
+            # tag's delivery): a window reaching before it is cut there, not a hole
+            keep = times >= skill_start - 1e-6
+            times, data = times[keep], data[keep]
+            began = times[0] if len(times) else skill_start
         if len(times) < 2:
             raise DiagnosisError(f"the window [{start:.3f}, {end:.3f}] s of {stream} holds "
                                  f"{len(times)} samples")
         max_gap = self.settings.max_gap or 2.5 * period
-        edges = np.diff(np.concatenate([[start], times, [end]]))
+        edges = np.diff(np.concatenate([[began], times, [end]]))
         worst = int(np.argmax(edges))
         if edges[worst] > max_gap:
             where = start if worst == 0 else times[worst - 1]
@@ -164,7 +176,8 @@ class DiagnosisNode:
         self.requests += 1
         try:
             result = self.classify(request.skill, float(request.anomaly_time),
-                                   float(request.before), float(request.after))
+                                   float(request.before), float(request.after),
+                                   float(request.skill_start))
         except DiagnosisError as error:
             self.failures += 1
             rospy.logwarn(f"diagnosis: classify failed: {error}")

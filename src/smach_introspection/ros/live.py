@@ -115,12 +115,14 @@ class RosIntrospection(LiveIntrospection):
             if monitor in self._monitors:
                 self._monitors.remove(monitor)
 
-    def classify(self, skill: str, t: float) -> tuple[str, float, dict[str, float]]:
+    def classify(self, skill: str, t: float, skill_start: float = 0.0) -> tuple[str, float, dict[str, float]]:
         """The diagnosis node's (label, probability, all probabilities) of the window
-        around ``t``; ("", 0, {}) with a warning when it cannot say."""
+        around ``t`` (cut at ``skill_start``, when the execution began, if > 0);
+        ("", 0, {}) with a warning when it cannot say."""
         try:
             rospy.wait_for_service(self.classify_service, timeout=self.classify_timeout)
-            answer = self._classify(skill=skill, anomaly_time=t, before=self.before, after=self.after)
+            answer = self._classify(skill=skill, anomaly_time=t, before=self.before, after=self.after,
+                                    skill_start=max(0.0, min(skill_start, t)))
         except (rospy.ServiceException, rospy.ROSException) as error:
             LOG.warning("skill %s: no diagnosis of the anomaly at t=%.3f (%s)", skill, t, error)
             return "", 0.0, {}
@@ -216,7 +218,7 @@ class RosMonitorState(SkillMonitorState):
                     robot.step()
             finally:
                 robot.set_active_skill("")
-        label, probability, probabilities = live.classify(self.skill, t)
+        label, probability, probabilities = live.classify(self.skill, t, self._start)
         ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
         LOG.info("skill %s: anomaly at t=%.3f (%s)%s", self.skill, t, ", ".join(fired),
                  f": {label} p={probability:.2f}" if label else "")

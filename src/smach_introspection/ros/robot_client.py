@@ -10,7 +10,13 @@ a burst of set-points for past periods would reach the arm as one jump, while a 
 frame only holds the set-point one period longer (``missed_frames`` counts them). The
 robot's clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
 out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
-``command/active_skill``. A new skill tag goes out right after the next frame arrives
+``command/active_skill``. A set-point commanded after ``step()`` is stamped with the
+period it is for (the returned frame's time: the arm applies a set-point at its stamp)
+and followed by its continuation at the same velocity, stamped for the next
+``EXTRAPOLATE`` periods (robot/extrapolation.py): if the task is late for a period, the
+arm goes on as it was going instead of stopping for it, and the late set-point, when it
+comes, replaces the continuation. ``hold()`` and commands with no period to go by are
+stamped 0: the arm applies them at once and drops the continuation. A new skill tag goes out right after the next frame arrives
 (``step()``), not when it is set: the multimodal node tags the samples from the time it
 receives the tag, and a skill's first set-point (sent before that step) moves the arm
 in the period that frame shows — so its first tagged sample is its first moving one,
@@ -33,6 +39,7 @@ from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import String
 
 from smach_introspection.msg import GripperCommand, MultimodalSample
+from smach_introspection.robot.extrapolation import extrapolate_pose
 from smach_introspection.robot.interface import Pose, Robot, SensorFrame, Twist
 from smach_introspection.ros import conversions as conv
 
@@ -40,6 +47,7 @@ from smach_introspection.ros import conversions as conv
 RESUME = 5  # control periods without a step() after which stepping starts afresh
 FLUSH = 10  # control periods a changed skill tag waits for a step() before it goes out
 KEEPALIVE = 0.2  # s without a command after which the last set-point is sent again
+EXTRAPOLATE = 3  # control periods each set-point is continued at its velocity
 
 
 class StaleTopicError(RuntimeError):
@@ -75,6 +83,7 @@ class RosRobot(Robot):
                                           latch=True)
         self._command_lock = threading.Lock()
         self._commanded = 0.0  # monotonic time of the last pose command
+        self._stamped: tuple[float, Pose] | None = None  # the last set-point for a period
         self._tag_lock = threading.Lock()
         self._wanted_tag = self._sent_tag = None  # type: str | None
         self._tag_set = 0.0  # monotonic time the wanted tag was set
@@ -151,18 +160,42 @@ class RosRobot(Robot):
 
     # -- output ---------------------------------------------------------------------
     def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
-        """Publish the set-point (the twist is not sent: the sim's controller follows
-        the pose stream)."""
+        """Publish the set-point for the period after the frame ``step()`` returned,
+        with its continuation (the twist is not sent: the sim's controller follows the
+        pose stream)."""
+        with self._cond:
+            stamp = self._returned if self._returned > 0 else 0.0
         with self._command_lock:
-            self._pose_pub.publish(conv.pose_stamped_msg(pose, rospy.Time.now(), self.frame_id))
+            if stamp <= 0.0:
+                self._send_now(pose)
+                return
+            self._publish(pose, stamp)
+            previous, self._stamped = self._stamped, (stamp, pose)
+            gap = stamp - previous[0] if previous is not None else 0.0
+            if 0.5 * self.control_period < gap <= (EXTRAPOLATE + 1.5) * self.control_period:
+                for n in range(1, EXTRAPOLATE + 1):
+                    ahead = n * self.control_period
+                    self._publish(extrapolate_pose(previous[1], pose, ahead / gap), stamp + ahead)
             self._last_pose, self._commanded = pose, time.monotonic()
+
+    def _publish(self, pose: Pose, stamp: float) -> None:
+        self._pose_pub.publish(conv.pose_stamped_msg(pose, conv.to_time(stamp), self.frame_id))
+
+    def _send_now(self, pose: Pose) -> None:
+        """Stamp 0: applied at the arm's next period, the continuation dropped. Call
+        with the command lock held."""
+        self._publish(pose, 0.0)
+        self._stamped = None
+        self._last_pose, self._commanded = pose, time.monotonic()
 
     def hold(self) -> None:
         """Stop where the last set-point was (the arm is there, or one period short of
         it: stopping within a period); without one, at the measured pose. Not at the
         measured pose always: its noise and the controller's offset would make every
-        hold a small jump."""
-        self.command_pose(self._last_pose if self._last_pose is not None else self.read().pose)
+        hold a small jump. Stamped 0: the continuation of the motion is dropped."""
+        pose = self._last_pose if self._last_pose is not None else self.read().pose
+        with self._command_lock:
+            self._send_now(pose)
 
     def open_gripper(self) -> None:
         self._gripper_pub.publish(GripperCommand(command=GripperCommand.OPEN, force=0.0))
@@ -192,9 +225,7 @@ class RosRobot(Robot):
                 self._send_tag()
             with self._command_lock:
                 if self._last_pose is not None and time.monotonic() - self._commanded > KEEPALIVE:
-                    self._pose_pub.publish(conv.pose_stamped_msg(self._last_pose, rospy.Time.now(),
-                                                                 self.frame_id))
-                    self._commanded = time.monotonic()
+                    self._send_now(self._last_pose)
 
     def close(self) -> None:
         self._closed.set()
