@@ -12,9 +12,13 @@ every ``reach`` of a run makes it fail twice, asks for a demonstration, learns i
 the kinesthetic topic and finishes the task with it.
 
 Not collected by ``make test`` yet (run it by hand: ``python -m pytest
-test/integration/recovery_nodes_driver.py``): it failed 2 of 4 runs in session 6 (the
-injected tool collisions did not all start before REACH ended; a false alarm in BACK
-under load), and must be made deterministic first.
+test/integration/recovery_nodes_driver.py``). It fails about half its runs: the models
+flag nominal executions of ``reach`` 0.3-0.6 s in now and then on the live path (scores
+2-5 times past the gradient threshold), which preempts the skill before the planned tool
+appears or before the push. Session 7 removed two other causes (a late set-point holding
+the arm for a period: stamped set-points with a continuation; a flag less than 0.5 s
+into a skill refused by the diagnosis node as a hole: ``Classify.skill_start``). The
+in-process parts (teacher, robot client) are in test_ros_task_parts.py.
 """
 from __future__ import annotations
 
@@ -180,33 +184,3 @@ def test_recovery_rostest(trained, rostest, ros_env, record_property):
     assert "REACH_TOOL_COLLISION" in json.dumps(graph)
     assert list((store / "taught").glob("*.taught.json"))
     print(f"rostest {wall:.1f} s")
-
-
-# --- in process, on the session's master: timeouts and stale topics ------------------------
-def test_teacher_times_out_with_a_clear_error(ros_node):
-    from smach_introspection.robot import Pose
-    from smach_introspection.ros.teacher import DemonstrationTimeout, RosTeacher
-
-    teacher = RosTeacher(request_topic="/rr_test/request", demo_topic="/rr_test/demo",
-                         start_timeout=0.3, demo_timeout=1.0, reentry=lambda: {"x": "B"})
-    try:
-        with pytest.raises(DemonstrationTimeout, match="no START of demonstration .* within 0.3 s"):
-            teacher.demonstrate("REACH", "x", Pose([0.3, 0, 0.4]), Pose([0.5, 0, 0.3]))
-        assert teacher.choose_reentry("x", "A", ["A", "B"]) == "B"
-    finally:
-        teacher.close()
-
-
-def test_robot_client_reports_a_stale_topic(ros_node):
-    from smach_introspection.ros.robot_client import RosRobot, StaleTopicError
-
-    robot = RosRobot("/rr_nobody", stale_after=0.2)
-    try:
-        with pytest.raises(StaleTopicError, match="no new frame on /rr_nobody/sample for 0.2 s"):
-            robot.step()
-        with pytest.raises(StaleTopicError, match="read"):
-            robot.read()
-        with pytest.raises(StaleTopicError, match="is the robot running"):
-            robot.wait_ready(timeout=0.2)
-    finally:
-        robot.close()

@@ -14,6 +14,7 @@ import pytest
 import redis
 
 from integration import redisutil
+from integration.rosutil import wait_for
 from smach_introspection.buffer import (
     BufferConfig,
     RedisServer,
@@ -291,7 +292,11 @@ def test_samples_dropped_in_a_long_outage_make_a_window_lost(buffers, private_se
         writer.append("s", k * PERIOD, sample(0, k))
     assert writer.flush(5.0)
     server.kill()
-    for k in range(100, 500):  # 400 more while down: 300 over the bound
+    writer.append("s", 100 * PERIOD, sample(0, 100))
+    # the writer has noticed (its batch in flight is back in the local queue): no race
+    # between that batch and the bound below
+    wait_for(lambda: not writer.stats().connected, 10.0, "the writer to notice the outage")
+    for k in range(101, 500):  # 400 more while down: 200 over the bound
         writer.append("s", k * PERIOD, sample(0, k))
     stats = writer.stats()
     assert stats.dropped == 200 and stats.pending == 200  # the oldest unwritten went first
