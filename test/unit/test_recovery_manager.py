@@ -223,6 +223,31 @@ def test_a_taught_goal_moves_and_turns_with_the_behaviours_goal():
     np.testing.assert_allclose(_taught_goal(skill, old)(1).position, [0.32, 0.4, 0.1])
 
 
+class MissingTeacher(Teacher):
+    """Stops ``miss`` (m, along x) beside the goal, as a person does."""
+
+    def __init__(self, miss):
+        super().__init__()
+        self.miss = miss
+
+    def demonstrate(self, behaviour, label, start, goal):
+        times, positions, quaternions = super().demonstrate(behaviour, label, start, goal)
+        ramp = np.clip(times / times[-1] * 3 - 2, 0.0, 1.0)[:, None]   # on the last leg
+        return times, positions + ramp * np.array([self.miss, 0.0, 0.0]), quaternions
+
+
+@pytest.mark.parametrize("miss, kept", [(0.003, False), (0.03, True)])
+def test_a_demonstration_that_stops_on_the_goal_is_taught_the_goal_itself(models, miss, kept):
+    """Within the behaviour's tolerance (1 cm) the person meant the goal: their stopping
+    error is not kept for every later goal; further off, the end is kept (eq. 6.5)."""
+    machine, live, tap = task(models, wall)
+    manager = RecoveryManager(machine, live, MissingTeacher(miss), RecoveryConfig()).install()
+    assert machine.execute() == "done"
+    (taught,) = manager.taught.values()
+    expected = [miss, 0.0, 0.0] if kept else [0.0, 0.0, 0.0]
+    np.testing.assert_allclose(taught.offset, expected, atol=1e-9)
+
+
 def test_before_asking_again_it_tries_what_was_taught_there_for_another_label(models, tmp_path):
     machine, live, tap = task(models, wall)
     teacher = Teacher()

@@ -50,7 +50,7 @@ from sklearn.base import clone
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
 from smach_introspection.dmp.interpolation import minimum_jerk, slerp
-from smach_introspection.dmp.quaternion import quat_conjugate, quat_multiply
+from smach_introspection.dmp.quaternion import quat_angle, quat_conjugate, quat_identity, quat_multiply
 from smach_introspection.introspection.introspector import SkillIntrospector
 from smach_introspection.robot import Pose, SensorFrame
 from smach_introspection.skills import SkillState
@@ -439,6 +439,13 @@ class RecoveryManager:
         inverse = quat_conjugate(goal.orientation)
         offset = _rotate(inverse, np.asarray(positions[-1], dtype=float) - goal.position)
         rotation = quat_multiply(inverse, np.asarray(quaternions[-1], dtype=float))
+        if (float(np.linalg.norm(offset)) < skill.tolerance[0]
+                and quat_angle(rotation, quat_identity()) < skill.tolerance[1]):
+            # the person stopped on the goal (within the behaviour's tolerance): the
+            # taught goal is the goal itself. Kept, their few millimetres of stopping
+            # error would be added to every later goal (eq. 6.5), and the next
+            # behaviour would start off its own start, where its model flags it.
+            offset, rotation = np.zeros(3), quat_identity()
         taught = _Taught(label, behaviour, name.upper(), name, dmp, offset, rotation,
                          float(times[-1]))
         self._add_taught(taught)

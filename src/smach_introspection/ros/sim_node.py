@@ -171,7 +171,7 @@ class SimNodeStats:
     bad_pose_commands: int = 0
     bad_gripper_commands: int = 0
     pose_commands: int = 0
-    superseded_pose_commands: int = 0  # due in a period with a later-stamped one: never applied
+    superseded_pose_commands: int = 0  # due with a later-stamped one (a continuation replaced)
     dropped_pose_commands: int = 0  # the schedule was full
     stale_holds: int = 0
     late_steps: int = 0
