@@ -53,8 +53,13 @@ $(STAMP): pyproject.toml setup.py requirements/constraints.txt | $(PY)
 $(GEN_INIT) &: $(MSG_SRC) | $(PY)
 	$(PY) tools/gen_msgs.py
 
-test: setup ## run all tests (pytest over test/); extra args: PYTEST_ARGS='-k x -n 2'
-	$(ENV) $(PY) -m pytest $(PYTEST_ARGS)
+# The ROS tests run alone (their nodes keep real-time rates, and a loaded machine makes
+# them miss periods); the library's tests then run on UNIT_JOBS workers. Exit code 5 (no
+# test selected, e.g. by PYTEST_ARGS='-k x') is no failure of either half.
+UNIT_JOBS ?= 2
+test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS workers; extra args: PYTEST_ARGS='-k x'
+	$(ENV) $(PY) -m pytest test/integration $(PYTEST_ARGS) || [ $$? -eq 5 ]
+	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
 demo: setup ## roslaunch smach_introspection example.launch; args: DEMO_ARGS='steps:=20'
 	$(ENV) roslaunch smach_introspection example.launch $(DEMO_ARGS)
