@@ -12,13 +12,17 @@ every ``reach`` of a run makes it fail twice, asks for a demonstration, learns i
 the kinesthetic topic and finishes the task with it.
 
 Not collected by ``make test`` yet (run it by hand: ``python -m pytest
-test/integration/recovery_nodes_driver.py``). It fails about half its runs: the models
-flag nominal executions of ``reach`` 0.3-0.6 s in now and then on the live path (scores
-2-5 times past the gradient threshold), which preempts the skill before the planned tool
-appears or before the push. Session 7 removed two other causes (a late set-point holding
-the arm for a period: stamped set-points with a continuation; a flag less than 0.5 s
-into a skill refused by the diagnosis node as a hole: ``Classify.skill_start``). The
-in-process parts (teacher, robot client) are in test_ros_task_parts.py.
+test/integration/recovery_nodes_driver.py``). It still fails: on the live path the
+gradient detector flags most nominal executions of ``reach`` 0.25-0.6 s in, just past
+its threshold (scores -60 to -125 against -57; before session 7's stamped set-points
+and their continuation, up to -1445), which preempts the skill before the planned tool
+appears or before the push. Suspected: the skill tag (an unstamped String) and the
+first set-point (stamped) reach the sim in different periods now and then, so the first
+tagged sample is one period into the motion, unlike in the recording; a stamped tag is
+the next thing to try. Session 7 removed two other causes (a late set-point holding the
+arm for a period; a flag less than 0.5 s into a skill refused by the diagnosis node as
+a hole: ``Classify.skill_start``). The in-process parts (teacher, robot client) are in
+test_ros_task_parts.py.
 """
 from __future__ import annotations
 
