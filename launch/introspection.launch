@@ -34,6 +34,7 @@
       <param name="tactile_right_topic" value="$(arg robot_ns)/tactile/right" />
       <param name="gripper_topic" value="$(arg robot_ns)/gripper/width" />
       <param name="skill_topic" value="$(arg robot_ns)/command/active_skill" />
+      <param name="skill_tag_topic" value="$(arg robot_ns)/command/skill_tag" />
       <param name="external_torque_topic" value="$(arg robot_ns)/external_torques" />
     </node>
 

@@ -13,16 +13,15 @@ the kinesthetic topic and finishes the task with it.
 
 Not collected by ``make test`` yet (run it by hand: ``python -m pytest
 test/integration/recovery_nodes_driver.py``). It still fails: on the live path the
-gradient detector flags most nominal executions of ``reach`` 0.25-0.6 s in, just past
-its threshold (scores -60 to -125 against -57; before session 7's stamped set-points
-and their continuation, up to -1445), which preempts the skill before the planned tool
-appears or before the push. Suspected: the skill tag (an unstamped String) and the
-first set-point (stamped) reach the sim in different periods now and then, so the first
-tagged sample is one period into the motion, unlike in the recording; a stamped tag is
-the next thing to try. Session 7 removed two other causes (a late set-point holding the
-arm for a period; a flag less than 0.5 s into a skill refused by the diagnosis node as
-a hole: ``Classify.skill_start``). The in-process parts (teacher, robot client) are in
-test_ros_task_parts.py.
+gradient detector flags nearly every execution of ``reach`` 0.2-0.6 s in, just past its
+threshold (scores -53 to -112 against -40 to -57), at the same times in repeated runs:
+something systematic differs between the live reach and the recorded one. Ruled out in
+session 7: a late set-point holding the arm (set-points are stamped, with a
+continuation), the tag reaching the sim or the multimodal node in another period than
+the first set-point (tags are stamped: ``SkillTag``), reach re-entered after a reverse
+execution missing from the training data (``interrupt_and_return``), and windows less
+than 0.5 s into a skill refused by the diagnosis node (``Classify.skill_start``). The
+in-process parts (teacher, robot client) are in test_ros_task_parts.py.
 """
 from __future__ import annotations
 
@@ -40,7 +39,7 @@ from integration.rosutil import REPO
 
 pytestmark = pytest.mark.integration
 
-NOMINAL_RUNS = 8  # x 2 executions of the task each
+NOMINAL_RUNS = 8  # x 3 executions of the task each (the third after a reverse execution)
 RUNS_PER_CLASS = 20
 MIN_WINDOWS = 15
 LATE = 0.05  # share of frames the task process misses over ROS (see Recorder)
@@ -109,13 +108,47 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
         if reach_only:
             task.get_children()["REACH"].execute(task.userdata)
         else:
-            for _ in range(repeats):
+            for k in range(repeats):
+                if k == 2:
+                    interrupt_and_return(recorder, home, recorder.rng)
                 task.execute()
         segments = {s: [(np.array(t), np.array(r)) for t, r in runs]
                     for s, runs in recorder.rows.items()}
         return segments, [(a.label, a.time) for a in injector.log]
     finally:
         robot.close()
+
+
+def interrupt_and_return(robot, home, rng, pause: float = 0.5, after: float = 0.5,
+                         return_speed: float = 0.15) -> None:
+    """What the live task does around a reverse execution, untagged: part of reach
+    (0.3-1.2 s of its path), a hold for the diagnosis window and RECOVER's pause, and
+    the manager's move back to reach's start (a minimum-jerk line at ``return_speed``,
+    at least 0.5 s). The arm then rests a little differently than after BACK, and the
+    re-entered REACH must be in the training data (without it, the models flagged
+    every re-entered REACH 0.25-0.6 s in)."""
+    from smach_introspection.dmp.interpolation import minimum_jerk
+    from smach_introspection.robot import Pose
+    from smach_introspection.tasks import reach_back
+
+    period = robot.control_period
+    offset = np.asarray(reach_back.REACH_OFFSET, float)
+    start = robot.read().pose
+    for k in range(1, int(rng.uniform(0.3, 1.2) / period) + 1):
+        u = float(minimum_jerk(np.array([k * period / reach_back.DURATION]))[0])
+        robot.command_pose(Pose(start.position + u * offset, start.orientation))
+        robot.step()
+    robot.hold()
+    for _ in range(int(round((after + pause) / period))):
+        robot.step()
+    here = robot.read().pose.position
+    distance = float(np.linalg.norm(home.position - here))
+    steps = max(1, int(np.ceil(max(0.5, distance / return_speed) / period)))
+    u = minimum_jerk(np.arange(1, steps + 1) / steps)
+    for k in range(steps):
+        robot.command_pose(Pose(here + u[k] * (home.position - here), home.orientation))
+        robot.step()
+    robot.hold()
 
 
 def record_dataset(root: Path) -> dict:
@@ -126,7 +159,7 @@ def record_dataset(root: Path) -> dict:
     writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_recovery_nodes.py"))
     for i in range(NOMINAL_RUNS):
-        segments, _ = record_run(100 + i)
+        segments, _ = record_run(100 + i, repeats=3)
         for skill, runs in segments.items():
             for k, (times, raw) in enumerate(runs):
                 writer.write(skill, "nominal", f"run{i}_{k}_{skill}", times, raw)

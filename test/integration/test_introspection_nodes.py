@@ -232,8 +232,8 @@ def _topics(name: str) -> dict[str, str]:
     """Every topic parameter of a multimodal node, in a namespace of its own."""
     ns = _ns(name)
     return {f"{n}_topic": f"{ns}/{n}" for n in ("wrench", "pose", "twist", "tactile_left",
-                                                "tactile_right", "gripper", "skill", "sample",
-                                                "external_torque")}
+                                                "tactile_right", "gripper", "skill", "skill_tag",
+                                                "sample", "external_torque")}
 
 
 @pytest.fixture
@@ -255,6 +255,29 @@ def multimodal(ros_node, bundle):
         node._publish = publish
         yield node, _Feed(node, ros_node), published, buffer
         node.close()
+
+
+def test_multimodal_node_tags_from_a_skill_tags_stamp(ros_node, multimodal):
+    """A stamped tag counts from the samples after its period, whenever it arrives
+    (even after a later receipt-time tag); an unstamped one from its receipt."""
+    from std_msgs.msg import String
+    from smach_introspection.msg import SkillTag
+
+    node, _, _, _ = multimodal
+
+    def tag(skill, stamp):
+        msg = SkillTag(skill=skill)
+        msg.header.stamp = ros_node.Time.from_sec(stamp)
+        node._on_skill_tag(msg)
+
+    tag("reach", 100.0)           # the period 100.00-100.01: samples from 100.01 on
+    tag("back", 102.0)
+    tag("", 101.5)                # arrived late, for an earlier period
+    assert [node._skill_at(t) for t in (100.0, 100.01, 101.5, 101.51, 102.01)] == [
+        "", "reach", "reach", "", "back"]
+    node.clock = lambda: 103.0
+    node._on_skill(String("lift"))
+    assert node._skill_at(103.0) == "lift" and node._skill_at(102.5) == "back"
 
 
 def test_multimodal_node_grid_bad_and_stale_messages(ros_node, multimodal):
@@ -549,6 +572,12 @@ def test_diagnosis_node_cuts_the_window_at_the_skill_start(ros_node, bundle, tra
     assert result.label in bundle.classes and sum(result.probabilities) == pytest.approx(1.0)
     with pytest.raises(DiagnosisError, match="skill_start"):
         node.classify("reach", flag, 0.5, 0.5, skill_start=flag + 1.0)
+    # the skill's first execution: the stream holds nothing before it
+    _write_execution(writer, samples[first:], stream="diagbot/features/first")
+    result = node.classify("first", flag, 0.5, 0.5, skill_start=began)
+    assert result.samples == 71
+    with pytest.raises(DiagnosisError, match="unavailable"):
+        node.classify("first", flag, 0.5, 0.5)  # without it: the start is not held
 
 
 def test_diagnosis_node_errors(ros_node, bundle, trained, diagnosis):

@@ -48,7 +48,7 @@ def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
     continued at its velocity for EXTRAPOLATE periods; hold() is stamped 0 (at once,
     the continuation dropped). Frames come from this test on a 10 ms grid of stamps."""
     from geometry_msgs.msg import PoseStamped
-    from smach_introspection.msg import MultimodalSample
+    from smach_introspection.msg import MultimodalSample, SkillTag
     from smach_introspection.robot import Pose
     from smach_introspection.robot.sim import SimConfig, SimRobot
     from smach_introspection.ros import conversions as conv
@@ -61,10 +61,12 @@ def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
     commands = []
     frames = ros_node.Publisher(f"{ns}/sample", MultimodalSample, queue_size=10)
     listener = ros_node.Subscriber(f"{ns}/command/pose", PoseStamped, commands.append, queue_size=100)
+    tags = []
+    tag_listener = ros_node.Subscriber(f"{ns}/command/skill_tag", SkillTag, tags.append, queue_size=10)
     robot = RosRobot(ns)
     try:
-        wait_for(lambda: frames.get_num_connections() and listener.get_num_connections(), 10.0,
-                 "the client connected")
+        wait_for(lambda: frames.get_num_connections() and listener.get_num_connections()
+                 and tag_listener.get_num_connections(), 10.0, "the client connected")
         period, t0 = robot.control_period, 100.0
 
         def frame_at(k):
@@ -84,7 +86,10 @@ def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
         wait_for(lambda: len(commands) == 1, 5.0, "the first set-point")
         assert commands[0].header.stamp.to_sec() == pytest.approx(t0)
         frame_at(1)
+        robot.set_active_skill("reach")   # goes out with the next set-point, for its period
         robot.command_pose(Pose(home.position + step, home.orientation))
+        wait_for(lambda: tags, 5.0, "the skill tag")
+        assert tags[0].skill == "reach" and tags[0].header.stamp.to_sec() == pytest.approx(t0 + period)
         n = robot_client.EXTRAPOLATE
         wait_for(lambda: len(commands) == 2 + n, 5.0, f"a set-point and {n} continuations")
         stamps = [m.header.stamp.to_sec() - t0 for m in commands[1:]]
@@ -100,4 +105,5 @@ def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
     finally:
         robot.close()
         listener.unregister()
+        tag_listener.unregister()
         frames.unregister()

@@ -163,6 +163,27 @@ def test_stamped_set_points_wait_for_their_time(ros_node, sim):
     assert sim._scheduled == []
 
 
+def test_a_stamped_skill_tag_waits_for_its_time(ros_node, sim):
+    from smach_introspection.msg import SkillTag
+    tags = _publisher(ros_node, sim.topic("command/skill_tag"), SkillTag)
+    sim.step_once()
+    due = ros_node.get_time() + 0.3  # no /clock here: stamps are ROS (wall) time
+    msg = SkillTag(skill="grasp")
+    msg.header.stamp = ros_node.Time.from_sec(due)
+    tags.publish(msg)
+    wait_for(lambda: len(sim._scheduled_skills) == 1, 5.0, "the tag scheduled")
+    frames = []
+    while ros_node.get_time() < due - 0.05:
+        frames.append(sim.step_once())
+        time.sleep(0.01)
+    assert frames and all(f.skill == "" for f in frames)  # not yet
+    time.sleep(max(0.0, due - ros_node.get_time()) + 0.01)
+    assert sim.step_once().skill == "grasp"
+    now = SkillTag(skill="")  # stamp 0: from the next period
+    tags.publish(now)
+    _step_until(sim, lambda frame: frame.skill == "", "the unstamped tag applied")
+
+
 def test_gripper_and_skill_commands(ros_node, sim):
     from std_msgs.msg import String
     from smach_introspection.msg import GripperCommand

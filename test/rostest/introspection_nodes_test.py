@@ -8,7 +8,7 @@ The skills. This file defines the two scripted skills both sides use, so that th
 models were trained on exactly what the driver makes the sim node do: ``reach`` moves the
 hand from home by ``REACH_OFFSET`` (forward and down), ``back`` returns; each is a
 minimum-jerk Cartesian path of ``DURATION`` s with the home orientation. The driver runs
-a skill like a task would: it tags it on /sim/command/active_skill and streams one pose
+a skill like a task would: it tags it on /sim/command/skill_tag and streams one pose
 set-point per control period on /sim/command/pose, computed from /clock (the sim runs
 with use_sim_time).
 
@@ -104,15 +104,16 @@ class Driver:
     def __init__(self, rospy, home, orientation):
         from geometry_msgs.msg import PoseStamped
         from rosgraph_msgs.msg import Clock
-        from std_msgs.msg import String
+
+        from smach_introspection.msg import SkillTag
 
         self.rospy, self.home, self.orientation = rospy, np.asarray(home, float), orientation
-        self.String, self.PoseStamped = String, PoseStamped
+        self.SkillTag, self.PoseStamped = SkillTag, PoseStamped
         self.lock = threading.Lock()
         self.plan = None  # (skill, start time)
         self.sent = 0.0  # the stamp of the last set-point sent
         self.pose_pub = rospy.Publisher("/sim/command/pose", PoseStamped, queue_size=100)
-        self.skill_pub = rospy.Publisher("/sim/command/active_skill", String, queue_size=10)
+        self.skill_pub = rospy.Publisher("/sim/command/skill_tag", SkillTag, queue_size=10)
         wait_until(lambda: self.pose_pub.get_num_connections() and self.skill_pub.get_num_connections(),
                    20.0, "the sim to subscribe its commands")
         self.ticks = 0
@@ -144,21 +145,27 @@ class Driver:
 
     def start(self, skill):
         """Tag ``skill`` and start sending its path; returns its start (ROS time, the
-        period the first set-point is for). The tag goes out with the first set-points,
-        so that the sim applies both in the same control period, as the recording of the
-        training data did (a path one period late against its tag shifts the start-up
-        transient by one sample: a false alarm)."""
+        period the first set-point is for). The tag is stamped for that period too, so
+        that the sim and the multimodal node switch tags in the period the motion starts,
+        as the recording of the training data did (a path one period late against its
+        tag shifts the start-up transient by one sample: a false alarm)."""
         t0 = round(self.rospy.get_time(), 6)
-        self.skill_pub.publish(self.String(skill))
+        self._tag(skill, t0)
         with self.lock:
             self.plan, self.sent = (skill, t0), t0 - PERIOD
             self._send_until(t0 + LOOKAHEAD * PERIOD)
         return t0
 
+    def _tag(self, skill, stamp):
+        msg = self.SkillTag(skill=skill)
+        msg.header.stamp = self.rospy.Time.from_sec(stamp)
+        self.skill_pub.publish(msg)
+
     def stop(self):
         with self.lock:
             self.plan = None
-        self.skill_pub.publish(self.String(""))
+            # untagged from the period after the path's last set-point
+            self._tag("", round(self.rospy.get_time(), 6))
 
     def sleep_until(self, t):
         while self.rospy.get_time() < t:

@@ -6,7 +6,7 @@ introspection, diagnosis), the task runner node (tasks/reach_back.py: REACH then
 inside introspection containers, with the recovery manager; 2 reverse executions before a
 demonstration),
 and this node, which plays the human: it injects the anomalies through the sim's
-~inject_anomaly when the runner tags ``reach`` on /sim/command/active_skill, and
+~inject_anomaly when the runner tags ``reach`` on /sim/command/skill_tag, and
 answers demonstration requests with a kinesthetic demonstration over the obstacle on
 /introspection/kinesthetic_demo.
 
@@ -46,8 +46,7 @@ class Human:
     """Injects the planned anomaly into the next executions of ``reach``, and teaches."""
 
     def __init__(self, rospy):
-        from smach_introspection.msg import DemonstrationRequest, KinestheticDemo
-        from std_msgs.msg import String
+        from smach_introspection.msg import DemonstrationRequest, KinestheticDemo, SkillTag
 
         self.rospy = rospy
         self.lock = threading.Lock()
@@ -57,14 +56,14 @@ class Human:
         self.skill = ""
         self.demo_pub = rospy.Publisher("/introspection/kinesthetic_demo", KinestheticDemo,
                                         queue_size=1000)
-        self.skill_sub = rospy.Subscriber("/sim/command/active_skill", String, self._on_skill,
+        self.skill_sub = rospy.Subscriber("/sim/command/skill_tag", SkillTag, self._on_skill,
                                           queue_size=100)
         self.request_sub = rospy.Subscriber("/introspection/demonstration_request",
                                             DemonstrationRequest, self._on_request, queue_size=10)
 
     def _on_skill(self, msg):
-        started = msg.data == "reach" and self.skill != "reach"
-        self.skill = msg.data
+        started = msg.skill == "reach" and self.skill != "reach"
+        self.skill = msg.skill
         if not started:
             return
         with self.lock:

@@ -134,7 +134,10 @@ class DiagnosisNode:
         stream = feature_stream(self.settings.robot, skill)
         start, end = t - before, t + after
         try:
-            window = self.buffer.window(stream, t, before, after, timeout=after + self.settings.timeout)
+            # knowing when the execution began, a start the stream does not hold is no
+            # error (the skill's first execution: nothing before it); holes are checked here
+            window = self.buffer.window(stream, t, before, after, timeout=after + self.settings.timeout,
+                                        partial=skill_start > 0)
         except WindowUnavailable as error:
             raise DiagnosisError(f"the window [{start:.3f}, {end:.3f}] s of {stream} is "
                                  f"unavailable ({error.reason}): {error.detail}") from None

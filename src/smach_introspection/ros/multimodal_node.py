@@ -10,6 +10,7 @@ In (topic names are parameters; defaults: the sim node's):
     ~tactile_right_topic std_msgs/Float32MultiArray    /sim/tactile/right
     ~gripper_topic       std_msgs/Float32              /sim/gripper/width
     ~skill_topic         std_msgs/String               /sim/command/active_skill
+    ~skill_tag_topic     smach_introspection/SkillTag  /sim/command/skill_tag (stamped)
     ~external_torque_topic sensor_msgs/JointState      /sim/external_torques (efforts;
                          subscribed only when the models use the external joint torques)
 Out:
@@ -22,7 +23,10 @@ exactly as ``train`` resamples recordings. The external joint torques, when the 
 are a fourth stamped stream (a JointState's header). The tactile pads and the gripper
 width carry no stamp: each grid sample takes their latest value (zero-order hold), received at most
 ``~stale_after`` s (ROS time of receipt) before the grid time. The skill tag of a grid
-sample is the last tag received at or before its time.
+sample is the last tag received at or before its time; a stamped tag (``SkillTag``)
+counts from its stamp instead (the start of the first control period it applies to: the
+samples after it), so that the first tagged sample is the motion's first, however late
+the tag arrives.
 
 Nothing is invented: a stamped stream silent for more than ``~stale_after`` s drops the
 grid samples it cannot cover (``StreamSynchronizer``'s stale rule), an unstamped one
@@ -62,7 +66,7 @@ from std_msgs.msg import Float32, Float32MultiArray, String
 
 from smach_introspection.features.raw import N_JOINTS, RAW_CHANNELS, channel_slice
 from smach_introspection.features.resample import StreamSynchronizer
-from smach_introspection.msg import MultimodalSample
+from smach_introspection.msg import MultimodalSample, SkillTag
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.params import RosParams, run_node
 
@@ -115,6 +119,7 @@ class MultimodalSettings(RosParams):
     tactile_right_topic: str = "/sim/tactile/right"
     gripper_topic: str = "/sim/gripper/width"
     skill_topic: str = "/sim/command/active_skill"
+    skill_tag_topic: str = "/sim/command/skill_tag"
     external_torque_topic: str = "/sim/external_torques"
     sample_topic: str = "/introspection/sample"
     buffer: bool = True
@@ -242,6 +247,7 @@ class MultimodalNode:
                              lambda m: self._on_tactile("tactile_right", m), queue_size=q),
             rospy.Subscriber(s.gripper_topic, Float32, self._on_gripper, queue_size=q),
             rospy.Subscriber(s.skill_topic, String, self._on_skill, queue_size=q),
+            rospy.Subscriber(s.skill_tag_topic, SkillTag, self._on_skill_tag, queue_size=q),
         ]
         if self.uses_external_torques:
             self._subscribers.append(rospy.Subscriber(
@@ -351,11 +357,22 @@ class MultimodalNode:
             self._held[name] = (now, value)
 
     def _on_skill(self, msg: String) -> None:
-        now = self.clock()
+        self._tag(self.clock(), msg.data)
+
+    def _on_skill_tag(self, msg: SkillTag) -> None:
+        stamp = msg.header.stamp.to_sec()
+        # from the samples after the period that starts at the stamp
+        self._tag(stamp + 0.5 / self.rate if stamp > 0 else self.clock(), msg.skill)
+
+    def _tag(self, since: float, skill: str) -> None:
         with self._lock:
-            if not self._skills or self._skills[-1][1] != msg.data:
-                self._skills.append((now, msg.data))
-                self.stats.skill_changes += 1
+            index = len(self._skills)
+            while index and self._skills[index - 1][0] > since:
+                index -= 1   # a stamped tag that arrived after a later one
+            if index and self._skills[index - 1][1] == skill:
+                return
+            self._skills.insert(index, (since, skill))
+            self.stats.skill_changes += 1
 
     # --- grid samples (called by the synchroniser, lock held) ----------------------------
     def _skill_at(self, t: float) -> str:

@@ -10,18 +10,19 @@ a burst of set-points for past periods would reach the arm as one jump, while a 
 frame only holds the set-point one period longer (``missed_frames`` counts them). The
 robot's clock is the newest frame's stamp (simulated time under ``/use_sim_time``). Commands go
 out on ``command/pose`` (PoseStamped, one per period), ``command/gripper`` and
-``command/active_skill``. A set-point commanded after ``step()`` is stamped with the
+``command/skill_tag`` (stamped: the sim and the multimodal node switch tags in the
+period of the skill's first set-point). A set-point commanded after ``step()`` is stamped with the
 period it is for (the returned frame's time: the arm applies a set-point at its stamp)
 and followed by its continuation at the same velocity, stamped for the next
 ``EXTRAPOLATE`` periods (robot/extrapolation.py): if the task is late for a period, the
 arm goes on as it was going instead of stopping for it, and the late set-point, when it
 comes, replaces the continuation. ``hold()`` and commands with no period to go by are
-stamped 0: the arm applies them at once and drops the continuation. A new skill tag goes out right after the next frame arrives
-(``step()``), not when it is set: the multimodal node tags the samples from the time it
-receives the tag, and a skill's first set-point (sent before that step) moves the arm
-in the period that frame shows — so its first tagged sample is its first moving one,
-as in-process (where the models' training data come from). A tag nobody steps after
-goes out ``FLUSH`` control periods later. While nobody commands (the task thinks, waits
+stamped 0: the arm applies them at once and drops the continuation. A new skill tag goes out with the
+skill's first set-point (or at the next ``step()``), stamped for the same period: the
+sim and the multimodal node apply it there, so the first tagged sample is the skill's
+first moving one, as in-process (where the models' training data come from), however
+late the messages arrive. A tag nobody steps or commands after goes out ``FLUSH``
+control periods later, stamped 0. While nobody commands (the task thinks, waits
 for a person, trains a model) the last set-point is sent again every ``KEEPALIVE`` s:
 the sim node (like an arm's driver) holds by itself when the stream goes quiet, at
 the joints it has, and the next command would then jump by the arm's tracking error.
@@ -36,9 +37,8 @@ from collections import deque
 
 import rospy
 from geometry_msgs.msg import PoseStamped
-from std_msgs.msg import String
 
-from smach_introspection.msg import GripperCommand, MultimodalSample
+from smach_introspection.msg import GripperCommand, MultimodalSample, SkillTag
 from smach_introspection.robot.extrapolation import extrapolate_pose
 from smach_introspection.robot.interface import Pose, Robot, SensorFrame, Twist
 from smach_introspection.ros import conversions as conv
@@ -79,7 +79,7 @@ class RosRobot(Robot):
         self._last_pose: Pose | None = None
         self._pose_pub = rospy.Publisher(f"{ns}/command/pose", PoseStamped, queue_size=10)
         self._gripper_pub = rospy.Publisher(f"{ns}/command/gripper", GripperCommand, queue_size=10)
-        self._skill_pub = rospy.Publisher(f"{ns}/command/active_skill", String, queue_size=10,
+        self._skill_pub = rospy.Publisher(f"{ns}/command/skill_tag", SkillTag, queue_size=10,
                                           latch=True)
         self._command_lock = threading.Lock()
         self._commanded = 0.0  # monotonic time of the last pose command
@@ -145,6 +145,8 @@ class RosRobot(Robot):
                 self._returned = self._frame.time if self._frame is not None else 0.0
             while self._queue and self._queue[0].time <= self._returned + 1e-9:
                 self._queue.popleft()
+        self._send_tag()  # a tag set since the last command: from the coming period
+        with self._cond:
             if not self._cond.wait_for(lambda: bool(self._queue) or rospy.is_shutdown(),
                                        self.stale_after):
                 raise self._stale("step")
@@ -155,7 +157,6 @@ class RosRobot(Robot):
                 self.missed_frames += len(self._queue)
             self._queue.clear()
             self._returned, self._stepped = frame.time, time.monotonic()
-        self._send_tag()
         return frame
 
     # -- output ---------------------------------------------------------------------
@@ -165,6 +166,7 @@ class RosRobot(Robot):
         pose stream)."""
         with self._cond:
             stamp = self._returned if self._returned > 0 else 0.0
+        self._send_tag()  # a new skill's tag goes with its first set-point
         with self._command_lock:
             if stamp <= 0.0:
                 self._send_now(pose)
@@ -207,13 +209,21 @@ class RosRobot(Robot):
         with self._tag_lock:
             self._wanted_tag, self._tag_set = skill, time.monotonic()
 
-    def _send_tag(self) -> None:
+    def _send_tag(self, at_once: bool = False) -> None:
+        """Publish a changed tag, stamped with the period it applies from: the one
+        after the newest frame (the period of the next set-point; a late one is applied
+        then too). ``at_once`` (or no frame yet): stamp 0, from when it arrives."""
         with self._tag_lock:
             tag = self._wanted_tag
             if tag is None or tag == self._sent_tag:
                 return
             self._sent_tag = tag
-        self._skill_pub.publish(String(tag))
+        with self._cond:
+            newest = self._frame.time if self._frame is not None else 0.0
+            stamp = 0.0 if at_once else max(self._returned, newest)
+        msg = SkillTag(skill=tag)
+        msg.header.stamp = conv.to_time(max(stamp, 0.0))
+        self._skill_pub.publish(msg)
 
     def _flush_loop(self) -> None:
         period = FLUSH * self.control_period
@@ -222,7 +232,7 @@ class RosRobot(Robot):
                 due = (self._wanted_tag is not None and self._wanted_tag != self._sent_tag
                        and time.monotonic() - max(self._tag_set, self._stepped) > period)
             if due:
-                self._send_tag()
+                self._send_tag(at_once=True)
             with self._command_lock:
                 if self._last_pose is not None and time.monotonic() - self._commanded > KEEPALIVE:
                     self._send_now(self._last_pose)

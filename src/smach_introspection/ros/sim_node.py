@@ -31,6 +31,8 @@ Topics in:
                            it is.
     ~command/gripper       smach_introspection/GripperCommand ("open" / "close", force)
     ~command/active_skill  std_msgs/String: tags the following frames ("" for none)
+    ~command/skill_tag     smach_introspection/SkillTag: the same, from the period at its
+                           ``header.stamp`` (0: at once), as pose set-points are applied
 Bad commands (NaN, no unit quaternion, another frame, unknown gripper command) are
 counted (``node.stats``) and skipped with a throttled warning; they never stop the node.
 
@@ -77,7 +79,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32, Float32MultiArray, String
 
-from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample
+from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag
 from smach_introspection.robot.interface import Pose, SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, panda
 from smach_introspection.ros import conversions as conv
@@ -242,6 +244,7 @@ class SimNode:
         self._latest_stamp = 0.0  # the time the last period started at (for MAX_AHEAD)
         self._pending_gripper: tuple[str, float | None] | None = None
         self._pending_skill: str | None = None
+        self._scheduled_skills: list[tuple[float, int, str]] = []  # heap of stamped tags
         self._requests: "queue.Queue[_Request]" = queue.Queue()
         self._running = threading.Event()
         self._stop = threading.Event()
@@ -283,6 +286,7 @@ class SimNode:
             rospy.Subscriber(ns + "command/pose", PoseStamped, self._on_pose, queue_size=100),
             rospy.Subscriber(ns + "command/gripper", GripperCommand, self._on_gripper, queue_size=10),
             rospy.Subscriber(ns + "command/active_skill", String, self._on_skill, queue_size=10),
+            rospy.Subscriber(ns + "command/skill_tag", SkillTag, self._on_skill_tag, queue_size=10),
         ]
         self._services = [
             rospy.Service(ns + "inject_anomaly", InjectAnomaly, self._handle_inject),
@@ -353,6 +357,17 @@ class SimNode:
         with self._lock:
             self._pending_skill = msg.data
 
+    def _on_skill_tag(self, msg: SkillTag) -> None:
+        stamp = msg.header.stamp.to_sec()
+        with self._lock:
+            if stamp == 0.0:
+                self._pending_skill = msg.skill
+            elif len(self._scheduled_skills) >= MAX_SCHEDULED:
+                self.stats.dropped_pose_commands += 1  # (the same bound, the same counter)
+            else:
+                self._arrivals += 1
+                heapq.heappush(self._scheduled_skills, (stamp, self._arrivals, msg.skill))
+
     def _handle_inject(self, request: Any) -> InjectAnomalyResponse:
         return self._submit(self._inject, request,
                             lambda m: InjectAnomalyResponse(ok=False, message=m, start_time=0.0))
@@ -419,6 +434,11 @@ class SimNode:
                 self.stats.superseded_pose_commands += len(due) - 1
             gripper, self._pending_gripper = self._pending_gripper, None
             skill, self._pending_skill = self._pending_skill, None
+            tags = []
+            while self._scheduled_skills and self._scheduled_skills[0][0] <= period_start + _STAMP_TOLERANCE:
+                tags.append(heapq.heappop(self._scheduled_skills))
+            if tags:
+                skill = max(tags)[2]
         robot = self.robot
         if skill is not None:
             robot.set_active_skill(skill)
@@ -560,7 +580,7 @@ class SimNode:
         self.skill = ""
         with self._lock:
             self._pending_pose = self._pending_gripper = self._pending_skill = None
-            self._scheduled = []
+            self._scheduled, self._scheduled_skills = [], []
         self._reschedule = True
         self._count("resets")
         rospy.loginfo(f"sim: fresh episode (seed {config.seed}) at t={self.sim_time():.2f} s")
