@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from integration.collision_plans import collision_plan
 from integration.rosutil import REPO
 
 pytestmark = pytest.mark.integration
@@ -154,7 +155,6 @@ def interrupt_and_return(robot, home, rng, pause: float = 0.5, after: float = 0.
 def record_dataset(root: Path) -> dict:
     from smach_introspection.features.raw import RAW_CHANNELS
     from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
-    from smach_introspection.robot.sim.anomalies import Planned
 
     writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_recovery_nodes.py"))
@@ -167,13 +167,7 @@ def record_dataset(root: Path) -> dict:
     counts = {"human_collision": 0, "tool_collision": 0}
     for label, base in (("human_collision", 200), ("tool_collision", 300)):
         for i in range(RUNS_PER_CLASS):
-            if label == "human_collision":
-                plan = Planned(label, "reach", at=float(rng.uniform(0.5, 1.1)), params={
-                    "target": "panda_hand", "peak_force": float(rng.uniform(25.0, 50.0)),
-                    "duration": float(rng.uniform(0.2, 0.4))})
-            else:
-                plan = Planned(label, "reach", at=float(rng.uniform(0.35, 0.8)),
-                               params={"static": True})
+            plan = collision_plan(label, rng, static_tool=True)
             segments, truth = record_run(base + i, [plan], reach_only=True)
             if truth and "reach" in segments:
                 times, raw = segments["reach"][0]

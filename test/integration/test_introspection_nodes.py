@@ -32,6 +32,7 @@ import numpy as np
 import pytest
 
 from integration import redisutil
+from integration.collision_plans import collision_plan
 from integration.rosutil import REPO, wait_for
 
 pytestmark = pytest.mark.integration
@@ -90,7 +91,6 @@ def record_dataset(root: Path, driver) -> dict:
     """Nominal executions of reach + back, and reach with human / tool collisions."""
     from smach_introspection.features.raw import RAW_CHANNELS
     from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
-    from smach_introspection.robot.sim.anomalies import Planned
 
     writer = DatasetWriter(root, DatasetInfo("introspection-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_introspection_nodes.py"))
@@ -102,12 +102,7 @@ def record_dataset(root: Path, driver) -> dict:
     counts = {"human_collision": 0, "tool_collision": 0}
     for label, base in (("human_collision", 200), ("tool_collision", 300)):
         for i in range(RUNS_PER_CLASS):
-            if label == "human_collision":
-                plan = Planned(label, "reach", at=float(rng.uniform(0.5, 1.1)), params={
-                    "target": "panda_hand", "peak_force": float(rng.uniform(25.0, 50.0)),
-                    "duration": float(rng.uniform(0.2, 0.4))})
-            else:
-                plan = Planned(label, "reach", at=float(rng.uniform(0.35, 0.8)))
+            plan = collision_plan(label, rng)
             segments, truth = record_run(driver, base + i, [plan], skills=("reach",))
             if truth:
                 times, raw = segments["reach"]
