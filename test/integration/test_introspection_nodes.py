@@ -23,8 +23,6 @@ import importlib.util
 import math
 import os
 import re
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -33,6 +31,7 @@ import pytest
 
 from integration import redisutil
 from integration.collision_plans import collision_plan
+from integration.training import record_and_train
 from integration.rosutil import REPO, wait_for
 
 pytestmark = pytest.mark.integration
@@ -116,18 +115,9 @@ def record_dataset(root: Path, driver) -> dict:
 def trained(tmp_path_factory):
     """(models dir, dataset dir, seconds): recorded and trained with the CLI."""
     root = tmp_path_factory.mktemp("introspection_nodes")
-    started = time.monotonic()
-    counts = record_dataset(root / "dataset", _driver())
-    recorded = time.monotonic() - started
-    assert all(n >= MIN_WINDOWS for n in counts.values()), f"too few anomalies happened: {counts}"
-    out = subprocess.run(
-        [sys.executable, "-m", "smach_introspection", "train", "--dataset", str(root / "dataset"),
-         "--out", str(root / "models"), *TRAIN_ARGS],
-        capture_output=True, text=True, timeout=300, cwd=REPO)
-    assert out.returncode == 0, out.stderr[-3000:]
-    assert "diagnoser: window-feature ensemble" in out.stdout, out.stdout
-    print(f"recorded {counts} + {NOMINAL_RUNS} nominal runs in {recorded:.1f} s, trained in "
-          f"{time.monotonic() - started - recorded:.1f} s:\n{out.stdout}")
+    report = record_and_train(root, lambda path: record_dataset(path, _driver()), TRAIN_ARGS,
+                              MIN_WINDOWS)
+    assert "diagnoser: window-feature ensemble" in report, report
     return root / "models", root / "dataset"
 
 

@@ -163,6 +163,27 @@ def test_stamped_set_points_wait_for_their_time(ros_node, sim):
     assert sim._scheduled == []
 
 
+def test_of_set_points_for_one_period_the_last_to_arrive_wins(ros_node, sim):
+    """A continuation stamped (frame time + a period, in floats) a nanosecond after the
+    set-point that replaces it (stamped with the next frame's time) must not win: in the
+    live recovery test it did, every few periods, and the arm jolted. (Stamps of long
+    ago, due at once: a nanosecond is lost in a float of today's wall time.)"""
+    from geometry_msgs.msg import PoseStamped
+    poses = _publisher(ros_node, sim.topic("command/pose"), PoseStamped)
+    home = sim.robot.read().pose
+    q = home.orientation.tolist()
+    sim.step_once()
+    older, newer = home.position + [0.0, 0.0, -0.004], home.position + [0.0, 0.0, -0.006]
+    for k, (position, nanoseconds) in enumerate(((older, 1), (newer, 0)), start=1):
+        msg = _pose_command(position, q)
+        msg.header.stamp = ros_node.Time(5, nanoseconds)
+        poses.publish(msg)
+        wait_for(lambda: len(sim._scheduled) == k, 5.0, f"set-point {k} scheduled")
+    sim.step_once()
+    assert sim.stats.pose_commands == 1 and sim.stats.superseded_pose_commands == 1
+    np.testing.assert_allclose(sim.robot.setpoint.position, newer)
+
+
 def test_a_stamped_skill_tag_waits_for_its_time(ros_node, sim):
     from smach_introspection.msg import SkillTag
     tags = _publisher(ros_node, sim.topic("command/skill_tag"), SkillTag)
@@ -395,3 +416,35 @@ def test_the_node_refuses_bad_parameters(ros_master):
                          text=True, timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
     assert "~rate_factor must be a number >= 0.0, got -2" in out.stdout + out.stderr
+
+
+@pytest.mark.parametrize("publish_clock", [False, True])
+def test_a_hiccup_is_caught_up_in_wall_time_only(ros_node, sim_module, publish_clock):
+    """A period 50 ms late (5 periods at 1 x real time): with wall-clock stamps the loop
+    catches up with back-to-back periods (the mean rate holds); under /clock it goes on at
+    its pace: back-to-back frames would be too fast for the task to answer each one."""
+    settings = sim_module.SimNodeSettings(rate_factor=1.0, seed=1, publish_clock=publish_clock)
+    node = sim_module.SimNode(settings, namespace=f"/sim_test_{os.getpid()}_{next(_namespaces)}")
+    starts: list[float] = []
+    step_once = node.step_once
+
+    def timed_step():
+        starts.append(time.monotonic())
+        if len(starts) == 20:
+            time.sleep(0.05)
+        return step_once()
+
+    node.step_once = timed_step
+    try:
+        node.start()
+        wait_for(lambda: len(starts) >= 40, 10.0, "40 periods")
+        node.stop()
+    finally:
+        node.close()
+    gaps = np.diff(starts[20:35])
+    back_to_back = int(np.sum(gaps < 0.3 * node.robot.control_period))
+    if publish_clock:
+        assert back_to_back == 0, gaps
+        assert node.stats.resyncs >= 1
+    else:
+        assert back_to_back >= 3, gaps

@@ -21,6 +21,7 @@ Robust to one false alarm per run (a loaded machine that misses the arm's period
 assertions are on the first recovery of run 0 and on the demonstration of run 1.
 """
 import json
+import os
 import threading
 import time
 import unittest
@@ -101,6 +102,35 @@ class Human:
                            request.demo_id, len(messages), times[-1])
 
 
+class Dump:
+    """With ``RECOVERY_TEST_DUMP=FILE``: every frame of /sim/sample (stamp, tag, position,
+    wrench, twist) and every set-point on /sim/command/pose (ROS time received, stamp,
+    x, z), written to FILE as JSON at the end, to compare the live arm with the recorded
+    one."""
+
+    def __init__(self, rospy):
+        from geometry_msgs.msg import PoseStamped
+        from smach_introspection.msg import MultimodalSample
+
+        self.samples, self.commands = [], []
+        self.subscribers = [
+            rospy.Subscriber("/sim/sample", MultimodalSample, self._sample, queue_size=1000),
+            rospy.Subscriber("/sim/command/pose", PoseStamped,
+                             lambda m: self.commands.append((rospy.get_time(), m.header.stamp.to_sec(),
+                                                             m.pose.position.x, m.pose.position.z)),
+                             queue_size=1000)]
+
+    def _sample(self, m):
+        p, w, t = m.pose.position, m.wrench, m.twist
+        self.samples.append((m.header.stamp.to_sec(), m.skill, p.x, p.y, p.z,
+                             w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z,
+                             t.linear.x, t.linear.y, t.linear.z, t.angular.x, t.angular.y, t.angular.z))
+
+    def write(self, path):
+        with open(path, "w") as f:
+            json.dump({"samples": self.samples, "commands": self.commands}, f)
+
+
 class RecoveryNodesTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
@@ -129,20 +159,12 @@ class RecoveryNodesTest(unittest.TestCase):
                              keep(cls.outcomes, lambda m: json.loads(m.data)), queue_size=10),
         ]
         rospy.wait_for_service("/sim/inject_anomaly", timeout=60.0)
-        import os
-        if os.environ.get("RECOVERY_TEST_DUMP"):
-            from smach_introspection.msg import MultimodalSample
-            cls.dump = []
-            cls.subscribers.append(rospy.Subscriber("/sim/sample", MultimodalSample, lambda m: cls.dump.append(
-                (m.header.stamp.to_sec(), m.skill, m.pose.position.x, m.pose.position.y, m.pose.position.z,
-                 m.wrench.force.x, m.wrench.force.y, m.wrench.force.z)), queue_size=1000))
+        cls.dump = Dump(rospy) if os.environ.get("RECOVERY_TEST_DUMP") else None
 
     @classmethod
     def tearDownClass(cls):
-        import os
-        if os.environ.get("RECOVERY_TEST_DUMP"):
-            with open(os.environ["RECOVERY_TEST_DUMP"], "w") as f:
-                json.dump(cls.dump, f)
+        if cls.dump is not None:
+            cls.dump.write(os.environ["RECOVERY_TEST_DUMP"])
 
     def outcome(self, run):
         wait_until(lambda: len(self.outcomes) > run, RUN_TIMEOUT * 2, "the outcome of run %d" % run)

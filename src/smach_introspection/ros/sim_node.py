@@ -22,7 +22,8 @@ Topics in:
     ~command/pose          geometry_msgs/PoseStamped (frame ``world`` or ""): a streamed
                            Cartesian set-point, applied at the start of the first control
                            period at or after ``header.stamp`` (the time of the newest frame
-                           then); among those due in one period the latest stamp wins. A
+                           then); among those due in one period the latest stamp (to the
+                           microsecond) wins, and of equal ones the last to arrive. A
                            client can thus send set-points ahead of time, and a hiccup of
                            the transport (or of the sim's pacing) does not hold the arm for a
                            period. Stamp 0: at the next period, and the set-points still
@@ -51,10 +52,13 @@ with a fatal log naming the parameter.
 
 Threads: rospy's callbacks only hand commands and service requests over; the loop thread
 alone touches the simulator, applying them at the start of the next control period.
-Pacing follows a monotonic clock; a short hiccup is caught up (the mean rate holds). A
-period that starts more than ``LATE`` s (of wall time) behind its slot is counted
-(``stats.late_steps``) and warned about (throttled); lagging more than ``MAX_LAG`` s, the
-loop gives up catching up (``stats.resyncs``) and runs slower than asked.
+Pacing follows a monotonic clock. A period that starts more than ``LATE`` s (of wall
+time, and more than one period) behind its slot is counted (``stats.late_steps``) and
+warned about (throttled). With wall-clock stamps a short hiccup is caught up (the mean
+rate holds) and only a lag of more than ``MAX_LAG`` s is given up (``stats.resyncs``);
+under ``~publish_clock`` every late period is given up at once: simulated time promises
+no mean rate, and catching up would send frames back to back, too fast for the task and
+the monitors to answer each one (missed frames, a jolt of the arm).
 """
 from __future__ import annotations
 
@@ -98,7 +102,14 @@ MAX_SCHEDULED = 1000  # pose set-points waiting for their stamp; more are counte
 MAX_AHEAD = 10.0  # s: a set-point stamped further ahead is refused as a bad command
 SERVICE_TIMEOUT = 30.0  # s of wall time a service call waits for the loop
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
-_STAMP_TOLERANCE = 1e-6  # s: a set-point stamped at a frame's time is due in the period after it
+
+
+def _slot(stamp: float) -> int:
+    """A stamp in whole microseconds: the order of set-points. Stamps a client computes
+    (a frame's time + n periods) and the frames' own differ by float noise (9.01 vs
+    9.0099999999); compared as floats, an older continuation stamped a nanosecond later
+    would win over the set-point that replaces it."""
+    return round(stamp * 1e6)
 
 
 def _as_bool(value: object, name: str) -> bool:
@@ -239,12 +250,12 @@ class SimNode:
         self._ns = namespace
         self._lock = threading.Lock()  # guards the pending commands and the counters
         self._pending_pose: Pose | None = None  # stamp 0: the next period's
-        self._scheduled: list[tuple[float, int, Pose]] = []  # heap of (stamp, arrival, pose)
+        self._scheduled: list[tuple[int, int, Pose]] = []  # heap of (slot, arrival, pose)
         self._arrivals = 0
         self._latest_stamp = 0.0  # the time the last period started at (for MAX_AHEAD)
         self._pending_gripper: tuple[str, float | None] | None = None
         self._pending_skill: str | None = None
-        self._scheduled_skills: list[tuple[float, int, str]] = []  # heap of stamped tags
+        self._scheduled_skills: list[tuple[int, int, str]] = []  # heap of (slot, arrival, tag)
         self._requests: "queue.Queue[_Request]" = queue.Queue()
         self._running = threading.Event()
         self._stop = threading.Event()
@@ -340,7 +351,7 @@ class SimNode:
                                        f"waiting for their stamps; dropped one")
                 return
             self._arrivals += 1
-            heapq.heappush(self._scheduled, (stamp, self._arrivals, pose))
+            heapq.heappush(self._scheduled, (_slot(stamp), self._arrivals, pose))
 
     def _on_gripper(self, msg: GripperCommand) -> None:
         try:
@@ -366,7 +377,7 @@ class SimNode:
                 self.stats.dropped_pose_commands += 1  # (the same bound, the same counter)
             else:
                 self._arrivals += 1
-                heapq.heappush(self._scheduled_skills, (stamp, self._arrivals, msg.skill))
+                heapq.heappush(self._scheduled_skills, (_slot(stamp), self._arrivals, msg.skill))
 
     def _handle_inject(self, request: Any) -> InjectAnomalyResponse:
         return self._submit(self._inject, request,
@@ -423,11 +434,12 @@ class SimNode:
 
     def _apply_commands(self) -> None:
         period_start = self._stamp_now()
+        due_by = _slot(period_start)  # a set-point stamped at a frame's time is due in the period after it
         with self._lock:
             self._latest_stamp = period_start
             pose, self._pending_pose = self._pending_pose, None
             due = []
-            while self._scheduled and self._scheduled[0][0] <= period_start + _STAMP_TOLERANCE:
+            while self._scheduled and self._scheduled[0][0] <= due_by:
                 due.append(heapq.heappop(self._scheduled))
             if due:
                 pose = max(due)[2]  # the latest stamp; of equal ones, the last to arrive
@@ -435,7 +447,7 @@ class SimNode:
             gripper, self._pending_gripper = self._pending_gripper, None
             skill, self._pending_skill = self._pending_skill, None
             tags = []
-            while self._scheduled_skills and self._scheduled_skills[0][0] <= period_start + _STAMP_TOLERANCE:
+            while self._scheduled_skills and self._scheduled_skills[0][0] <= due_by:
                 tags.append(heapq.heappop(self._scheduled_skills))
             if tags:
                 skill = max(tags)[2]
@@ -504,7 +516,7 @@ class SimNode:
                     time.sleep(ahead)
                 elif -ahead > max(LATE, period):
                     self._count("late_steps")
-                    if -ahead > MAX_LAG:
+                    if -ahead > MAX_LAG or self._clock_pub is not None:
                         self._count("resyncs")
                         deadline = time.monotonic()
                     rospy.logwarn_throttle(

@@ -327,8 +327,9 @@ class SkillMonitorState(smach.State):
             robot.set_active_skill("")
         label, probability, probabilities = live.diagnose(np.array(times), np.array(values), t)
         ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
-        LOG.info("skill %s: anomaly at t=%.3f (%s)%s", self.skill, t, ", ".join(fired),
-                 f": {label} p={probability:.2f}" if label else "")
+        LOG.info("skill %s: anomaly at t=%.3f, %.2f s into it%s (%s)%s", self.skill, t,
+                 t - times[0] if times else 0.0, ", at its end" if at_end else "",
+                 ", ".join(fired), f": {label} p={probability:.2f}" if label else "")
         return ANOMALY
 
 

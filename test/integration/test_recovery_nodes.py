@@ -9,34 +9,25 @@ static tool collision in ``reach`` — and trains them with ``smach-introspectio
 (the options of test_introspection_nodes.py). The rostest then checks that a human
 collision is detected, diagnosed and reversed, and that a static tool in the way of
 every ``reach`` of a run makes it fail twice, asks for a demonstration, learns it from
-the kinesthetic topic and finishes the task with it.
+the kinesthetic topic and finishes the task with it. The in-process parts (teacher,
+robot client) are in test_ros_task_parts.py.
 
-Not collected by ``make test`` yet (run it by hand: ``python -m pytest
-test/integration/recovery_nodes_driver.py``). It still fails: on the live path the
-gradient detector flags nearly every execution of ``reach`` 0.2-0.6 s in, just past its
-threshold (scores -53 to -112 against -40 to -57), at the same times in repeated runs:
-something systematic differs between the live reach and the recorded one. Ruled out in
-session 7: a late set-point holding the arm (set-points are stamped, with a
-continuation), the tag reaching the sim or the multimodal node in another period than
-the first set-point (tags are stamped: ``SkillTag``), reach re-entered after a reverse
-execution missing from the training data (``interrupt_and_return``), and windows less
-than 0.5 s into a skill refused by the diagnosis node (``Classify.skill_start``). The
-in-process parts (teacher, robot client) are in test_ros_task_parts.py.
+The recordings run on two processes (``RECORD_JOBS``): about half of this module's time.
 """
 from __future__ import annotations
 
 import json
+import multiprocessing
 import re
-import subprocess
-import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from integration.collision_plans import collision_plan
-from integration.rosutil import REPO
+from integration.training import record_and_train
 
 pytestmark = pytest.mark.integration
 
@@ -44,6 +35,7 @@ NOMINAL_RUNS = 8  # x 3 executions of the task each (the third after a reverse e
 RUNS_PER_CLASS = 20
 MIN_WINDOWS = 15
 LATE = 0.05  # share of frames the task process misses over ROS (see Recorder)
+RECORD_JOBS = 2
 TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
               "--set", "covariance_type=diag", "--seed", "0"]
 
@@ -152,45 +144,45 @@ def interrupt_and_return(robot, home, rng, pause: float = 0.5, after: float = 0.
     robot.hold()
 
 
+def _recorded(job: tuple) -> tuple:
+    seed, plan, reach_only, repeats = job
+    return record_run(seed, plan, reach_only=reach_only, repeats=repeats)
+
+
 def record_dataset(root: Path) -> dict:
     from smach_introspection.features.raw import RAW_CHANNELS
     from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_recovery_nodes.py"))
-    for i in range(NOMINAL_RUNS):
-        segments, _ = record_run(100 + i, repeats=3)
+    jobs = [(100 + i, (), False, 3) for i in range(NOMINAL_RUNS)]
+    rng = np.random.default_rng(0)   # the plans drawn here, in order: the same whatever the jobs
+    labels = []
+    for label, base in (("human_collision", 200), ("tool_collision", 300)):
+        for i in range(RUNS_PER_CLASS):
+            jobs.append((base + i, (collision_plan(label, rng, static_tool=True),), True, 2))
+            labels.append((label, i))
+    # spawned, not forked: this process may have rospy's threads (and their locks)
+    with ProcessPoolExecutor(RECORD_JOBS, mp_context=multiprocessing.get_context("spawn")) as pool:
+        results = list(pool.map(_recorded, jobs))
+    for i, (segments, _) in enumerate(results[:NOMINAL_RUNS]):
         for skill, runs in segments.items():
             for k, (times, raw) in enumerate(runs):
                 writer.write(skill, "nominal", f"run{i}_{k}_{skill}", times, raw)
-    rng = np.random.default_rng(0)
     counts = {"human_collision": 0, "tool_collision": 0}
-    for label, base in (("human_collision", 200), ("tool_collision", 300)):
-        for i in range(RUNS_PER_CLASS):
-            plan = collision_plan(label, rng, static_tool=True)
-            segments, truth = record_run(base + i, [plan], reach_only=True)
-            if truth and "reach" in segments:
-                times, raw = segments["reach"][0]
-                writer.write("reach", "anomalous", f"{label}{i}", times, raw,
-                             [Anomaly(truth[0][0], truth[0][1])])
-                counts[label] += 1
+    for (label, i), (segments, truth) in zip(labels, results[NOMINAL_RUNS:]):
+        if truth and "reach" in segments:
+            times, raw = segments["reach"][0]
+            writer.write("reach", "anomalous", f"{label}{i}", times, raw,
+                         [Anomaly(truth[0][0], truth[0][1])])
+            counts[label] += 1
     return counts
 
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
     root = tmp_path_factory.mktemp("recovery_nodes")
-    started = time.monotonic()
-    counts = record_dataset(root / "dataset")
-    recorded = time.monotonic() - started
-    assert all(n >= MIN_WINDOWS for n in counts.values()), f"too few anomalies happened: {counts}"
-    out = subprocess.run(
-        [sys.executable, "-m", "smach_introspection", "train", "--dataset", str(root / "dataset"),
-         "--out", str(root / "models"), *TRAIN_ARGS],
-        capture_output=True, text=True, timeout=300, cwd=REPO)
-    assert out.returncode == 0, out.stderr[-3000:]
-    print(f"recorded {counts} + {NOMINAL_RUNS} nominal runs in {recorded:.1f} s, trained in "
-          f"{time.monotonic() - started - recorded:.1f} s:\n{out.stdout}")
+    record_and_train(root, record_dataset, TRAIN_ARGS, MIN_WINDOWS)
     return root / "models", root
 
 
