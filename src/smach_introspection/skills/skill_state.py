@@ -9,7 +9,7 @@ introspection monitors key on.
 """
 from __future__ import annotations
 
-from typing import Any, Callable, Iterator, Literal
+from typing import Any, Callable, Literal
 
 import numpy as np
 
@@ -26,9 +26,6 @@ SUCCEEDED, PREEMPTED, FAILED = "succeeded", "preempted", "failed"
 #: A closing grasp has stalled when the fingers moved less than this (m) in GRASP_WINDOW s.
 GRASP_STILL = 0.001
 GRASP_WINDOW = 0.05
-#: Control periods of set-points a late frame may skip (the robot client continues each
-#: set-point for 3 periods; after a longer gap the arm held, and the path goes on from there).
-MAX_CATCH_UP = 3
 
 
 def _same_hemisphere(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
@@ -99,40 +96,10 @@ class SkillState(smach.State):
             robot.set_active_skill("")
 
     def _move(self, goal: Pose) -> str:
-        """Stream the path's set-points, one per control period, by the frames' clock:
-        a frame that comes more than a period after the last (a task too late for the
-        arm's period: the robot client skips the frames it missed, and the arm went on
-        with the set-point's continuation) skips the set-points of the missed periods,
-        up to ``MAX_CATCH_UP``, so the arm stays on the path's timing instead of
-        falling behind it and jolting back. In process no frame is missed: one
-        set-point per ``step()``, as the models' training data were recorded."""
         robot = self.robot
-        dt = robot.control_period
-        now = robot.read()
-        last, path = now.time, self._path(now.pose, goal)
-        for pose, twist in path:
-            if self.preempt_requested():
-                return self._stop()
-            robot.command_pose(pose, twist)
-            frame = robot.step()
-            missed = min(MAX_CATCH_UP, max(0, int(round((frame.time - last) / dt)) - 1))
-            last = frame.time
-            for _ in range(missed):
-                next(path, None)
-        robot.command_pose(goal)
-        for _ in range(int(np.ceil(self.settle_time / dt))):
-            if self.preempt_requested():
-                return self._stop()
-            if self._at(goal):
-                return SUCCEEDED
-            robot.step()
-        return SUCCEEDED if self._at(goal) else FAILED
-
-    def _path(self, start: Pose, goal: Pose) -> Iterator[tuple[Pose, Twist | None]]:
-        """The set-points of one execution, one per control period: the DMP from
-        ``start`` to ``goal`` over ``duration``, then a smooth close of the gap left."""
-        dt = self.robot.control_period
+        start = robot.read().pose
         runner = self.dmp.runner(start.position, start.orientation, goal.position, goal.orientation, self.duration)
+        dt = robot.control_period
         # The DMP is integrated every ``dmp_period`` and the set-points between two of
         # its samples interpolated: the arm gets 100 Hz commands at half the cost.
         sub = max(1, round(self.dmp_period / dt))
@@ -141,17 +108,34 @@ class SkillState(smach.State):
         for _ in range(int(np.ceil(self.duration / (sub * dt)))):
             nxt = runner.step(sub * dt)
             for j in range(1, sub + 1):
+                if self.preempt_requested():
+                    return self._stop()
                 u = j / sub
                 q = quaternion + u * (_same_hemisphere(nxt[1], quaternion) - quaternion)
-                yield (Pose(position + u * (nxt[0] - position), q),
-                       Twist(velocity + u * (nxt[2] - velocity), angular_velocity + u * (nxt[3] - angular_velocity)))
+                robot.command_pose(
+                    Pose(position + u * (nxt[0] - position), q),
+                    Twist(velocity + u * (nxt[2] - velocity), angular_velocity + u * (nxt[3] - angular_velocity)),
+                )
+                robot.step()
             position, quaternion, velocity, angular_velocity = nxt
         # A DMP sent to a goal other than its demonstration's is still a little short
         # of it at ``duration``: close the gap smoothly instead of jumping to the goal.
         steps = int(np.ceil(self.converge_time / dt))
         blend = minimum_jerk(np.arange(1, steps + 1) / steps)
-        for u, q in zip(blend, slerp(quaternion, goal.orientation, blend)):
-            yield Pose(position + u * (goal.position - position), q), None
+        quats = slerp(quaternion, goal.orientation, blend)
+        for u, q in zip(blend, quats):
+            if self.preempt_requested():
+                return self._stop()
+            robot.command_pose(Pose(position + u * (goal.position - position), q))
+            robot.step()
+        robot.command_pose(goal)
+        for _ in range(int(np.ceil(self.settle_time / dt))):
+            if self.preempt_requested():
+                return self._stop()
+            if self._at(goal):
+                return SUCCEEDED
+            robot.step()
+        return SUCCEEDED if self._at(goal) else FAILED
 
     def _at(self, goal: Pose) -> bool:
         pose = self.robot.read().pose
