@@ -214,7 +214,9 @@ def test_many_streams_at_100hz_lose_nothing(buffers, redis_url, config):
     stats = writer.stats()
     assert (stats.appended, stats.written, stats.pending, stats.dropped) \
         == (n * n_streams, n * n_streams, 0, 0)
-    assert backlog < 10 * n_streams, backlog  # the flusher keeps up: < 0.1 s queued
+    # the flusher keeps up: < 0.25 s queued at any time (one that fell behind would have
+    # most of the 2 s queued; 0.1 s was exceeded once on a busy 2-core CI machine: 0.13 s)
+    assert backlog < 25 * n_streams, backlog
     assert drain < 1.0, drain
     reader = buffers()
     for i, name in enumerate(names):

@@ -420,9 +420,10 @@ def test_the_node_refuses_bad_parameters(ros_master):
 
 @pytest.mark.parametrize("publish_clock", [False, True])
 def test_a_hiccup_is_caught_up_in_wall_time_only(ros_node, sim_module, publish_clock):
-    """A period 50 ms late (5 periods at 1 x real time): with wall-clock stamps the loop
-    catches up with back-to-back periods (the mean rate holds); under /clock it goes on at
-    its pace: back-to-back frames would be too fast for the task to answer each one."""
+    """A period 80 ms late (8 periods at 1 x real time, under MAX_LAG): with wall-clock
+    stamps the loop catches up with back-to-back periods (the mean rate holds); under
+    /clock it goes on at its pace: back-to-back frames would be too fast for the task to
+    answer each one."""
     settings = sim_module.SimNodeSettings(rate_factor=1.0, seed=1, publish_clock=publish_clock)
     node = sim_module.SimNode(settings, namespace=f"/sim_test_{os.getpid()}_{next(_namespaces)}")
     starts: list[float] = []
@@ -431,7 +432,7 @@ def test_a_hiccup_is_caught_up_in_wall_time_only(ros_node, sim_module, publish_c
     def timed_step():
         starts.append(time.monotonic())
         if len(starts) == 20:
-            time.sleep(0.05)
+            time.sleep(0.08)
         return step_once()
 
     node.step_once = timed_step
@@ -441,10 +442,10 @@ def test_a_hiccup_is_caught_up_in_wall_time_only(ros_node, sim_module, publish_c
         node.stop()
     finally:
         node.close()
-    gaps = np.diff(starts[20:35])
-    back_to_back = int(np.sum(gaps < 0.3 * node.robot.control_period))
-    if publish_clock:
-        assert back_to_back == 0, gaps
+    period = node.robot.control_period
+    eight = starts[28] - starts[20]  # the 8 periods after the late one
+    if publish_clock:  # at its pace
+        assert eight > 0.9 * 8 * period, np.diff(starts)
         assert node.stats.resyncs >= 1
-    else:
-        assert back_to_back >= 3, gaps
+    else:  # the 8 periods it was behind, caught up (a period's step takes a few ms)
+        assert eight < 0.75 * 8 * period, np.diff(starts)
