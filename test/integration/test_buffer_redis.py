@@ -349,7 +349,9 @@ def test_an_idle_stream_is_restored_after_redis_restarts_empty(buffers, private_
     server.kill()
     server.start()  # empty, and the writer appends nothing more
     check_window(buffers(url=server.url).window("s", *whole(100), timeout=5.0), 0, range(100))
-    assert writer.stats().replayed == 100
+    # readable once the replay's batch is written; counted just after (a race CI saw)
+    wait_for(lambda: writer.stats().replayed == 100 and writer.stats().pending == 0, 5.0,
+             "the replay counted")
 
 
 def test_private_server_listens_only_locally(tmp_path):
