@@ -271,7 +271,7 @@ class SkillMonitorState(smach.State):
         keep = int(math.ceil((live.before + live.after) / live.robot.control_period)) + 2
         times: deque[float] = deque(maxlen=keep)
         values: deque[np.ndarray] = deque(maxlen=keep)
-        waited, last = 0.0, math.nan
+        waited, last, first = 0.0, math.nan, math.nan
         while True:
             try:
                 frame = frames.get(timeout=0.05)
@@ -292,13 +292,16 @@ class SkillMonitorState(smach.State):
             times.append(frame.time)
             values.append(x.copy())
             last = frame.time
+            if math.isnan(first):
+                first = last
             fired = tuple(n for n in watched if step.flags.get(n))
             if fired:
                 if self.motion is not None:
                     self.motion.request_preempt()   # before the ack: the motion sees it next
                 frames.ack()
                 live.robot.unsubscribe(frames)
-                return self._anomaly(ud, times, values, frame.time, fired, at_end=False)
+                return self._anomaly(ud, times, values, frame.time, fired, at_end=False,
+                                     started=first)
             frames.ack()
         live.robot.unsubscribe(frames)
         ended = monitor.finish()
@@ -306,10 +309,12 @@ class SkillMonitorState(smach.State):
         if getattr(self.motion, "outcome", None) == FAILED and live.settings.failure_is_anomaly:
             fired = (*fired, GOAL_NOT_REACHED)
         if fired and math.isfinite(last):
-            return self._anomaly(ud, times, values, last, fired, at_end=True)
+            return self._anomaly(ud, times, values, last, fired, at_end=True, started=first)
         return NOMINAL
 
-    def _anomaly(self, ud, times, values, t, fired, at_end) -> str:
+    def _anomaly(self, ud, times, values, t, fired, at_end, started) -> str:
+        """Hold, sense the window after the flag, diagnose; ``started``: the time of the
+        skill's first sample (for the log)."""
         live, robot = self.live, self.live.robot
         if not self.motion_done.wait(timeout=max(1.0, 10 * robot.control_period)):
             raise RuntimeError(f"skill {self.skill}: the motion did not stop after the flag")
@@ -328,7 +333,7 @@ class SkillMonitorState(smach.State):
         label, probability, probabilities = live.diagnose(np.array(times), np.array(values), t)
         ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
         LOG.info("skill %s: anomaly at t=%.3f, %.2f s into it%s (%s)%s", self.skill, t,
-                 t - times[0] if times else 0.0, ", at its end" if at_end else "",
+                 t - started, ", at its end" if at_end else "",
                  ", ".join(fired), f": {label} p={probability:.2f}" if label else "")
         return ANOMALY
 
