@@ -113,7 +113,7 @@ def record_dataset(root: Path, driver) -> dict:
 
 @pytest.fixture(scope="module")
 def trained(tmp_path_factory):
-    """(models dir, dataset dir, seconds): recorded and trained with the CLI."""
+    """(models dir, dataset dir): recorded and trained with the CLI."""
     root = tmp_path_factory.mktemp("introspection_nodes")
     report = record_and_train(root, lambda path: record_dataset(path, _driver()), TRAIN_ARGS,
                               MIN_WINDOWS)
