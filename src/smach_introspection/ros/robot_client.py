@@ -222,7 +222,7 @@ class RosRobot(Robot):
             newest = self._frame.time if self._frame is not None else 0.0
             stamp = 0.0 if at_once else max(self._returned, newest)
         msg = SkillTag(skill=tag)
-        msg.header.stamp = conv.to_time(max(stamp, 0.0))
+        msg.header.stamp = conv.to_time(stamp)
         self._skill_pub.publish(msg)
 
     def _flush_loop(self) -> None:
