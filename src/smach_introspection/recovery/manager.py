@@ -52,7 +52,7 @@ from smach_introspection.dmp import CartesianDMP
 from smach_introspection.dmp.interpolation import minimum_jerk, slerp
 from smach_introspection.dmp.quaternion import quat_angle, quat_conjugate, quat_identity, quat_multiply
 from smach_introspection.introspection.introspector import SkillIntrospector
-from smach_introspection.robot import Pose, SensorFrame
+from smach_introspection.robot import Pose, SensorFrame, motion_start
 from smach_introspection.skills import SkillState
 from smach_introspection.skills.skill_state import FAILED
 from smach_introspection.skills.introspective import (
@@ -408,7 +408,7 @@ class RecoveryManager:
         if start is None:
             return
         robot = self.live.robot
-        pose, here = start.pose, robot.read().pose
+        pose, here = start.pose, motion_start(robot)
         if start.gripper_width > robot.read().gripper_width + GRIPPER_SLACK:
             robot.open_gripper()
         distance = float(np.linalg.norm(pose.position - here.position))
@@ -432,7 +432,7 @@ class RecoveryManager:
     # -- human interaction ------------------------------------------------------------
     def _teach(self, ud: Any, behaviour: str, label: str) -> str:
         skill = self.skills[behaviour]
-        start, goal = self.live.robot.read().pose, skill.goal(ud)
+        start, goal = motion_start(self.live.robot), skill.goal(ud)
         times, positions, quaternions = self.teacher.demonstrate(behaviour, label, start, goal)
         dmp = CartesianDMP().fit(times, positions, quaternions)
         name = _unique(f"{skill.name}_{label}", {t.name for t in self.taught.values()})

@@ -124,6 +124,12 @@ class Robot(abc.ABC):
     def set_active_skill(self, skill: str) -> None:
         """Tag the following sensor frames with ``skill`` ("" for none)."""
 
+    @property
+    def setpoint(self) -> Pose | None:
+        """The end-effector pose the controller is holding or tracking, if the arm says
+        (None: it does not)."""
+        return None
+
 
 class RobotWrapper(Robot):
     """A Robot that forwards everything to the robot it wraps (``inner``); subclasses
@@ -156,3 +162,28 @@ class RobotWrapper(Robot):
 
     def set_active_skill(self, skill: str) -> None:
         self.inner.set_active_skill(skill)
+
+    @property
+    def setpoint(self) -> Pose | None:
+        return self.inner.setpoint
+
+
+#: How far (m, rad) the arm may be from its set-point for a new motion to start there.
+AT_SETPOINT = (0.005, 0.05)
+
+
+def motion_start(robot: Robot) -> Pose:
+    """Where a new motion starts: the controller's set-point while the arm is at it,
+    else the measured pose. Starting from the measured pose commands its noise and
+    the controller's small offset as a step, one jolt at the start of every motion;
+    starting from a set-point the arm has left (a person moved it, it was blocked)
+    would pull it back there first."""
+    measured = robot.read().pose
+    setpoint = robot.setpoint
+    if setpoint is None:
+        return measured
+    cos_half = min(1.0, abs(float(np.dot(setpoint.orientation, measured.orientation))))
+    if (float(np.linalg.norm(setpoint.position - measured.position)) < AT_SETPOINT[0]
+            and 2.0 * float(np.arccos(cos_half)) < AT_SETPOINT[1]):
+        return setpoint
+    return measured

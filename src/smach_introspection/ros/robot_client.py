@@ -190,6 +190,11 @@ class RosRobot(Robot):
         self._stamped = None
         self._last_pose, self._commanded = pose, time.monotonic()
 
+    @property
+    def setpoint(self) -> Pose | None:
+        """The last pose this client commanded (None before the first)."""
+        return self._last_pose
+
     def hold(self) -> None:
         """Stop where the last set-point was (the arm is there, or one period short of
         it: stopping within a period); without one, at the measured pose. Not at the

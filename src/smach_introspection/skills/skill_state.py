@@ -17,7 +17,7 @@ import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
 from smach_introspection.dmp.interpolation import minimum_jerk, slerp
 from smach_introspection.dmp.quaternion import quat_angle
-from smach_introspection.robot import Pose, Robot, Twist
+from smach_introspection.robot import Pose, Robot, Twist, motion_start
 
 GoalFn = Callable[[Any], Pose]
 GripperAction = Literal["open", "close"]
@@ -97,7 +97,7 @@ class SkillState(smach.State):
 
     def _move(self, goal: Pose) -> str:
         robot = self.robot
-        start = robot.read().pose
+        start = motion_start(robot)
         runner = self.dmp.runner(start.position, start.orientation, goal.position, goal.orientation, self.duration)
         dt = robot.control_period
         # The DMP is integrated every ``dmp_period`` and the set-points between two of

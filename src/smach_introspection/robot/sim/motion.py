@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..interface import Pose, Robot, SensorFrame, Twist
+from ..interface import Pose, Robot, SensorFrame, Twist, motion_start
 from .transforms import axis_angle_matrix, matrix_to_quat, quat_to_matrix, rotation_vector
 
 
@@ -24,11 +24,9 @@ def move_linear(robot: Robot, target: Pose, duration: float, start: Pose | None 
                 frames: list[SensorFrame] | None = None) -> list[SensorFrame]:
     """Stream a straight line (position) and a constant-axis rotation from ``start`` to
     ``target`` over ``duration`` s, minimum-jerk timed, with the matching twist as
-    feed-forward. Returns the frames. ``start`` defaults to the robot's current set-point
-    where it has one (``SimRobot.setpoint``: no sensor noise fed into the command), else
-    the last measured pose."""
+    feed-forward. Returns the frames. ``start`` defaults to ``motion_start(robot)``."""
     if start is None:
-        start = getattr(robot, "setpoint", None) or robot.read().pose
+        start = motion_start(robot)
     frames = [] if frames is None else frames
     steps = max(1, int(round(duration / robot.control_period)))
     r0 = quat_to_matrix(start.orientation)
@@ -83,7 +81,7 @@ def pick_and_place(robot: Robot, grasp: Pose, place: Pose, *, approach: float = 
 
     def go(target: Pose, name: str) -> None:
         log.mark(name)
-        start = getattr(robot, "setpoint", None) or robot.read().pose
+        start = motion_start(robot)
         distance = float(np.linalg.norm(target.position - start.position))
         move_linear(robot, target, max(0.6, distance / speed), frames=frames)
 
