@@ -98,6 +98,10 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
             self.before, self.last = self.last, pose
             self.inner.command_pose(pose)
 
+        @property
+        def setpoint(self):
+            return self.last  # the client's: the last pose it sent
+
         def hold(self):
             self.before = None  # the client's hold drops the continuation
             self.inner.command_pose(self.last if self.last is not None else self.inner.read().pose)
@@ -149,12 +153,12 @@ def interrupt_and_return(robot, home, rng, pause: float = 0.5, after: float = 0.
     re-entered REACH must be in the training data (without it, the models flagged
     every re-entered REACH 0.25-0.6 s in)."""
     from smach_introspection.dmp.interpolation import minimum_jerk
-    from smach_introspection.robot import Pose
+    from smach_introspection.robot import Pose, motion_start
     from smach_introspection.tasks import reach_back
 
     period = robot.control_period
     offset = np.asarray(reach_back.REACH_OFFSET, float)
-    start = robot.read().pose
+    start = motion_start(robot)
     for k in range(1, int(rng.uniform(0.3, 1.2) / period) + 1):
         u = float(minimum_jerk(np.array([k * period / reach_back.DURATION]))[0])
         robot.command_pose(Pose(start.position + u * offset, start.orientation))
@@ -162,7 +166,7 @@ def interrupt_and_return(robot, home, rng, pause: float = 0.5, after: float = 0.
     robot.hold()
     for _ in range(int(round((after + pause) / period))):
         robot.step()
-    here = robot.read().pose.position
+    here = motion_start(robot).position
     distance = float(np.linalg.norm(home.position - here))
     steps = max(1, int(np.ceil(max(0.5, distance / return_speed) / period)))
     u = minimum_jerk(np.arange(1, steps + 1) / steps)
