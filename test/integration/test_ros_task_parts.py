@@ -46,7 +46,8 @@ def test_robot_client_reports_a_stale_topic(ros_node):
 def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
     """A set-point after step() is stamped for the period of the returned frame and
     continued at its velocity for EXTRAPOLATE periods; hold() is stamped 0 (at once,
-    the continuation dropped). Frames come from this test on a 10 ms grid of stamps."""
+    the continuation dropped); ``setpoint`` is the last pose sent (where a motion
+    starts). Frames come from this test on a 10 ms grid of stamps."""
     from geometry_msgs.msg import PoseStamped
     from smach_introspection.msg import MultimodalSample, SkillTag
     from smach_introspection.robot import Pose
@@ -82,6 +83,7 @@ def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
         home = template.pose
         step = np.array([0.002, 0.0, 0.0])
         assert frame_at(0).time == pytest.approx(t0)
+        assert robot.setpoint is None     # nothing commanded: a motion starts where it is
         robot.command_pose(Pose(home.position, home.orientation))  # the first: nothing to go on
         wait_for(lambda: len(commands) == 1, 5.0, "the first set-point")
         assert commands[0].header.stamp.to_sec() == pytest.approx(t0)
@@ -98,6 +100,7 @@ def test_robot_client_stamps_set_points_and_their_continuation(ros_node):
                               for m in commands[1:]])
         np.testing.assert_allclose(positions, home.position + np.outer(np.arange(1, n + 2), step),
                                    atol=1e-9)
+        np.testing.assert_array_equal(robot.setpoint.position, home.position + step)
         robot.hold()
         wait_for(lambda: len(commands) == 3 + n, 5.0, "the hold")
         assert commands[-1].header.stamp.to_sec() == 0.0
