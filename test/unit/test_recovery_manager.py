@@ -265,3 +265,40 @@ def test_before_asking_again_it_tries_what_was_taught_there_for_another_label(mo
     assert [(e.label, e.action) for e in again.events] == [
         ("push_z", "asked"), ("push_z", "reversed"), ("push_z", "taught")], again.events
     assert teacher.demonstrations == 1
+
+
+
+class StartTeacher(Teacher):
+    """Notes where the demonstration starts, and where the arm was held until then."""
+
+    def __init__(self, held):
+        super().__init__()
+        self.held = held
+
+    def demonstrate(self, behaviour, label, start, goal):
+        self.start, self.held_before = start.position.copy(), list(self.held)
+        return super().demonstrate(behaviour, label, start, goal)
+
+
+@pytest.mark.parametrize("back_off", [0.0, 0.02])
+def test_before_a_demonstration_the_arm_backs_off_what_it_hit(models, back_off):
+    """``back_off`` m back towards where the behaviour started: away from the wall the
+    flag left it pressed against, the same way each time."""
+    machine, live, tap = task(models, wall)
+    arm, held = tap.inner, []
+    hold = arm.hold
+    arm.hold = lambda: (held.append(arm.pose.position.copy()), hold())
+    teacher = StartTeacher(held)
+    RecoveryManager(machine, live, teacher, RecoveryConfig(back_off=back_off)).install()
+    reach_start = arm.read().pose.position.copy()
+    assert machine.execute() == "done" and teacher.demonstrations == 1
+    np.testing.assert_allclose(teacher.start, teacher.held_before[-1])   # held there
+    if back_off == 0.0:
+        assert wall(0.0, teacher.start)[2] > 0       # where the flag stopped it: at the wall
+    else:
+        flagged = teacher.held_before[-2]
+        assert wall(0.0, flagged)[2] > 0
+        moved = teacher.start - flagged
+        towards = (reach_start - flagged) / np.linalg.norm(reach_start - flagged)
+        assert float(moved @ towards) == pytest.approx(back_off, rel=1e-6)
+        assert np.linalg.norm(moved) == pytest.approx(back_off, rel=1e-6)

@@ -105,6 +105,10 @@ class RecoveryConfig:
     - ``pause``: s the arm holds before it re-enters a behaviour, for the cause of an
       accidental anomaly (a person who steps back, a tool taken away) to go;
     - ``return_speed``: m/s of the move back to the start of the re-entered behaviour;
+    - ``back_off``: m the arm moves back towards where the interrupted behaviour started
+      before a taught recovery or a demonstration (0: not at all). Held where the flag
+      stopped it, the arm may still press on what it hit, harder or softer each time:
+      the recovery then starts clear of it, the same way every time;
     - ``max_reverse_attempts``: reverse executions of one (label, behaviour) before it
       counts as persistent and the human is asked for a demonstration (book 6.6);
     - ``max_recoveries``: recoveries per episode (the run, or since the last
@@ -130,6 +134,7 @@ class RecoveryConfig:
     min_counts: int = 3
     pause: float = 1.0
     return_speed: float = 0.15
+    back_off: float = 0.02
     max_reverse_attempts: int = 2
     max_recoveries: int = 10
     episode_start: tuple[str, ...] = ()
@@ -150,7 +155,7 @@ class RecoveryConfig:
         if self.watch_after > self.taught_runs:
             raise ValueError(f"watch_after ({self.watch_after}) must be <= taught_runs "
                              f"({self.taught_runs})")
-        for name in ("alpha", "pause", "return_speed", "noise", "taught_settle",
+        for name in ("alpha", "pause", "return_speed", "back_off", "noise", "taught_settle",
                      "taught_probability"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value >= 0 and value == value):
@@ -343,11 +348,13 @@ class RecoveryManager:
             known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour:
                 self._tried.add(known.state)
+                self._back_off(base)
                 return self._event(t, behaviour, label, "taught", known.state)
             if self.human.needs_demonstration(label, base):
                 # before asking the human again, what was taught here for another label
                 untried = [x for (_, b), x in self.taught.items()
                            if b == base and x.state not in self._tried and x.state != behaviour]
+                self._back_off(base)
                 if untried:
                     self._tried.add(untried[0].state)
                     return self._event(t, behaviour, label, "taught", untried[0].state,
@@ -399,6 +406,26 @@ class RecoveryManager:
         robot.hold()
         for _ in range(int(round(self.config.pause / robot.control_period))):
             robot.step()
+
+    def _back_off(self, behaviour: str) -> None:
+        """Move ``back_off`` m (at most the way there) back towards where ``behaviour``
+        started in this episode, in at least 0.3 s, and hold."""
+        start = self.starts.get(behaviour)
+        if start is None or self.config.back_off <= 0:
+            return
+        robot = self.live.robot
+        here = motion_start(robot)
+        way = start.pose.position - here.position
+        distance = float(np.linalg.norm(way))
+        if distance < 1e-3:
+            return
+        target = here.position + way * min(1.0, self.config.back_off / distance)
+        steps = max(1, int(np.ceil(max(0.3, self.config.back_off / self.config.return_speed)
+                                   / robot.control_period)))
+        for u in minimum_jerk(np.arange(1, steps + 1) / steps):
+            robot.command_pose(Pose(here.position + u * (target - here.position), here.orientation))
+            robot.step()
+        robot.hold()
 
     def _return_to(self, start: SensorFrame | None) -> None:
         """Reverse execution proper: move back to where the re-entered behaviour started
