@@ -73,7 +73,7 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
     state alone) in a fresh cell, home measured as the runner does. Returns
     ({skill: [(times, raw) per execution]}, [(label, onset)]). Two in a row: the live
     task runs REACH after BACK and after a recovery's move back too, where the arm
-    rests a little differently than at the start (a small jolt as a skill starts)."""
+    rests a little differently than at the start."""
     from smach_introspection.features.raw import frame_vector
     from smach_introspection.robot import RobotWrapper
     from smach_introspection.robot.extrapolation import extrapolate_pose
