@@ -186,6 +186,9 @@ def _evaluate_recovery(args) -> int:
               "completed without another demonstration %.3f" % (
                   summary["runs_after_demonstration"], summary["unaided_after_demonstration_rate"],
                   summary["no_demonstration_after_demonstration_rate"]))
+    if summary["obstacle_unaided_after_demonstration_rate"] is not None:
+        print("  completed with no human request after a contact with the raised lid: %.3f"
+              % summary["obstacle_unaided_after_demonstration_rate"])
     for label, counts in summary["recoveries"].items():
         print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
     for row in summary["reverse_distribution"]:

@@ -45,3 +45,28 @@ def test_without_a_demonstration_there_is_no_after():
                         RecoveryRunConfig(Path("m"), Path("s"), runs=2), 1.0)
     assert summary["unaided_after_demonstration_rate"] is None
     assert summary["unaided_rate_after_learning"] == 1.0 and summary["runs_after_learning"] == 2
+
+
+def test_the_obstacle_rate_counts_only_the_questions_after_a_contact_with_it():
+    """A run passes the raised lid alone when no request followed a contact with it
+    within CONTACT_WINDOW; a question after another anomaly does not count."""
+    def contact_run(i, events, contacts, completed=True):
+        r = run(i, completed, [(label, action, True) for label, action, _ in events])
+        for e, (_, _, t) in zip(r.recoveries, events):
+            e["time"] = t
+        r.injected = [{"label": "wall_collision", "time": t, "skill": "pre_place"} for t in contacts]
+        return r
+
+    results = [
+        contact_run(0, [("wall_collision", "demonstrated", 10.2)], [10.0]),
+        contact_run(1, [("wall_collision", "taught", 10.2), ("tool_collision", "asked", 30.2)], [10.0]),
+        contact_run(2, [("tool_collision", "asked", 10.3)], [10.0]),      # the lid, named a tool
+        contact_run(3, [("wall_collision", "taught", 10.2)], [10.0], completed=False),
+        contact_run(4, [("human_collision", "asked", 10.2)], [9.6]),     # 0.6 s before: another
+    ]
+    persistent = RecoveryRunConfig(Path("m"), Path("s"), runs=5, anomalies=("wall_collision",))
+    summary = summarise(results, None, persistent, 1.0)
+    assert summary["obstacle_unaided_after_demonstration_rate"] == pytest.approx(2 / 4)
+    assert summary["unaided_after_demonstration_rate"] == pytest.approx(0.0)
+    accidental = summarise(results, None, RecoveryRunConfig(Path("m"), Path("s"), runs=5), 1.0)
+    assert accidental["obstacle_unaided_after_demonstration_rate"] is None

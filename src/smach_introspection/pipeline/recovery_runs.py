@@ -32,6 +32,10 @@ LOG = logging.getLogger(__name__)
 PERSISTENT = "wall_collision"
 #: the detectors that flag in the live container: the best of ``evaluate detection``
 LIVE_DETECTORS = ("gradient", "level.gradient", "level.end_state")
+#: s before a recovery decision in which a contact with the persistent obstacle makes
+#: it a recovery from that obstacle (the flag comes within a period of the contact, the
+#: decision after the diagnosis window of 0.2 s)
+CONTACT_WINDOW = 0.5
 
 
 @dataclass(frozen=True)
@@ -170,6 +174,10 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
     # another anomaly)
     untaught = [r.completed and not any(e["action"] == "demonstrated" for e in r.recoveries)
                 for r in later]
+    # ... completed, with every recovery from a contact with the persistent obstacle
+    # made without the human (the questions after other anomalies are not about it)
+    passed = [r.completed and not any(_asked(e) and _at_obstacle(e, r) for e in r.recoveries)
+              for r in later]
     attempted, succeeded = Counter(), Counter()
     for r in results:
         for e in r.recoveries:
@@ -188,6 +196,8 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
         "unaided_after_demonstration_rate": float(np.mean(following)) if following else None,
         "runs_after_demonstration": len(following),
         "no_demonstration_after_demonstration_rate": float(np.mean(untaught)) if untaught else None,
+        "obstacle_unaided_after_demonstration_rate":
+            float(np.mean(passed)) if passed and PERSISTENT in config.anomalies else None,
         "runs": len(results),
         "recoveries": {label: {"attempted": attempted[label], "succeeded": succeeded[label]}
                        for label in sorted(attempted)},
@@ -197,6 +207,17 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
         "elapsed_s": round(elapsed, 1),
         "per_run": [asdict(r) for r in results],
     }
+
+
+def _asked(event: dict[str, Any]) -> bool:
+    return event["action"] in ("asked", "demonstrated")
+
+
+def _at_obstacle(event: dict[str, Any], run: RunResult) -> bool:
+    """A recovery from a contact with the persistent obstacle: one came in the
+    ``CONTACT_WINDOW`` before the decision."""
+    return any(a["label"] == PERSISTENT and event["time"] - CONTACT_WINDOW <= a["time"] <= event["time"]
+               for a in run.injected)
 
 
 def save_summary(summary: dict[str, Any], path: str | Path) -> Path:
