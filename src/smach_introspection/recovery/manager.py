@@ -413,19 +413,13 @@ class RecoveryManager:
         start = self.starts.get(behaviour)
         if start is None or self.config.back_off <= 0:
             return
-        robot = self.live.robot
-        here = motion_start(robot)
+        here = motion_start(self.live.robot)
         way = start.pose.position - here.position
         distance = float(np.linalg.norm(way))
         if distance < 1e-3:
             return
         target = here.position + way * min(1.0, self.config.back_off / distance)
-        steps = max(1, int(np.ceil(max(0.3, self.config.back_off / self.config.return_speed)
-                                   / robot.control_period)))
-        for u in minimum_jerk(np.arange(1, steps + 1) / steps):
-            robot.command_pose(Pose(here.position + u * (target - here.position), here.orientation))
-            robot.step()
-        robot.hold()
+        self._glide(here, Pose(target, here.orientation), shortest=0.3)
 
     def _return_to(self, start: SensorFrame | None) -> None:
         """Reverse execution proper: move back to where the re-entered behaviour started
@@ -435,16 +429,21 @@ class RecoveryManager:
         if start is None:
             return
         robot = self.live.robot
-        pose, here = start.pose, motion_start(robot)
         if start.gripper_width > robot.read().gripper_width + GRIPPER_SLACK:
             robot.open_gripper()
-        distance = float(np.linalg.norm(pose.position - here.position))
-        steps = max(1, int(np.ceil(max(0.5, distance / self.config.return_speed)
+        self._glide(motion_start(robot), start.pose, shortest=0.5)
+
+    def _glide(self, here: Pose, to: Pose, shortest: float) -> None:
+        """A minimum-jerk line from ``here`` to ``to`` at ``return_speed`` (at least
+        ``shortest`` s), then hold."""
+        robot = self.live.robot
+        distance = float(np.linalg.norm(to.position - here.position))
+        steps = max(1, int(np.ceil(max(shortest, distance / self.config.return_speed)
                                    / robot.control_period)))
         u = minimum_jerk(np.arange(1, steps + 1) / steps)
-        quaternions = slerp(here.orientation, pose.orientation, u)
+        quaternions = slerp(here.orientation, to.orientation, u)
         for k in range(steps):
-            robot.command_pose(Pose(here.position + u[k] * (pose.position - here.position),
+            robot.command_pose(Pose(here.position + u[k] * (to.position - here.position),
                                     quaternions[k]))
             robot.step()
         robot.hold()
