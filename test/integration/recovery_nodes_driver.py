@@ -14,12 +14,13 @@ robot client) are in test_ros_task_parts.py.
 
 The recordings run on two processes (``RECORD_JOBS``), 43 s instead of 78 s.
 
-About 2.5 min. Since skills start from the set-point (``robot.interface.motion_start``)
-it passed 6 of 6 runs on a 2-core machine, and it is part of ``make test``. Before, 5
-of 11 (after the sim node's fix below): the gradient detector flagged a nominal
-``reach``, most often one re-entered after a reverse execution, where the live arm
-jolted (1-18 N in one period). A skill that started from the measured pose commanded
-that pose's noise as a step.
+Not collected by ``make test`` yet (run it by hand: ``python -m pytest
+test/integration/recovery_nodes_driver.py``; about 2.5 min, which would take the suite
+over its budget). Since skills start from the set-point (``robot.interface.motion_start``)
+it passed 6 of 6 runs on a 2-core machine; before, 5 of 11 (after the sim node's fix
+below): the gradient detector flagged a nominal ``reach``, most often one re-entered
+after a reverse execution, where the live arm jolted (1-18 N in one period). A skill that
+started from the measured pose commanded that pose's noise as a step.
 
 Found and fixed with ``RECOVERY_TEST_DUMP`` (test/rostest/recovery_nodes_test.py): the
 sim node compared stamps as floats, and a continuation stamped "frame time + a period"
@@ -187,7 +188,7 @@ def record_dataset(root: Path) -> dict:
     from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
-                                             source="test_recovery_nodes.py"))
+                                             source="recovery_nodes_driver.py"))
     jobs = [(100 + i, (), False, 3) for i in range(NOMINAL_RUNS)]
     rng = np.random.default_rng(0)   # the plans drawn here, in order: the same whatever the jobs
     labels = []
