@@ -17,8 +17,8 @@ The recordings run on two processes (``RECORD_JOBS``), 43 s instead of 78 s.
 Not collected by ``make test`` yet (run it by hand: ``python -m pytest
 test/integration/recovery_nodes_driver.py``; about 2.5 min, which would take the suite
 over its budget). Since skills start from the set-point (``robot.interface.motion_start``)
-it passed 6 of 6 runs on a 2-core machine; before, 5 of 11 (after the sim node's fix
-below): the gradient detector flagged a nominal ``reach``, most often one re-entered
+it passed 6 of 7 runs on a 2-core machine (the failure: the sim 217 steps late, a flag
+2.5 s after the push); before, 5 of 11 (after the sim node's fix below): the gradient detector flagged a nominal ``reach``, most often one re-entered
 after a reverse execution, where the live arm jolted (1-18 N in one period). A skill that
 started from the measured pose commanded that pose's noise as a step.
 
