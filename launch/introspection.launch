@@ -16,6 +16,7 @@
   <arg name="redis_url" default="" doc="use this Redis instead of starting a private redis-server" />
   <arg name="task_path" default="" doc="task path put into the anomaly events" />
   <arg name="classify_timeout" default="2.0" doc="s (wall) the classify service waits beyond the window's end" />
+  <arg name="lockstep" default="false" doc="the introspection node reports each sample done on robot_ns/step_done, for a sim in lockstep (sim.launch lockstep:=true)" />
 
   <group ns="introspection">
     <node pkg="smach_introspection" type="redis_node.py" name="redis" output="screen" required="true">
@@ -41,6 +42,7 @@
     <node pkg="smach_introspection" type="introspection_node.py" name="introspection" output="screen" required="true">
       <param name="models" value="$(arg models)" />
       <param name="task_path" value="$(arg task_path)" />
+      <param if="$(arg lockstep)" name="step_done_topic" value="$(arg robot_ns)/step_done" />
     </node>
 
     <node pkg="smach_introspection" type="diagnosis_node.py" name="diagnosis" output="screen" required="true">

@@ -4,7 +4,9 @@
        (see src/smach_introspection/ros/sim_node.py). Examples:
          roslaunch smach_introspection sim.launch
          roslaunch smach_introspection sim.launch use_sim_time:=true rate_factor:=5
-         roslaunch smach_introspection sim.launch seed:=3 gui:=true     (needs a display) -->
+         roslaunch smach_introspection sim.launch seed:=3 gui:=true     (needs a display)
+         roslaunch smach_introspection sim.launch use_sim_time:=true lockstep:=true rate_factor:=0
+           (as fast as the task and the monitors allow; introspection.launch lockstep:=true) -->
   <arg name="rate_factor" default="1.0" doc="simulated s per wall s: 1 real time, 2 twice as fast, 0 as fast as possible" />
   <arg name="seed" default="" doc="seed of the run (sensor noise, objects); empty: the config file's" />
   <arg name="gui" default="false" doc="open pybullet's window (needs a display)" />
@@ -12,6 +14,8 @@
   <arg name="publish_clock" default="$(arg use_sim_time)" doc="publish simulated time on /clock" />
   <arg name="config" default="$(find smach_introspection)/config/sim.yaml" doc="simulator settings" />
   <arg name="command_timeout" default="0.5" doc="s without a pose command before the arm holds" />
+  <arg name="lockstep" default="false" doc="wait for the clients' StepDone on /sim/step_done before each period (needs use_sim_time): a slow machine slows simulated time instead of making the task late" />
+  <arg name="lockstep_timeout" default="0.5" doc="wall s of a client's silence after which lockstep no longer waits for it" />
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />
 
@@ -22,5 +26,7 @@
     <param name="publish_clock" value="$(arg publish_clock)" />
     <param name="config" value="$(arg config)" />
     <param name="command_timeout" value="$(arg command_timeout)" />
+    <param name="lockstep" value="$(arg lockstep)" />
+    <param name="lockstep_timeout" value="$(arg lockstep_timeout)" type="double" />
   </node>
 </launch>

@@ -449,3 +449,52 @@ def test_a_hiccup_is_caught_up_in_wall_time_only(ros_node, sim_module, publish_c
         assert node.stats.resyncs >= 1
     else:  # the 8 periods it was behind, caught up (a period's step takes a few ms)
         assert eight < 0.75 * 8 * period, np.diff(starts)
+
+
+def test_in_lockstep_the_sim_waits_for_a_slow_client_and_not_for_an_idle_one(ros_node, sim_module):
+    """~lockstep at rate_factor 0 (as fast as possible): a task client (``RosRobot``) that
+    takes 20 ms per period gets every frame, and every one of its set-points is applied in
+    the period it is stamped for (no continuation used); once it stops stepping, the sim
+    runs on after ``lockstep_timeout`` (released, counted)."""
+    from smach_introspection.robot import Pose
+    from smach_introspection.ros.robot_client import RosRobot
+
+    settings = sim_module.SimNodeSettings(rate_factor=0.0, seed=2, publish_clock=True,
+                                          lockstep=True, lockstep_timeout=0.3)
+    ns = f"/sim_test_{os.getpid()}_{next(_namespaces)}"
+    node = sim_module.SimNode(settings, namespace=ns)
+    robot = RosRobot(ns)
+    try:
+        wait_for(lambda: robot._done_pub.get_num_connections() > 0, 10.0, "the sim on step_done")
+        node.start()
+        robot.wait_ready()
+        home = robot.read().pose
+        frames, steps = node.stats.frames, 30
+        for k in range(steps):
+            frame = robot.step()
+            target = home.position + np.array([0.0005 * (k + 1), 0.0, 0.0])
+            time.sleep(0.02)  # a slow task: 20 ms of thinking per 10 ms period
+            robot.command_pose(Pose(target, home.orientation))
+        robot.step()
+        # one frame per step (and the one the first step() waited for), none missed
+        assert node.stats.frames - frames <= steps + 3, node.stats
+        assert robot.missed_frames == 0
+        assert node.stats.lockstep_waits >= steps - 2, node.stats
+        assert node.stats.late_steps == 0 and node.stats.lockstep_releases == 0, node.stats
+        # the arm followed the set-points one period behind each: 14.5 mm commanded
+        assert frame.pose.position[0] - home.position[0] > 0.010
+        assert node.stats.superseded_pose_commands >= steps - 2  # continuations replaced in time
+        # the client stops stepping: the sim goes on without it after the timeout
+        idle_from = node.stats.frames
+        wait_for(lambda: node.stats.frames > idle_from + 200, 10.0, "the sim running on")
+        assert node.stats.lockstep_releases == 1, node.stats
+    finally:
+        robot.close()
+        node.close()
+
+
+def test_lockstep_needs_the_simulated_clock(sim_module):
+    with pytest.raises(ValueError, match="~lockstep needs ~publish_clock"):
+        sim_module.SimNodeSettings(lockstep=True)
+    with pytest.raises(ValueError, match="~lockstep_timeout"):
+        sim_module.SimNodeSettings(lockstep=True, publish_clock=True, lockstep_timeout=0)

@@ -17,6 +17,9 @@ Out:
                      loglik, the largest L_t, or gradient, the largest dL_t smoothed by
                      ``~identify_smoothing``), restarted at every execution, published
                      when it changes.
+    ~step_done_topic smach_introspection/StepDone  "" (none): after each sample, that it is
+                     done with it, for a sim node in lockstep (``/sim/step_done``): the
+                     simulator then waits for the monitors instead of running ahead of them.
 
 Executions. An execution is a run of samples with the same skill tag: when the tag
 changes, the new skill gets a fresh ``SkillMonitor`` (filter and detectors restarted,
@@ -50,7 +53,7 @@ import numpy as np
 import rospy
 from std_msgs.msg import Float64, String
 
-from smach_introspection.msg import AnomalyEvent, MultimodalSample
+from smach_introspection.msg import AnomalyEvent, MultimodalSample, StepDone
 from smach_introspection.ros.params import RosParams, run_node
 
 _WARN_PERIOD = 5.0
@@ -64,6 +67,7 @@ class IntrospectionSettings(RosParams):
     loglik_topic: str = "/introspection/loglik"
     threshold_topic: str = "/introspection/loglik_threshold"
     identified_topic: str = "/introspection/identified_skill"
+    step_done_topic: str = ""  # "": no StepDone (no sim in lockstep)
     task_path: str = ""
     identify: bool = True
     identify_method: str = "loglik"
@@ -74,7 +78,8 @@ class IntrospectionSettings(RosParams):
             raise ValueError("~models must name a models directory (smach-introspection train)")
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name.endswith("_topic") and (not isinstance(value, str) or not value):
+            optional = f.name == "step_done_topic"
+            if f.name.endswith("_topic") and (not isinstance(value, str) or not (value or optional)):
                 raise ValueError(f"~{f.name} must be a topic name, got {value!r}")
         if not isinstance(self.task_path, str):
             raise ValueError(f"~task_path must be a string, got {self.task_path!r}")
@@ -127,6 +132,9 @@ class IntrospectionNode:
         self._loglik_pub = rospy.Publisher(s.loglik_topic, Float64, queue_size=100)
         self._threshold_pub = rospy.Publisher(s.threshold_topic, Float64, queue_size=100)
         self._identified_pub = rospy.Publisher(s.identified_topic, String, queue_size=10, latch=True)
+        self._done_stamp = -1.0  # stamp of the last sample acknowledged
+        self._done_pub = (rospy.Publisher(s.step_done_topic, StepDone, queue_size=100, tcp_nodelay=True)
+                          if s.step_done_topic else None)
         self._subscriber = rospy.Subscriber(s.sample_topic, MultimodalSample, self._on_sample,
                                             queue_size=1000)
 
@@ -183,6 +191,13 @@ class IntrospectionNode:
     def _on_sample(self, msg: MultimodalSample) -> None:
         with self._lock:
             self.step(msg)
+        if self._done_pub is not None:  # after the events: they go out before the next frame
+            stamp = msg.header.stamp.to_sec()
+            interval = stamp - self._done_stamp if 0.0 < stamp - self._done_stamp < 1.0 else 0.0
+            self._done_stamp = stamp
+            done = StepDone(interval=interval)
+            done.header.stamp = msg.header.stamp
+            self._done_pub.publish(done)
 
     def step(self, msg: MultimodalSample) -> list[AnomalyEvent]:
         """Monitor one sample (call with the lock held or from one thread); returns the
@@ -240,8 +255,10 @@ class IntrospectionNode:
 
     def close(self) -> None:
         self._subscriber.unregister()
-        for pub in (self._anomaly_pub, self._loglik_pub, self._threshold_pub, self._identified_pub):
-            pub.unregister()
+        for pub in (self._anomaly_pub, self._loglik_pub, self._threshold_pub, self._identified_pub,
+                    self._done_pub):
+            if pub is not None:
+                pub.unregister()
 
 
 def main() -> int:

@@ -211,10 +211,12 @@ class RosMonitorState(SkillMonitorState):
         fired = tuple(dict.fromkeys(e.detector for e in events))
         robot.hold()
         if not at_end:
-            # hold on, still tagged: the diagnosis node's window after the flag is sensed
+            # hold on, still tagged: the diagnosis node's window after the flag is sensed,
+            # and one period more: the multimodal node's grid sample at the window's end
+            # may only be made (still tagged) from the frame after it
             robot.set_active_skill(self.skill)
             try:
-                while robot.now() < t + live.after:
+                while robot.now() < t + live.after + robot.control_period:
                     robot.step()
             finally:
                 robot.set_active_skill("")

@@ -28,6 +28,9 @@ the sim node (like an arm's driver) holds by itself when the stream goes quiet, 
 the joints it has, and the next command would then jump by the arm's tracking error.
 No frame for ``stale_after`` s of wall time: ``step()`` and ``read()`` raise
 :class:`StaleTopicError` naming the topic, instead of running a skill on an old pose.
+Each ``step()`` first publishes a ``StepDone`` on ``step_done`` (the frame it returned
+last, the set-points sent so far): a sim node in lockstep (``~lockstep``) waits for it
+before the next period; nobody else subscribes, and then it costs nothing.
 """
 from __future__ import annotations
 
@@ -38,7 +41,7 @@ from collections import deque
 import rospy
 from geometry_msgs.msg import PoseStamped
 
-from smach_introspection.msg import GripperCommand, MultimodalSample, SkillTag
+from smach_introspection.msg import GripperCommand, MultimodalSample, SkillTag, StepDone
 from smach_introspection.robot.extrapolation import extrapolate_pose
 from smach_introspection.robot.interface import Pose, Robot, SensorFrame, Twist
 from smach_introspection.ros import conversions as conv
@@ -81,6 +84,8 @@ class RosRobot(Robot):
         self._gripper_pub = rospy.Publisher(f"{ns}/command/gripper", GripperCommand, queue_size=10)
         self._skill_pub = rospy.Publisher(f"{ns}/command/skill_tag", SkillTag, queue_size=10,
                                           latch=True)
+        self._done_pub = rospy.Publisher(f"{ns}/step_done", StepDone, queue_size=10, tcp_nodelay=True)
+        self._poses_sent = 0  # pose messages published (StepDone.pose_commands)
         self._command_lock = threading.Lock()
         self._commanded = 0.0  # monotonic time of the last pose command
         self._stamped: tuple[float, Pose] | None = None  # the last set-point for a period
@@ -146,6 +151,7 @@ class RosRobot(Robot):
             while self._queue and self._queue[0].time <= self._returned + 1e-9:
                 self._queue.popleft()
         self._send_tag()  # a tag set since the last command: from the coming period
+        self._step_done()
         with self._cond:
             if not self._cond.wait_for(lambda: bool(self._queue) or rospy.is_shutdown(),
                                        self.stale_after):
@@ -158,6 +164,18 @@ class RosRobot(Robot):
             self._queue.clear()
             self._returned, self._stepped = frame.time, time.monotonic()
         return frame
+
+    def _step_done(self) -> None:
+        """Tell a sim in lockstep that this client is done with the frame it returned."""
+        if not self._done_pub.get_num_connections():
+            return
+        with self._cond:
+            frame = self._returned
+        with self._command_lock:
+            sent = self._poses_sent
+        msg = StepDone(pose_commands=sent)
+        msg.header.stamp = conv.to_time(max(frame, 0.0))
+        self._done_pub.publish(msg)
 
     # -- output ---------------------------------------------------------------------
     def command_pose(self, pose: Pose, twist: Twist | None = None) -> None:
@@ -181,6 +199,8 @@ class RosRobot(Robot):
             self._last_pose, self._commanded = pose, time.monotonic()
 
     def _publish(self, pose: Pose, stamp: float) -> None:
+        """Call with the command lock held."""
+        self._poses_sent += 1
         self._pose_pub.publish(conv.pose_stamped_msg(pose, conv.to_time(stamp), self.frame_id))
 
     def _send_now(self, pose: Pose) -> None:
@@ -244,7 +264,7 @@ class RosRobot(Robot):
 
     def close(self) -> None:
         self._closed.set()
-        for handle in (self._sub, self._pose_pub, self._gripper_pub, self._skill_pub):
+        for handle in (self._sub, self._pose_pub, self._gripper_pub, self._skill_pub, self._done_pub):
             handle.unregister()
 
 

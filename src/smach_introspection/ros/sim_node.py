@@ -34,6 +34,9 @@ Topics in:
     ~command/active_skill  std_msgs/String: tags the following frames ("" for none)
     ~command/skill_tag     smach_introspection/SkillTag: the same, from the period at its
                            ``header.stamp`` (0: at once), as pose set-points are applied
+    ~step_done             smach_introspection/StepDone, under ``~lockstep`` only: a client
+                           (the task's ``RosRobot``, the introspection node) is done with a
+                           frame; see Lockstep below
 Bad commands (NaN, no unit quaternion, another frame, unknown gripper command) are
 counted (``node.stats``) and skipped with a throttled warning; they never stop the node.
 
@@ -47,8 +50,18 @@ Services:
 Parameters: ``~rate_factor`` (1.0 = real time, 2.0 twice as fast, 0 = as fast as
 possible), ``~seed`` (default: the config file's), ``~config`` (a sim.yaml; default
 config/sim.yaml), ``~gui`` (false), ``~publish_clock`` (false), ``~command_timeout`` (0.5),
-``~frame_id`` (world) and ``~ft_frame_id`` (ft_sensor). Bad values: the node exits (2)
-with a fatal log naming the parameter.
+``~lockstep`` (false), ``~lockstep_timeout`` (0.5), ``~frame_id`` (world) and
+``~ft_frame_id`` (ft_sensor). Bad values: the node exits (2) with a fatal log naming the
+parameter.
+
+Lockstep (``~lockstep``, with ``~publish_clock`` and ``/use_sim_time``): before each
+control period the loop waits until every client that is stepping has published a
+``StepDone`` for the newest frame, and until the set-points it announces there have
+arrived (``ros/lockstep.py``). A loaded machine then slows simulated time down instead
+of making the task late for the arm's periods. A client silent for ``~lockstep_timeout``
+s of wall time (a task that waits for a person, say) no longer holds the loop until its
+next ``StepDone``. ``~rate_factor`` stays the upper bound of the pace (0: as fast as the
+slowest client).
 
 Threads: rospy's callbacks only hand commands and service requests over; the loop thread
 alone touches the simulator, applying them at the start of the next control period.
@@ -83,10 +96,11 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32, Float32MultiArray, String
 
-from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag
+from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag, StepDone
 from smach_introspection.robot.interface import Pose, SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, panda
 from smach_introspection.ros import conversions as conv
+from smach_introspection.ros.lockstep import LockstepGate
 from smach_introspection.ros.params import RosParams
 from smach_introspection.srv import (
     InjectAnomaly,
@@ -144,6 +158,8 @@ class SimNodeSettings(RosParams):
     gui: bool = False
     publish_clock: bool = False
     command_timeout: float = 0.5  # s of simulated time without a pose command -> hold
+    lockstep: bool = False  # wait for the clients' StepDone before each period
+    lockstep_timeout: float = 0.5  # wall s of a client's silence after which it holds nothing
     frame_id: str = "world"
     ft_frame_id: str = "ft_sensor"
 
@@ -153,6 +169,11 @@ class SimNodeSettings(RosParams):
         set_(self, "command_timeout", _as_float(self.command_timeout, "command_timeout", 0.0, True))
         set_(self, "gui", _as_bool(self.gui, "gui"))
         set_(self, "publish_clock", _as_bool(self.publish_clock, "publish_clock"))
+        set_(self, "lockstep", _as_bool(self.lockstep, "lockstep"))
+        set_(self, "lockstep_timeout", _as_float(self.lockstep_timeout, "lockstep_timeout", 0.0, True))
+        if self.lockstep and not self.publish_clock:
+            raise ValueError("~lockstep needs ~publish_clock (and /use_sim_time): in lockstep "
+                             "simulated time is not the wall clock")
         if self.seed in ("", None):
             set_(self, "seed", None)
         elif isinstance(self.seed, bool) or not isinstance(self.seed, (int, str)):
@@ -187,6 +208,8 @@ class SimNodeStats:
     superseded_pose_commands: int = 0  # due with a later-stamped one (a continuation replaced)
     dropped_pose_commands: int = 0  # the schedule was full
     stale_holds: int = 0
+    lockstep_waits: int = 0  # periods that waited for a client (under ~lockstep)
+    lockstep_releases: int = 0  # clients no longer waited for after ~lockstep_timeout of silence
     late_steps: int = 0
     resyncs: int = 0
     step_errors: int = 0  # the physics or an injected anomaly failed: a fresh episode
@@ -265,6 +288,8 @@ class SimNode:
         self.robot = SimRobot(self.config)
         self.joint_names = self._joint_names(self.robot)
         self._time_offset = 0.0  # published time = offset + robot.now() (resets keep it going)
+        self._published = -float("inf")  # stamp of the newest frame published
+        self._gate = LockstepGate(self.settings.lockstep_timeout) if self.settings.lockstep else None
         self._last_command_time: float | None = None  # simulated time of the last pose command
         self._holding = True
         self.skill = ""
@@ -299,6 +324,9 @@ class SimNode:
             rospy.Subscriber(ns + "command/active_skill", String, self._on_skill, queue_size=10),
             rospy.Subscriber(ns + "command/skill_tag", SkillTag, self._on_skill_tag, queue_size=10),
         ]
+        if self._gate is not None:
+            self._subscribers.append(rospy.Subscriber(ns + "step_done", StepDone, self._on_step_done,
+                                                      queue_size=100, tcp_nodelay=True))
         self._services = [
             rospy.Service(ns + "inject_anomaly", InjectAnomaly, self._handle_inject),
             rospy.Service(ns + "reset", ResetSim, self._handle_reset),
@@ -336,6 +364,8 @@ class SimNode:
                                    f"{self.stats.bad_pose_commands} so far")
             return
         stamp = msg.header.stamp.to_sec()
+        if self._gate is not None:
+            self._gate.pose_received(_caller(msg))
         with self._lock:
             if stamp == 0.0:
                 self._pending_pose, self._scheduled = pose, []
@@ -352,6 +382,13 @@ class SimNode:
                 return
             self._arrivals += 1
             heapq.heappush(self._scheduled, (_slot(stamp), self._arrivals, pose))
+
+    def _on_step_done(self, msg: StepDone) -> None:
+        client = _caller(msg)
+        if self._gate is not None:
+            if client not in self._gate.clients:
+                rospy.loginfo(f"sim: lockstep with {client}")
+            self._gate.done(client, msg.header.stamp.to_sec(), msg.pose_commands, msg.interval)
 
     def _on_gripper(self, msg: GripperCommand) -> None:
         try:
@@ -485,6 +522,7 @@ class SimNode:
     def _publish(self, frame: SensorFrame) -> None:
         self._count("frames")
         t = self._time_offset + frame.time
+        self._published = t
         if self._clock_pub is not None:
             stamp: Any = conv.to_time(t)
             self._clock_pub.publish(conv.clock_msg(stamp))  # first: stamps never lead /clock
@@ -502,7 +540,15 @@ class SimNode:
         self._running.set()
         try:
             deadline = time.monotonic()
-            while not (self._stop.is_set() or rospy.is_shutdown()):
+            stop = lambda: self._stop.is_set() or rospy.is_shutdown()  # noqa: E731
+            while not stop():
+                if self._gate is not None:
+                    waited = self._gate.wait(self._published, 0.5 * self.robot.control_period, stop)
+                    with self._lock:
+                        self.stats.lockstep_waits = self._gate.waits
+                        self.stats.lockstep_releases = self._gate.released
+                    if waited > 0:
+                        deadline = max(deadline, time.monotonic())  # waiting is no lateness
                 self.step_once()
                 if period == 0.0:
                     time.sleep(0)  # let rospy's threads in
@@ -711,6 +757,12 @@ class SimNode:
                           + (f" in {entry.skill!r}" if entry.skill else ""))
 
 
+def _caller(msg: Any) -> str:
+    """The node that published a received message."""
+    header = getattr(msg, "_connection_header", None) or {}
+    return str(header.get("callerid", ""))
+
+
 def _check_params(label: str, params: object) -> None:
     """Parameters are a mapping of names to numbers, booleans, strings or lists of
     numbers (all finite); a push's target is one the human can push."""
@@ -749,13 +801,16 @@ def main() -> int:
     node = SimNode(settings, config)
     rospy.loginfo(f"sim: seed {config.seed}, {1 / node.robot.control_period:.0f} Hz frames, "
                   f"rate_factor {settings.rate_factor:g}"
-                  + (", publishing /clock" if settings.publish_clock else ""))
+                  + (", publishing /clock" if settings.publish_clock else "")
+                  + (f", lockstep (timeout {settings.lockstep_timeout:g} s)" if settings.lockstep else ""))
     try:
         node.run()
     finally:
         s = node.stats
         rospy.loginfo(f"sim: {s.frames} frames; skipped {s.bad_pose_commands} pose and "
                       f"{s.bad_gripper_commands} gripper commands; {s.stale_holds} stale holds; "
-                      f"{s.late_steps} late steps, {s.resyncs} resyncs")
+                      f"{s.late_steps} late steps, {s.resyncs} resyncs"
+                      + (f"; lockstep: {s.lockstep_waits} periods waited, "
+                         f"{s.lockstep_releases} releases" if settings.lockstep else ""))
         node.close()
     return 0
