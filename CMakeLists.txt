@@ -45,6 +45,6 @@ if(CATKIN_ENABLE_TESTING)
   add_rostest(test/rostest/sim_topics.test)
   # Needs trained models in $SMACH_INTROSPECTION_TEST_MODELS (test_introspection_nodes.py trains them).
   add_rostest(test/rostest/introspection.test)
-  # Needs models in $SMACH_INTROSPECTION_RECOVERY_MODELS (recovery_nodes_driver.py trains them).
+  # Needs models in $SMACH_INTROSPECTION_RECOVERY_MODELS (test_recovery_nodes.py trains them).
   add_rostest(test/rostest/recovery.test)
 endif()

@@ -1,6 +1,6 @@
 """The ROS parts of the live recovery path, in this process on the session's master:
 the teacher's timeouts, the robot client's stale topic and its stamped set-points
-against a SimNode (the rostest of the whole path: recovery_nodes_driver.py)."""
+against a SimNode (the rostest of the whole path: test_recovery_nodes.py)."""
 from __future__ import annotations
 
 import os

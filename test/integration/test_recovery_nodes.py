@@ -14,13 +14,20 @@ robot client) are in test_ros_task_parts.py.
 
 The recordings run on two processes (``RECORD_JOBS``), 43 s instead of 78 s.
 
-Not collected by ``make test`` yet (run it by hand: ``python -m pytest
-test/integration/recovery_nodes_driver.py``; about 2.5 min, which would take the suite
-over its budget). Since skills start from the set-point (``robot.interface.motion_start``)
-it passed 6 of 7 runs on a 2-core machine (the failure: the sim 217 steps late, a flag
-2.5 s after the push); before, 5 of 11 (after the sim node's fix below): the gradient detector flagged a nominal ``reach``, most often one re-entered
-after a reverse execution, where the live arm jolted (1-18 N in one period). A skill that
-started from the measured pose commanded that pose's noise as a step.
+The sim runs in lockstep with the task's robot client and the introspection node
+(``~lockstep``, ros/lockstep.py): it waits for them before each period. Before, paced
+by the wall clock alone, it ran ahead of them on a loaded machine: the test was left
+out of ``make test`` after a fresh-clone CI run failed it with the sim 217 steps late
+and a flag 2.5 s after the push (6 of 7 runs passed). In lockstep it passed with six
+busy loops on the two cores. The monitor holds one period past the diagnosis window
+(ros/live.py): in lockstep the window's last grid sample, made from the frame after
+it, was otherwise tagged with the next skill (3 of 6 windows refused).
+
+Since skills start from the set-point (``robot.interface.motion_start``) a nominal
+``reach`` is no longer flagged for its start; before, 5 of 11 runs passed (after the
+sim node's fix below): the gradient detector flagged a nominal ``reach``, most often one
+re-entered after a reverse execution, where the live arm jolted (1-18 N in one period).
+A skill that started from the measured pose commanded that pose's noise as a step.
 
 Found and fixed with ``RECOVERY_TEST_DUMP`` (test/rostest/recovery_nodes_test.py): the
 sim node compared stamps as floats, and a continuation stamped "frame time + a period"
@@ -40,9 +47,9 @@ a continuation), the tag reaching the sim or the multimodal node in another peri
 than the first set-point (tags are stamped: ``SkillTag``), reach re-entered after a
 reverse execution missing from the training data (``interrupt_and_return``), and
 windows less than 0.5 s into a skill refused by the diagnosis node
-(``Classify.skill_start``). What is left is the task process's lateness itself on a
-loaded machine: its set-points for a period arrive after the arm used the continuation,
-and the step-indexed path then falls behind the stamps.
+(``Classify.skill_start``). What was left was the task process's lateness itself on
+a loaded machine (its set-points for a period arrived after the arm used the
+continuation), which lockstep removes.
 """
 from __future__ import annotations
 
@@ -188,7 +195,7 @@ def record_dataset(root: Path) -> dict:
     from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
-                                             source="recovery_nodes_driver.py"))
+                                             source="test_recovery_nodes.py"))
     jobs = [(100 + i, (), False, 3) for i in range(NOMINAL_RUNS)]
     rng = np.random.default_rng(0)   # the plans drawn here, in order: the same whatever the jobs
     labels = []
