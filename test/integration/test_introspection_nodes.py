@@ -443,6 +443,39 @@ def test_introspection_node_events_once_per_execution(ros_node, bundle, trained,
     sub.unregister()
 
 
+def test_introspection_node_reports_each_sample_done_for_a_sim_in_lockstep(ros_node, bundle, trained):
+    """With ``~step_done_topic``: one StepDone per sample received (published after the
+    sample's events), stamped with the sample, and with the stream's interval (the sim's lockstep may let
+    a monitor of a resampled stream be one sample behind)."""
+    from smach_introspection.msg import MultimodalSample, StepDone
+    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionSettings
+
+    ns = _ns("intro_lockstep")
+    settings = IntrospectionSettings(models="unused", step_done_topic=f"{ns}/step_done", **{
+        f"{n}_topic": f"{ns}/{n}" for n in ("sample", "anomaly", "loglik", "threshold", "identified")})
+    node = IntrospectionNode(settings, bundle=bundle)
+    done: list = []
+    subs = [ros_node.Subscriber(f"{ns}/step_done", StepDone, done.append, queue_size=1000)]
+    pub = ros_node.Publisher(f"{ns}/sample", MultimodalSample, queue_size=1000)
+    try:
+        wait_for(lambda: all(s.get_num_connections() for s in subs) and pub.get_num_connections(),
+                 10.0, "the node's topics connected")
+        samples, _ = _samples(bundle, trained[1], "reach", "anomalous")
+        samples = samples[:150]
+        for msg in samples:
+            pub.publish(msg)
+            time.sleep(0.001)
+        wait_for(lambda: len(done) == len(samples), 20.0, "a StepDone per sample")
+        stamps = [m.header.stamp.to_sec() for m in done]
+        assert stamps == pytest.approx([m.header.stamp.to_sec() for m in samples])
+        assert done[0].interval == 0.0 and all(m.pose_commands == 0 for m in done)
+        assert [m.interval for m in done[1:]] == pytest.approx([0.01] * (len(done) - 1), abs=1e-6)
+    finally:
+        for handle in (*subs, pub):
+            handle.unregister()
+        node.close()
+
+
 def test_introspection_node_judges_the_end_of_an_execution_when_the_skill_changes(
         ros_node, bundle, trained):
     import copy
