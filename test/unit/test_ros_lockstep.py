@@ -105,3 +105,14 @@ def test_stop_ends_a_wait():
 def test_the_timeout_must_be_positive():
     with pytest.raises(ValueError, match="timeout"):
         LockstepGate(0.0)
+
+
+def test_set_points_lost_on_the_way_hold_the_sim_once_only():
+    gate = LockstepGate(0.1)
+    gate.done("/task", 1.0, pose_commands=5)
+    for _ in range(4):  # one was dropped by a full queue
+        gate.pose_received("/task")
+    assert gate.wait(1.0, TOL) > 0.09 and gate.released == 1
+    gate.done("/task", 1.01, pose_commands=6)
+    gate.pose_received("/task")
+    assert gate.wait(1.01, TOL) == 0.0

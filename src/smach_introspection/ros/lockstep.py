@@ -89,6 +89,9 @@ class LockstepGate:
             if now - c.heard >= self.timeout:
                 c.released = True
                 self.released += 1
+                # set-points lost on the way (a full subscriber queue) never come: count
+                # them as come, or every period would wait for them again
+                c.poses_received = max(c.poses_received, c.poses_announced)
                 continue
             late.append(name)
             release_at = min(release_at, c.heard + self.timeout)

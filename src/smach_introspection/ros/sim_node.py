@@ -356,6 +356,8 @@ class SimNode:
             setattr(self.stats, name, getattr(self.stats, name) + 1)
 
     def _on_pose(self, msg: PoseStamped) -> None:
+        if self._gate is not None:  # every one counts, bad ones too: the client counted it
+            self._gate.pose_received(_caller(msg))
         try:
             pose = conv.pose_command_from_msg(msg, (self.settings.frame_id, ""))
         except (ValueError, TypeError, AttributeError) as error:
@@ -364,8 +366,6 @@ class SimNode:
                                    f"{self.stats.bad_pose_commands} so far")
             return
         stamp = msg.header.stamp.to_sec()
-        if self._gate is not None:
-            self._gate.pose_received(_caller(msg))
         with self._lock:
             if stamp == 0.0:
                 self._pending_pose, self._scheduled = pose, []
