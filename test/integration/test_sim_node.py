@@ -455,7 +455,8 @@ def test_in_lockstep_the_sim_waits_for_a_slow_client_and_not_for_an_idle_one(ros
     """~lockstep at rate_factor 0 (as fast as possible): a task client (``RosRobot``) that
     takes 20 ms per period gets every frame, and every one of its set-points is applied in
     the period it is stamped for (no continuation used); once it stops stepping, the sim
-    runs on after ``lockstep_timeout`` (released, counted)."""
+    runs on after ``lockstep_timeout`` (released, counted). Before the sim has heard from
+    it, it runs free: the first steps may skip frames."""
     from smach_introspection.robot import Pose
     from smach_introspection.ros.robot_client import RosRobot
 
@@ -468,8 +469,10 @@ def test_in_lockstep_the_sim_waits_for_a_slow_client_and_not_for_an_idle_one(ros
         wait_for(lambda: robot._done_pub.get_num_connections() > 0, 10.0, "the sim on step_done")
         node.start()
         robot.wait_ready()
+        for _ in range(3):  # until the sim hears a first StepDone it runs free
+            robot.step()
         home = robot.read().pose
-        frames, steps = node.stats.frames, 30
+        frames, missed, steps = node.stats.frames, robot.missed_frames, 30
         for k in range(steps):
             frame = robot.step()
             target = home.position + np.array([0.0005 * (k + 1), 0.0, 0.0])
@@ -478,7 +481,7 @@ def test_in_lockstep_the_sim_waits_for_a_slow_client_and_not_for_an_idle_one(ros
         robot.step()
         # one frame per step (and the one the first step() waited for), none missed
         assert node.stats.frames - frames <= steps + 3, node.stats
-        assert robot.missed_frames == 0
+        assert robot.missed_frames == missed
         assert node.stats.lockstep_waits >= steps - 2, node.stats
         assert node.stats.late_steps == 0 and node.stats.lockstep_releases == 0, node.stats
         # the arm followed the set-points one period behind each: 14.5 mm commanded
