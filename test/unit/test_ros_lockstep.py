@@ -27,7 +27,8 @@ def test_nobody_heard_from_holds_nothing():
 
 def test_a_stepping_client_is_waited_for_until_it_is_done_with_the_frame():
     gate = LockstepGate(2.0)
-    gate.done("/task", 1.00)
+    assert gate.done("/task", 1.00) is True  # heard from for the first time
+    assert gate.done("/task", 1.00) is False and gate.clients == ["/task"]
     assert gate.wait(1.00, TOL) == 0.0  # done with the newest frame: go
     started = time.monotonic()
     threading.Timer(0.15, gate.done, ("/task", 1.01)).start()

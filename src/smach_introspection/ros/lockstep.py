@@ -49,17 +49,19 @@ class LockstepGate:
         self.waits = 0  # periods that had to wait for a client
         self.released = 0  # clients given up on after a silence of ``timeout``
 
-    def done(self, client: str, frame: float, pose_commands: int = 0, interval: float = 0.0) -> None:
+    def done(self, client: str, frame: float, pose_commands: int = 0, interval: float = 0.0) -> bool:
         """``client`` is done with the frame stamped ``frame``, has published
         ``pose_commands`` set-points so far, and follows frames ``interval`` s apart
-        (0: every one)."""
+        (0: every one). True the first time this client is heard from."""
         with self._cond:
             c = self._clients.setdefault(client, _Client())
+            first = c.heard == -float("inf")
             if frame >= c.frame:
                 c.frame, c.interval = frame, max(0.0, interval)
             c.poses_announced = max(c.poses_announced, int(pose_commands))
             c.heard, c.released = self._clock(), False
             self._cond.notify_all()
+            return first
 
     def pose_received(self, client: str) -> None:
         """A set-point from ``client`` arrived."""

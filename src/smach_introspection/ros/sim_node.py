@@ -386,9 +386,8 @@ class SimNode:
     def _on_step_done(self, msg: StepDone) -> None:
         client = _caller(msg)
         if self._gate is not None:
-            if client not in self._gate.clients:
+            if self._gate.done(client, msg.header.stamp.to_sec(), msg.pose_commands, msg.interval):
                 rospy.loginfo(f"sim: lockstep with {client}")
-            self._gate.done(client, msg.header.stamp.to_sec(), msg.pose_commands, msg.interval)
 
     def _on_gripper(self, msg: GripperCommand) -> None:
         try:
