@@ -704,6 +704,97 @@ def _learn_graph(args):
     return 0
 
 
+EXPERIMENT_HELP = """\
+Run the whole offline pipeline of the kitting task from nothing, seeded, into --out:
+scripted kinesthetic demonstrations -> DMPs (skills), nominal and anomalous executions
+(nominal, anomalous), the introspection models (models: the bundle the live system
+loads, --out/models/bundle), identification, detection and diagnosis measured over
+folds of recorded runs, the online path's cost (timing), task runs with recovery and
+learning (recovery: accidental anomalies; a persistent one taught once), and the report
+(--out/report.html, --out/summary.json).
+
+Resumable: a finished phase is kept (--out/phases/<phase>.json) and not redone, unless
+its section of the config, or a phase it reads, changed; an interrupted phase runs again
+from the start. --until stops after a phase; --redo runs phases again.
+"""
+
+
+@subcommand("experiment", "run the kitting experiment end to end: data, models, "
+                          "evaluations, recovery runs, report (resumable)",
+            arg("task", choices=["kitting"], help="the experiment to run"),
+            arg("--out", required=True, metavar="DIR", help="experiment folder (created or resumed)"),
+            arg("--config", metavar="YAML",
+                help="experiment config (default: config/kitting.yaml)"),
+            arg("--until", metavar="PHASE",
+                help="stop after this phase (e.g. models: just what the live demo needs)"),
+            arg("--redo", action="append", default=[], metavar="PHASE",
+                help="run this phase again even if it finished (repeatable)"),
+            arg("--jobs", type=int, help="processes (default: the config's jobs)"),
+            description=EXPERIMENT_HELP)
+def _experiment(args):
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from smach_introspection.pipeline.experiment_config import (
+        ExperimentConfigError,
+        load_experiment_config,
+    )
+    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
+    from smach_introspection.pipeline.phases import PhaseError
+
+    prog = "%s experiment" % PROG
+    try:
+        config = load_experiment_config(args.config)
+        if args.jobs is not None:
+            config = dataclasses.replace(config, jobs=args.jobs)
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise ExperimentConfigError("--out %s exists and is not a folder" % out)
+    except ExperimentConfigError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 2
+    started = time.monotonic()
+
+    def say(phase, text):
+        print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
+
+    try:
+        run_kitting_experiment(config, out, args.until, tuple(args.redo), say)
+    except ValueError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 2
+    except PhaseError as error:
+        LOG.debug("phase failed", exc_info=True)
+        print("%s: %s (the finished phases are kept; run again to resume)" % (prog, error),
+              file=sys.stderr)
+        return 1
+    summary_path = out / "summary.json"
+    if summary_path.is_file() and (args.until in (None, "report")):
+        import json
+        _print_headline(json.loads(summary_path.read_text()))
+        print("report: %s" % (out / "report.html"))
+    return 0
+
+
+def _print_headline(summary):
+    from smach_introspection.pipeline.report import BOOK, TARGETS
+
+    print("%-34s %8s %8s %8s" % ("", "ours", "book", "target"))
+    for key in ("identification_accuracy", "detection_f1", "diagnosis_accuracy",
+                "accidental_recovery_rate", "persistent_recovery_rate"):
+        ours = summary.get(key)
+        book = BOOK.get(key, (None,))[0]
+        target = TARGETS.get(key)
+        print("%-34s %8s %8s %8s" % (key, "-" if ours is None else "%.3f" % ours,
+                                     "-" if book is None else "%.3f" % book,
+                                     "-" if target is None else "%.2f" % target))
+    if summary.get("online_us_per_sample") is not None:
+        print("%-34s %8.1f us per sample (plain peer %.1fx slower)" % (
+            "online path", summary["online_us_per_sample"], summary["online_peer_ratio"]))
+    print("%-34s %8.0f s" % ("elapsed (all phases)", summary["elapsed_s"]))
+
+
 # --- plumbing ----------------------------------------------------------------
 
 def build_parser():

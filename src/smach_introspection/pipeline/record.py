@@ -66,10 +66,15 @@ class RecordConfig:
     speed_variation: float = 0.15
     #: Write the executions that follow an anomaly in a run as nominal (see above).
     keep_after_anomaly: bool = False
+    #: Index of the first run (run i uses seed + i and is named run<first_run + i>): a
+    #: recording split over processes names its runs as one recording would.
+    first_run: int = 0
 
     def __post_init__(self) -> None:
         if self.runs < 1 or self.objects < 1:
             raise ValueError("runs and objects must be at least 1")
+        if self.first_run < 0:
+            raise ValueError("first_run must be >= 0")
         if not 0.0 <= self.anomaly_probability <= 1.0:
             raise ValueError("anomaly_probability must be in [0, 1]")
         if not 0.0 <= self.speed_variation < 0.5:
@@ -107,8 +112,8 @@ def record_kitting(config: RecordConfig) -> list[RunSummary]:
 
     summaries: list[RunSummary] = []
     writer: DatasetWriter | None = None
-    for run in range(config.runs):
-        seed = config.seed + run
+    for i in range(config.runs):
+        run, seed = config.first_run + i, config.seed + i
         robot = SimRobot(SimConfig(seed=seed, objects=config.objects))
         try:
             if writer is None:

@@ -1,0 +1,56 @@
+# The kitting experiment: `smach-introspection experiment kitting --config config/kitting.yaml
+# --out DIR` (pipeline/kitting_experiment.py). Every key is optional (the defaults are the
+# values below); an unknown key is an error. Changing a section redoes the phases that
+# read it, and those after them that depend on them; the others are kept.
+name: kitting
+jobs: 2                      # processes for recordings, folds and the two recovery runs
+
+skills:                      # one scripted kinesthetic demonstration per skill -> DMP
+  seed: 0
+
+record:                      # executions of the task in simulation, a cell (seed) per run
+  objects: 4                 # objects per run (1-6)
+  nominal:
+    runs: 8
+    seed: 3000
+    anomaly_rate: 0.0
+  anomalous:
+    runs: 48
+    seed: 4000
+    anomaly_rate: 0.35       # probability of an anomaly per skill execution
+    anomalies: random        # or a comma list of labels (see `record --help`)
+
+train:                       # as `smach-introspection train`
+  model: shdp-var            # a family of config/models.yaml
+  set: {n_iter: 100}         # model parameter overrides
+  window: 0.2                # +- s of the diagnoser's windows
+  channels: all
+  detectors: [gradient, hidden_state, loglik]
+  diagnoser: features        # window-feature ensemble; or hmm (one HMM per class)
+  calibration_folds: 3
+  seed: 0
+
+evaluate:                    # folds over recorded runs
+  folds: 3
+  seed: 0
+  identification_models: [shdp-var]
+  detection_models: [shdp-var]          # e.g. [shdp-var, shdp, hmm] for Table 4.5 side by side
+  detection_headline: gradient+level    # summary.json's detection_f1: the live detectors
+  tolerance: 1.0                        # s around a labelled onset that a flag must fall in
+  diagnosis_methods: [features, random_forest, gaussian_nb]   # the first is the headline
+  diagnosis_folds: 5
+  diagnosis_window: 0.2
+
+recovery:                    # task runs with the recovery manager, learning run to run
+  objects: 4
+  accidental:                # random accidental anomalies, undone by reverse execution
+    runs: 50
+    seed: 1000
+    anomaly_rate: 0.1
+  persistent:                # the box's lid raised in every run: taught once, then passed
+    runs: 21
+    seed: 2000
+
+timing:                      # the online path's cost, replayed on nominal executions
+  executions: 20
+  repeats: 3

@@ -1,0 +1,225 @@
+"""The configuration of ``smach-introspection experiment kitting``: one YAML file, read
+once and checked here, passed down as frozen dataclasses (``config/kitting.yaml`` is the
+default and documents every key).
+
+Unknown keys are errors naming the file and the key, so that a typo never silently runs
+the default. Each phase of the experiment reads one section; a phase is redone when its
+section (or a phase it depends on) changed, and only then (``pipeline/phases.py``).
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "kitting.yaml"
+
+
+class ExperimentConfigError(ValueError):
+    """A config file that cannot describe an experiment."""
+
+
+@dataclass(frozen=True)
+class SkillsConfig:
+    """Scripted kinesthetic demonstrations -> one DMP per skill, in a cell of ``seed``."""
+
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class RecordSection:
+    """Executions of the kitting task in simulation, one cell (seed) per run."""
+
+    runs: int
+    seed: int
+    anomaly_rate: float = 0.0   # per skill execution; 0: nominal runs
+    anomalies: str = "random"   # random or a comma list of labels (with anomaly_rate > 0)
+
+
+@dataclass(frozen=True)
+class RecordConfig:
+    objects: int = 4
+    nominal: RecordSection = RecordSection(8, 3000)
+    anomalous: RecordSection = RecordSection(48, 4000, 0.35)
+
+
+@dataclass(frozen=True)
+class TrainSection:
+    """As ``smach-introspection train``; ``set`` are model parameter overrides."""
+
+    model: str = "shdp-var"
+    set: dict[str, Any] = field(default_factory=lambda: {"n_iter": 100})
+    window: float = 0.2
+    channels: str = "all"
+    detectors: tuple[str, ...] = ("gradient", "hidden_state", "loglik")
+    diagnoser: str = "features"
+    calibration_folds: int = 3
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class EvaluateSection:
+    """The offline measurements (book Tables 3.1/4.2, 4.3/4.5, 5.1/5.2)."""
+
+    folds: int = 3
+    seed: int = 0
+    identification_models: tuple[str, ...] = ("shdp-var",)
+    detection_models: tuple[str, ...] = ("shdp-var",)
+    #: the detector whose F1 is the headline ``detection_f1``: the live container's
+    detection_headline: str = "gradient+level"
+    tolerance: float = 1.0
+    diagnosis_methods: tuple[str, ...] = ("features",)
+    diagnosis_folds: int = 5
+    diagnosis_window: float = 0.2
+
+
+@dataclass(frozen=True)
+class RecoverySection:
+    runs: int
+    seed: int
+    anomaly_rate: float = 0.0
+
+
+@dataclass(frozen=True)
+class RecoveryConfig:
+    """Runs with the recovery manager in charge, learning carried from run to run."""
+
+    objects: int = 4
+    accidental: RecoverySection = RecoverySection(50, 1000, 0.1)
+    #: the box's lid is raised in every run: the human teaches once, then it passes alone
+    persistent: RecoverySection = RecoverySection(21, 2000)
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """The online path's cost per sample, replayed on recorded nominal executions."""
+
+    executions: int = 20
+    repeats: int = 3
+
+
+@dataclass(frozen=True)
+class ExperimentConfig:
+    name: str = "kitting"
+    jobs: int = 2
+    skills: SkillsConfig = SkillsConfig()
+    record: RecordConfig = RecordConfig()
+    train: TrainSection = TrainSection()
+    evaluate: EvaluateSection = EvaluateSection()
+    recovery: RecoveryConfig = RecoveryConfig()
+    timing: TimingConfig = TimingConfig()
+    source: str = ""  # the file it was read from (not part of any phase's fingerprint)
+
+    def __post_init__(self) -> None:
+        _check(self.jobs >= 1, "jobs must be >= 1")
+        r = self.record
+        _check(r.objects >= 1, "record.objects must be >= 1")
+        for name in ("nominal", "anomalous"):
+            section = getattr(r, name)
+            _check(section.runs >= 1, f"record.{name}.runs must be >= 1")
+            _check(0.0 <= section.anomaly_rate <= 1.0, f"record.{name}.anomaly_rate must be in [0, 1]")
+        _check(r.nominal.anomaly_rate == 0.0, "record.nominal.anomaly_rate must be 0")
+        _check(r.anomalous.anomaly_rate > 0.0, "record.anomalous.anomaly_rate must be > 0")
+        _check(self.train.window > 0, "train.window must be > 0")
+        e = self.evaluate
+        _check(e.folds >= 2 and e.diagnosis_folds >= 2, "evaluate folds must be >= 2")
+        _check(e.tolerance > 0 and e.diagnosis_window > 0,
+               "evaluate.tolerance and diagnosis_window must be > 0")
+        _check(bool(e.identification_models) and bool(e.detection_models)
+               and bool(e.diagnosis_methods), "evaluate needs models and methods")
+        for name in ("accidental", "persistent"):
+            section = getattr(self.recovery, name)
+            _check(section.runs >= 0, f"recovery.{name}.runs must be >= 0")
+            _check(0.0 <= section.anomaly_rate <= 1.0,
+                   f"recovery.{name}.anomaly_rate must be in [0, 1]")
+        _check(self.recovery.objects >= 1, "recovery.objects must be >= 1")
+        _check(self.timing.executions >= 1 and self.timing.repeats >= 1,
+               "timing.executions and timing.repeats must be >= 1")
+
+    def section(self, name: str) -> dict[str, Any]:
+        """One section as plain data (a phase's fingerprint is made of these)."""
+        return _plain(getattr(self, name))
+
+
+def _check(ok: bool, message: str) -> None:
+    if not ok:
+        raise ExperimentConfigError(message)
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value):
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, (tuple, list)):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    return value
+
+
+def _build(template: Any, raw: Any, where: str) -> Any:
+    """A copy of the dataclass ``template`` with the values of the mapping ``raw``,
+    recursively; unknown keys and values of the wrong type are errors."""
+    if not isinstance(raw, dict):
+        raise ExperimentConfigError(f"{where}: expected a mapping, got {type(raw).__name__}")
+    known = [f.name for f in fields(template) if f.name != "source"]
+    unknown = sorted(set(raw) - set(known))
+    if unknown:
+        raise ExperimentConfigError(f"{where}: unknown key(s) {', '.join(map(str, unknown))} "
+                                    f"(known: {', '.join(known)})")
+    values = {}
+    for name, value in raw.items():
+        current, here = getattr(template, name), f"{where}.{name}"
+        values[name] = (_build(current, value, here) if dataclasses.is_dataclass(current)
+                        else _coerce(value, current, here))
+    try:
+        return dataclasses.replace(template, **values)
+    except TypeError as error:
+        raise ExperimentConfigError(f"{where}: {error}") from None
+
+
+def _coerce(value: Any, default: Any, where: str) -> Any:
+    """A scalar, list or mapping as the default's type wants it."""
+    if isinstance(default, tuple):
+        if isinstance(value, str):
+            value = [v.strip() for v in value.split(",") if v.strip()]
+        if not isinstance(value, list):
+            raise ExperimentConfigError(f"{where}: expected a list")
+        return tuple(value)
+    if isinstance(default, dict):
+        if not isinstance(value, dict):
+            raise ExperimentConfigError(f"{where}: expected a mapping")
+        return dict(value)
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise ExperimentConfigError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if isinstance(default, (int, float)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ExperimentConfigError(f"{where}: expected a number, got {value!r}")
+        if isinstance(default, int) and not isinstance(default, bool) and float(value) != int(value):
+            raise ExperimentConfigError(f"{where}: expected a whole number, got {value!r}")
+        return type(default)(value)
+    if isinstance(default, str) and not isinstance(value, str):
+        raise ExperimentConfigError(f"{where}: expected a string, got {value!r}")
+    return value
+
+
+def load_experiment_config(path: str | Path | None = None) -> ExperimentConfig:
+    """Read an experiment YAML (default: ``config/kitting.yaml``)."""
+    source = Path(path) if path is not None else DEFAULT_CONFIG
+    try:
+        raw = yaml.safe_load(source.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ExperimentConfigError(f"experiment config {source} does not exist") from None
+    except yaml.YAMLError as error:
+        raise ExperimentConfigError(f"{source}: invalid YAML ({error})") from None
+    try:
+        config = _build(ExperimentConfig(), raw or {}, str(source))
+    except ExperimentConfigError as error:
+        if str(error).startswith(str(source)):
+            raise
+        raise ExperimentConfigError(f"{source}: {error}") from None
+    return dataclasses.replace(config, source=str(source))

@@ -1,0 +1,194 @@
+"""The measuring phases of the kitting experiment: identification, detection and
+diagnosis (the protocols of ``smach-introspection evaluate``, folds over recorded runs)
+and the online path's timing. Each writes its JSON and figures into its phase folder."""
+from __future__ import annotations
+
+import json
+import logging
+from typing import Any
+
+import numpy as np
+
+from smach_introspection.storage import atomic_write
+
+from .experiment_config import ExperimentConfig
+from .kitting_experiment import datasets
+from .phases import PhaseContext
+
+LOG = logging.getLogger(__name__)
+#: the level watch's model family (as ``train``'s default)
+LEVEL_FAMILY = "shdp"
+#: how many anomalous executions the signal figure shows
+SIGNAL_EXAMPLES = 4
+
+
+def _estimator(models_config, family: str, overrides: dict[str, Any]):
+    """A fresh estimator of ``family`` with the overrides it has a parameter for."""
+    params = models_config.make(family).get_params()
+    return models_config.make(family, **{k: v for k, v in overrides.items() if k in params})
+
+
+def _save_json(ctx: PhaseContext, name: str, data: Any) -> None:
+    atomic_write(ctx.folder / name, json.dumps(data, indent=1, default=_plain) + "\n")
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return str(value)
+
+
+def identification(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    from smach_introspection.introspection.evaluation import evaluate_identification, load_skill_data
+    from smach_introspection.models.config import load_model_config
+
+    e, t = config.evaluate, config.train
+    models = load_model_config()
+    data, _ = load_skill_data(datasets(ctx, "nominal", "anomalous"), None, t.channels)
+    out = {}
+    for family in e.identification_models:
+        result = evaluate_identification(data, _estimator(models, family, t.set),
+                                         ("loglik", "gradient"), e.folds, e.seed,
+                                         n_jobs=config.jobs)
+        out[family] = {m: {k: r[k] for k in ("executions", "accuracy", "sample_accuracy",
+                                             "reaction_percent", "confusion") if k in r}
+                       for m, r in result.items()}
+    _save_json(ctx, "identification.json", out)
+    return out
+
+
+def _methods(level: bool) -> list[str]:
+    from smach_introspection.introspection.detectors import DETECTORS
+
+    methods = sorted(DETECTORS)
+    return methods + (["level"] + [f"{m}+level" for m in methods] if level else [])
+
+
+def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    from smach_introspection.features.channel_sets import level_channels
+    from smach_introspection.introspection import plots
+    from smach_introspection.introspection.evaluation import evaluate_detection, load_skill_data
+    from smach_introspection.introspection.introspector import LevelWatch
+    from smach_introspection.models.config import load_model_config
+
+    e, t = config.evaluate, config.train
+    models = load_model_config()
+    data, names = load_skill_data(datasets(ctx, "nominal", "anomalous"), None, t.channels)
+    watched = level_channels("auto", names)
+    level = LevelWatch(watched, _estimator(models, LEVEL_FAMILY, t.set)) if watched else None
+    methods = _methods(level is not None)
+    if e.detection_headline not in methods:
+        raise ValueError(f"evaluate.detection_headline {e.detection_headline!r} is not one of "
+                         f"{', '.join(methods)}")
+    out, traces = {}, []
+    for i, family in enumerate(e.detection_models):
+        kept = traces if i == 0 else None
+        result = evaluate_detection(data, _estimator(models, family, t.set), methods, e.folds,
+                                    e.seed, e.tolerance, n_jobs=config.jobs, keep_traces=kept,
+                                    level=level)
+        out[family] = result
+    _save_json(ctx, "detection.json", out)
+    figures = []
+    headline = e.detection_headline
+    for skill in sorted({trace.skill for trace in traces}):
+        figures.append(plots.plot_loglik(traces, "gradient", ctx.folder / f"loglik_{skill}.png",
+                                         skill).name)
+    figures.append(plots.plot_roc(plots.roc_over_c(traces, e.tolerance),
+                                  ctx.folder / "roc_loglik_c.png").name)
+    figures.append(plot_signals(traces, headline, names, ctx.folder / "signals.png").name)
+    family = e.detection_models[0]
+    best = out[family][headline]
+    return {"family": family, "headline": headline, "figures": figures,
+            "results": {f: {m: _rates(r) for m, r in result.items()} for f, result in out.items()},
+            "per_skill": {s: _rates(r) for s, r in best.get("per_skill", {}).items()},
+            "recall_per_label": best.get("recall_per_label", {})}
+
+
+def _rates(r: dict[str, Any]) -> dict[str, Any]:
+    return {k: r.get(k) for k in ("tp", "fp", "tn", "fn", "precision", "recall", "f1",
+                                  "accuracy", "mean_detection_delay", "nominal_flagged_rate")}
+
+
+def plot_signals(traces, method: str, names: list[str], path):
+    """Force norm of a few anomalous held-out executions, with the labelled onset and
+    the samples ``method`` flagged (the book's Fig. 4.13 kind of picture)."""
+    from smach_introspection.introspection.plots import _pyplot, _save
+
+    plt = _pyplot()
+    column = names.index("wrench.force.norm") if "wrench.force.norm" in names else 0
+    anomalous = [t for t in traces if t.execution.anomaly_times]
+    by_label: dict[str, Any] = {}
+    for trace in anomalous:   # one example per label first, in a fixed order
+        label = trace.execution.labels[0] if trace.execution.labels else "anomaly"
+        by_label.setdefault(label, trace)
+    shown = list(by_label.values())[:SIGNAL_EXAMPLES] or anomalous[:SIGNAL_EXAMPLES]
+    fig, axes = plt.subplots(max(1, len(shown)), 1, figsize=(8, 2.2 * max(1, len(shown))),
+                             squeeze=False)
+    for ax, trace in zip(axes[:, 0], shown):
+        times = trace.execution.times - trace.execution.times[0]
+        signal = trace.execution.features[:, column]
+        ax.plot(times, signal, color="C0", lw=1.2, label=names[column] if names else "signal")
+        for when in trace.execution.anomaly_times:
+            ax.axvline(when - trace.execution.times[0], color="k", ls="--", lw=1,
+                       label="injected")
+        flags = np.asarray(trace.flags.get(method, np.zeros(len(times), bool)), bool)
+        if flags.any():
+            ax.plot(times[flags], signal[flags], "x", color="C3", ms=5, label=f"{method} flags")
+        label = ", ".join(trace.execution.labels) or "anomaly"
+        ax.set(ylabel="N", title=f"{trace.skill}: {label}")
+        ax.legend(loc="upper left", fontsize=7)
+    axes[-1, 0].set_xlabel("time in the skill [s]")
+    return _save(fig, path)
+
+
+def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    from smach_introspection.introspection import plots
+    from smach_introspection.introspection.evaluation import (
+        evaluate_diagnosis_windows,
+        load_skill_data,
+    )
+    from smach_introspection.models.config import load_model_config
+
+    e, t = config.evaluate, config.train
+    data, names = load_skill_data(datasets(ctx, "anomalous"), None, t.channels)
+    out, figures = {}, []
+    for name in e.diagnosis_methods:
+        method = "ensemble" if name == "features" else name
+        params = ({"estimator": _estimator(load_model_config(), t.model, t.set)} if method == "hmm"
+                  else None if method == "knn_dtw" else {"contact": True})
+        result = evaluate_diagnosis_windows(data, method, e.diagnosis_window, e.diagnosis_folds,
+                                            e.seed, None, params, channel_names=names)
+        out[name] = result
+        figures.append(plots.plot_confusion(
+            result["confusion"], result["classes"], ctx.folder / f"confusion_{name}.png",
+            f"{name}: accuracy {result['accuracy']:.3f}").name)
+    _save_json(ctx, "diagnosis.json", out)
+    return {"methods": {m: {k: r[k] for k in ("method", "windows", "accuracy", "macro_f1",
+                                              "classes", "confusion", "class_counts")}
+                        for m, r in out.items()},
+            "skipped": len(next(iter(out.values()))["skipped"]) if out else 0,
+            "headline": e.diagnosis_methods[0], "figures": figures}
+
+
+def timing(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    """Replay nominal executions (the bundle's input channels) through the online path."""
+    from smach_introspection.introspection.model_store import load_bundle
+
+    from .dataset import Dataset
+    from .online_timing import time_online_path
+
+    bundle = load_bundle(ctx.input("models") / "bundle")
+    dataset = Dataset.open(datasets(ctx, "nominal")[0])
+    columns = [dataset.info.features.index(c) for c in bundle.pipeline.input_channels]
+    executions = []
+    for skill in sorted(set(dataset.skills()) & set(bundle.introspectors)):
+        for trial in dataset.trials(skill, "nominal"):
+            executions.append((skill, trial.values[:, columns]))
+    rng = np.random.default_rng(0)
+    chosen = sorted(rng.choice(len(executions), min(config.timing.executions, len(executions)),
+                               replace=False))
+    result = time_online_path(bundle, [executions[i] for i in chosen], config.timing.repeats)
+    _save_json(ctx, "timing.json", result)
+    return result

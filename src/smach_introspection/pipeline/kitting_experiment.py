@@ -1,0 +1,261 @@
+"""``smach-introspection experiment kitting``: the whole offline pipeline of the kitting
+task, from nothing, seeded, as resumable phases (``pipeline/phases.py``):
+
+1. ``skills``       scripted kinesthetic demonstrations -> one Cartesian DMP per skill
+2. ``nominal``      nominal executions of the task (one simulated cell per run)
+3. ``anomalous``    executions with injected anomalies, their onsets labelled
+4. ``models``       ``train``: features, one model with calibrated detectors per skill,
+                    the diagnoser -> the bundle the live system loads
+5. ``identification``, ``detection``, ``diagnosis``: the book's offline measurements
+6. ``timing``       the online path's cost per sample, against a plain peer
+7. ``recovery``     task runs with the recovery manager: accidental anomalies, and a
+                    persistent one (the raised lid) that a human teaches once
+8. ``report``       ``summary.json`` and ``report.html`` (redone every time; cheap)
+
+Recordings run on ``jobs`` processes, one run per job; the two recovery experiments
+run side by side (each carries its learning from run to run, so each is sequential).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import shutil
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from smach_introspection.storage import atomic_write
+
+from .experiment_config import ExperimentConfig
+from .phases import Phase, PhaseContext
+
+LOG = logging.getLogger(__name__)
+EXPERIMENT_PHASES = ("skills", "nominal", "anomalous", "models", "identification",
+                     "detection", "diagnosis", "timing", "recovery", "report")
+
+
+def kitting_phases(config: ExperimentConfig) -> list[Phase]:
+    from . import experiment_evaluation as evaluation
+    from .report import write_report
+
+    c = config
+    return [
+        Phase("skills", lambda ctx: learn_skills(ctx, c), lambda: [c.section("skills"),
+                                                                    c.record.objects]),
+        Phase("nominal", lambda ctx: record(ctx, c, "nominal"),
+              lambda: [c.record.objects, c.section("record")["nominal"]]),
+        Phase("anomalous", lambda ctx: record(ctx, c, "anomalous"),
+              lambda: [c.record.objects, c.section("record")["anomalous"]]),
+        Phase("models", lambda ctx: train_models(ctx, c), lambda: c.section("train"),
+              after=("nominal", "anomalous")),
+        Phase("identification", lambda ctx: evaluation.identification(ctx, c),
+              lambda: [c.section("evaluate"), c.section("train")], after=("nominal", "anomalous")),
+        Phase("detection", lambda ctx: evaluation.detection(ctx, c),
+              lambda: [c.section("evaluate"), c.section("train")], after=("nominal", "anomalous")),
+        Phase("diagnosis", lambda ctx: evaluation.diagnosis(ctx, c),
+              lambda: [c.section("evaluate"), c.section("train")], after=("anomalous",)),
+        Phase("timing", lambda ctx: evaluation.timing(ctx, c), lambda: c.section("timing"),
+              after=("nominal", "models")),
+        Phase("recovery", lambda ctx: recovery(ctx, c), lambda: c.section("recovery"),
+              after=("models",)),
+        Phase("report", lambda ctx: write_report(ctx, c), always=True,
+              after=("skills", "nominal", "anomalous", "models", "identification", "detection",
+                     "diagnosis", "timing", "recovery")),
+    ]
+
+
+# --- 1. skills ---------------------------------------------------------------------------
+
+def learn_skills(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    """Demonstrate each skill once in a cell of ``skills.seed`` (the scripted paths,
+    recorded as the arm followed them), fit its DMP, save it, and measure how well the
+    DMP reproduces its demonstration."""
+    from smach_introspection.dmp import CartesianDMP
+    from smach_introspection.robot.sim.config import SimConfig
+    from smach_introspection.robot.sim.human import SimulatedHuman
+    from smach_introspection.robot.sim.robot import SimRobot
+    from smach_introspection.tasks.demonstrations import record_demonstration
+    from smach_introspection.tasks.kitting import skill_demonstrations
+
+    robot = SimRobot(SimConfig(seed=config.skills.seed, objects=config.record.objects))
+    rows = {}
+    try:
+        human = SimulatedHuman(robot.cell)
+        for name, demo in skill_demonstrations(human).items():
+            shown = record_demonstration(robot, demo)
+            dmp = CartesianDMP().fit(shown.times, shown.positions, shown.quaternions)
+            dmp.save(ctx.folder / f"{name}.json")
+            t = shown.times - shown.times[0]
+            _, positions, *_ = dmp.rollout(t_end=float(t[-1]), dt=float(np.median(np.diff(t))))
+            n = min(len(positions), len(shown.positions))
+            error = np.linalg.norm(positions[:n] - shown.positions[:n], axis=1)
+            rows[name] = {"duration_s": round(float(t[-1]), 3), "samples": int(len(t)),
+                          "path_length_m": round(float(np.sum(np.linalg.norm(
+                              np.diff(shown.positions, axis=0), axis=1))), 4),
+                          "reproduction_rmse_mm": round(float(np.sqrt(np.mean(error ** 2))) * 1e3, 3)}
+    finally:
+        robot.close()
+    return {"skills": rows}
+
+
+# --- 2-3. recordings ---------------------------------------------------------------------
+
+def _record_one(job: tuple[Path, int, int, int, str, float]) -> dict[str, Any]:
+    """One recorded run into its own folder (a worker process)."""
+    from dataclasses import asdict
+
+    from .record import RecordConfig, parse_anomalies, record_kitting
+
+    out, run, seed, objects, anomalies, rate = job
+    labels = () if rate == 0 else parse_anomalies(anomalies)
+    summary, = record_kitting(RecordConfig(out=out, runs=1, seed=seed, first_run=run,
+                                           anomalies=labels, objects=objects,
+                                           anomaly_probability=rate))
+    return asdict(summary)
+
+
+def record(ctx: PhaseContext, config: ExperimentConfig, kind: str) -> dict[str, Any]:
+    """``kind`` runs (nominal or anomalous), one per job, merged into one dataset."""
+    from .parallel import parallel_map
+
+    section = getattr(config.record, kind)
+    staging = ctx.folder / "runs"
+    jobs = [(staging / f"run{i:03d}", i, section.seed + i, config.record.objects,
+             section.anomalies, section.anomaly_rate) for i in range(section.runs)]
+    summaries = parallel_map(_record_one, jobs, config.jobs, f"record {kind}", unit="run")
+    dataset = ctx.folder / "dataset"
+    merge_datasets([job[0] for job in jobs], dataset)
+    atomic_write(dataset / "runs.json", json.dumps(summaries, indent=1) + "\n")
+    shutil.rmtree(staging)
+    trials: dict[str, int] = {}
+    for s in summaries:
+        for k, n in s["trials"].items():
+            trials[k] = trials.get(k, 0) + n
+    labels: dict[str, int] = {}
+    for s in summaries:
+        for a in s["anomalies"]:
+            labels[a["label"]] = labels.get(a["label"], 0) + 1
+    return {"runs": len(summaries), "succeeded": sum(s["outcome"] == "succeeded" for s in summaries),
+            "trials": trials, "anomalies": dict(sorted(labels.items())),
+            "sim_time_s": round(sum(s["sim_time"] for s in summaries), 1)}
+
+
+def merge_datasets(parts: list[Path], target: Path) -> None:
+    """Move the trials of dataset folders of the same robot and columns into one."""
+    from .dataset import Dataset
+
+    info = None
+    for part in parts:
+        opened = Dataset.open(part)
+        if info is None:
+            info = opened.info
+            atomic_write(target / "dataset.json", info.to_json())
+        elif (opened.info.features, opened.info.rate_hz) != (info.features, info.rate_hz):
+            raise ValueError(f"{part}: other columns or rate than {parts[0]}")
+        for path in sorted((part / "skills").glob("*/*/*")):
+            destination = target / path.relative_to(part)
+            if destination.exists():
+                raise ValueError(f"{destination} is recorded twice (from {part})")
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            path.rename(destination)
+
+
+def datasets(ctx: PhaseContext, *kinds: str) -> list[Path]:
+    return [ctx.input(kind) / "dataset" for kind in kinds]
+
+
+# --- 4. models ---------------------------------------------------------------------------
+
+def train_models(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    from dataclasses import asdict
+
+    from smach_introspection.introspection.training import TrainConfig, train
+
+    t = config.train
+    _, report = train(TrainConfig(
+        datasets=tuple(datasets(ctx, "nominal", "anomalous")), out=ctx.folder / "bundle",
+        model=t.model, overrides=dict(t.set), window=t.window, channels=t.channels,
+        detectors=tuple(t.detectors), diagnoser=t.diagnoser,
+        calibration_folds=t.calibration_folds, seed=t.seed, jobs=config.jobs))
+    text = report.format().replace(str(ctx.folder), str(ctx.out / ctx.name))
+    atomic_write(ctx.folder / "train_report.txt", text + "\n")
+    return {"bundle": "models/bundle", "seconds": round(report.seconds, 1),
+            "skills": [asdict(s) for s in report.skills], "level": list(report.level),
+            "diagnoser_classes": dict(report.diagnoser_classes),
+            "features": len(report.feature_names), "rate_hz": report.rate_hz}
+
+
+# --- 7. recovery -------------------------------------------------------------------------
+
+def _recovery_one(job: tuple[str, dict[str, Any], Any]) -> dict[str, Any]:
+    """One recovery experiment (a worker process); progress lines go to ``queue``."""
+    from .recovery_runs import RecoveryRunConfig, run_recovery, save_summary
+
+    kind, settings, queue = job
+    config = RecoveryRunConfig(**settings)
+
+    def progress(r):
+        if queue is not None:
+            queue.put((kind, r.run, r.outcome, len(r.recoveries), r.human_requests))
+
+    summary = run_recovery(config, progress)
+    save_summary(summary, Path(settings["store"]).with_suffix(".json"))
+    return summary
+
+
+def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+    """The accidental and the persistent experiment, side by side, each in its own
+    process and store; a bar per experiment."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from smach_introspection.recovery.manager import ACCIDENTAL
+
+    from .parallel import progress_bar, quiet_stdout
+    from .recovery_runs import PERSISTENT
+
+    r = config.recovery
+    bundle = ctx.input("models") / "bundle"
+    plans = {"accidental": (r.accidental, ACCIDENTAL), "persistent": (r.persistent, (PERSISTENT,))}
+    jobs = {kind: {"models": bundle, "store": ctx.folder / kind, "runs": section.runs,
+                   "seed": section.seed, "anomalies": labels,
+                   "anomaly_rate": section.anomaly_rate, "objects": r.objects}
+            for kind, (section, labels) in plans.items() if section.runs > 0}
+    if not jobs:
+        return {}
+    context = multiprocessing.get_context("spawn")
+    with context.Manager() as manager:
+        queue = manager.Queue()
+        bars = {kind: progress_bar(job["runs"], f"recovery {kind}", "run") for kind, job in jobs.items()}
+        try:
+            with ProcessPoolExecutor(min(config.jobs, len(jobs)), mp_context=context,
+                                     initializer=quiet_stdout) as pool:
+                futures = {kind: pool.submit(_recovery_one, (kind, job, queue))
+                           for kind, job in jobs.items()}
+                while not all(f.done() for f in futures.values()) or not queue.empty():
+                    try:
+                        kind, run, outcome, recoveries, asked = queue.get(timeout=0.5)
+                    except Exception:  # queue.Empty through the manager's proxy
+                        continue
+                    bars[kind].update()
+                    LOG.info("recovery %s: run %d %s, %d recoveries, %d human requests",
+                             kind, run, outcome, recoveries, asked)
+                summaries = {kind: f.result() for kind, f in futures.items()}
+        finally:
+            for bar in bars.values():
+                bar.close()
+    out = {}
+    for kind, summary in summaries.items():
+        summary["graphs"] = {when: {k: str(Path(v).relative_to(ctx.folder)) for k, v in files.items()}
+                             for when, files in summary.get("graphs", {}).items()}
+        out[kind] = {k: v for k, v in summary.items() if k not in ("per_run", "config")}
+    return out
+
+
+def run_kitting_experiment(config: ExperimentConfig, out: Path, until: str | None = None,
+                           redo: tuple[str, ...] = (),
+                           say: Callable[[str, str], None] | None = None):
+    from .phases import PhaseRunner
+
+    return PhaseRunner(out, kitting_phases(config)).run(until=until, redo=redo, report=say)
