@@ -32,4 +32,6 @@ setup(
     # Includes the generated msg/srv subpackages when they exist (make msgs).
     packages=find_packages(os.path.join(HERE, "src")),
     package_dir={"": "src"},
+    package_data={"smach_introspection.viewer": ["static/*"]},  # the live viewer's page
+    include_package_data=True,
 )

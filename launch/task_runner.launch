@@ -18,6 +18,7 @@
   <arg name="demo_timeout" default="120.0" doc="s a demonstration may take" />
   <arg name="wait_for_subscribers" default="0" doc="outcome subscribers to wait for before the first run" />
   <arg name="required" default="false" doc="roslaunch ends when the runner does" />
+  <arg name="server_name" default="task" doc="the task's tree and status go out on /introspection/NAME/{structure,status} (the viewer reads them); empty: not published" />
 
   <node pkg="smach_introspection" type="task_runner_node.py" name="task_runner" output="screen" required="$(arg required)">
     <param name="models" value="$(arg models)" />
@@ -32,5 +33,6 @@
     <param name="demo_timeout" value="$(arg demo_timeout)" type="double" />
     <param name="wait_for_subscribers" value="$(arg wait_for_subscribers)" type="int" />
     <param name="exit_when_done" value="false" />
+    <param name="server_name" value="$(arg server_name)" type="str" />
   </node>
 </launch>

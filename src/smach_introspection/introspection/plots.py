@@ -69,7 +69,8 @@ def plot_loglik(traces: Sequence[HeldOutTrace], method: str, path: Path, skill: 
                        label="labelled anomaly")
     ax.set(xlabel="time in the skill [s]", ylabel="cumulative log-likelihood L_t",
            title=f"{skill}: held-out nominal (grey) and anomalous executions")
-    ax.legend(loc="lower left", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower left", fontsize=8)
     return _save(fig, path)
 
 

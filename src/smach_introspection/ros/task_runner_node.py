@@ -16,13 +16,18 @@ the run, sim and wall seconds) and ``~done`` (latched JSON once all runs are ove
 outcomes, the taught behaviours). The node then stays up (``~exit_when_done`` false) so
 that a launch file's other nodes are not torn down with it.
 
+The running task's tree and live status go out on ``/introspection/<~server_name>/``
+``structure`` and ``status`` (ros/introspection_server.py; the viewer shows them); the
+structure is sent again when recovery adds a node.
+
 Parameters: ``~models`` (required: the directory the introspection nodes load),
 ``~task`` (``reach_back``), ``~runs`` (1), ``~store`` ("" = nothing kept),
 ``~robot_ns`` (/sim), ``~stale_after`` (1.0 s), ``~detectors`` (comma-separated, "" =
 all), ``~max_reverse_attempts`` (2), ``~min_counts`` (3), ``~pause`` (1.0 s),
 ``~start_timeout`` (30 s) and ``~demo_timeout`` (120 s) of the teacher, ``~end_wait``
 (0.5 s), ``~wait_for_subscribers`` (0: outcome subscribers to wait for before the first
-run), ``~ready_timeout`` (60 s), ``~exit_when_done`` (false). Bad values: exit 2 with
+run), ``~ready_timeout`` (60 s), ``~exit_when_done`` (false), ``~server_name``
+(``task``; "" = no introspection server). Bad values: exit 2 with
 a fatal log naming the parameter.
 """
 from __future__ import annotations
@@ -60,6 +65,7 @@ class TaskRunnerSettings(RosParams):
     wait_for_subscribers: int = 0
     ready_timeout: float = 60.0
     exit_when_done: bool = False
+    server_name: str = "task"
 
     def __post_init__(self) -> None:
         if not isinstance(self.models, str) or not self.models:
@@ -79,6 +85,8 @@ class TaskRunnerSettings(RosParams):
                 raise ValueError(f"~{name} must be a number of seconds > 0, got {value!r}")
         if not isinstance(self.detectors, str) or not isinstance(self.store, str):
             raise ValueError("~detectors and ~store must be strings")
+        if not isinstance(self.server_name, str) or "/" in self.server_name:
+            raise ValueError(f"~server_name must be a name without '/', got {self.server_name!r}")
 
     def detector_names(self) -> tuple[str, ...] | None:
         names = tuple(n.strip() for n in self.detectors.split(",") if n.strip())
@@ -115,6 +123,7 @@ class TaskRunner:
         self._manager_cls, self._config = RecoveryManager, RecoveryConfig(
             max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause)
         self.manager: Any = None
+        self.server: Any = None
         self.results: list[dict[str, Any]] = []
 
     def prepare(self) -> None:
@@ -132,6 +141,10 @@ class TaskRunner:
         task = self._reach_back.build_task(self.robot, home)
         self.manager = self._manager_cls(task, self.live, self.teacher, self._config,
                                          store=s.store or None).install()
+        if s.server_name:
+            from smach_introspection.ros.introspection_server import IntrospectionServer
+            self.server = IntrospectionServer(s.server_name, self.manager.machine,
+                                              s.task.upper()).start()
         rospy.loginfo(f"task_runner: {s.task} ready, home {home.position.round(3).tolist()}; "
                       f"{len(self.manager.taught)} taught behaviours loaded")
 
@@ -164,6 +177,8 @@ class TaskRunner:
     def close(self) -> None:
         for thing in (self.teacher, self.live, self.client):
             thing.close()
+        if self.server is not None:
+            self.server.stop()
 
 
 def main() -> int:

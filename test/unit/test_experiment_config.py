@@ -1,0 +1,62 @@
+"""The experiment's YAML config (pipeline/experiment_config.py)."""
+from __future__ import annotations
+
+import pytest
+
+from smach_introspection.pipeline.experiment_config import (
+    DEFAULT_CONFIG,
+    ExperimentConfig,
+    ExperimentConfigError,
+    load_experiment_config,
+)
+
+
+def write(tmp_path, text):
+    path = tmp_path / "exp.yaml"
+    path.write_text(text)
+    return path
+
+
+def test_the_default_file_is_the_dataclass_defaults():
+    loaded = load_experiment_config()
+    assert loaded.source == str(DEFAULT_CONFIG)
+    assert loaded.section("record") == ExperimentConfig().section("record")
+    assert loaded.section("recovery") == ExperimentConfig().section("recovery")
+
+
+def test_a_partial_file_keeps_the_other_defaults_and_types(tmp_path):
+    config = load_experiment_config(write(tmp_path, """
+record:
+  nominal: {runs: 2}
+train:
+  detectors: gradient, loglik
+  set: {n_iter: 7}
+"""))
+    assert config.record.nominal.runs == 2 and config.record.nominal.seed == 3000
+    assert config.record.anomalous == ExperimentConfig().record.anomalous
+    assert config.train.detectors == ("gradient", "loglik")
+    assert config.train.set == {"n_iter": 7}
+
+
+@pytest.mark.parametrize("text, message", [
+    ("recod: {}", "unknown key.*recod"),
+    ("record: {nominal: {runz: 2}}", r"record\.nominal: unknown key.*runz"),
+    ("jobs: two", r"\.jobs: expected a number"),
+    ("record: {nominal: {runs: 2.5}}", "expected a whole number"),
+    ("record: {nominal: {runs: 0}}", r"record\.nominal\.runs must be >= 1"),
+    ("record: {nominal: {anomaly_rate: 0.2}}", "nominal.anomaly_rate must be 0"),
+    ("train: {set: 3}", "expected a mapping"),
+    ("evaluate: {folds: 1}", "folds must be >= 2"),
+    ("[1, 2]", "expected a mapping"),
+    ("a: [", "invalid YAML"),
+])
+def test_mistakes_name_the_file_and_the_key(tmp_path, text, message):
+    path = write(tmp_path, text)
+    with pytest.raises(ExperimentConfigError, match=message) as error:
+        load_experiment_config(path)
+    assert str(path) in str(error.value)
+
+
+def test_a_missing_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ExperimentConfigError, match="does not exist"):
+        load_experiment_config(tmp_path / "nope.yaml")

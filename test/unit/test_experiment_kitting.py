@@ -1,0 +1,101 @@
+"""``smach-introspection experiment kitting`` end to end on a tiny config: every phase
+runs, summary.json and report.html hold what the phases measured, and a second run
+redoes only what its config changed."""
+from __future__ import annotations
+
+import json
+import re
+
+import pytest
+
+from smach_introspection.cli import main
+from smach_introspection.pipeline.kitting_experiment import EXPERIMENT_PHASES
+
+TINY = """
+jobs: 2
+record:
+  objects: 2
+  nominal: {runs: 3, seed: 3000}
+  anomalous: {runs: 4, seed: 4000, anomaly_rate: 0.5}
+train: {set: {n_iter: 10}, calibration_folds: 0}
+evaluate: {folds: 2, diagnosis_folds: 2}
+recovery:
+  objects: 2
+  accidental: {runs: 1, seed: 1000, anomaly_rate: 0.3}
+  persistent: {runs: 1, seed: 2000}
+timing: {executions: 2, repeats: 1}
+"""
+HEADLINE = ("identification_accuracy", "detection_f1", "diagnosis_accuracy",
+            "accidental_completion_rate", "persistent_completion_rate")
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    root = tmp_path_factory.mktemp("experiment")
+    config = root / "tiny.yaml"
+    config.write_text(TINY)
+    out = root / "out"
+    assert main(["experiment", "kitting", "--config", str(config), "--out", str(out)]) == 0
+    return config, out
+
+
+@pytest.mark.timeout(300)
+def test_every_phase_ran_and_the_summary_holds_its_numbers(experiment):
+    _, out = experiment
+    for phase in EXPERIMENT_PHASES:
+        assert json.loads((out / "phases" / f"{phase}.json").read_text())["fingerprint"]
+    assert (out / "models" / "bundle").is_dir()
+    summary = json.loads((out / "summary.json").read_text())
+    for key in HEADLINE:
+        assert 0.0 <= summary[key] <= 1.0, key
+    assert summary["elapsed_s"] == pytest.approx(sum(summary["phase_seconds"].values()), abs=0.2)
+    assert set(summary["phase_seconds"]) == set(EXPERIMENT_PHASES) - {"report"}
+    assert summary["online_us_per_sample"] > 0 and summary["online_peer_ratio"] > 0
+    runs = summary["results"]["recovery"]
+    assert runs["accidental"]["runs"] == 1 and runs["persistent"]["runs"] == 1
+    # what the recordings say matches the datasets on disk
+    nominal = summary["results"]["nominal"]
+    csvs = list((out / "nominal" / "dataset" / "skills").glob("*/nominal/*.csv"))
+    assert len(csvs) == nominal["trials"]["nominal"] > 0
+    assert len(json.loads((out / "nominal" / "dataset" / "runs.json").read_text())) == 3
+
+
+def test_the_report_shows_every_table_and_its_figures_exist(experiment):
+    _, out = experiment
+    page = (out / "report.html").read_text()
+    for heading in ("Headline", "Skills", "Recorded executions", "Introspection models",
+                    "Skill identification", "Anomaly detection", "Diagnosis", "Recovery",
+                    "Online path timing"):
+        assert f"<h2>{heading}" in page, heading
+    images = re.findall(r'<img src="([^"]+)"', page)
+    assert any("signals.png" in i for i in images) and any("confusion_" in i for i in images)
+    assert any("graph_after" in i for i in images)
+    for image in images:
+        assert (out / image).is_file(), image
+    assert "0.971" in page     # the book's diagnosis number beside ours
+
+
+def test_a_second_run_keeps_the_phases_and_a_change_redoes_its_own(experiment, capsys):
+    config, out = experiment
+    before = (out / "phases" / "models.json").read_text()
+    assert main(["experiment", "kitting", "--config", str(config), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert printed.count("finished earlier") == len(EXPERIMENT_PHASES) - 1   # the report is redone
+    assert (out / "phases" / "models.json").read_text() == before
+    config.write_text(TINY.replace("timing: {executions: 2, repeats: 1}",
+                                   "timing: {executions: 3, repeats: 1}"))
+    assert main(["experiment", "kitting", "--config", str(config), "--out", str(out),
+                 "--until", "timing"]) == 0
+    printed = capsys.readouterr().out
+    assert re.search(r"timing\s+running", printed)
+    assert printed.count("finished earlier") == EXPERIMENT_PHASES.index("timing")
+    assert json.loads((out / "phases" / "timing.json").read_text())["result"]["executions"] == 3
+
+
+def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("record: {nominal: {runs: 0}}")
+    assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "record.nominal.runs must be >= 1" in capsys.readouterr().err
+    assert main(["experiment", "kitting", "--out", str(tmp_path / "o"), "--until", "nope"]) == 2
+    assert "unknown phase 'nope'" in capsys.readouterr().err
