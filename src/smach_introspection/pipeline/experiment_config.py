@@ -51,7 +51,7 @@ class TrainSection:
     """As ``smach-introspection train``; ``set`` are model parameter overrides."""
 
     model: str = "shdp-var"
-    set: dict[str, Any] = field(default_factory=lambda: {"n_iter": 100})
+    set: dict[str, Any] = field(default_factory=dict)
     window: float = 0.2
     channels: str = "all"
     detectors: tuple[str, ...] = ("gradient", "hidden_state", "loglik")
@@ -99,6 +99,8 @@ class TimingConfig:
 
     executions: int = 20
     repeats: int = 3
+    #: samples of the flatness stream (a skill's executions back to back, as one)
+    long_run: int = 20000
 
 
 @dataclass(frozen=True)
@@ -138,6 +140,7 @@ class ExperimentConfig:
         _check(self.recovery.objects >= 1, "recovery.objects must be >= 1")
         _check(self.timing.executions >= 1 and self.timing.repeats >= 1,
                "timing.executions and timing.repeats must be >= 1")
+        _check(self.timing.long_run >= 1200, "timing.long_run must be >= 1200 samples")
 
     def section(self, name: str) -> dict[str, Any]:
         """One section as plain data (a phase's fingerprint is made of these)."""

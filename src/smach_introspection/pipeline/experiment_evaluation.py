@@ -189,6 +189,11 @@ def timing(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     rng = np.random.default_rng(0)
     chosen = sorted(rng.choice(len(executions), min(config.timing.executions, len(executions)),
                                replace=False))
-    result = time_online_path(bundle, [executions[i] for i in chosen], config.timing.repeats)
+    skill = max({s for s, _ in executions}, key=lambda s: sum(len(r) for k, r in executions if k == s))
+    long_run = np.concatenate([r for s, r in executions if s == skill])
+    while len(long_run) < config.timing.long_run:   # replayed again, back to back
+        long_run = np.concatenate([long_run, long_run])
+    result = time_online_path(bundle, [executions[i] for i in chosen],
+                              (skill, long_run[:config.timing.long_run]), config.timing.repeats)
     _save_json(ctx, "timing.json", result)
     return result

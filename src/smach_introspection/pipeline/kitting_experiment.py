@@ -247,10 +247,25 @@ def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
                 bar.close()
     out = {}
     for kind, summary in summaries.items():
+        summary.update(anomaly_outcomes(summary["per_run"]))
         summary["graphs"] = {when: {k: str(Path(v).relative_to(ctx.folder)) for k, v in files.items()}
                              for when, files in summary.get("graphs", {}).items()}
         out[kind] = {k: v for k, v in summary.items() if k not in ("per_run", "config")}
     return out
+
+
+def anomaly_outcomes(per_run: list[dict[str, Any]]) -> dict[str, Any]:
+    """Per injected anomaly: was it recovered from? Yes when its run completed (every
+    object the human left in the box) with no demonstration asked in it: the robot got
+    over it by itself (a reverse execution, or a recovery taught in an earlier run)."""
+    injected = recovered = 0
+    for run in per_run:
+        n = len(run["injected"])
+        injected += n
+        demonstrated = any(e["action"] == "demonstrated" for e in run["recoveries"])
+        recovered += n if run["completed"] and not demonstrated else 0
+    return {"anomalies_injected": injected, "anomalies_recovered": recovered,
+            "anomaly_recovery_rate": recovered / injected if injected else None}
 
 
 def run_kitting_experiment(config: ExperimentConfig, out: Path, until: str | None = None,

@@ -5,9 +5,9 @@ channels it reads, skill identification over every skill model in one ``FilterBa
 step, and the running skill's monitor (its filter, detectors and level watch). The peer,
 timed on the same samples in the same run, is the same path written plainly: the
 vectorised ``transform`` on one row and one ``OnlineFilter`` per skill model stepped one
-after another. Flatness: one monitor follows every replayed execution of a skill back to
-back, as one long execution, and the cost of its last block of samples is compared with
-its first (the cost must not grow with the length of an execution).
+after another. Flatness: one monitor follows every recorded execution of a skill back to back, as one
+long execution, and the cost of its last blocks of samples is compared with its first
+(the cost must not grow with the length of an execution).
 """
 from __future__ import annotations
 
@@ -59,20 +59,24 @@ def _per_sample(make_step, executions: Sequence[tuple[str, np.ndarray]]) -> np.n
 
 
 def time_online_path(bundle: Any, executions: Sequence[tuple[str, np.ndarray]],
-                     repeats: int = 3, period: float = 0.01) -> dict[str, Any]:
-    """``executions``: (skill, raw samples of the bundle's input channels) pairs.
-    Returns the figures of the report's timing table, all measured here."""
+                     long_run: tuple[str, np.ndarray], repeats: int = 3,
+                     period: float = 0.01) -> dict[str, Any]:
+    """``executions``: (skill, raw samples of the bundle's input channels) pairs, timed
+    sample by sample; ``long_run``: (skill, samples) followed by one monitor as one long
+    execution, for the flatness figure (at least ``6 * BLOCK`` samples). Returns the
+    figures of the report's timing table, all measured here."""
     if not executions:
         raise ValueError("no executions to replay")
-    unknown = sorted({s for s, _ in executions} - set(bundle.introspectors))
+    unknown = sorted({s for s, _ in [*executions, long_run]} - set(bundle.introspectors))
     if unknown:
         raise ValueError(f"skills without a model in the bundle: {unknown}")
     ours = np.median([_per_sample(lambda s: _ours(bundle, s), executions)
                       for _ in range(repeats)], axis=0)
     peer = np.median([_per_sample(lambda s: _plain(bundle, s), executions)
                       for _ in range(max(1, repeats // 2))], axis=0)
-    skill = max({s for s, _ in executions}, key=lambda s: sum(len(r) for k, r in executions if k == s))
-    stream = np.concatenate([r for s, r in executions if s == skill])
+    skill, stream = long_run
+    if len(stream) < 6 * BLOCK:
+        raise ValueError(f"the long run needs >= {6 * BLOCK} samples, got {len(stream)}")
     step = _ours(bundle, skill)
     step(stream[0])
     blocks = []
@@ -95,8 +99,5 @@ def time_online_path(bundle: Any, executions: Sequence[tuple[str, np.ndarray]],
         "period_share": round(mean / period, 5),
         "paths_per_period": int(period / mean),  # whole paths that fit in a sensor period
         "flatness": {"skill": skill, "samples": int(len(stream)),
-                     "first_block_us": round(blocks[0] * 1e6, 2) if blocks else None,
-                     "last_block_us": round(blocks[-1] * 1e6, 2) if blocks else None,
-                     "late_over_early": round(float(np.mean(blocks[-3:]) / np.mean(blocks[:3])), 3)
-                     if len(blocks) >= 6 else None},
+                     "late_over_early": round(float(np.mean(blocks[-3:]) / np.mean(blocks[:3])), 3)},
     }

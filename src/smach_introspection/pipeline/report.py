@@ -25,7 +25,8 @@ BOOK = {
     "detection_f1": (0.80, "Table 4.5: kitting, hidden-state detector (P 0.84, R 0.76, acc 0.910)"),
     "detection_f1_gradient": (0.64, "Table 4.5: kitting, gradient detector (acc 0.861)"),
     "diagnosis_accuracy": (0.971, "Table 5.1: 7 classes, HDPHMM-AR-moVB"),
-    "accidental_recovery_rate": (0.93, "4.4.4: reverse execution, 85-93 %"),
+    "accidental_recovery_rate": (0.93, "4.4.4: reverse execution, 85-93 % (ours: injected "
+                                       "anomalies whose run completed with no demonstration)"),
     "persistent_recovery_rate": (0.8095, "6.7.2: wall collision after one demonstration"),
 }
 #: what the issue asks of the default config
@@ -55,7 +56,8 @@ def headline(results: dict[str, Any]) -> dict[str, Any]:
     if "accidental" in rec:
         attempted = sum(c["attempted"] for c in rec["accidental"]["recoveries"].values())
         succeeded = sum(c["succeeded"] for c in rec["accidental"]["recoveries"].values())
-        out["accidental_recovery_rate"] = succeeded / attempted if attempted else None
+        out["accidental_recovery_rate"] = rec["accidental"]["anomaly_recovery_rate"]
+        out["accidental_recovery_attempts_succeeded"] = succeeded / attempted if attempted else None
         out["accidental_completion_rate"] = rec["accidental"]["completion_rate"]
     if "persistent" in rec:
         out["persistent_recovery_rate"] = rec["persistent"]["obstacle_unaided_after_demonstration_rate"]
@@ -283,6 +285,8 @@ def _recovery_section(rec: dict | None) -> str:
         out.append(f"<h3>{_e(kind)}: {s['runs']} runs</h3>")
         out.append(table(["", "value"], [
             ["runs completed", s["completion_rate"]], ["objects placed", s["placed_rate"]],
+            ["anomalies injected", s["anomalies_injected"]],
+            ["... recovered from (run completed, nobody demonstrated)", s["anomaly_recovery_rate"]],
             ["human requests", s["human_requests"]],
             ["completed after the last request", s["unaided_rate_after_learning"]],
             ["runs after the first demonstration", s["runs_after_demonstration"]],
