@@ -22,13 +22,15 @@ MSG_SRC     := msg srv $(wildcard msg/*.msg srv/*.srv) package.xml tools/gen_msg
 ENV         := source tools/env.sh &&
 PYTEST_ARGS ?=
 DEMO_ARGS   ?=
+CONFIG      ?= config/kitting.yaml
+OUT         ?= runs/kitting
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: help setup apt venv msgs test demo clean
+.PHONY: help setup apt venv msgs test demo experiment clean
 
 help: ## list the targets
-	@awk -F':.*## ' '/^[a-z-]+:.*## / { printf "  make %-8s %s\n", $$1, $$2 }' $(MAKEFILE_LIST)
+	@awk -F':.*## ' '/^[a-z-]+:.*## / { printf "  make %-11s %s\n", $$1, $$2 }' $(MAKEFILE_LIST)
 
 setup: apt $(STAMP) $(GEN_INIT) ## install everything (apt, .venv, pip, messages); idempotent
 
@@ -63,6 +65,9 @@ test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS work
 
 demo: setup ## roslaunch smach_introspection example.launch; args: DEMO_ARGS='steps:=20'
 	$(ENV) roslaunch smach_introspection example.launch $(DEMO_ARGS)
+
+experiment: setup ## the kitting experiment end to end (resumable): CONFIG=config/kitting.yaml OUT=runs/kitting
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection experiment kitting --config $(CONFIG) --out $(OUT)
 
 clean: ## remove .venv, generated messages, build output and caches
 	rm -rf $(VENV) build $(GEN_DIR)/msg $(GEN_DIR)/srv .pytest_cache src/*.egg-info

@@ -15,15 +15,17 @@ train`` command. Then:
 Why record in-process instead of through the sim node: the models must describe exactly
 what the driver makes the sim do; the in-process recorder commands the same set-points
 (the driver's functions) on the same simulator, ~0.3 s per execution instead of the 2 s
-of real time the sim node needs.
+of real time the sim node needs, on two processes.
 """
 from __future__ import annotations
 
 import importlib.util
 import math
+import multiprocessing
 import os
 import re
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +42,7 @@ DRIVER_PATH = REPO / "test" / "rostest" / "introspection_nodes_test.py"
 NOMINAL_RUNS = 8
 RUNS_PER_CLASS = 20  # the HMM diagnoser needs ~20 windows per class (3-fold: 0.95 vs 0.65 with 6)
 MIN_WINDOWS = 15  # per anomaly class, or the fixture fails
+RECORD_JOBS = 2
 # wrench+twist: these skills never grasp, the tactile features are constant (see the report);
 # diagonal covariances: per-class HMMs on 20 windows of 16-D features (0.95 vs 0.73 full)
 TRAIN_ARGS = ["--window", "0.5", "--channels", "wrench+twist", "--set", "n_iter=100",
@@ -86,28 +89,39 @@ def record_run(driver, seed: int, plan=(), skills=("reach", "back")):
         robot.close()
 
 
-def record_dataset(root: Path, driver) -> dict:
-    """Nominal executions of reach + back, and reach with human / tool collisions."""
+def _recorded(job: tuple) -> tuple:
+    """One recording in a worker process (the driver module is loaded there again)."""
+    seed, plan, skills = job
+    return record_run(_driver(), seed, plan, skills)
+
+
+def record_dataset(root: Path) -> dict:
+    """Nominal executions of reach + back, and reach with human / tool collisions, on
+    ``RECORD_JOBS`` processes (spawned: this process may hold rospy's threads)."""
     from smach_introspection.features.raw import RAW_CHANNELS
     from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("introspection-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_introspection_nodes.py"))
-    for i in range(NOMINAL_RUNS):
-        segments, _ = record_run(driver, 100 + i)
-        for skill, (times, raw) in segments.items():
-            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
-    rng = np.random.default_rng(0)
-    counts = {"human_collision": 0, "tool_collision": 0}
+    rng = np.random.default_rng(0)  # the plans drawn here, in order: the same whatever the jobs
+    jobs = [(100 + i, (), ("reach", "back")) for i in range(NOMINAL_RUNS)]
+    labels = []
     for label, base in (("human_collision", 200), ("tool_collision", 300)):
         for i in range(RUNS_PER_CLASS):
-            plan = collision_plan(label, rng)
-            segments, truth = record_run(driver, base + i, [plan], skills=("reach",))
-            if truth:
-                times, raw = segments["reach"]
-                writer.write("reach", "anomalous", f"{label}{i}", times, raw,
-                             [Anomaly(truth[0][0], truth[0][1])])
-                counts[label] += 1
+            jobs.append((base + i, (collision_plan(label, rng),), ("reach",)))
+            labels.append((label, i))
+    with ProcessPoolExecutor(RECORD_JOBS, mp_context=multiprocessing.get_context("spawn")) as pool:
+        results = list(pool.map(_recorded, jobs))
+    for i, (segments, _) in enumerate(results[:NOMINAL_RUNS]):
+        for skill, (times, raw) in segments.items():
+            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
+    counts = {"human_collision": 0, "tool_collision": 0}
+    for (label, i), (segments, truth) in zip(labels, results[NOMINAL_RUNS:]):
+        if truth:
+            times, raw = segments["reach"]
+            writer.write("reach", "anomalous", f"{label}{i}", times, raw,
+                         [Anomaly(truth[0][0], truth[0][1])])
+            counts[label] += 1
     return counts
 
 
@@ -115,7 +129,7 @@ def record_dataset(root: Path, driver) -> dict:
 def trained(tmp_path_factory):
     """(models dir, dataset dir): recorded and trained with the CLI."""
     root = tmp_path_factory.mktemp("introspection_nodes")
-    report = record_and_train(root, lambda path: record_dataset(path, _driver()), TRAIN_ARGS,
+    report = record_and_train(root, record_dataset, TRAIN_ARGS,
                               MIN_WINDOWS)
     assert "diagnoser: window-feature ensemble" in report, report
     return root / "models", root / "dataset"

@@ -2,7 +2,8 @@
 the example task (example.launch: a StateMachine with a Concurrence, its
 IntrospectionServer) on the session's master, the viewer node launched beside it. The
 page must draw the graph, follow the active state as it changes, and show the
-log-likelihood and anomaly topics; a screenshot is saved (its path is printed)."""
+log-likelihood and anomaly topics; a screenshot of the page while the task works is
+saved (its path is printed)."""
 from __future__ import annotations
 
 import json
@@ -64,7 +65,7 @@ def test_the_page_follows_a_running_task_in_chromium(ros_master, ros_node, ros_e
         task = _launch(ros_master, "example.launch", "steps:=40", "step_time:=0.1",
                        "wait_for_subscribers:=10")
         first = browser.wait_for(
-            "(document.getElementById('active').textContent.match(/\\/EXAMPLE\\S*/) || [''])[0]", 30)
+            "(document.getElementById('active').textContent.match(/\\/EXAMPLE[^\\s,]*/) || [''])[0]", 30)
         browser.wait_for("document.querySelectorAll('#graph g.node').length >= 3", 10)
         highlighted = browser.wait_for("document.querySelectorAll('#graph g.node.active').length", 10)
         assert highlighted >= 1
@@ -85,15 +86,19 @@ def test_the_page_follows_a_running_task_in_chromium(ros_master, ros_node, ros_e
         anomaly.publish(event)
         browser.wait_for("document.querySelectorAll('#events tr').length >= 2", 10)
         assert "human_collision" in browser.script("return document.getElementById('events').textContent;")
-        changed = browser.wait_for(
-            f"(t => t.includes('/EXAMPLE') && !t.includes({json.dumps(first)}) && t)"
-            "(document.getElementById('active').textContent)", 30)
         shot = browser.screenshot(Path(ros_env["ROS_HOME"]) / "viewer_screenshot.png")
-        print(f"active {first} -> {changed}; screenshot {shot}")
         assert shot.stat().st_size > 10_000
+        # PREPARE and PLACE take no time (the page may never show them); WORK lasts 4 s:
+        # wait for the page to leave it (PLACE, or nothing active once the task ended)
+        changed = browser.wait_for(
+            f"(t => !t.includes({json.dumps(first)}) && t)"
+            "(document.getElementById('active').textContent)", 30)
+        print(f"active {first} -> {changed}; screenshot while {first} ran: {shot}")
         state = _state(url)
         assert len(state["loglik"]["value"]) == 50 and state["anomaly_count"] == 1
         assert state["status_count"] >= 2
+        seen = {path for _, active in state["transitions"] for path in active}
+        assert {"/EXAMPLE/WORK/MOVE", "/EXAMPLE/WORK/MONITOR", "/EXAMPLE/PLACE"} <= seen, seen
     finally:
         if browser is not None:
             browser.close()

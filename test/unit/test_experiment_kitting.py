@@ -11,19 +11,21 @@ import pytest
 from smach_introspection.cli import main
 from smach_introspection.pipeline.kitting_experiment import EXPERIMENT_PHASES
 
+# jobs 1: everything in this process (a unit test worker); the recordings on worker
+# processes are tested below
 TINY = """
-jobs: 2
+jobs: 1
 record:
   objects: 2
-  nominal: {runs: 3, seed: 3000}
+  nominal: {runs: 2, seed: 3000}
   anomalous: {runs: 4, seed: 4000, anomaly_rate: 0.5}
 train: {set: {n_iter: 10}, calibration_folds: 0}
 evaluate: {folds: 2, diagnosis_folds: 2}
 recovery:
-  objects: 2
+  objects: 1
   accidental: {runs: 1, seed: 1000, anomaly_rate: 0.3}
   persistent: {runs: 1, seed: 2000}
-timing: {executions: 2, repeats: 1}
+timing: {executions: 2, repeats: 1, long_run: 1200}
 """
 HEADLINE = ("identification_accuracy", "detection_f1", "diagnosis_accuracy",
             "accidental_completion_rate", "persistent_completion_rate")
@@ -57,7 +59,7 @@ def test_every_phase_ran_and_the_summary_holds_its_numbers(experiment):
     nominal = summary["results"]["nominal"]
     csvs = list((out / "nominal" / "dataset" / "skills").glob("*/nominal/*.csv"))
     assert len(csvs) == nominal["trials"]["nominal"] > 0
-    assert len(json.loads((out / "nominal" / "dataset" / "runs.json").read_text())) == 3
+    assert len(json.loads((out / "nominal" / "dataset" / "runs.json").read_text())) == 2
 
 
 def test_the_report_shows_every_table_and_its_figures_exist(experiment):
@@ -82,8 +84,7 @@ def test_a_second_run_keeps_the_phases_and_a_change_redoes_its_own(experiment, c
     printed = capsys.readouterr().out
     assert printed.count("finished earlier") == len(EXPERIMENT_PHASES) - 1   # the report is redone
     assert (out / "phases" / "models.json").read_text() == before
-    config.write_text(TINY.replace("timing: {executions: 2, repeats: 1}",
-                                   "timing: {executions: 3, repeats: 1}"))
+    config.write_text(TINY.replace("timing: {executions: 2,", "timing: {executions: 3,"))
     assert main(["experiment", "kitting", "--config", str(config), "--out", str(out),
                  "--until", "timing"]) == 0
     printed = capsys.readouterr().out
@@ -99,3 +100,45 @@ def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys):
     assert "record.nominal.runs must be >= 1" in capsys.readouterr().err
     assert main(["experiment", "kitting", "--out", str(tmp_path / "o"), "--until", "nope"]) == 2
     assert "unknown phase 'nope'" in capsys.readouterr().err
+
+
+def test_the_timing_refuses_unknown_skills_and_a_short_long_run(experiment):
+    import numpy as np
+
+    from smach_introspection.introspection.model_store import load_bundle
+    from smach_introspection.pipeline.online_timing import time_online_path
+
+    _, out = experiment
+    bundle = load_bundle(out / "models" / "bundle")
+    skill = bundle.skills[0]
+    raw = np.zeros((20, len(bundle.pipeline.input_channels)))
+    with pytest.raises(ValueError, match="without a model in the bundle: \\['nope'\\]"):
+        time_online_path(bundle, [("nope", raw)], (skill, raw))
+    with pytest.raises(ValueError, match="long run needs >= 1200 samples"):
+        time_online_path(bundle, [(skill, raw)], (skill, raw))
+    with pytest.raises(ValueError, match="no executions"):
+        time_online_path(bundle, [], (skill, raw))
+
+
+@pytest.mark.timeout(120)
+def test_recordings_on_two_processes_merge_into_one_dataset(tmp_path):
+    import dataclasses
+
+    from smach_introspection.pipeline.dataset import Dataset
+    from smach_introspection.pipeline.experiment_config import (
+        RecordConfig,
+        RecordSection,
+        load_experiment_config,
+    )
+    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
+
+    config = dataclasses.replace(load_experiment_config(), jobs=2, record=RecordConfig(
+        objects=1, nominal=RecordSection(3, 3000), anomalous=RecordSection(1, 4000, 0.5)))
+    outcomes = run_kitting_experiment(config, tmp_path, until="nominal")
+    assert [o.name for o in outcomes] == ["skills", "nominal"]
+    dataset = Dataset.open(tmp_path / "nominal" / "dataset")
+    runs = {name.split("_")[0] + "_" + name.split("_")[1]
+            for skill in dataset.skills() for name in dataset.trial_names(skill, "nominal")}
+    assert runs == {"run000_seed3000", "run001_seed3001", "run002_seed3002"}
+    assert not (tmp_path / "nominal" / "runs").exists()      # the per-run folders are gone
+    assert outcomes[1].result["runs"] == 3 and outcomes[1].result["succeeded"] == 3

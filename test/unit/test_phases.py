@@ -109,3 +109,15 @@ def test_bad_phase_lists_and_names_are_refused(tmp_path):
         rec.runner(tmp_path).run(until="z")
     with pytest.raises(ValueError, match="unknown phase 'z'"):
         rec.runner(tmp_path).run(redo=["z"])
+
+
+def test_progress_off_a_terminal_is_a_line_at_every_tenth(capsys):
+    from smach_introspection.pipeline.parallel import LineProgress, parallel_map
+
+    with LineProgress(20, "record", "run") as bar:
+        for _ in range(20):
+            bar.update()
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 10 and lines[-1].startswith("record: 20/20 runs")
+    assert parallel_map(abs, [-3, 2, -1], 1, "abs") == [3, 2, 1]
+    assert parallel_map(abs, [-3, 2, -1, -7], 2, "abs") == [3, 2, 1, 7]   # in order

@@ -205,14 +205,10 @@ def _recovery_one(job: tuple[str, dict[str, Any], Any]) -> dict[str, Any]:
 
 
 def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
-    """The accidental and the persistent experiment, side by side, each in its own
-    process and store; a bar per experiment."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-
+    """The accidental and the persistent experiment, each with its own store: side by
+    side on two processes, or one after the other with ``jobs`` 1."""
     from smach_introspection.recovery.manager import ACCIDENTAL
 
-    from .parallel import progress_bar, quiet_stdout
     from .recovery_runs import PERSISTENT
 
     r = config.recovery
@@ -224,12 +220,48 @@ def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
             for kind, (section, labels) in plans.items() if section.runs > 0}
     if not jobs:
         return {}
+    if config.jobs == 1:   # one after the other, in this process
+        from .parallel import progress_bar
+
+        summaries = {}
+        for kind, job in jobs.items():
+            with progress_bar(job["runs"], f"recovery {kind}", "run") as bar:
+                summaries[kind] = _recovery_one((kind, job, _Ticks(bar)))
+    else:
+        summaries = _recovery_side_by_side(jobs, config.jobs)
+    out = {}
+    for kind, summary in summaries.items():
+        summary.update(anomaly_outcomes(summary["per_run"]))
+        summary["graphs"] = {when: {k: str(Path(v).relative_to(ctx.folder)) for k, v in files.items()}
+                             for when, files in summary.get("graphs", {}).items()}
+        out[kind] = {k: v for k, v in summary.items() if k not in ("per_run", "config")}
+    return out
+
+
+class _Ticks:
+    """A queue's ``put`` that advances a bar (the in-process stand-in for the queue)."""
+
+    def __init__(self, bar) -> None:
+        self.bar = bar
+
+    def put(self, item) -> None:
+        self.bar.update()
+
+
+def _recovery_side_by_side(jobs: dict[str, dict[str, Any]], n_jobs: int) -> dict[str, Any]:
+    """Each recovery experiment in a process of its own (spawned: pybullet and numba
+    state are not fork-safe); their runs reported through a queue to a bar each."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .parallel import progress_bar, quiet_stdout
+
     context = multiprocessing.get_context("spawn")
     with context.Manager() as manager:
         queue = manager.Queue()
         bars = {kind: progress_bar(job["runs"], f"recovery {kind}", "run") for kind, job in jobs.items()}
         try:
-            with ProcessPoolExecutor(min(config.jobs, len(jobs)), mp_context=context,
+            with ProcessPoolExecutor(min(n_jobs, len(jobs)), mp_context=context,
                                      initializer=quiet_stdout) as pool:
                 futures = {kind: pool.submit(_recovery_one, (kind, job, queue))
                            for kind, job in jobs.items()}
@@ -241,17 +273,10 @@ def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
                     bars[kind].update()
                     LOG.info("recovery %s: run %d %s, %d recoveries, %d human requests",
                              kind, run, outcome, recoveries, asked)
-                summaries = {kind: f.result() for kind, f in futures.items()}
+                return {kind: f.result() for kind, f in futures.items()}
         finally:
             for bar in bars.values():
                 bar.close()
-    out = {}
-    for kind, summary in summaries.items():
-        summary.update(anomaly_outcomes(summary["per_run"]))
-        summary["graphs"] = {when: {k: str(Path(v).relative_to(ctx.folder)) for k, v in files.items()}
-                             for when, files in summary.get("graphs", {}).items()}
-        out[kind] = {k: v for k, v in summary.items() if k not in ("per_run", "config")}
-    return out
 
 
 def anomaly_outcomes(per_run: list[dict[str, Any]]) -> dict[str, Any]:

@@ -86,6 +86,7 @@ def time_online_path(bundle: Any, executions: Sequence[tuple[str, np.ndarray]],
             step(row)
         blocks.append((CLOCK() - t0) / BLOCK)
     mean = float(ours.mean())
+    edge = max(3, len(blocks) // 10)   # the first and the last tenth of the long run
     return {
         "samples": int(len(ours)),
         "executions": len(executions),
@@ -99,5 +100,6 @@ def time_online_path(bundle: Any, executions: Sequence[tuple[str, np.ndarray]],
         "period_share": round(mean / period, 5),
         "paths_per_period": int(period / mean),  # whole paths that fit in a sensor period
         "flatness": {"skill": skill, "samples": int(len(stream)),
-                     "late_over_early": round(float(np.mean(blocks[-3:]) / np.mean(blocks[:3])), 3)},
+                     "late_over_early": round(float(np.median(blocks[-edge:])
+                                                    / np.median(blocks[:edge])), 3)},
     }

@@ -5,12 +5,45 @@ from typing import Any, Callable, Sequence
 
 
 def progress_bar(total: int, desc: str, unit: str = "it"):
-    """A tqdm bar on stderr; off when stderr is not a terminal (CI logs stay readable:
-    the phases log their start and end instead)."""
-    from tqdm import tqdm
+    """A tqdm bar on a terminal; elsewhere (a log file, CI) a line now and then."""
+    import sys
 
-    return tqdm(total=total, desc=desc, unit=unit, disable=None, dynamic_ncols=True,
-                leave=False)
+    if sys.stderr.isatty():
+        from tqdm import tqdm
+        return tqdm(total=total, desc=desc, unit=unit, dynamic_ncols=True, leave=False)
+    return LineProgress(total, desc, unit)
+
+
+class LineProgress:
+    """Progress as plain lines on stderr: at every tenth of the total, and at most
+    ``every`` s apart otherwise (no carriage returns in a log)."""
+
+    def __init__(self, total: int, desc: str, unit: str = "it", every: float = 60.0) -> None:
+        import time
+
+        self.total, self.desc, self.unit, self.every = total, desc, unit, every
+        self.n, self._clock = 0, time.monotonic
+        self._started = self._last = self._clock()
+
+    def update(self, n: int = 1) -> None:
+        import sys
+
+        before, self.n = self.n, self.n + n
+        now = self._clock()
+        tenth = max(1, self.total // 10)
+        if self.n // tenth > before // tenth or now - self._last >= self.every or self.n == self.total:
+            self._last = now
+            print(f"{self.desc}: {self.n}/{self.total} {self.unit}s, {now - self._started:.0f} s",
+                  file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self) -> "LineProgress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def parallel_map(function: Callable[[Any], Any], items: Sequence[Any], n_jobs: int,

@@ -107,10 +107,11 @@ STYLE = """
 body { font-family: sans-serif; max-width: 72em; margin: 2em auto; color: #222; }
 table { border-collapse: collapse; margin: 0.5em 0 1.5em; }
 th, td { border: 1px solid #ccc; padding: 0.2em 0.6em; text-align: right; }
-th:first-child, td:first-child { text-align: left; }
+td.text, th:first-child { text-align: left; }
 th { background: #f0f0f0; }
 td.bad { background: #fdd; } td.good { background: #dfd; }
-img { max-width: 100%; border: 1px solid #eee; margin: 0.3em 0; }
+.figures { display: grid; grid-template-columns: repeat(auto-fill, minmax(30em, 1fr)); gap: 0.8em; }
+figure { margin: 0; } img { max-width: 100%; border: 1px solid #eee; }
 .note { color: #666; font-size: 0.9em; }
 """
 
@@ -135,10 +136,11 @@ def table(header: Sequence[str], rows: Iterable[Sequence[Any]], classes: Iterabl
     for i, row in enumerate(rows):
         cells = []
         for j, value in enumerate(row):
-            cls = ""
-            if classes is not None:
-                marks = classes[i] if i < len(classes) else {}
-                cls = f' class="{marks[j]}"' if j in marks else ""
+            marks = classes[i] if classes is not None and i < len(classes) else {}
+            kinds = [marks[j]] if j in marks else []
+            if isinstance(value, str) and not isinstance(value, _Raw):
+                kinds.append("text")
+            cls = f' class="{" ".join(kinds)}"' if kinds else ""
             cells.append(f"<td{cls}>{value if isinstance(value, _Raw) else _num(value)}</td>")
         body.append("<tr>" + "".join(cells) + "</tr>")
     return f"<table><tr>{head}</tr>{''.join(body)}</table>"
@@ -150,6 +152,11 @@ class _Raw(str):
 
 def _figure(path: str, caption: str) -> str:
     return f'<figure><img src="{_e(path)}" alt="{_e(caption)}"><figcaption class="note">{_e(caption)}</figcaption></figure>'
+
+
+def _figures(items: Iterable[tuple[str, str]]) -> str:
+    shown = [_figure(path, caption) for path, caption in items]
+    return f'<div class="figures">{"".join(shown)}</div>' if shown else ""
 
 
 def render_html(summary: dict[str, Any]) -> str:
@@ -245,13 +252,15 @@ def _detection_section(det: dict | None) -> str:
     marks = [{0: "good"} if (row[0], row[1]) == (det["family"], det["headline"]) else {} for row in rows]
     per_skill = [[s, *[m[k] for k in keys]] for s, m in det["per_skill"].items()]
     labels = [[label, v["executions"], v["recall"]] for label, v in det["recall_per_label"].items()]
-    figures = "".join(_figure(f"detection/{f}", f) for f in det["figures"])
+    figures = _figures((f"detection/{f}", f) for f in det["figures"])
+    header = ["tp", "fp", "tn", "fn", "precision", "recall", "F1", "accuracy", "delay s",
+              "nominal flagged"]
     return (f"<h2>Anomaly detection (book Tables 4.3, 4.5)</h2>"
             f"<p>Headline: <b>{_e(det['headline'])}</b> of {_e(det['family'])} (the live "
             "container's detectors). Folds over recorded runs: every held-out execution comes "
             "from a cell its models never saw.</p>"
-            + table(["model", "detector", *keys], rows, marks)
-            + f"<h3>Per skill ({_e(det['headline'])})</h3>" + table(["skill", *keys], per_skill)
+            + table(["model", "detector", *header], rows, marks)
+            + f"<h3>Per skill ({_e(det['headline'])})</h3>" + table(["skill", *header], per_skill)
             + "<h3>Recall per anomaly label</h3>" + table(["label", "executions", "recall"], labels)
             + "<p class='note'>Book (kitting): hidden-state P 0.84, R 0.76, F1 0.80, accuracy "
               "0.910; gradient F1 0.64, accuracy 0.861.</p>" + figures)
@@ -270,7 +279,7 @@ def _diagnosis_section(diag: dict | None) -> str:
         confusion = [[c, *row] for c, row in zip(classes, m["confusion"])]
         out.append(f"<h3>Confusion matrix: {_e(name)} (rows true, columns diagnosed)</h3>"
                    + table(["", *classes], confusion))
-    out += [_figure(f"diagnosis/{f}", f) for f in diag["figures"]]
+    out.append(_figures((f"diagnosis/{f}", f) for f in diag["figures"]))
     return "".join(out)
 
 
@@ -301,9 +310,8 @@ def _recovery_section(rec: dict | None) -> str:
                     for d in s["reverse_distribution"]]
             out.append("<h4>Learned reverse distribution (Table 6.1)</h4>"
                        + table(["anomaly", "in behaviour", "re-enter: probability"], dist))
-        for when, files in s.get("graphs", {}).items():
-            if "png" in files:
-                out.append(_figure(f"recovery/{files['png']}", f"{kind}: task graph {when}"))
+        out.append(_figures((f"recovery/{files['png']}", f"{kind}: task graph {when}")
+                            for when, files in s.get("graphs", {}).items() if "png" in files))
     out.append("<p class='note'>Book: reverse execution 85-93 % (4.4.4); wall collision after one "
                "demonstration 80.95 % (6.7.2).</p>")
     return "".join(out)
