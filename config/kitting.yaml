@@ -30,6 +30,9 @@ train:                       # as `smach-introspection train`
   diagnoser: features        # window-feature ensemble; or hmm (one HMM per class)
   calibration_folds: 3
   seed: 0
+  false_alarm: 0.001         # the detectors' target share of nominal executions flagged
+                             # (null: theirs, 0.01); measured 2.5-3.7 % flagged at 0.0005-0.002
+                             # against 6.2 % at 0.01, F1 0.91 at all three
 
 evaluate:                    # folds over recorded runs
   folds: 3

@@ -300,6 +300,9 @@ diagnosis: a window of features from --window s before to --after s after every
                 help="detection: model family of the level watch (default: shdp)"),
             arg("--skills", help="comma list of skills (default: every skill)"),
             arg("--jobs", type=int, default=1, help="parallel folds (default: 1)"),
+            arg("--false-alarm", type=float, metavar="P",
+                help="detection: the detectors' target share of nominal executions flagged "
+                     "(default: theirs, 0.01)"),
             arg("--json", metavar="OUT", help="also write the results to this file"),
             arg("--plots", metavar="DIR",
                 help="write PNGs: detection: log-likelihood curves with thresholds and "
@@ -347,9 +350,13 @@ def _evaluate(args):
             from smach_introspection.features.channel_sets import level_channels
             from smach_introspection.introspection.introspector import LevelWatch
             watched = level_channels(args.level, names)
+            if args.false_alarm is not None and not 0.0 < args.false_alarm < 1.0:
+                raise ValueError("--false-alarm must be in (0, 1), got %r" % args.false_alarm)
+            params = {} if args.false_alarm is None else {"false_alarm": args.false_alarm}
             if watched:
                 level = LevelWatch(watched, config.make(args.level_model,
-                                                        **per_family[args.level_model]))
+                                                        **per_family[args.level_model]),
+                                   detector_params=params)
         methods = _methods(args, known, level is not None)
         by_family, traces = {}, None
         for family, estimator in estimators.items():
@@ -368,7 +375,8 @@ def _evaluate(args):
                 kept = [] if args.plots and traces is None else None  # plots: the first family
                 result = evaluation.evaluate_detection(
                     data, estimator, methods, args.folds, args.seed, args.tolerance,
-                    n_jobs=args.jobs, keep_traces=kept, level=level)
+                    n_jobs=args.jobs, keep_traces=kept, level=level,
+                    detector_params=params)
                 traces = kept if kept is not None else traces
             by_family[family] = result
     except (ValueError, KeyError, TypeError, FileNotFoundError) as error:
@@ -441,6 +449,9 @@ def _evaluate(args):
                 help="held-out folds for the thresholds; 0: training traces (default: 3)"),
             arg("--seed", type=int, default=0, help="seed of every fit (default: 0)"),
             arg("--jobs", type=int, default=1, help="parallel calibration folds (default: 1)"),
+            arg("--false-alarm", type=float, metavar="P",
+                help="the detectors' target share of nominal executions flagged, the level "
+                     "watch's too (default: theirs, 0.01)"),
             description="Fit one feature pipeline (one scaler) on the nominal executions of all "
                         "skills, one model with calibrated detectors per skill and, when the "
                         "anomalous executions give windows of at least two classes, a "

@@ -183,3 +183,20 @@ def test_false_positive_labels_count_as_nominal(tmp_path, capsys):
     assert main(["train", "--dataset", str(data), "--out", str(tmp_path / "m"), *FAST]) == 0
     meta = json.loads((tmp_path / "m" / "bundle.json").read_text())["metadata"]
     assert meta["skills"]["back"] == {"nominal": 4, "samples": 320, "anomalous": 0}
+
+
+def test_false_alarm_reaches_every_detector_and_lowers_the_thresholds(dataset, tmp_path, capsys):
+    outs = {}
+    for name, extra in (("default", []), ("strict", ["--false-alarm", "0.0005"])):
+        outs[name] = tmp_path / name
+        assert main(["train", "--dataset", str(dataset), "--out", str(outs[name]), *FAST,
+                     *extra]) == 0
+    default, strict = (load_bundle(outs[k]).introspectors["reach"] for k in ("default", "strict"))
+    for intro, expected in ((default, 0.01), (strict, 0.0005)):
+        detectors = [*intro.detectors_.values(), *intro.level_.detectors_.values()]
+        assert {d.false_alarm for d in detectors} == {expected}
+    # a rarer false alarm asks for a more extreme score before flagging
+    assert strict.detectors_["gradient"].threshold_ < default.detectors_["gradient"].threshold_
+    assert main(["train", "--dataset", str(dataset), "--out", str(tmp_path / "bad"), *FAST,
+                 "--false-alarm", "1.5"]) == 2
+    assert "--false-alarm must be in (0, 1)" in capsys.readouterr().err

@@ -20,8 +20,8 @@ def write(tmp_path, text):
 def test_the_default_file_is_the_dataclass_defaults():
     loaded = load_experiment_config()
     assert loaded.source == str(DEFAULT_CONFIG)
-    assert loaded.section("record") == ExperimentConfig().section("record")
-    assert loaded.section("recovery") == ExperimentConfig().section("recovery")
+    for section in ("skills", "record", "train", "evaluate", "recovery", "timing"):
+        assert loaded.section(section) == ExperimentConfig().section(section), section
 
 
 def test_a_partial_file_keeps_the_other_defaults_and_types(tmp_path):

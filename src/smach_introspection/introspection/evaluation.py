@@ -80,13 +80,16 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        methods: list[str], folds: int = 3, seed: int = 0,
                        tolerance: float = 1.0, calibration_folds: int = 3,
                        scaler_factory: Callable | None = None, n_jobs: int = 1,
-                       keep_traces: list | None = None, level: LevelWatch | None = None) -> dict:
+                       keep_traces: list | None = None, level: LevelWatch | None = None,
+                       detector_params: dict | None = None) -> dict:
     """Per skill, k-fold over its nominal and its anomalous executions; one result per
     detection method (all methods share the fitted models of a fold). A method
     ``"a+b"`` flags a sample when detector a or b does (each calibrated on its own).
     With a ``level`` watch, ``level.<name>`` names one of its detectors and ``level``
     all of them (``"gradient+level"``: the main gradient or any level detector).
-    ``keep_traces`` (a list) receives a ``HeldOutTrace`` per held-out execution.
+    ``keep_traces`` (a list) receives a ``HeldOutTrace`` per held-out execution;
+    ``detector_params`` are keyword arguments of every main detector (the level
+    watch's are its own ``detector_params``).
 
     Folds over runs share one scaler per fold, fitted on the training runs' nominal
     executions of every skill, as ``train`` fits one for all skills: a channel that a
@@ -127,7 +130,7 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
             jobs.append((skill, train, held, anomalous, seed * 1000 + f, scaler))
     results = Parallel(n_jobs=n_jobs)(
         delayed(_detect_fold)(skill, train, held, anomalous, estimator, methods, tolerance,
-                              calibration_folds, scaler, fold_seed, level)
+                              calibration_folds, scaler, fold_seed, level, detector_params)
         for skill, train, held, anomalous, fold_seed, scaler in jobs)
     out = {}
     for method in methods:
@@ -153,12 +156,12 @@ def _is_level(component: str) -> bool:
 
 
 def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
-                 calibration_folds, scaler, seed, level=None):
+                 calibration_folds, scaler, seed, level=None, detector_params=None):
     from .detectors import LogLikelihoodThreshold, Trace
 
     components = list(dict.fromkeys(part for m in methods for part in m.split("+")))
     main = [c for c in components if not _is_level(c)] or ["gradient"]
-    intro = SkillIntrospector(estimator, {m: {} for m in main},
+    intro = SkillIntrospector(estimator, {m: dict(detector_params or {}) for m in main},
                               calibration_folds=calibration_folds, random_state=seed,
                               level=level)
     runs = [e.run for e in train]

@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import json
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Mapping
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -57,6 +58,8 @@ class LevelWatch:
     estimator: HMMBase
     detectors: tuple[str, ...] = LEVEL_DETECTORS
     min_spread: float = 0.05
+    #: keyword arguments of every level detector (e.g. ``{"false_alarm": 0.001}``)
+    detector_params: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if not self.channels or any(int(c) < 0 for c in self.channels):
@@ -133,7 +136,8 @@ class SkillIntrospector:
             else:
                 seed = None if self.random_state is None else self.random_state + 1
                 self.level_ = SkillIntrospector(
-                    self.level.estimator, {d: {} for d in self.level.detectors},
+                    self.level.estimator,
+                    {d: dict(self.level.detector_params) for d in self.level.detectors},
                     self.calibration_folds, self.n_jobs, seed).fit(
                         [s[:, channels] for s in sequences], groups)
                 self.level_channels_ = channels

@@ -65,6 +65,8 @@ class TrainConfig:
     calibration_folds: int = 3
     seed: int = 0
     jobs: int = 1
+    #: the detectors' target share of nominal executions flagged (None: theirs, 0.01)
+    false_alarm: float | None = None
 
     def __post_init__(self) -> None:
         if not self.datasets:
@@ -77,6 +79,8 @@ class TrainConfig:
             raise TrainingError("--calibration-folds must be 0 (training traces) or >= 2")
         if not self.detectors:
             raise TrainingError("give at least one detector")
+        if self.false_alarm is not None and not 0.0 < self.false_alarm < 1.0:
+            raise TrainingError(f"--false-alarm must be in (0, 1), got {self.false_alarm!r}")
         if self.diagnoser not in DIAGNOSER_KINDS:
             raise TrainingError(f"--diagnoser must be one of {', '.join(DIAGNOSER_KINDS)}, "
                                 f"got {self.diagnoser!r}")
@@ -84,6 +88,10 @@ class TrainConfig:
         unknown = [d for d in self.detectors if d not in DETECTORS]
         if unknown:
             raise TrainingError(f"unknown detectors {unknown} (known: {sorted(DETECTORS)})")
+
+    def detector_params(self) -> dict[str, Any]:
+        """Keyword arguments of every detector, the level watch's included."""
+        return {} if self.false_alarm is None else {"false_alarm": self.false_alarm}
 
 
 @dataclass
@@ -259,7 +267,8 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
         watched = level_channels(config.level, pipeline.feature_names)
     except ChannelSetError as error:
         raise TrainingError(f"--level: {error}") from None
-    level = LevelWatch(watched, level_estimator) if watched else None
+    params = config.detector_params()
+    level = LevelWatch(watched, level_estimator, detector_params=params) if watched else None
     report = TrainReport(Path(config.out), rate, pipeline.feature_names, skipped_trials=skipped,
                          level=[pipeline.feature_names[i] for i in watched])
     introspectors = {}
@@ -273,7 +282,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
             LOG.warning("skill %s: one nominal execution, thresholds from its training trace",
                         skill)
         t0 = time.monotonic()
-        intro = SkillIntrospector(estimator, {d: {} for d in config.detectors},
+        intro = SkillIntrospector(estimator, {d: dict(params) for d in config.detectors},
                                   calibration_folds=config.calibration_folds, n_jobs=config.jobs,
                                   random_state=config.seed * 1000 + index, level=level)
         runs = [e.run for e in nominal[skill]]
@@ -391,7 +400,8 @@ def run_cli(args: Any) -> int:
             skills=tuple(s.strip() for s in args.skills.split(",") if s.strip()) if args.skills else None,
             detectors=tuple(d.strip() for d in args.detectors.split(",") if d.strip()),
             level=args.level, level_model=args.level_model, diagnoser=args.diagnoser,
-            calibration_folds=args.calibration_folds, seed=args.seed, jobs=args.jobs)
+            calibration_folds=args.calibration_folds, seed=args.seed, jobs=args.jobs,
+            false_alarm=args.false_alarm)
         _, report = train(config)
     except (TrainingError, BundleError, FeatureFileError, FileNotFoundError) as error:
         print(f"{prog}: {error}", file=sys.stderr)

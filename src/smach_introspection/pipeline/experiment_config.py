@@ -58,6 +58,9 @@ class TrainSection:
     diagnoser: str = "features"
     calibration_folds: int = 3
     seed: int = 0
+    #: the detectors' target share of nominal executions flagged (None: theirs, 0.01);
+    #: the detection evaluation uses it too
+    false_alarm: float | None = 0.001
 
 
 @dataclass(frozen=True)
@@ -71,7 +74,7 @@ class EvaluateSection:
     #: the detector whose F1 is the headline ``detection_f1``: the live container's
     detection_headline: str = "gradient+level"
     tolerance: float = 1.0
-    diagnosis_methods: tuple[str, ...] = ("features",)
+    diagnosis_methods: tuple[str, ...] = ("features", "random_forest", "gaussian_nb")
     diagnosis_folds: int = 5
     diagnosis_window: float = 0.2
 
@@ -126,6 +129,9 @@ class ExperimentConfig:
         _check(r.nominal.anomaly_rate == 0.0, "record.nominal.anomaly_rate must be 0")
         _check(r.anomalous.anomaly_rate > 0.0, "record.anomalous.anomaly_rate must be > 0")
         _check(self.train.window > 0, "train.window must be > 0")
+        fa = self.train.false_alarm
+        _check(fa is None or (isinstance(fa, (int, float)) and not isinstance(fa, bool)
+                              and 0.0 < fa < 1.0), "train.false_alarm must be null or in (0, 1)")
         e = self.evaluate
         _check(e.folds >= 2 and e.diagnosis_folds >= 2, "evaluate folds must be >= 2")
         _check(e.tolerance > 0 and e.diagnosis_window > 0,

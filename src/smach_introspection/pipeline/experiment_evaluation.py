@@ -77,7 +77,9 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     models = load_model_config()
     data, names = load_skill_data(datasets(ctx, "nominal", "anomalous"), None, t.channels)
     watched = level_channels("auto", names)
-    level = LevelWatch(watched, _estimator(models, LEVEL_FAMILY, t.set)) if watched else None
+    params = {} if t.false_alarm is None else {"false_alarm": t.false_alarm}
+    level = (LevelWatch(watched, _estimator(models, LEVEL_FAMILY, t.set), detector_params=params)
+             if watched else None)
     methods = _methods(level is not None)
     if e.detection_headline not in methods:
         raise ValueError(f"evaluate.detection_headline {e.detection_headline!r} is not one of "
@@ -87,7 +89,7 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
         kept = traces if i == 0 else None
         result = evaluate_detection(data, _estimator(models, family, t.set), methods, e.folds,
                                     e.seed, e.tolerance, n_jobs=config.jobs, keep_traces=kept,
-                                    level=level)
+                                    level=level, detector_params=params)
         out[family] = result
     _save_json(ctx, "detection.json", out)
     figures = []

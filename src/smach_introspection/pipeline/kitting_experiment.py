@@ -177,7 +177,8 @@ def train_models(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
         datasets=tuple(datasets(ctx, "nominal", "anomalous")), out=ctx.folder / "bundle",
         model=t.model, overrides=dict(t.set), window=t.window, channels=t.channels,
         detectors=tuple(t.detectors), diagnoser=t.diagnoser,
-        calibration_folds=t.calibration_folds, seed=t.seed, jobs=config.jobs))
+        calibration_folds=t.calibration_folds, seed=t.seed, jobs=config.jobs,
+        false_alarm=t.false_alarm))
     text = report.format().replace(str(ctx.folder), str(ctx.out / ctx.name))
     atomic_write(ctx.folder / "train_report.txt", text + "\n")
     return {"bundle": "models/bundle", "seconds": round(report.seconds, 1),
