@@ -30,9 +30,11 @@ train:                       # as `smach-introspection train`
   diagnoser: features        # window-feature ensemble; or hmm (one HMM per class)
   calibration_folds: 3
   seed: 0
-  false_alarm: 0.001         # the detectors' target share of nominal executions flagged
-                             # (null: theirs, 0.01); measured 2.5-3.7 % flagged at 0.0005-0.002
-                             # against 6.2 % at 0.01, F1 0.91 at all three
+  false_alarm: null          # the detectors' target share of nominal executions flagged
+                             # (null: theirs, 0.01). Measured on this config: 0.001 flags 2.7 %
+                             # of the held-out nominal executions instead of 6.2 % (F1 0.914
+                             # vs 0.907) but misses more lid contacts: the persistent runs then
+                             # completed 18 of 21 instead of 21, the accidental ones no better
 
 evaluate:                    # folds over recorded runs
   folds: 3

@@ -60,7 +60,7 @@ class TrainSection:
     seed: int = 0
     #: the detectors' target share of nominal executions flagged (None: theirs, 0.01);
     #: the detection evaluation uses it too
-    false_alarm: float | None = 0.001
+    false_alarm: float | None = None
 
 
 @dataclass(frozen=True)
