@@ -1,6 +1,7 @@
 """Figures of an evaluation, as PNG files (matplotlib's Agg backend: no display needed):
 log-likelihood curves with their thresholds and flags (book Fig. 4.13-4.14), the ROC of
-the mu - c sigma detector over c, and diagnosis confusion matrices."""
+the mu - c sigma detector over c, signals with injected and flagged anomalies, and
+diagnosis confusion matrices."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -96,6 +97,37 @@ def plot_confusion(confusion: Sequence[Sequence[int]], classes: Sequence[str],
     ax.set_xticks(range(len(classes)), classes, rotation=45, ha="right", fontsize=8)
     ax.set_yticks(range(len(classes)), classes, fontsize=8)
     ax.set(xlabel="diagnosed", ylabel="true", title=title)
+    return _save(fig, path)
+
+
+def plot_signals(traces: Sequence[HeldOutTrace], method: str, names: Sequence[str], path: Path,
+                 examples: int = 4) -> Path:
+    """Force norm of a few anomalous held-out executions, with the labelled onset and
+    the samples ``method`` flagged (the book's Fig. 4.13 kind of picture)."""
+    plt = _pyplot()
+    column = names.index("wrench.force.norm") if "wrench.force.norm" in names else 0
+    anomalous = [t for t in traces if t.execution.anomaly_times]
+    by_label: dict[str, HeldOutTrace] = {}
+    for trace in anomalous:   # one example per label first, in a fixed order
+        label = trace.execution.labels[0] if trace.execution.labels else "anomaly"
+        by_label.setdefault(label, trace)
+    shown = list(by_label.values())[:examples] or anomalous[:examples]
+    fig, axes = plt.subplots(max(1, len(shown)), 1, figsize=(8, 2.2 * max(1, len(shown))),
+                             squeeze=False)
+    for ax, trace in zip(axes[:, 0], shown):
+        times = trace.execution.times - trace.execution.times[0]
+        signal = trace.execution.features[:, column]
+        ax.plot(times, signal, color="C0", lw=1.2, label=names[column] if names else "signal")
+        for when in trace.execution.anomaly_times:
+            ax.axvline(when - trace.execution.times[0], color="k", ls="--", lw=1,
+                       label="injected")
+        flags = np.asarray(trace.flags.get(method, np.zeros(len(times), bool)), bool)
+        if flags.any():
+            ax.plot(times[flags], signal[flags], "x", color="C3", ms=5, label=f"{method} flags")
+        label = ", ".join(trace.execution.labels) or "anomaly"
+        ax.set(ylabel="N", title=f"{trace.skill}: {label}")
+        ax.legend(loc="upper left", fontsize=7)
+    axes[-1, 0].set_xlabel("time in the skill [s]")
     return _save(fig, path)
 
 

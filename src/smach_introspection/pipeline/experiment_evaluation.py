@@ -99,7 +99,8 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
                                          skill).name)
     figures.append(plots.plot_roc(plots.roc_over_c(traces, e.tolerance),
                                   ctx.folder / "roc_loglik_c.png").name)
-    figures.append(plot_signals(traces, headline, names, ctx.folder / "signals.png").name)
+    figures.append(plots.plot_signals(traces, headline, names, ctx.folder / "signals.png",
+                                      SIGNAL_EXAMPLES).name)
     family = e.detection_models[0]
     best = out[family][headline]
     return {"family": family, "headline": headline, "figures": figures,
@@ -111,38 +112,6 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
 def _rates(r: dict[str, Any]) -> dict[str, Any]:
     return {k: r.get(k) for k in ("tp", "fp", "tn", "fn", "precision", "recall", "f1",
                                   "accuracy", "mean_detection_delay", "nominal_flagged_rate")}
-
-
-def plot_signals(traces, method: str, names: list[str], path):
-    """Force norm of a few anomalous held-out executions, with the labelled onset and
-    the samples ``method`` flagged (the book's Fig. 4.13 kind of picture)."""
-    from smach_introspection.introspection.plots import _pyplot, _save
-
-    plt = _pyplot()
-    column = names.index("wrench.force.norm") if "wrench.force.norm" in names else 0
-    anomalous = [t for t in traces if t.execution.anomaly_times]
-    by_label: dict[str, Any] = {}
-    for trace in anomalous:   # one example per label first, in a fixed order
-        label = trace.execution.labels[0] if trace.execution.labels else "anomaly"
-        by_label.setdefault(label, trace)
-    shown = list(by_label.values())[:SIGNAL_EXAMPLES] or anomalous[:SIGNAL_EXAMPLES]
-    fig, axes = plt.subplots(max(1, len(shown)), 1, figsize=(8, 2.2 * max(1, len(shown))),
-                             squeeze=False)
-    for ax, trace in zip(axes[:, 0], shown):
-        times = trace.execution.times - trace.execution.times[0]
-        signal = trace.execution.features[:, column]
-        ax.plot(times, signal, color="C0", lw=1.2, label=names[column] if names else "signal")
-        for when in trace.execution.anomaly_times:
-            ax.axvline(when - trace.execution.times[0], color="k", ls="--", lw=1,
-                       label="injected")
-        flags = np.asarray(trace.flags.get(method, np.zeros(len(times), bool)), bool)
-        if flags.any():
-            ax.plot(times[flags], signal[flags], "x", color="C3", ms=5, label=f"{method} flags")
-        label = ", ".join(trace.execution.labels) or "anomaly"
-        ax.set(ylabel="N", title=f"{trace.skill}: {label}")
-        ax.legend(loc="upper left", fontsize=7)
-    axes[-1, 0].set_xlabel("time in the skill [s]")
-    return _save(fig, path)
 
 
 def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
