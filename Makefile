@@ -56,12 +56,16 @@ $(GEN_INIT) &: $(MSG_SRC) | $(PY)
 	$(PY) tools/gen_msgs.py
 
 # The ROS tests run alone (their nodes keep real-time rates, and a loaded machine makes
-# them miss periods); the library's tests then run on UNIT_JOBS workers. Exit code 5 (no
+# them miss periods); the library's tests then run on UNIT_JOBS workers, a file per
+# worker (--dist loadfile): the simulator's tests compare runs bit for bit with a
+# module's fixture run, and once (a fresh-clone run at b2c5615) test_tool_collision's run
+# differed from it with other files' tests run in between (cause not found; alone and
+# in the two orders tried it passes; same suite time). Exit code 5 (no
 # test selected, e.g. by PYTEST_ARGS='-k x') is no failure of either half.
 UNIT_JOBS ?= 2
 test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS workers; extra args: PYTEST_ARGS='-k x'
 	$(ENV) $(PY) -m pytest test/integration $(PYTEST_ARGS) || [ $$? -eq 5 ]
-	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
+	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) --dist loadfile test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
 demo: setup ## roslaunch smach_introspection example.launch; args: DEMO_ARGS='steps:=20'
 	$(ENV) roslaunch smach_introspection example.launch $(DEMO_ARGS)
