@@ -34,7 +34,7 @@ import numpy as np  # noqa: E402
 
 from smach_introspection.features import FeatureExtractor, FeaturePipeline  # noqa: E402
 from smach_introspection.features.raw import RAW_CHANNELS  # noqa: E402
-from smach_introspection.introspection.identification import SkillIdentifier  # noqa: E402
+from smach_introspection.pipeline.online_timing import online_step, plain_step  # noqa: E402
 from smach_introspection.features.channel_sets import level_channels  # noqa: E402
 from smach_introspection.introspection.introspector import (  # noqa: E402
     LevelWatch, SkillIntrospector)
@@ -67,26 +67,11 @@ def build(n_skills: int, seed: int):
 
 
 def ours(pipeline, introspectors):
-    identifier = SkillIdentifier({k: v.model_ for k, v in introspectors.items()})
-    monitor = next(iter(introspectors.values())).monitor()
-    features = np.empty(len(pipeline.feature_names))
-
-    def step(raw):
-        x = pipeline.transform_sample(raw, out=features)
-        identifier.step(x)
-        return monitor.step(x).anomalous
-    return step
+    return online_step(pipeline, introspectors, next(iter(introspectors)))
 
 
 def plain(pipeline, introspectors):
-    filters = [v.model_.online_filter() for v in introspectors.values()]
-    monitor = next(iter(introspectors.values())).monitor()
-
-    def step(raw):
-        x = pipeline.transform(raw[None])[0]
-        best = max(range(len(filters)), key=lambda i: filters[i].step(x).loglik)
-        return best, monitor.step(x).anomalous
-    return step
+    return plain_step(pipeline, introspectors, next(iter(introspectors)))
 
 
 def per_sample(make_step, stream: np.ndarray, repeats: int) -> np.ndarray:

@@ -490,10 +490,8 @@ def _methods(args, known, level):
     if args.kind == "diagnosis":
         return ["features" if args.method == "all" else args.method.strip()]
     if args.method == "all":
-        methods = list(known)
-        if level:
-            methods += ["level"] + ["%s+level" % m for m in known]
-        return methods
+        from smach_introspection.introspection.evaluation import detection_methods
+        return detection_methods(level) if args.kind == "detection" else list(known)
     methods = [m.strip() for m in args.method.split(",")]
     parts = set(known)
     if args.kind == "detection" and level:

@@ -76,6 +76,15 @@ def _split(executions: list["Execution"], fold_of_run: dict[str, int], k: int
                      dtype=int) for f in range(k)]
 
 
+def detection_methods(level: bool) -> list[str]:
+    """Every detector, and with a level watch ``level`` and each detector combined with
+    it (``"gradient+level"``): what ``--method all`` measures."""
+    from .detectors import DETECTORS
+
+    methods = sorted(DETECTORS)
+    return methods + ([LEVEL] + [f"{m}+{LEVEL}" for m in methods] if level else [])
+
+
 def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        methods: list[str], folds: int = 3, seed: int = 0,
                        tolerance: float = 1.0, calibration_folds: int = 3,

@@ -59,17 +59,14 @@ def identification(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any
     return out
 
 
-def _methods(level: bool) -> list[str]:
-    from smach_introspection.introspection.detectors import DETECTORS
-
-    methods = sorted(DETECTORS)
-    return methods + (["level"] + [f"{m}+level" for m in methods] if level else [])
-
-
 def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     from smach_introspection.features.channel_sets import level_channels
     from smach_introspection.introspection import plots
-    from smach_introspection.introspection.evaluation import evaluate_detection, load_skill_data
+    from smach_introspection.introspection.evaluation import (
+        detection_methods,
+        evaluate_detection,
+        load_skill_data,
+    )
     from smach_introspection.introspection.introspector import LevelWatch
     from smach_introspection.models.config import load_model_config
 
@@ -80,7 +77,7 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     params = {} if t.false_alarm is None else {"false_alarm": t.false_alarm}
     level = (LevelWatch(watched, _estimator(models, LEVEL_FAMILY, t.set), detector_params=params)
              if watched else None)
-    methods = _methods(level is not None)
+    methods = detection_methods(level is not None)
     if e.detection_headline not in methods:
         raise ValueError(f"evaluate.detection_headline {e.detection_headline!r} is not one of "
                          f"{', '.join(methods)}")

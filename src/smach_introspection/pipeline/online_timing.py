@@ -12,19 +12,22 @@ long execution, and the cost of its last blocks of samples is compared with its 
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
+
+from smach_introspection.introspection.identification import SkillIdentifier
 
 CLOCK = time.perf_counter
 BLOCK = 200  # samples per timed block of the flatness stream
 
 
-def _ours(bundle: Any, skill: str):
-    identifier = bundle.identifier()
-    monitor = bundle.introspectors[skill].monitor()
-    features = np.empty(bundle.pipeline.n_features)
-    pipeline = bundle.pipeline
+def online_step(pipeline: Any, introspectors: Mapping[str, Any], skill: str):
+    """One raw sample through the online path as the live monitors run it: returns
+    ``step(raw) -> anomalous`` (identification over every skill, ``skill``'s monitor)."""
+    identifier = SkillIdentifier({s: i.model_ for s, i in introspectors.items()})
+    monitor = introspectors[skill].monitor()
+    features = np.empty(pipeline.n_features)
 
     def step(raw: np.ndarray) -> bool:
         x = pipeline.transform_sample(raw, out=features)
@@ -33,10 +36,11 @@ def _ours(bundle: Any, skill: str):
     return step
 
 
-def _plain(bundle: Any, skill: str):
-    filters = [i.model_.online_filter() for i in bundle.introspectors.values()]
-    monitor = bundle.introspectors[skill].monitor()
-    pipeline = bundle.pipeline
+def plain_step(pipeline: Any, introspectors: Mapping[str, Any], skill: str):
+    """The peer: the same path written plainly (vectorised ``transform`` on one row, one
+    ``OnlineFilter`` per skill model stepped one after another)."""
+    filters = [i.model_.online_filter() for i in introspectors.values()]
+    monitor = introspectors[skill].monitor()
 
     def step(raw: np.ndarray) -> bool:
         x = pipeline.transform(raw[None])[0]
@@ -70,14 +74,15 @@ def time_online_path(bundle: Any, executions: Sequence[tuple[str, np.ndarray]],
     unknown = sorted({s for s, _ in [*executions, long_run]} - set(bundle.introspectors))
     if unknown:
         raise ValueError(f"skills without a model in the bundle: {unknown}")
-    ours = np.median([_per_sample(lambda s: _ours(bundle, s), executions)
+    pipeline, intros = bundle.pipeline, bundle.introspectors
+    ours = np.median([_per_sample(lambda s: online_step(pipeline, intros, s), executions)
                       for _ in range(repeats)], axis=0)
-    peer = np.median([_per_sample(lambda s: _plain(bundle, s), executions)
+    peer = np.median([_per_sample(lambda s: plain_step(pipeline, intros, s), executions)
                       for _ in range(max(1, repeats // 2))], axis=0)
     skill, stream = long_run
     if len(stream) < 6 * BLOCK:
         raise ValueError(f"the long run needs >= {6 * BLOCK} samples, got {len(stream)}")
-    step = _ours(bundle, skill)
+    step = online_step(pipeline, intros, skill)
     step(stream[0])
     blocks = []
     for b in range(1, len(stream) // BLOCK):
