@@ -27,7 +27,7 @@ OUT         ?= runs/kitting
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: help setup apt venv msgs test demo experiment clean
+.PHONY: help setup apt venv msgs test demo example experiment clean
 
 help: ## list the targets
 	@awk -F':.*## ' '/^[a-z-]+:.*## / { printf "  make %-11s %s\n", $$1, $$2 }' $(MAKEFILE_LIST)
@@ -67,8 +67,11 @@ test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS work
 	$(ENV) $(PY) -m pytest test/integration $(PYTEST_ARGS) || [ $$? -eq 5 ]
 	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) --dist loadfile test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
-demo: setup ## roslaunch smach_introspection example.launch; args: DEMO_ARGS='steps:=20'
-	$(ENV) roslaunch smach_introspection example.launch $(DEMO_ARGS)
+demo: setup ## the kitting experiment if its models are missing, live runs under roslaunch, a summary; QUICK=1 smaller; DEMO_ARGS='--runs 2 gui:=true'
+	$(ENV) OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection demo $(if $(QUICK),--quick) $(DEMO_ARGS)
+
+example: setup ## roslaunch smach_introspection example.launch (the example task); args: EXAMPLE_ARGS='steps:=20'
+	$(ENV) roslaunch smach_introspection example.launch $(EXAMPLE_ARGS)
 
 experiment: setup ## the kitting experiment end to end (resumable): CONFIG=config/kitting.yaml OUT=runs/kitting
 	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection experiment kitting --config $(CONFIG) --out $(OUT)

@@ -1,7 +1,8 @@
 <launch>
   <!-- The simulated kitting cell (robot/sim) as the node /sim: sensor topics at 100 Hz of
        simulated time, pose/gripper/skill commands, ~inject_anomaly and ~reset services
-       (see src/smach_introspection/ros/sim_node.py). Examples:
+       (see src/smach_introspection/ros/sim_node.py), the cell's world services under
+       /sim/world/ and the simulated human's under /sim/human/ (ros/sim_world.py). Examples:
          roslaunch smach_introspection sim.launch
          roslaunch smach_introspection sim.launch use_sim_time:=true rate_factor:=5
          roslaunch smach_introspection sim.launch seed:=3 gui:=true     (needs a display)
@@ -16,6 +17,11 @@
   <arg name="command_timeout" default="0.5" doc="s without a pose command before the arm holds" />
   <arg name="lockstep" default="false" doc="wait for the clients' StepDone on /sim/step_done before each period (needs use_sim_time): a slow machine slows simulated time instead of making the task late" />
   <arg name="lockstep_timeout" default="0.5" doc="wall s of a client's silence after which lockstep no longer waits for it" />
+  <arg name="objects" default="" doc="objects the simulated human hands over per episode; empty: the config file's" />
+  <arg name="anomaly_rate" default="0.0" doc="probability of an anomaly per skill execution, drawn from anomaly_labels" />
+  <arg name="anomaly_labels" default="human_collision,human_collision_with_object,tool_collision,object_slip,no_object" doc="comma-separated accidental anomalies anomaly_rate draws from" />
+  <arg name="lid" default="false" doc="raise the box's lid in each episode's first pre_place (the persistent anomaly, wall_collision)" />
+  <arg name="simulated_teacher" default="false" doc="the simulated human answers demonstration requests on /introspection/kinesthetic_demo" />
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />
 
@@ -28,5 +34,10 @@
     <param name="command_timeout" value="$(arg command_timeout)" />
     <param name="lockstep" value="$(arg lockstep)" />
     <param name="lockstep_timeout" value="$(arg lockstep_timeout)" type="double" />
+    <param if="$(eval objects != '')" name="objects" value="$(arg objects)" type="int" />
+    <param name="anomaly_rate" value="$(arg anomaly_rate)" type="double" />
+    <param name="anomaly_labels" value="$(arg anomaly_labels)" type="str" />
+    <param name="lid" value="$(arg lid)" />
+    <param name="simulated_teacher" value="$(arg simulated_teacher)" />
   </node>
 </launch>

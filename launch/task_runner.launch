@@ -9,7 +9,15 @@
   <arg name="models" doc="models directory written by smach-introspection train (required)" />
   <arg name="store" default="" doc="directory of what recovery learned (kept across runs and restarts); empty: nothing kept" />
   <arg name="runs" default="1" doc="how many times the task runs" />
-  <arg name="task" default="reach_back" doc="the task (reach_back)" />
+  <arg name="task" default="reach_back" doc="the task: reach_back or kitting" />
+  <arg name="skills" default="" doc="kitting: directory of the skills' DMPs (experiment kitting's DIR/skills)" />
+  <arg name="world_ns" default="/sim/world" doc="kitting: namespace of the cell's world services (info, next_object, locate, release_pose)" />
+  <arg name="reset_service" default="" doc="ResetSim service called before every run (/sim/reset: a fresh cell each run); empty: none" />
+  <arg name="seed" default="-1" doc="with reset_service: run i starts in the cell of seed+i; -1: keep the cell's seed" />
+  <arg name="reentry_service" default="" doc="ChooseReentry service asked where to resume while the counts are few (/sim/human/choose_reentry); empty: re-run the behaviour" />
+  <arg name="injected_topic" default="" doc="InjectedAnomaly ground truth put into each run's outcome (/sim/injected_anomalies); empty: none" />
+  <arg name="results" default="" doc="JSON file every run's outcome is written to when all runs are over; empty: none" />
+  <arg name="exit_when_done" default="false" doc="the runner exits after the last run (with required: roslaunch ends too)" />
   <arg name="robot_ns" default="/sim" doc="namespace of the arm's topics (sample, command/*)" />
   <arg name="detectors" default="" doc="comma-separated detectors whose events count; empty: all" />
   <arg name="max_reverse_attempts" default="2" doc="reverse executions before a recurring anomaly asks for a demonstration" />
@@ -32,7 +40,14 @@
     <param name="pause" value="$(arg pause)" type="double" />
     <param name="demo_timeout" value="$(arg demo_timeout)" type="double" />
     <param name="wait_for_subscribers" value="$(arg wait_for_subscribers)" type="int" />
-    <param name="exit_when_done" value="false" />
+    <param name="exit_when_done" value="$(arg exit_when_done)" />
+    <param name="skills" value="$(arg skills)" type="str" />
+    <param name="world_ns" value="$(arg world_ns)" type="str" />
+    <param name="reset_service" value="$(arg reset_service)" type="str" />
+    <param name="seed" value="$(arg seed)" type="int" />
+    <param name="reentry_service" value="$(arg reentry_service)" type="str" />
+    <param name="injected_topic" value="$(arg injected_topic)" type="str" />
+    <param name="results" value="$(arg results)" type="str" />
     <param name="server_name" value="$(arg server_name)" type="str" />
   </node>
 </launch>

@@ -786,6 +786,91 @@ def _experiment(args):
     return 0
 
 
+DEMO_HELP = """\
+The project in one command (make demo): the kitting experiment into --out when it has no
+models yet (config/kitting_demo.yaml, or config/kitting_quick.yaml with --quick;
+resumable, so a second demo starts the live part at once), then the live system
+(roslaunch smach_introspection kitting_demo.launch: the simulated cell with anomalies on
+a schedule and a simulated human, the introspection nodes, redis, the task runner with
+recovery, the web viewer) for --runs task runs, then a table of what happened.
+
+Each live launch keeps its outcomes, what recovery learned and roslaunch's log in a new
+--out/live/NNN. Extra roslaunch arguments go after the options, e.g.
+  smach-introspection demo --out runs/demo gui:=true rate_factor:=1 anomaly_rate:=0.3
+(see launch/kitting_demo.launch for them all). Needs ROS: source tools/env.sh.
+"""
+
+
+@subcommand("demo", "the kitting experiment if its models are missing, then the live "
+                    "system under roslaunch for a few task runs, then a summary",
+            arg("--out", metavar="DIR",
+                help="experiment folder (default: runs/demo, with --quick runs/demo-quick)"),
+            arg("--quick", action="store_true",
+                help="the small experiment (config/kitting_quick.yaml) and one live run"),
+            arg("--config", metavar="YAML", help="experiment config (default: config/kitting_demo.yaml)"),
+            arg("--runs", type=int, help="live task runs (default: 3; 1 with --quick)"),
+            arg("--seed", type=int, default=100, help="run i is a fresh cell of seed+i (default: %(default)s)"),
+            arg("--timeout", type=float, default=900.0,
+                help="wall s the live part may take (default: %(default)s)"),
+            arg("--no-live", action="store_true", help="stop after the experiment"),
+            arg("launch_args", nargs="*", metavar="NAME:=VALUE", help="more kitting_demo.launch arguments"),
+            description=DEMO_HELP)
+def _demo(args):
+    import time
+    from pathlib import Path
+
+    from smach_introspection.pipeline.experiment_config import (
+        DEFAULT_CONFIG,
+        ExperimentConfigError,
+        load_experiment_config,
+    )
+    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
+    from smach_introspection.pipeline.live_demo import (
+        DemoError, LiveDemoConfig, format_live, next_live_folder, run_live, save_live_summary,
+        summarise_live)
+    from smach_introspection.pipeline.phases import PhaseError
+
+    prog = "%s demo" % PROG
+    out = Path(args.out or ("runs/demo-quick" if args.quick else "runs/demo"))
+    started = time.monotonic()
+    try:
+        name = "kitting_quick.yaml" if args.quick else "kitting_demo.yaml"
+        config = load_experiment_config(args.config or DEFAULT_CONFIG.with_name(name))
+        live = LiveDemoConfig(out, runs=args.runs or (1 if args.quick else 3),
+                              objects=config.record.objects, seed=args.seed, timeout=args.timeout,
+                              launch_args=tuple(args.launch_args))
+        if out.exists() and not out.is_dir():
+            raise ExperimentConfigError("--out %s exists and is not a folder" % out)
+    except (ExperimentConfigError, ValueError) as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 2
+
+    def say(phase, text):
+        print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
+
+    try:
+        run_kitting_experiment(config, out, None, (), say)
+    except (ValueError, PhaseError) as error:
+        print("%s: %s (the finished phases are kept; run again to resume)" % (prog, error), file=sys.stderr)
+        return 1
+    import json
+    _print_headline(json.loads((out / "summary.json").read_text()))
+    print("report: %s" % (out / "report.html"))
+    if args.no_live:
+        return 0
+    folder = next_live_folder(out)
+    try:
+        results = run_live(live, folder, lambda text: say("live", text))
+    except DemoError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 1
+    summary = summarise_live(results)
+    save_live_summary(summary, folder)
+    print(format_live(summary))
+    print("live runs: %s; demo %.0f s" % (folder, time.monotonic() - started))
+    return 0
+
+
 def _print_headline(summary):
     from smach_introspection.pipeline.report import BOOK, TARGETS
 

@@ -9,6 +9,7 @@ import math
 import os
 import re
 import subprocess
+import threading
 import time
 from pathlib import Path
 
@@ -400,8 +401,14 @@ def test_settings_are_checked(sim_module):
     assert (settings.rate_factor, settings.seed, settings.gui, settings.publish_clock) == (2.5, None, False, True)
     assert Settings(seed="4").seed == 4 and Settings(seed=4).sim_config().seed == 4
     assert Settings().sim_config().realtime is False
+    assert Settings(objects=2).sim_config().objects == 2
+    assert Settings(anomaly_labels=" tool_collision, object_slip ").labels() == ("tool_collision", "object_slip")
+    assert "wall_collision" not in Settings().labels() and len(Settings().labels()) == 5
     for bad in ({"rate_factor": -1.0}, {"rate_factor": math.nan}, {"rate_factor": "fast"},
-                {"seed": "abc"}, {"seed": 1.5}, {"gui": "maybe"}, {"command_timeout": 0.0}):
+                {"seed": "abc"}, {"seed": 1.5}, {"gui": "maybe"}, {"command_timeout": 0.0},
+                {"anomaly_rate": 1.5}, {"anomaly_rate": "often"}, {"anomaly_labels": "tool_collision,wall_collision"},
+                {"anomaly_labels": "nonsense"}, {"objects": 0}, {"objects": 2.5}, {"lid": "maybe"},
+                {"simulated_teacher": 3}):
         with pytest.raises(ValueError, match="~"):
             Settings(**bad)
     with pytest.raises(OSError):
@@ -501,3 +508,90 @@ def test_lockstep_needs_the_simulated_clock(sim_module):
         sim_module.SimNodeSettings(lockstep=True)
     with pytest.raises(ValueError, match="~lockstep_timeout"):
         sim_module.SimNodeSettings(lockstep=True, publish_clock=True, lockstep_timeout=0)
+
+
+# --- the cell's world and its human (ros/sim_world.py) ----------------------------------
+@pytest.fixture
+def running_sim(sim):
+    """The ``sim`` fixture's node, stepping as fast as it can in a thread of its own."""
+    thread = threading.Thread(target=sim.run, daemon=True)
+    thread.start()
+    wait_for(lambda: sim._running.is_set(), 10.0, "the sim loop")
+    yield sim
+    sim.stop()
+    thread.join(5.0)
+
+
+def test_the_world_services_hand_objects_over_and_say_where_they_go(ros_node, running_sim):
+    import rospy
+    from smach_introspection.ros.kitting_world import RosKittingWorld, WorldUnavailable
+    from smach_introspection.srv import ChooseReentry, LocateObject
+
+    sim = running_sim
+    world = RosKittingWorld(sim.topic("world"), timeout=10.0)
+    try:
+        world.wait_ready(10.0)
+        human = sim.human
+        assert world.n_slots == human.n_slots and world.objects_left() == len(human.cell.specs)
+        assert np.allclose(world.home_pose.position, human.home_pose.position)
+
+        class Clocked:   # what next_object needs of a robot: time, steps, holds
+            control_period = sim.robot.control_period
+            def now(self):
+                return sim.sim_time()
+            def step(self):
+                time.sleep(0.001)
+            def hold(self):
+                pass
+
+        seen = world.next_object(Clocked(), timeout=10.0)
+        assert seen is not None and seen.name == human.cell.specs[0].name
+        truth = human.cell.object_pose(human.placed[seen.name]).position
+        assert np.linalg.norm(seen.grasp_pose.position[:2] - truth[:2]) < 0.02
+        assert world.objects_left() == len(human.cell.specs) - 1
+        again = world.locate(seen)
+        assert again is not None and not world.object_in_box(seen)
+        release = world.release_pose(seen, 1)
+        slot = human.cell.slot_poses[1].position
+        assert np.linalg.norm(release.position[:2] - slot[:2]) < 0.01
+        # the collection area is occupied: the next one waits
+        assert world._call("next_object").status == "waiting"
+        with pytest.raises(WorldUnavailable, match="slot 99"):
+            world.release_pose(seen, 99)
+        locate = rospy.ServiceProxy(sim.topic("world/locate"), LocateObject)
+        answer = locate(name="no such object", look=True)
+        assert not answer.ok and "no object 'no such object'" in answer.message
+        choose = rospy.ServiceProxy(sim.topic("human/choose_reentry"), ChooseReentry)
+        candidates = ["PRE_PICK", "PICK", "LIFT"]
+        targets = {choose(label="human_collision", behaviour="LIFT", candidates=candidates).target
+                   for _ in range(20)}
+        assert targets and targets <= set(candidates)
+        assert choose(label="x", behaviour="LIFT", candidates=[]).target == ""
+    finally:
+        world.close()
+
+
+def test_the_simulated_human_teaches_over_the_kinesthetic_topic(ros_node, running_sim):
+    from smach_introspection.robot.interface import Pose
+    from smach_introspection.ros.sim_world import SimWorldServices
+    from smach_introspection.ros.teacher import RosTeacher
+
+    sim = running_sim
+    base = f"/teach_test_{os.getpid()}_{next(_namespaces)}"
+    services = SimWorldServices(sim, base + "/", teach=True, request_topic=base + "/request",
+                                demo_topic=base + "/demo")
+    teacher = RosTeacher(request_topic=base + "/request", demo_topic=base + "/demo",
+                         start_timeout=20.0, demo_timeout=60.0)
+    try:
+        wait_for(lambda: teacher._pub.get_num_connections() > 0, 10.0, "the human listening")
+        home = sim.human.home_pose
+        goal = Pose(home.position + np.array([0.1, 0.05, -0.1]), home.orientation)
+        times, positions, quaternions = teacher.demonstrate("PRE_PLACE", "wall_collision", home, goal)
+        assert services.demonstrations == 1
+        assert len(times) > 100 and times[0] == 0.0 and np.all(np.diff(times) > 0)
+        assert np.linalg.norm(positions[0] - home.position) < 0.02
+        assert np.linalg.norm(positions[-1] - goal.position) < 0.03   # a person stops near it
+        assert np.allclose(np.linalg.norm(quaternions, axis=1), 1.0, atol=1e-6)
+    finally:
+        teacher.close()
+        services.close()

@@ -327,3 +327,46 @@ def test_reentry_choices_repeat_with_the_seed():
             return [human.choose_reentry("human_collision", "PICK", CHAIN) for _ in range(50)]
 
     assert choices(7) == choices(7) and choices(7) != choices(8)
+
+
+def test_hand_over_is_next_object_without_blocking():
+    """Asked every period, the hand-over puts the same object down at the same place
+    after the same number of periods as next_object, and says "waiting" meanwhile."""
+    seen, periods = [], []
+    for blocking in (True, False):
+        with SimRobot(SimConfig(seed=5)) as robot:
+            human = SimulatedHuman(robot.cell, n_objects=1)
+            start = robot.now()
+            if blocking:
+                seen.append(human.next_object(robot, timeout=5.0))
+            else:
+                answers = []
+                while True:
+                    status, obj = human.hand_over(robot.now())
+                    answers.append(status)
+                    if status != "waiting":
+                        break
+                    robot.step()
+                assert status == "ready" and set(answers[:-1]) == {"waiting"}
+                seen.append(obj)
+                assert human.hand_over(robot.now()) == ("none", None)
+            periods.append(round((robot.now() - start) / robot.control_period))
+    assert seen[0].name == seen[1].name
+    assert abs(periods[0] - periods[1]) <= 1
+    assert np.linalg.norm(seen[0].grasp_pose.position - seen[1].grasp_pose.position) < 1e-3
+
+
+def test_hand_over_waits_while_the_collection_area_is_occupied():
+    with SimRobot(SimConfig(seed=5)) as robot:
+        human = SimulatedHuman(robot.cell, n_objects=2)
+        first = human.next_object(robot, timeout=5.0)
+        for _ in range(300):   # 3 s: far longer than a placement takes
+            assert human.hand_over(robot.now()) == ("waiting", None)
+            robot.step()
+        human.take_back(first.name)
+        for _ in range(500):
+            status, obj = human.hand_over(robot.now())
+            if status == "ready":
+                break
+            robot.step()
+        assert status == "ready" and obj.name == robot.cell.specs[1].name

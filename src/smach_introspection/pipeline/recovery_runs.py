@@ -104,13 +104,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             human = SimulatedHuman(robot.cell)
             skills = learn_kitting_skills(robot, human)
             tempo = KittingConfig()
-            plan = [anomalies.Planned(PERSISTENT, "pre_place", execution=0)] \
-                if PERSISTENT in config.anomalies else []
-            schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]),
-                                                 config.anomaly_rate, random_labels) \
-                if random_labels and config.anomaly_rate > 0 else None
-            injector = anomalies.AnomalyInjector(robot, human, plan=plan, schedule=schedule,
-                                                 kitting=tempo)
+            injector = anomalies.kitting_injector(robot, human, seed, random_labels,
+                                                  config.anomaly_rate, lid=PERSISTENT in config.anomalies)
             tap = SampleTap(robot)
             task = build_kitting_task(tap, human, skills, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))

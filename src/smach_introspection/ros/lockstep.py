@@ -99,6 +99,11 @@ class LockstepGate:
             release_at = min(release_at, c.heard + self.timeout)
         return late, release_at
 
+    def wake(self) -> None:
+        """Make a ``wait`` look at its ``stop`` at once."""
+        with self._cond:
+            self._cond.notify_all()
+
     def wait(self, frame: float, tolerance: float, stop: Callable[[], bool] = lambda: False) -> float:
         """Block until every stepping client is done with ``frame`` (to within
         ``tolerance`` s of stamp) or has been silent for ``timeout`` s, or ``stop()``.

@@ -215,6 +215,12 @@ class RosRobot(Robot):
         """The last pose this client commanded (None before the first)."""
         return self._last_pose
 
+    def forget_setpoint(self) -> None:
+        """Hold at the measured pose from now on: the cell was reset and the arm is
+        elsewhere than the last set-point."""
+        with self._command_lock:
+            self._last_pose = None
+
     def hold(self) -> None:
         """Stop where the last set-point was (the arm is there, or one period short of
         it: stopping within a period); without one, at the measured pose. Not at the

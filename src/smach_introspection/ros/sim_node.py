@@ -99,6 +99,7 @@ from std_msgs.msg import Float32, Float32MultiArray, String
 from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag, StepDone
 from smach_introspection.robot.interface import Pose, SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, panda
+from smach_introspection.robot.sim.anomalies import LABELS, WALL_COLLISION
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.lockstep import LockstepGate
 from smach_introspection.ros.params import RosParams
@@ -114,6 +115,8 @@ LATE = 0.02  # s of wall time behind schedule that makes a step late (2 periods 
 MAX_LAG = 0.1  # s of wall time behind schedule after which the loop stops catching up
 MAX_SCHEDULED = 1000  # pose set-points waiting for their stamp; more are counted and dropped
 MAX_AHEAD = 10.0  # s: a set-point stamped further ahead is refused as a bad command
+#: what ``~anomaly_rate`` may draw (the lid is the persistent anomaly: ``~lid``)
+ACCIDENTAL = tuple(label for label in LABELS if label != WALL_COLLISION)
 SERVICE_TIMEOUT = 30.0  # s of wall time a service call waits for the loop
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
 
@@ -162,6 +165,11 @@ class SimNodeSettings(RosParams):
     lockstep_timeout: float = 0.5  # wall s of a client's silence after which it holds nothing
     frame_id: str = "world"
     ft_frame_id: str = "ft_sensor"
+    objects: int | None = None  # objects the human hands over per episode; None: the config's
+    anomaly_rate: float = 0.0  # probability of an anomaly per skill execution
+    anomaly_labels: str = ",".join(ACCIDENTAL)  # comma-separated: what anomaly_rate draws from
+    lid: bool = False  # raise the box's lid in each episode's first pre_place (persistent)
+    simulated_teacher: bool = False  # the simulated human answers demonstration requests
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -185,6 +193,26 @@ class SimNodeSettings(RosParams):
                 raise ValueError(f"~seed must be an integer, got {self.seed!r}") from None
         if not isinstance(self.config, str):
             raise ValueError(f"~config must be a path, got {self.config!r}")
+        set_(self, "lid", _as_bool(self.lid, "lid"))
+        set_(self, "simulated_teacher", _as_bool(self.simulated_teacher, "simulated_teacher"))
+        rate = _as_float(self.anomaly_rate, "anomaly_rate", 0.0)
+        if rate > 1.0:
+            raise ValueError(f"~anomaly_rate must be a probability in [0, 1], got {self.anomaly_rate!r}")
+        set_(self, "anomaly_rate", rate)
+        if not isinstance(self.anomaly_labels, str):
+            raise ValueError(f"~anomaly_labels must be comma-separated labels, got {self.anomaly_labels!r}")
+        unknown = [label for label in self.labels() if label not in ACCIDENTAL]
+        if unknown:
+            raise ValueError(f"~anomaly_labels: {unknown} are not among {', '.join(ACCIDENTAL)} "
+                             f"(wall_collision is the persistent one: ~lid)")
+        if self.objects in ("", None):
+            set_(self, "objects", None)
+        elif isinstance(self.objects, bool) or not isinstance(self.objects, int) or self.objects < 1:
+            raise ValueError(f"~objects must be an integer >= 1, got {self.objects!r}")
+
+    def labels(self) -> tuple[str, ...]:
+        """The labels ``~anomaly_rate`` draws from."""
+        return tuple(label.strip() for label in self.anomaly_labels.split(",") if label.strip())
 
 
     def sim_config(self) -> SimConfig:
@@ -193,6 +221,8 @@ class SimNodeSettings(RosParams):
         overrides: dict[str, Any] = {"gui": self.gui, "realtime": False}
         if self.seed is not None:
             overrides["seed"] = self.seed
+        if self.objects is not None:
+            overrides["objects"] = self.objects
         return SimConfig.from_yaml(Path(self.config) if self.config else None, **overrides)
 
 
@@ -295,6 +325,7 @@ class SimNode:
         self.skill = ""
         self._anomalies, self._no_anomalies = load_anomalies()
         self._injector: Any = None
+        self.human: Any = None  # the episode's SimulatedHuman
         self._attach_injector()
         # publishers: (publisher, message builder)
         q = 10
@@ -331,12 +362,19 @@ class SimNode:
             rospy.Service(ns + "inject_anomaly", InjectAnomaly, self._handle_inject),
             rospy.Service(ns + "reset", ResetSim, self._handle_reset),
         ]
+        from smach_introspection.ros.sim_world import SimWorldServices
+        self.world_services = SimWorldServices(self, ns, teach=s.simulated_teacher)
 
     # --- names and time --------------------------------------------------------------
     @staticmethod
     def _joint_names(robot: SimRobot) -> list[str]:
         return [pybullet.getJointInfo(robot.body_id, j, physicsClientId=robot.world.client_id)[1].decode()
                 for j in panda.ARM_JOINTS]
+
+    @property
+    def injector(self) -> Any:
+        """The episode's ``AnomalyInjector`` (None without the anomaly module)."""
+        return self._injector
 
     def topic(self, name: str) -> str:
         """The resolved name of one of the node's topics or services (``"wrench"``)."""
@@ -427,6 +465,8 @@ class SimNode:
             return error("the simulator loop is not running")
         item = _Request(handler, request, error)
         self._requests.put(item)
+        if self._gate is not None:
+            self._gate.wake()  # a lockstep wait serves it
         deadline = time.monotonic() + SERVICE_TIMEOUT
         while not item.done.wait(0.05):
             if not self._running.is_set():
@@ -531,6 +571,19 @@ class SimNode:
             if publisher.get_num_connections():
                 publisher.publish(build(frame, stamp))
 
+    def _wait_for_clients(self, stop: Callable[[], bool]) -> float:
+        """The lockstep wait, serving service requests meanwhile: a client that asks the
+        world something before it is done with a frame would otherwise wait for the loop
+        while the loop waits for it."""
+        assert self._gate is not None
+        waited = 0.0
+        while True:
+            waited += self._gate.wait(self._published, 0.5 * self.robot.control_period,
+                                      lambda: stop() or not self._requests.empty())
+            if self._requests.empty() or stop():
+                return waited
+            self._serve_requests()
+
     def run(self) -> None:
         """Step and publish until rospy shuts down or ``stop()``; paced to
         ``rate_factor`` x real time."""
@@ -542,7 +595,7 @@ class SimNode:
             stop = lambda: self._stop.is_set() or rospy.is_shutdown()  # noqa: E731
             while not stop():
                 if self._gate is not None:
-                    waited = self._gate.wait(self._published, 0.5 * self.robot.control_period, stop)
+                    waited = self._wait_for_clients(stop)
                     with self._lock:
                         self.stats.lockstep_waits = self._gate.waits
                         self.stats.lockstep_releases = self._gate.released
@@ -608,6 +661,7 @@ class SimNode:
             subscriber.unregister()
         for service in self._services:
             service.shutdown("sim node closed")
+        self.world_services.close()
         self.robot.close()
 
     # --- services, in the loop thread ------------------------------------------------
@@ -643,16 +697,21 @@ class SimNode:
         rospy.loginfo(f"sim: fresh episode (seed {config.seed}) at t={self.sim_time():.2f} s")
 
     def _attach_injector(self) -> None:
-        """An ``AnomalyInjector`` (with a ``SimulatedHuman``, who does the pushing) on the
-        current robot, from the start: it follows the skill tags from the first one."""
-        self._injector = None
+        """The episode's ``SimulatedHuman`` (it hands objects over, pushes, teaches) and
+        ``AnomalyInjector`` on the current robot, from the start: it follows the skill
+        tags from the first one, with the random anomalies and the lid of the settings
+        (``anomalies.kitting_injector``, as in the recovery experiment)."""
+        self._injector = self.human = None
         self._reported = 0
         self._injections: list[_Injection] = []
         if self._anomalies is None:
             return
         try:
             from smach_introspection.robot.sim.human import SimulatedHuman
-            self._injector = self._anomalies.AnomalyInjector(self.robot, SimulatedHuman(self.robot.cell))
+            s = self.settings
+            self.human = SimulatedHuman(self.robot.cell)
+            self._injector = self._anomalies.kitting_injector(
+                self.robot, self.human, self.config.seed, s.labels(), s.anomaly_rate, s.lid)
         except Exception as error:  # a broken module must not take the simulator down
             self._anomalies = None
             self._no_anomalies = f"AnomalyInjector failed ({type(error).__name__}: {error})"

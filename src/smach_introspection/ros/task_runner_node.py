@@ -20,8 +20,22 @@ The running task's tree and live status go out on ``/introspection/<~server_name
 ``structure`` and ``status`` (ros/introspection_server.py; the viewer shows them); the
 structure is sent again when recovery adds a node.
 
+Tasks (``~task``): ``reach_back`` (tasks/reach_back.py) and ``kitting``
+(tasks/kitting.py: the skills' DMPs from ``~skills``, the cell from the world services
+under ``~world_ns``, ros/kitting_world.py). With ``~reset_service`` (the sim node's
+``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
+``~seed`` >= 0; a kitting run's outcome then also says what was placed and whether the
+run completed (succeeded with every object the human left in the box).
+
 Parameters: ``~models`` (required: the directory the introspection nodes load),
-``~task`` (``reach_back``), ``~runs`` (1), ``~store`` ("" = nothing kept),
+``~task`` (``reach_back``), ``~runs`` (1), ``~store`` ("" = nothing kept), ``~skills``
+(kitting: the directory of the skills' DMPs, ``experiment kitting``'s ``DIR/skills``),
+``~world_ns`` (/sim/world), ``~reset_service`` ("" = none), ``~seed`` (-1 = keep the
+cell's), ``~reentry_service`` ("" = none: the human's ``ChooseReentry``, e.g.
+``/sim/human/choose_reentry``), ``~injected_topic`` ("" = none: the simulator's
+ground truth, ``/sim/injected_anomalies``, put into each run's outcome as ``injected``),
+``~results`` ("" = none: a JSON file the ``~done`` message and every run's outcome are
+written to, atomically, when all runs are over),
 ``~robot_ns`` (/sim), ``~stale_after`` (1.0 s), ``~detectors`` (comma-separated, "" =
 all), ``~max_reverse_attempts`` (2), ``~min_counts`` (3), ``~pause`` (1.0 s),
 ``~start_timeout`` (30 s) and ``~demo_timeout`` (120 s) of the teacher, ``~end_wait``
@@ -44,7 +58,7 @@ from std_msgs.msg import String
 
 from smach_introspection.ros.params import RosParams
 
-TASKS = ("reach_back",)
+TASKS = ("reach_back", "kitting")
 
 
 @dataclass(frozen=True)
@@ -66,12 +80,28 @@ class TaskRunnerSettings(RosParams):
     ready_timeout: float = 60.0
     exit_when_done: bool = False
     server_name: str = "task"
+    skills: str = ""
+    world_ns: str = "/sim/world"
+    reset_service: str = ""
+    seed: int = -1
+    reentry_service: str = ""
+    injected_topic: str = ""
+    results: str = ""
 
     def __post_init__(self) -> None:
         if not isinstance(self.models, str) or not self.models:
             raise ValueError("~models must name a models directory (smach-introspection train)")
         if self.task not in TASKS:
             raise ValueError(f"~task must be one of {TASKS}, got {self.task!r}")
+        for name in ("skills", "world_ns", "reset_service", "reentry_service", "injected_topic",
+                     "results"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"~{name} must be a string, got {getattr(self, name)!r}")
+        if self.task == "kitting" and not self.skills:
+            raise ValueError("~skills must name the directory of the kitting skills' DMPs "
+                             "(smach-introspection experiment kitting writes DIR/skills)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < -1:
+            raise ValueError(f"~seed must be an integer >= 0, or -1 (keep the cell's), got {self.seed!r}")
         for name, low in (("runs", 1), ("max_reverse_attempts", 1), ("min_counts", 0),
                           ("wait_for_subscribers", 0)):
             value = getattr(self, name)
@@ -116,12 +146,31 @@ class TaskRunner:
         self.live = RosIntrospection(bundle, self.robot, IntrospectionSettings(
             detectors=s.detector_names(), frame_timeout=max(2.0, s.stale_after)),
             end_wait=s.end_wait)
-        self.teacher = RosTeacher(start_timeout=s.start_timeout, demo_timeout=s.demo_timeout)
+        self.teacher = RosTeacher(start_timeout=s.start_timeout, demo_timeout=s.demo_timeout,
+                                  reentry_service=s.reentry_service)
         self.outcome_pub = rospy.Publisher("~outcome", String, queue_size=10, latch=True)
         self.done_pub = rospy.Publisher("~done", String, queue_size=1, latch=True)
         self._reach_back = reach_back
         self._manager_cls, self._config = RecoveryManager, RecoveryConfig(
-            max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause)
+            max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause,
+            episode_start=("NEXT_OBJECT",) if s.task == "kitting" else ())
+        self.world: Any = None
+        self.skills: dict[str, Any] = {}
+        if s.task == "kitting":
+            from smach_introspection.ros.kitting_world import RosKittingWorld
+            from smach_introspection.tasks.kitting import load_kitting_skills
+            self.skills = load_kitting_skills(Path(s.skills))
+            self.world = RosKittingWorld(s.world_ns)
+        self._reset = None
+        if s.reset_service:
+            from smach_introspection.srv import ResetSim
+            self._reset = rospy.ServiceProxy(s.reset_service, ResetSim)
+        self._injected: list[dict[str, Any]] = []
+        self._injected_sub = None
+        if s.injected_topic:
+            from smach_introspection.msg import InjectedAnomaly
+            self._injected_sub = rospy.Subscriber(s.injected_topic, InjectedAnomaly, self._on_injected,
+                                                  queue_size=100)
         self.manager: Any = None
         self.server: Any = None
         self.results: list[dict[str, Any]] = []
@@ -137,10 +186,21 @@ class TaskRunner:
                 raise RuntimeError(f"~wait_for_subscribers: {s.wait_for_subscribers} outcome "
                                    f"subscribers not there within {s.ready_timeout:g} s")
             time.sleep(0.05)
-        home = self._reach_back.measure_home(self.robot)
-        task = self._reach_back.build_task(self.robot, home)
+        if self._reset is not None:
+            self._reset.wait_for_service(timeout=s.ready_timeout)
+        if self.world is not None:
+            from smach_introspection.tasks.kitting import (
+                REENTRY_KEYS, REENTRY_TARGETS, build_kitting_task, kitting_reentry)
+            self.world.wait_ready(s.ready_timeout)
+            home = self.world.home_pose
+            task = build_kitting_task(self.robot, self.world, self.skills)
+            extra = {"reentry": kitting_reentry(self.world, self.robot), "reentry_keys": REENTRY_KEYS,
+                     "reentry_targets": REENTRY_TARGETS}
+        else:
+            home = self._reach_back.measure_home(self.robot)
+            task, extra = self._reach_back.build_task(self.robot, home), {}
         self.manager = self._manager_cls(task, self.live, self.teacher, self._config,
-                                         store=s.store or None).install()
+                                         store=s.store or None, **extra).install()
         if s.server_name:
             from smach_introspection.ros.introspection_server import IntrospectionServer
             self.server = IntrospectionServer(s.server_name, self.manager.machine,
@@ -153,28 +213,72 @@ class TaskRunner:
             if rospy.is_shutdown():
                 break
             before = len(self.manager.events)
-            started, sim_start = time.monotonic(), self.robot.now()
             try:
+                self._fresh_cell(run)
+                started, sim_start = time.monotonic(), self.robot.now()
                 outcome = self.manager.machine.execute()
                 error = ""
             except Exception as exc:  # a failed run is reported, the next one may work
                 outcome, error = "error", f"{type(exc).__name__}: {exc}"
+                started, sim_start = time.monotonic(), self.robot.now()
                 rospy.logerr(f"task_runner: run {run} failed: {error}")
                 self.robot.hold()
             result = {"run": run, "outcome": outcome, "error": error,
                       "events": [asdict(e) for e in self.manager.events[before:]],
                       "sim_time": round(self.robot.now() - sim_start, 3),
-                      "wall_time": round(time.monotonic() - started, 3)}
+                      "wall_time": round(time.monotonic() - started, 3), **self._kitting_result(outcome)}
+            if self._injected_sub is not None:
+                result["injected"] = [a for a in list(self._injected) if a["time"] >= sim_start]
             self.results.append(result)
             self.outcome_pub.publish(String(json.dumps(result)))
             rospy.loginfo(f"task_runner: run {run}: {outcome} after {result['sim_time']:.1f} s; "
                           f"recoveries {[(e['label'], e['action'], e['target']) for e in result['events']]}")
         taught = sorted(t.state for t in self.manager.taught.values())
-        self.done_pub.publish(String(json.dumps({"outcomes": [r["outcome"] for r in self.results],
-                                                 "taught": taught})))
+        done = {"outcomes": [r["outcome"] for r in self.results], "taught": taught}
+        if self.settings.results:
+            from smach_introspection.storage import atomic_write
+            path = atomic_write(Path(self.settings.results), json.dumps(
+                {**done, "task": self.settings.task, "runs": self.results,
+                 "reverse_distribution": self.manager.reverse.table()}, indent=1) + "\n")
+            rospy.loginfo(f"task_runner: results in {path}")
+        self.done_pub.publish(String(json.dumps(done)))
         return self.results
 
+    def _on_injected(self, msg: Any) -> None:
+        self._injected.append({"label": msg.label, "time": round(msg.header.stamp.to_sec(), 3),
+                               "skill": msg.skill})
+
+    def _fresh_cell(self, run: int) -> None:
+        """Before a run: reset the cell (when there is a reset service), and start the
+        kitting task's userdata from nothing placed."""
+        s = self.settings
+        if self._reset is not None:
+            answer = self._reset(set_seed=s.seed >= 0, seed=max(0, s.seed) + run)
+            if not answer.ok:
+                raise RuntimeError(f"{s.reset_service}: {answer.message}")
+            rospy.loginfo(f"task_runner: run {run}: {answer.message}")
+            self.client.forget_setpoint()
+            self.robot.hold()
+        if self.world is not None:
+            self.world.refresh()
+            ud = self.manager.machine.userdata
+            ud.placed, ud.object, ud.slot, ud.counted = 0, None, 0, None
+
+    def _kitting_result(self, outcome: str) -> dict[str, Any]:
+        """What a kitting run placed, and whether it completed; {} for other tasks."""
+        if self.world is None:
+            return {}
+        info = self.world.refresh()
+        placed = int(self.manager.machine.userdata.placed)
+        return {"placed": placed, "objects": int(info.objects_total), "taken_back": int(info.taken_back),
+                "returned": int(info.returned),
+                "completed": outcome == "succeeded" and placed + info.taken_back >= info.objects_total}
+
     def close(self) -> None:
+        if self._injected_sub is not None:
+            self._injected_sub.unregister()
+        if self.world is not None:
+            self.world.close()
         for thing in (self.teacher, self.live, self.client):
             thing.close()
         if self.server is not None:

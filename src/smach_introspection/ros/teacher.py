@@ -12,8 +12,10 @@ way the task fails with that message instead of waiting forever.
 Re-entry choices (book 6.5: the human says which behaviour to re-enter while the counts
 are few): from the parameter ``reentry`` (a mapping ``"label/behaviour": target`` or
 ``"label": target``, read when asked, so it can be changed while the task runs), else
-the behaviour the anomaly happened in (re-run it from its start) — always one of the
-candidates.
+from the person (``reentry_service``, a ``ChooseReentry`` service: the simulated
+human's, or a user interface's), else the behaviour the anomaly happened in (re-run it
+from its start) — always one of the candidates. A service that is not there, fails or
+answers something that is no candidate is logged and passed over.
 """
 from __future__ import annotations
 
@@ -30,6 +32,7 @@ from smach_introspection.msg import DemonstrationRequest, KinestheticDemo
 from smach_introspection.robot.interface import Pose
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.demonstration import DemoAssembler
+from smach_introspection.srv import ChooseReentry
 
 LOG = logging.getLogger(__name__)
 
@@ -63,12 +66,15 @@ class RosTeacher:
                  demo_topic: str = "/introspection/kinesthetic_demo",
                  start_timeout: float = 30.0, demo_timeout: float = 120.0,
                  reentry: Callable[[], Mapping[str, str] | None] | None = None,
-                 frame_id: str = "world") -> None:
+                 frame_id: str = "world", reentry_service: str = "",
+                 service_timeout: float = 2.0) -> None:
         if not (start_timeout > 0 and demo_timeout > 0):
             raise ValueError("start_timeout and demo_timeout must be > 0 s")
         self.start_timeout, self.demo_timeout = start_timeout, demo_timeout
         self.frame_id = frame_id
         self._reentry = reentry or (lambda: rospy.get_param("~reentry", {}))
+        self._ask = rospy.ServiceProxy(reentry_service, ChooseReentry) if reentry_service else None
+        self.service_timeout = service_timeout
         self._ids = itertools.count(1)
         self._prefix = f"{rospy.get_name().strip('/').replace('/', '_') or 'teacher'}-{os.getpid()}"
         self._cond = threading.Condition()
@@ -82,9 +88,26 @@ class RosTeacher:
         choices = self._reentry()
         if choices is not None and not isinstance(choices, Mapping):
             raise ValueError(f"~reentry must be a mapping 'label[/behaviour]': target, got {choices!r}")
-        target = choose_reentry(choices, label, behaviour, list(candidates))
+        configured = any(key in (choices or {}) for key in (f"{label}/{behaviour}", label))
+        answer = "" if configured else self._ask_person(label, behaviour, list(candidates))
+        target = answer or choose_reentry(choices, label, behaviour, list(candidates))
         LOG.info("teacher: re-enter %s after %s in %s (candidates %s)", target, label, behaviour,
                  candidates)
+        return target
+
+    def _ask_person(self, label: str, behaviour: str, candidates: list[str]) -> str:
+        """The ``reentry_service``'s answer, or "" when it gives none."""
+        if self._ask is None:
+            return ""
+        try:
+            self._ask.wait_for_service(timeout=self.service_timeout)
+            target = str(self._ask(label=label, behaviour=behaviour, candidates=candidates).target)
+        except (rospy.ServiceException, rospy.ROSException) as error:
+            LOG.warning("teacher: no re-entry answer from %s (%s)", self._ask.resolved_name, error)
+            return ""
+        if target and target not in candidates:
+            LOG.warning("teacher: %s answered %r, not one of %s", self._ask.resolved_name, target, candidates)
+            return ""
         return target
 
     def _on_demo(self, msg: KinestheticDemo) -> None:
@@ -138,6 +161,8 @@ class RosTeacher:
     def close(self) -> None:
         self._pub.unregister()
         self._sub.unregister()
+        if self._ask is not None:
+            self._ask.close()
 
 
 __all__ = ["DemonstrationTimeout", "RosTeacher", "choose_reentry"]

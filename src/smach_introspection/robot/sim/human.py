@@ -364,6 +364,8 @@ class SimulatedHuman:
         self.pushes: list[HumanPush] = []
         self._active_pushes: list[HumanPush] = []
         self._hooked = False
+        #: (due time, name put down or "") of the hand-over under way (``hand_over``)
+        self._handing: tuple[float, str] | None = None
 
     # -- KittingWorld ---------------------------------------------------------------------
     @property
@@ -385,16 +387,50 @@ class SimulatedHuman:
             if robot.now() > deadline:
                 return None
             robot.step()
+        self._wait(robot, self._placement_delay())
+        name = self._put_down_next()
+        self._wait(robot, self.config.settle_time)
+        return self._seen(name)
+
+    def hand_over(self, now: float) -> tuple[str, SeenObject | None]:
+        """``next_object`` without blocking, for a cell that runs by itself (the sim
+        node): call it again and again with the time (s). The first call once the
+        collection area is clear sends the human for the next object. Returns ("none",
+        None) when none is left, ("waiting", None) until it has been put down and has
+        settled, then ("ready", the object) once. The draws are those of
+        ``next_object``, in its order."""
+        if self._handing is None:
+            if not self._queue:
+                return "none", None
+            if not self._area_clear():
+                return "waiting", None
+            self._handing = (now + self._placement_delay(), "")
+        due, name = self._handing
+        if now < due:
+            return "waiting", None
+        if not name:
+            name = self._put_down_next()
+            self._handing = (now + self.config.settle_time, name)
+            return "waiting", None
+        self._handing = None
+        return "ready", self._seen(name)
+
+    def _placement_delay(self) -> float:
         low, high = self.config.placement_delay
-        self._wait(robot, float(self.rng.uniform(low, high)))
+        return float(self.rng.uniform(low, high))
+
+    def _put_down_next(self) -> str:
+        """Put the next object of the queue down in the collection area; its name."""
         spec = self._queue.pop(0)
         jitter = self.config.placement_jitter
         offset = np.array([*self.rng.uniform(-jitter, jitter, 2), 0.0])
         yaw = float(self.rng.uniform(-self.config.yaw_jitter, self.config.yaw_jitter))
         bottom = Pose(self.cell.collection_pose.position + offset, _yaw_quat(yaw))
         self.placed[spec.name] = self.cell.spawn_object(spec, bottom)
-        self._wait(robot, self.config.settle_time)
-        return SeenObject(spec.name, self.cell.grasp_pose(self.seen_bottom(spec.name), spec))
+        return spec.name
+
+    def _seen(self, name: str) -> SeenObject:
+        return SeenObject(name, self.cell.grasp_pose(self.seen_bottom(name), self._by_name[name]))
 
     def release_pose(self, obj: SeenObject, slot: int) -> Pose:
         return self.cell.place_pose(slot, self._by_name[obj.name])
@@ -430,8 +466,7 @@ class SimulatedHuman:
                 self._queue.append(self._by_name[obj.name])
                 self.returned.append(obj.name)
             return None
-        return SeenObject(obj.name, self.cell.grasp_pose(self.seen_bottom(obj.name),
-                                                         self._by_name[obj.name]))
+        return self._seen(obj.name)
 
     def in_collection_area(self, body: int) -> bool:
         half = self.cell.layout.collection_size / 2 + 0.03

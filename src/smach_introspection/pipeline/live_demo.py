@@ -1,0 +1,179 @@
+"""``smach-introspection demo`` (``make demo``): the kitting experiment when its folder has
+no models yet, then the live system (``launch/kitting_demo.launch``) for a few task
+runs, then a table of what happened in them.
+
+The experiment is resumable, so a second demo reuses its models and report. Each live
+launch gets a folder of its own, ``DIR/live/NNN`` (never overwritten): the runs'
+outcomes (``results.json``, written by the task runner), what recovery learned
+(``store/``), the summary (``summary.json``) and roslaunch's log (``roslaunch.log``).
+Learning starts from nothing in each launch, so every demo shows the lid being taught.
+
+This module runs roslaunch as a child process and reads its files; it imports nothing of
+ROS, so the CLI stays usable where ROS is not installed (it then says so).
+"""
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import signal
+import subprocess
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from smach_introspection.storage import atomic_write
+
+LOG = logging.getLogger(__name__)
+PACKAGE = "smach_introspection"
+LAUNCH = "kitting_demo.launch"
+
+
+class DemoError(RuntimeError):
+    """The live part could not run (no ROS, roslaunch failed or timed out)."""
+
+
+@dataclass(frozen=True)
+class LiveDemoConfig:
+    experiment: Path
+    runs: int = 3
+    objects: int = 4
+    seed: int = 100
+    timeout: float = 900.0  # wall s for the whole launch
+    launch_args: tuple[str, ...] = field(default_factory=tuple)  # extra name:=value
+
+    def __post_init__(self) -> None:
+        if self.runs < 1:
+            raise ValueError(f"runs must be >= 1, got {self.runs}")
+        if self.timeout <= 0:
+            raise ValueError(f"timeout must be > 0 s, got {self.timeout}")
+        bad = [a for a in self.launch_args if ":=" not in a]
+        if bad:
+            raise ValueError(f"launch arguments are name:=value, got {bad}")
+
+
+def next_live_folder(experiment: Path) -> Path:
+    """``experiment/live/NNN``, one more than the highest there (created)."""
+    live = experiment / "live"
+    live.mkdir(parents=True, exist_ok=True)
+    numbers = [int(p.name) for p in live.iterdir() if p.is_dir() and p.name.isdigit()]
+    folder = live / f"{max(numbers, default=0) + 1:03d}"
+    folder.mkdir()
+    return folder
+
+
+def check_ros() -> None:
+    """roslaunch is on PATH and finds this package (``source tools/env.sh``)."""
+    if shutil.which("roslaunch") is None:
+        raise DemoError("roslaunch is not on PATH: run `make demo`, or `source tools/env.sh` first")
+    if not any((Path(p) / "package.xml").is_file() and (Path(p) / "launch" / LAUNCH).is_file()
+               for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p):
+        raise DemoError(f"ROS_PACKAGE_PATH has no {PACKAGE} with launch/{LAUNCH}: "
+                        f"`source tools/env.sh` from the checkout first")
+
+
+def run_live(config: LiveDemoConfig, folder: Path, say: Callable[[str], None] = print) -> dict[str, Any]:
+    """roslaunch the demo into ``folder``; the runs' results (``results.json``)."""
+    check_ros()
+    results = folder / "results.json"
+    command = ["roslaunch", PACKAGE, LAUNCH, f"experiment:={config.experiment.resolve()}",
+               f"runs:={config.runs}", f"objects:={config.objects}", f"seed:={config.seed}",
+               f"store:={(folder / 'store').resolve()}", f"results:={results.resolve()}",
+               "exit_when_done:=true", *config.launch_args]
+    say("live: " + " ".join(command))
+    env = {**os.environ, "ROS_HOME": os.environ.get("ROS_HOME", str((folder / "ros").resolve())),
+           "PYTHONUNBUFFERED": "1"}
+    log_path = folder / "roslaunch.log"
+    started = time.monotonic()
+    with open(log_path, "w") as log:
+        child = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                 start_new_session=True)
+        try:
+            _follow(child, log_path, config.timeout, say)
+        finally:
+            _stop(child)
+    if not results.is_file():
+        tail = log_path.read_text(errors="replace").splitlines()[-25:]
+        raise DemoError(f"the live runs wrote no {results} (roslaunch exit {child.returncode}, "
+                        f"log {log_path}):\n" + "\n".join(tail))
+    say(f"live: {config.runs} runs in {time.monotonic() - started:.0f} s (log {log_path})")
+    return json.loads(results.read_text())
+
+
+def _follow(child: subprocess.Popen, log_path: Path, timeout: float, say: Callable[[str], None]) -> None:
+    """Wait for roslaunch, passing the task runner's run lines and the viewer's address on."""
+    deadline = time.monotonic() + timeout
+    seen = 0
+    keep = ("task_runner: run ", "viewer: serving", "task_runner: kitting ready")
+    while child.poll() is None:
+        if time.monotonic() > deadline:
+            raise DemoError(f"the live runs took longer than {timeout:.0f} s (log {log_path})")
+        time.sleep(0.5)
+        lines = log_path.read_text(errors="replace").splitlines()
+        for line in lines[seen:]:
+            if any(k in line for k in keep):
+                say("  " + line.split("]: ", 1)[-1][:200])
+        seen = len(lines)
+
+
+def _stop(child: subprocess.Popen) -> None:
+    """SIGINT (roslaunch shuts its nodes down), then harder."""
+    for sig, wait in ((signal.SIGINT, 20.0), (signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+        if child.poll() is not None:
+            return
+        try:
+            os.killpg(child.pid, sig)
+        except ProcessLookupError:
+            return
+        try:
+            child.wait(wait)
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def summarise_live(results: dict[str, Any]) -> dict[str, Any]:
+    """Per run and overall: completed, objects placed, anomalies injected (contacts with
+    the lid counted once per skill execution), recoveries by action, human requests."""
+    rows = []
+    for run in results.get("runs", []):
+        injected = [a for a in run.get("injected", []) if a.get("skill")]
+        actions = Counter(e["action"] for e in run.get("events", []))
+        rows.append({
+            "run": run["run"], "outcome": run["outcome"], "completed": bool(run.get("completed")),
+            "placed": run.get("placed"), "objects": run.get("objects"),
+            "injected": dict(Counter(a["label"] for a in injected)),
+            "recoveries": len(run.get("events", [])), "actions": dict(actions),
+            "human_requests": actions.get("asked", 0) + actions.get("demonstrated", 0),
+            "demonstrations": actions.get("demonstrated", 0),
+            "sim_time": run.get("sim_time"), "wall_time": run.get("wall_time"),
+        })
+    completed = [r["completed"] for r in rows]
+    return {"runs": rows, "completed": sum(completed), "completion_rate": sum(completed) / len(rows) if rows else None,
+            "demonstrations": sum(r["demonstrations"] for r in rows), "taught": results.get("taught", [])}
+
+
+def format_live(summary: dict[str, Any]) -> str:
+    lines = ["%-4s %-10s %-9s %-7s %-40s %-10s %s" % ("run", "outcome", "completed", "placed",
+                                                     "injected", "recoveries", "actions")]
+    for r in summary["runs"]:
+        injected = ", ".join(f"{k} x{v}" for k, v in sorted(r["injected"].items())) or "-"
+        actions = ", ".join(f"{k} {v}" for k, v in sorted(r["actions"].items())) or "-"
+        lines.append("%-4d %-10s %-9s %-7s %-40s %-10d %s" % (
+            r["run"], r["outcome"], "yes" if r["completed"] else "no", f"{r['placed']}/{r['objects']}",
+            injected[:40], r["recoveries"], actions))
+    rate = summary["completion_rate"]
+    lines.append(f"completed {summary['completed']}/{len(summary['runs'])} runs"
+                 + (f" ({rate:.0%})" if rate is not None else "")
+                 + f"; {summary['demonstrations']} demonstrations; taught: {', '.join(summary['taught']) or '-'}")
+    return "\n".join(lines)
+
+
+def save_live_summary(summary: dict[str, Any], folder: Path) -> Path:
+    return atomic_write(folder / "summary.json", json.dumps(summary, indent=1) + "\n")
+
+
+__all__ = ["DemoError", "LiveDemoConfig", "check_ros", "format_live", "next_live_folder", "run_live",
+           "save_live_summary", "summarise_live"]
