@@ -1,21 +1,22 @@
 # The experiment `make demo` runs (smach-introspection demo) before the live runs, when
 # its folder has no models yet: the phases of config/kitting.yaml on fewer runs, sized to
-# fit the demo's 10 minutes on 2 cores. Its numbers are noisier than the default
-# config's, which are the ones to compare with the book.
+# fit the demo's 10 minutes on 2 cores (about 3 of them). Its numbers are noisier than
+# the default config's, which are the ones to compare with the book.
 name: kitting-demo
 jobs: 2
 record:
-  objects: 4
+  objects: 3
   nominal: {runs: 6, seed: 3000}
-  anomalous: {runs: 20, seed: 4000, anomaly_rate: 0.35}
+  anomalous: {runs: 18, seed: 4000, anomaly_rate: 0.35}
 train:
-  set: {n_iter: 100}
+  set: {n_iter: 80}
 evaluate:
+  folds: 2
   diagnosis_methods: [features]
 recovery:
-  objects: 4
-  accidental: {runs: 6, seed: 1000, anomaly_rate: 0.1}
-  persistent: {runs: 5, seed: 2000}
+  objects: 3
+  accidental: {runs: 5, seed: 1000, anomaly_rate: 0.1}
+  persistent: {runs: 4, seed: 2000}
 timing:
   executions: 8
   repeats: 1

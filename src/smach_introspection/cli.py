@@ -808,10 +808,13 @@ Each live launch keeps its outcomes, what recovery learned and roslaunch's log i
             arg("--quick", action="store_true",
                 help="the small experiment (config/kitting_quick.yaml) and one live run"),
             arg("--config", metavar="YAML", help="experiment config (default: config/kitting_demo.yaml)"),
-            arg("--runs", type=int, help="live task runs (default: 3; 1 with --quick)"),
+            arg("--runs", type=int, help="live task runs (default: 2; 1 with --quick)"),
             arg("--seed", type=int, default=100, help="run i is a fresh cell of seed+i (default: %(default)s)"),
             arg("--timeout", type=float, default=900.0,
                 help="wall s the live part may take (default: %(default)s)"),
+            arg("--until", metavar="PHASE",
+                help="stop the experiment after this phase (models: all the live part needs; "
+                     "no evaluations and no report then)"),
             arg("--no-live", action="store_true", help="stop after the experiment"),
             arg("launch_args", nargs="*", metavar="NAME:=VALUE", help="more kitting_demo.launch arguments"),
             description=DEMO_HELP)
@@ -836,7 +839,7 @@ def _demo(args):
     try:
         name = "kitting_quick.yaml" if args.quick else "kitting_demo.yaml"
         config = load_experiment_config(args.config or DEFAULT_CONFIG.with_name(name))
-        live = LiveDemoConfig(out, runs=args.runs or (1 if args.quick else 3),
+        live = LiveDemoConfig(out, runs=args.runs or (1 if args.quick else 2),
                               objects=config.record.objects, seed=args.seed, timeout=args.timeout,
                               launch_args=tuple(args.launch_args))
         if out.exists() and not out.is_dir():
@@ -849,13 +852,14 @@ def _demo(args):
         print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
 
     try:
-        run_kitting_experiment(config, out, None, (), say)
+        run_kitting_experiment(config, out, args.until, (), say)
     except (ValueError, PhaseError) as error:
         print("%s: %s (the finished phases are kept; run again to resume)" % (prog, error), file=sys.stderr)
         return 1
-    import json
-    _print_headline(json.loads((out / "summary.json").read_text()))
-    print("report: %s" % (out / "report.html"))
+    if (out / "summary.json").is_file():
+        import json
+        _print_headline(json.loads((out / "summary.json").read_text()))
+        print("report: %s" % (out / "report.html"))
     if args.no_live:
         return 0
     folder = next_live_folder(out)

@@ -248,22 +248,52 @@ def test_a_demonstration_that_stops_on_the_goal_is_taught_the_goal_itself(models
     np.testing.assert_allclose(taught.offset, expected, atol=1e-9)
 
 
-def test_before_asking_again_it_tries_what_was_taught_there_for_another_label(models, tmp_path):
+def _taught_as_push_x(models, tmp_path, where=None):
+    """A store whose wall recovery was taught as if the wall had been called push_x
+    (``where``: the hand positions it keeps, default those of its teaching)."""
     machine, live, tap = task(models, wall)
     teacher = Teacher()
     manager = RecoveryManager(machine, live, teacher, store=tmp_path).install()
     assert machine.execute() == "done" and teacher.demonstrations == 1
-    taught = manager.taught.pop(("push_z", "REACH"))      # as if the wall had been called push_x
+    taught = manager.taught.pop(("push_z", "REACH"))
+    assert len(taught.where) == 1 and abs(taught.where[0][0] - WALL_X[0]) < 0.04   # backed off 2 cm
     taught.label = "push_x"
+    if where is not None:
+        taught.where = [np.asarray(where, dtype=float)]
     manager.taught[("push_x", "REACH")] = taught
     manager._save(taught_too=True)
     (tmp_path / "taught" / f"{taught.name}.taught.json").write_text(
         (tmp_path / "taught" / f"{taught.name}.taught.json").read_text().replace('"push_z"', '"push_x"'))
+    return teacher
+
+
+def test_before_asking_again_it_tries_what_was_taught_there_for_another_label(models, tmp_path):
+    teacher = _taught_as_push_x(models, tmp_path)
     machine, live, tap = task(models, wall, seed=11)
-    again = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    again = RecoveryManager(machine, live, teacher, RecoveryConfig(taught_radius=0.0),
+                            store=tmp_path).install()
     assert machine.execute() == "done"
     assert [(e.label, e.action) for e in again.events] == [
         ("push_z", "asked"), ("push_z", "reversed"), ("push_z", "taught")], again.events
+    assert teacher.demonstrations == 1
+
+
+@pytest.mark.parametrize("far", [False, True])
+def test_where_a_recovery_was_taught_it_is_used_whatever_the_label(models, tmp_path, far):
+    """A persistent cause stays where it is: an anomaly in the same behaviour within
+    ``taught_radius`` of where the taught recovery was needed gets it at once (the store
+    keeps where); one further away is reversed first, as any other label."""
+    teacher = _taught_as_push_x(models, tmp_path, where=[0.9, 0.9, 0.9] if far else None)
+    machine, live, tap = task(models, wall, seed=11)
+    again = RecoveryManager(machine, live, teacher, store=tmp_path).install()
+    assert machine.execute() == "done"
+    actions = [(e.label, e.action) for e in again.events]
+    if far:
+        assert actions[0] == ("push_z", "asked"), actions
+    else:
+        assert actions == [("push_z", "taught")], actions
+        (taught,) = again.taught.values()
+        assert len(taught.where) == 2          # and now here too
     assert teacher.demonstrations == 1
 
 

@@ -6,6 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import smach_introspection.core as smach
+
 from smach_introspection.msg import KinestheticDemo  # generated: make msgs
 from smach_introspection.robot import Pose
 from smach_introspection.ros.demonstration import DemoAssembler, DemoError, demo_messages, detour_path
@@ -99,9 +101,43 @@ def test_task_runner_settings_are_checked():
     assert TaskRunnerSettings(models="m").detector_names() is None
     for kwargs, message in (({}, "~models"), ({"task": "juggle"}, "~task"),
                             ({"runs": 0}, "~runs"), ({"max_reverse_attempts": True}, "~max_reverse"),
-                            ({"stale_after": 0}, "~stale_after"), ({"pause": -1}, "~pause")):
+                            ({"stale_after": 0}, "~stale_after"), ({"pause": -1}, "~pause"),
+                            ({"task": "kitting"}, "~skills"), ({"task": "my.module"}, "~task"),
+                            ({"task": "my.module:"}, "~task"), ({"seed": -2}, "~seed"),
+                            ({"results": 3}, "~results")):
         with pytest.raises(ValueError, match=message):
             TaskRunnerSettings(**{"models": "m", **kwargs} if kwargs else {})
+
+
+def make_task(robot, settings):
+    """A factory as a user's module would have it (``~task: module:make_task``)."""
+    from smach_introspection.ros.live_tasks import LiveTask
+
+    machine = smach.StateMachine(outcomes=["done"])
+    with machine:
+        smach.StateMachine.add("NOTHING", smach.CBState(lambda ud: "done", outcomes=["done"]),
+                               transitions={"done": "done"})
+    return LiveTask(machine, after_run=lambda outcome: {"robot": robot, "runs": settings.runs})
+
+
+def not_a_task(robot, settings):
+    return "a task, believe me"
+
+
+def test_a_task_of_ones_own_is_named_by_its_factory():
+    from smach_introspection.ros.live_tasks import build_live_task
+    from smach_introspection.ros.task_runner_node import TaskRunnerSettings
+
+    name = f"{__name__}:make_task"
+    settings = TaskRunnerSettings(models="m", task=name, runs=4)
+    task = build_live_task(name, "arm", settings)
+    assert task.machine.execute() == "done" and task.after_run("done") == {"robot": "arm", "runs": 4}
+    with pytest.raises(ValueError, match="no attribute"):
+        build_live_task(f"{__name__}:no_such_factory", "arm", settings)
+    with pytest.raises(ValueError, match="No module"):
+        build_live_task("no_such_package.tasks:make", "arm", settings)
+    with pytest.raises(ValueError, match="not a LiveTask"):
+        build_live_task(f"{__name__}:not_a_task", "arm", settings)
 
 
 def test_reach_back_runs_in_the_simulator_and_starts_from_rest():

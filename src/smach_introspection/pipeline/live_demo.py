@@ -156,14 +156,14 @@ def summarise_live(results: dict[str, Any]) -> dict[str, Any]:
 
 
 def format_live(summary: dict[str, Any]) -> str:
-    lines = ["%-4s %-10s %-9s %-7s %-40s %-10s %s" % ("run", "outcome", "completed", "placed",
-                                                     "injected", "recoveries", "actions")]
+    lines = ["%-4s %-10s %-9s %-7s %-10s %-40s %s" % ("run", "outcome", "completed", "placed",
+                                                     "recoveries", "actions", "injected")]
     for r in summary["runs"]:
         injected = ", ".join(f"{k} x{v}" for k, v in sorted(r["injected"].items())) or "-"
         actions = ", ".join(f"{k} {v}" for k, v in sorted(r["actions"].items())) or "-"
-        lines.append("%-4d %-10s %-9s %-7s %-40s %-10d %s" % (
+        lines.append("%-4d %-10s %-9s %-7s %-10d %-40s %s" % (
             r["run"], r["outcome"], "yes" if r["completed"] else "no", f"{r['placed']}/{r['objects']}",
-            injected[:40], r["recoveries"], actions))
+            r["recoveries"], actions, injected))
     rate = summary["completion_rate"]
     lines.append(f"completed {summary['completed']}/{len(summary['runs'])} runs"
                  + (f" ({rate:.0%})" if rate is not None else "")

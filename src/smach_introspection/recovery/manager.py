@@ -82,6 +82,7 @@ GRIPPER_SLACK = 0.01
 ACCIDENTAL = ("human_collision", "human_collision_with_object", "tool_collision", "object_slip",
               "no_object")
 _TAUGHT_FORMAT = "smach_introspection.taught_behaviour"
+MAX_WHERE = 20
 
 
 class Teacher(Protocol):
@@ -129,7 +130,12 @@ class RecoveryConfig:
       watches it from its first run, on copies of that one; measured in simulation, a
       model of copies of one run flags the next run within 0.3 s of judging it;
     - ``taught_probability``: the diagnosis probability at which a recovery taught for
-      another label is used (see :meth:`RecoveryManager._taught_for`)."""
+      another label is used (see :meth:`RecoveryManager._taught_for`);
+    - ``taught_radius``: m from where a behaviour's taught recovery was needed (the
+      hand's position at those anomalies) within which a new anomaly in that behaviour
+      gets that recovery, whatever its diagnosis says (0: by label only). A persistent
+      cause stays where it is, but its diagnosis varies from contact to contact: the
+      raised lid was told from a tool or a slip in 5 of 6 of its windows only."""
     alpha: float = 0.5
     min_counts: int = 3
     pause: float = 1.0
@@ -145,6 +151,7 @@ class RecoveryConfig:
     taught_settle: float = 0.3
     watch_after: int = 3
     taught_probability: float = 0.2
+    taught_radius: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("min_counts", "max_reverse_attempts", "max_recoveries", "variants",
@@ -156,7 +163,7 @@ class RecoveryConfig:
             raise ValueError(f"watch_after ({self.watch_after}) must be <= taught_runs "
                              f"({self.taught_runs})")
         for name in ("alpha", "pause", "return_speed", "back_off", "noise", "taught_settle",
-                     "taught_probability"):
+                     "taught_probability", "taught_radius"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value >= 0 and value == value):
                 raise ValueError(f"RecoveryConfig.{name} must be >= 0, got {value!r}")
@@ -193,6 +200,16 @@ class _Taught:
     runs: list[np.ndarray] = field(default_factory=list)
     trained_on: int = 0   # how many of them its model was trained on
     relative: bool = True
+    #: where the hand was at the anomalies it was taught for and chosen for (the newest
+    #: ``MAX_WHERE``): a persistent cause is found there again
+    where: list[np.ndarray] = field(default_factory=list)
+
+    def seen_near(self, position: np.ndarray) -> float:
+        """m from ``position`` to the nearest of ``where`` (inf without any)."""
+        return min((float(np.linalg.norm(position - w)) for w in self.where), default=np.inf)
+
+    def add_where(self, position: np.ndarray) -> None:
+        self.where = [*self.where, np.asarray(position, dtype=float)][-MAX_WHERE:]
 
 
 class RecoveryManager:
@@ -347,6 +364,7 @@ class RecoveryManager:
             base = next((x.behaviour for x in self.taught.values() if x.state == behaviour), behaviour)
             known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour:
+                known.add_where(self._hand())
                 self._tried.add(known.state)
                 self._back_off(base)
                 return self._event(t, behaviour, label, "taught", known.state)
@@ -393,12 +411,26 @@ class RecoveryManager:
         ``taught_probability`` (one persistent cause is not always given one name: a
         raised lid's rim may be taken for a tool)."""
         known = self.taught.get((label, behaviour))
-        if known is not None or report is None:
+        if known is not None:
             return known
-        probabilities = dict(getattr(report, "probabilities", {}) or {})
+        probabilities = dict(getattr(report, "probabilities", {}) or {}) if report is not None else {}
         others = [(p, t) for (lbl, b), t in self.taught.items() if b == behaviour
                   for p in [probabilities.get(lbl, 0.0)] if p >= self.config.taught_probability]
-        return max(others, key=lambda pair: pair[0])[1] if others else None
+        if others:
+            return max(others, key=lambda pair: pair[0])[1]
+        if self.config.taught_radius <= 0:
+            return None
+        here = self._hand()
+        near = sorted((t.seen_near(here), t.state, t) for (_, b), t in self.taught.items() if b == behaviour)
+        if near and near[0][0] <= self.config.taught_radius:
+            LOG.info("%s in %s %.3f m from where %s was needed: that recovery", label, behaviour,
+                     near[0][0], near[0][1])
+            return near[0][2]
+        return None
+
+    def _hand(self) -> np.ndarray:
+        """Where the hand is (RECOVER runs with the arm held where the flag stopped it)."""
+        return np.asarray(self.live.robot.read().pose.position, dtype=float)
 
     def _pause(self) -> None:
         """Hold the arm ``pause`` s (stepping it, as a live arm goes on streaming)."""
@@ -473,7 +505,7 @@ class RecoveryManager:
             # behaviour would start off its own start, where its model flags it.
             offset, rotation = np.zeros(3), quat_identity()
         taught = _Taught(label, behaviour, name.upper(), name, dmp, offset, rotation,
-                         float(times[-1]))
+                         float(times[-1]), where=[np.asarray(start.position, dtype=float)])
         self._add_taught(taught)
         return taught.state
 
@@ -558,7 +590,7 @@ class RecoveryManager:
                     "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
                     "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
                     "duration": taught.duration, "dmp": taught.dmp.to_dict(),
-                    "trained_on": taught.trained_on}
+                    "trained_on": taught.trained_on, "where": [w.tolist() for w in taught.where]}
             if taught.runs:
                 meta["runs"] = f"{taught.name}.runs.npz"
                 buffer = io.BytesIO()
@@ -596,6 +628,7 @@ class RecoveryManager:
                                  float(meta["duration"]))
                 taught.trained_on = int(meta.get("trained_on", 1 if "introspector" in meta else 0))
                 taught.relative = meta["version"] == 2
+                taught.where = [np.asarray(w, dtype=float).reshape(3) for w in meta.get("where", [])][-MAX_WHERE:]
                 if "runs" in meta:
                     with np.load(path.parent / _plain_name(meta["runs"]), allow_pickle=False) as runs:
                         taught.runs = [runs[k] for k in sorted(runs.files, key=lambda k: int(k.split("_")[1]))]

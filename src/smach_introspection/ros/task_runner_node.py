@@ -20,15 +20,16 @@ The running task's tree and live status go out on ``/introspection/<~server_name
 ``structure`` and ``status`` (ros/introspection_server.py; the viewer shows them); the
 structure is sent again when recovery adds a node.
 
-Tasks (``~task``): ``reach_back`` (tasks/reach_back.py) and ``kitting``
+Tasks (``~task``, ros/live_tasks.py): ``reach_back`` (tasks/reach_back.py), ``kitting``
 (tasks/kitting.py: the skills' DMPs from ``~skills``, the cell from the world services
-under ``~world_ns``, ros/kitting_world.py). With ``~reset_service`` (the sim node's
+under ``~world_ns``, ros/kitting_world.py), or your own as ``package.module:factory``
+(a function of the robot and these settings returning a ``LiveTask``). With ``~reset_service`` (the sim node's
 ``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
 ``~seed`` >= 0; a kitting run's outcome then also says what was placed and whether the
 run completed (succeeded with every object the human left in the box).
 
 Parameters: ``~models`` (required: the directory the introspection nodes load),
-``~task`` (``reach_back``), ``~runs`` (1), ``~store`` ("" = nothing kept), ``~skills``
+``~task`` (``reach_back``; ``kitting``; ``module:factory``), ``~runs`` (1), ``~store`` ("" = nothing kept), ``~skills``
 (kitting: the directory of the skills' DMPs, ``experiment kitting``'s ``DIR/skills``),
 ``~world_ns`` (/sim/world), ``~reset_service`` ("" = none), ``~seed`` (-1 = keep the
 cell's), ``~reentry_service`` ("" = none: the human's ``ChooseReentry``, e.g.
@@ -46,6 +47,7 @@ a fatal log naming the parameter.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -57,9 +59,6 @@ import rospy
 from std_msgs.msg import String
 
 from smach_introspection.ros.params import RosParams
-
-TASKS = ("reach_back", "kitting")
-
 
 @dataclass(frozen=True)
 class TaskRunnerSettings(RosParams):
@@ -91,8 +90,8 @@ class TaskRunnerSettings(RosParams):
     def __post_init__(self) -> None:
         if not isinstance(self.models, str) or not self.models:
             raise ValueError("~models must name a models directory (smach-introspection train)")
-        if self.task not in TASKS:
-            raise ValueError(f"~task must be one of {TASKS}, got {self.task!r}")
+        from smach_introspection.ros.live_tasks import check_task_name
+        check_task_name(self.task)
         for name in ("skills", "world_ns", "reset_service", "reentry_service", "injected_topic",
                      "results"):
             if not isinstance(getattr(self, name), str):
@@ -134,7 +133,6 @@ class TaskRunner:
         from smach_introspection.ros.robot_client import RosRobot
         from smach_introspection.ros.teacher import RosTeacher
         from smach_introspection.skills import IntrospectionSettings, SampleTap
-        from smach_introspection.tasks import reach_back
 
         self.settings = s = settings
         path = Path(s.models)
@@ -150,17 +148,9 @@ class TaskRunner:
                                   reentry_service=s.reentry_service)
         self.outcome_pub = rospy.Publisher("~outcome", String, queue_size=10, latch=True)
         self.done_pub = rospy.Publisher("~done", String, queue_size=1, latch=True)
-        self._reach_back = reach_back
         self._manager_cls, self._config = RecoveryManager, RecoveryConfig(
-            max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause,
-            episode_start=("NEXT_OBJECT",) if s.task == "kitting" else ())
-        self.world: Any = None
-        self.skills: dict[str, Any] = {}
-        if s.task == "kitting":
-            from smach_introspection.ros.kitting_world import RosKittingWorld
-            from smach_introspection.tasks.kitting import load_kitting_skills
-            self.skills = load_kitting_skills(Path(s.skills))
-            self.world = RosKittingWorld(s.world_ns)
+            max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause)
+        self.task: Any = None   # the LiveTask, built in prepare()
         self._reset = None
         if s.reset_service:
             from smach_introspection.srv import ResetSim
@@ -188,24 +178,19 @@ class TaskRunner:
             time.sleep(0.05)
         if self._reset is not None:
             self._reset.wait_for_service(timeout=s.ready_timeout)
-        if self.world is not None:
-            from smach_introspection.tasks.kitting import (
-                REENTRY_KEYS, REENTRY_TARGETS, build_kitting_task, kitting_reentry)
-            self.world.wait_ready(s.ready_timeout)
-            home = self.world.home_pose
-            task = build_kitting_task(self.robot, self.world, self.skills)
-            extra = {"reentry": kitting_reentry(self.world, self.robot), "reentry_keys": REENTRY_KEYS,
-                     "reentry_targets": REENTRY_TARGETS}
-        else:
-            home = self._reach_back.measure_home(self.robot)
-            task, extra = self._reach_back.build_task(self.robot, home), {}
-        self.manager = self._manager_cls(task, self.live, self.teacher, self._config,
-                                         store=s.store or None, **extra).install()
+        from smach_introspection.ros.live_tasks import build_live_task
+        self.task = task = build_live_task(s.task, self.robot, s)
+        config = dataclasses.replace(self._config, episode_start=tuple(task.episode_start))
+        self.manager = self._manager_cls(task.machine, self.live, self.teacher, config,
+                                         store=s.store or None, reentry=task.reentry,
+                                         reentry_keys=task.reentry_keys,
+                                         reentry_targets=task.reentry_targets).install()
         if s.server_name:
             from smach_introspection.ros.introspection_server import IntrospectionServer
             self.server = IntrospectionServer(s.server_name, self.manager.machine,
                                               s.task.upper()).start()
-        rospy.loginfo(f"task_runner: {s.task} ready, home {home.position.round(3).tolist()}; "
+        home = "" if task.home is None else f", home {task.home.position.round(3).tolist()}"
+        rospy.loginfo(f"task_runner: {s.task} ready{home}; "
                       f"{len(self.manager.taught)} taught behaviours loaded")
 
     def run(self) -> list[dict[str, Any]]:
@@ -226,7 +211,7 @@ class TaskRunner:
             result = {"run": run, "outcome": outcome, "error": error,
                       "events": [asdict(e) for e in self.manager.events[before:]],
                       "sim_time": round(self.robot.now() - sim_start, 3),
-                      "wall_time": round(time.monotonic() - started, 3), **self._kitting_result(outcome)}
+                      "wall_time": round(time.monotonic() - started, 3), **self._after_run(outcome)}
             if self._injected_sub is not None:
                 result["injected"] = [a for a in list(self._injected) if a["time"] >= sim_start]
             self.results.append(result)
@@ -249,8 +234,8 @@ class TaskRunner:
                                "skill": msg.skill})
 
     def _fresh_cell(self, run: int) -> None:
-        """Before a run: reset the cell (when there is a reset service), and start the
-        kitting task's userdata from nothing placed."""
+        """Before a run: reset the cell (when there is a reset service), then the
+        task's ``before_run``."""
         s = self.settings
         if self._reset is not None:
             answer = self._reset(set_seed=s.seed >= 0, seed=max(0, s.seed) + run)
@@ -259,26 +244,24 @@ class TaskRunner:
             rospy.loginfo(f"task_runner: run {run}: {answer.message}")
             self.client.forget_setpoint()
             self.robot.hold()
-        if self.world is not None:
-            self.world.refresh()
-            ud = self.manager.machine.userdata
-            ud.placed, ud.object, ud.slot, ud.counted = 0, None, 0, None
+        if self.task.before_run is not None:
+            self.task.before_run()
 
-    def _kitting_result(self, outcome: str) -> dict[str, Any]:
-        """What a kitting run placed, and whether it completed; {} for other tasks."""
-        if self.world is None:
+    def _after_run(self, outcome: str) -> dict[str, Any]:
+        """The task's own fields of a run's outcome (kitting: placed, completed)."""
+        if self.task is None or self.task.after_run is None:
             return {}
-        info = self.world.refresh()
-        placed = int(self.manager.machine.userdata.placed)
-        return {"placed": placed, "objects": int(info.objects_total), "taken_back": int(info.taken_back),
-                "returned": int(info.returned),
-                "completed": outcome == "succeeded" and placed + info.taken_back >= info.objects_total}
+        try:
+            return self.task.after_run(outcome)
+        except Exception as error:  # the run's outcome goes out anyway
+            rospy.logerr(f"task_runner: the task's after_run failed: {type(error).__name__}: {error}")
+            return {"after_run_error": f"{type(error).__name__}: {error}"}
 
     def close(self) -> None:
         if self._injected_sub is not None:
             self._injected_sub.unregister()
-        if self.world is not None:
-            self.world.close()
+        if self.task is not None and self.task.close is not None:
+            self.task.close()
         for thing in (self.teacher, self.live, self.client):
             thing.close()
         if self.server is not None:
@@ -301,7 +284,7 @@ def main() -> int:
         runner.run()
         if not settings.exit_when_done:
             rospy.spin()
-    except (RuntimeError, rospy.ROSException) as error:
+    except (ValueError, RuntimeError, rospy.ROSException) as error:
         rospy.logfatal(f"task_runner: {error}")
         return 1
     finally:
