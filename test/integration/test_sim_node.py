@@ -567,6 +567,22 @@ def test_the_world_services_hand_objects_over_and_say_where_they_go(ros_node, ru
                    for _ in range(20)}
         assert targets and targets <= set(candidates)
         assert choose(label="x", behaviour="LIFT", candidates=[]).target == ""
+        # the teacher asks the person's service unless its parameter says where to go,
+        # and passes over a service that is not there
+        from smach_introspection.ros.teacher import RosTeacher
+        choices = {}
+        teacher = RosTeacher(reentry=lambda: choices, reentry_service=sim.topic("human/choose_reentry"))
+        gone = RosTeacher(reentry=lambda: {}, reentry_service="/no/such/service", service_timeout=0.2)
+        try:
+            homeward = ["HOME", "PRE_PICK", "LIFT"]   # after a tool: 0.7 the same, 0.3 home
+            asked = [teacher.choose_reentry("tool_collision", "LIFT", homeward) for _ in range(30)]
+            assert set(asked) == {"HOME", "LIFT"}, asked
+            choices["human_collision/LIFT"] = "PICK"
+            assert teacher.choose_reentry("human_collision", "LIFT", candidates) == "PICK"
+            assert gone.choose_reentry("human_collision", "LIFT", candidates) == "LIFT"
+        finally:
+            teacher.close()
+            gone.close()
     finally:
         world.close()
 

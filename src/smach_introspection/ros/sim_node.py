@@ -46,12 +46,17 @@ Services:
                      object_slip needs a carried object), and is dropped (logged) if the
                      skill running at the request ends first
     ~reset           smach_introspection/ResetSim: a fresh episode; time keeps going
+    ~world/...       the cell for the kitting task (info, next_object, locate,
+                     release_pose) and ~human/choose_reentry: ros/sim_world.py
 
 Parameters: ``~rate_factor`` (1.0 = real time, 2.0 twice as fast, 0 = as fast as
 possible), ``~seed`` (default: the config file's), ``~config`` (a sim.yaml; default
 config/sim.yaml), ``~gui`` (false), ``~publish_clock`` (false), ``~command_timeout`` (0.5),
-``~lockstep`` (false), ``~lockstep_timeout`` (0.5), ``~frame_id`` (world) and
-``~ft_frame_id`` (ft_sensor). Bad values: the node exits (2) with a fatal log naming the
+``~lockstep`` (false), ``~lockstep_timeout`` (0.5), ``~frame_id`` (world),
+``~ft_frame_id`` (ft_sensor), and the episode's: ``~objects`` (the config's), anomalies
+on a schedule (``~anomaly_rate``, 0: none; ``~anomaly_labels``, the accidental ones),
+``~lid`` (false: raise the box's lid in each episode's first pre_place) and
+``~simulated_teacher`` (false: the simulated human answers demonstration requests). Bad values: the node exits (2) with a fatal log naming the
 parameter.
 
 Lockstep (``~lockstep``, with ``~publish_clock`` and ``/use_sim_time``): before each
