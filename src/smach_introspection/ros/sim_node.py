@@ -56,8 +56,8 @@ config/sim.yaml), ``~gui`` (false), ``~publish_clock`` (false), ``~command_timeo
 ``~ft_frame_id`` (ft_sensor), and the episode's: ``~objects`` (the config's), anomalies
 on a schedule (``~anomaly_rate``, 0: none; ``~anomaly_labels``, the accidental ones),
 ``~lid`` (false: raise the box's lid in each episode's first pre_place) and
-``~simulated_teacher`` (false: the simulated human answers demonstration requests). Bad values: the node exits (2) with a fatal log naming the
-parameter.
+``~simulated_teacher`` (false: the simulated human answers demonstration requests).
+Bad values: the node exits (2) with a fatal log naming the parameter.
 
 Lockstep (``~lockstep``, with ``~publish_clock`` and ``/use_sim_time``): before each
 control period the loop waits until every client that is stepping has published a

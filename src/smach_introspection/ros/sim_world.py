@@ -20,8 +20,9 @@ to its goal (over the raised lid, if any, as ``SimulatedHuman.demonstrate`` does
 sends the demonstration on ``/introspection/kinesthetic_demo``, one message per sample
 at the sample's simulated time, as a person's kinesthetic teaching arrives.
 
-A request that names an object the cell never had is answered (ok false, or status
-"none") and logged, never raised into the loop.
+A request that names an object the cell never had, or a slot the box does not have, is
+answered (ok false, with why) and logged; a request that fails in the loop is answered
+(ok false, or status "error") and logged by the sim node; neither stops the loop.
 """
 from __future__ import annotations
 
@@ -72,7 +73,7 @@ class SimWorldServices:
         self._services = [
             service("world/info", WorldInfo, self._info, lambda m: WorldInfoResponse()),
             service("world/next_object", NextObject, self._next_object,
-                    lambda m: NextObjectResponse(status="waiting")),
+                    lambda m: NextObjectResponse(status="error")),
             service("world/locate", LocateObject, self._locate,
                     lambda m: LocateObjectResponse(ok=False, message=m)),
             service("world/release_pose", ReleasePose, self._release_pose,
@@ -116,7 +117,7 @@ class SimWorldServices:
 
     def _locate(self, request: Any) -> LocateObjectResponse:
         if not self._known(request.name):
-            return LocateObjectResponse(ok=False, message=f"no object {request.name!r} in this cell")
+            return LocateObjectResponse(ok=False, message=_refused(f"no object {request.name!r} in this cell"))
         human = self.human
         stub = SeenObject(request.name, human.home_pose)  # locate and object_in_box read the name
         seen = human.locate(stub) if request.look else None
@@ -128,9 +129,10 @@ class SimWorldServices:
     def _release_pose(self, request: Any) -> ReleasePoseResponse:
         human = self.human
         if not self._known(request.name):
-            return ReleasePoseResponse(ok=False, message=f"no object {request.name!r} in this cell")
+            return ReleasePoseResponse(ok=False, message=_refused(f"no object {request.name!r} in this cell"))
         if not 0 <= request.slot < human.n_slots:
-            return ReleasePoseResponse(ok=False, message=f"slot {request.slot} is not in 0..{human.n_slots - 1}")
+            return ReleasePoseResponse(ok=False, message=_refused(
+                f"slot {request.slot} is not in 0..{human.n_slots - 1}"))
         pose = human.release_pose(SeenObject(request.name, human.home_pose), int(request.slot))
         return ReleasePoseResponse(ok=True, pose=conv.pose_to_msg(pose))
 
@@ -186,3 +188,7 @@ class SimWorldServices:
             self._request_sub.unregister()
             self._demo_pub.unregister()
 
+
+def _refused(message: str) -> str:
+    LOG.warning("world: refused: %s", message)
+    return message

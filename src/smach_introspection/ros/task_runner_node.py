@@ -23,14 +23,14 @@ structure is sent again when recovery adds a node.
 Tasks (``~task``, ros/live_tasks.py): ``reach_back`` (tasks/reach_back.py), ``kitting``
 (tasks/kitting.py: the skills' DMPs from ``~skills``, the cell from the world services
 under ``~world_ns``, ros/kitting_world.py), or your own as ``package.module:factory``
-(a function of the robot and these settings returning a ``LiveTask``). With ``~reset_service`` (the sim node's
-``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
+(a function of the robot and these settings returning a ``LiveTask``). With
+``~reset_service`` (the sim node's ``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
 ``~seed`` >= 0; a kitting run's outcome then also says what was placed and whether the
 run completed (succeeded with every object the human left in the box).
 
 Parameters: ``~models`` (required: the directory the introspection nodes load),
-``~task`` (``reach_back``; ``kitting``; ``module:factory``), ``~runs`` (1), ``~store`` ("" = nothing kept), ``~skills``
-(kitting: the directory of the skills' DMPs, ``experiment kitting``'s ``DIR/skills``),
+``~task`` (``reach_back``; ``kitting``; ``module:factory``), ``~runs`` (1), ``~store``
+("" = nothing kept), ``~skills`` (kitting: the directory of the skills' DMPs, ``experiment kitting``'s ``DIR/skills``),
 ``~world_ns`` (/sim/world), ``~reset_service`` ("" = none), ``~seed`` (-1 = keep the
 cell's), ``~reentry_service`` ("" = none: the human's ``ChooseReentry``, e.g.
 ``/sim/human/choose_reentry``), ``~injected_topic`` ("" = none: the simulator's
@@ -188,7 +188,7 @@ class TaskRunner:
         if s.server_name:
             from smach_introspection.ros.introspection_server import IntrospectionServer
             self.server = IntrospectionServer(s.server_name, self.manager.machine,
-                                              s.task.upper()).start()
+                                              s.task.rpartition(":")[2].upper()).start()
         home = "" if task.home is None else f", home {task.home.position.round(3).tolist()}"
         rospy.loginfo(f"task_runner: {s.task} ready{home}; "
                       f"{len(self.manager.taught)} taught behaviours loaded")

@@ -413,6 +413,8 @@ class SimulatedHuman:
             self._handing = (now + self.config.settle_time, name)
             return "waiting", None
         self._handing = None
+        if name not in self.placed:   # taken away again before it settled
+            return "waiting", None
         return "ready", self._seen(name)
 
     def _placement_delay(self) -> float:
