@@ -310,16 +310,33 @@ class StartTeacher(Teacher):
         return super().demonstrate(behaviour, label, start, goal)
 
 
+def test_a_demonstration_starts_where_the_behaviour_started(models):
+    """Book 6.6 (eq. 6.4): the taught behaviour shares the start node of the one it
+    replaces; the arm goes back there before the person guides it, and before each
+    later run of what was taught."""
+    machine, live, tap = task(models, wall)
+    arm, held = tap.inner, []
+    teacher = StartTeacher(held)
+    manager = RecoveryManager(machine, live, teacher).install()
+    reach_start = arm.read().pose.position.copy()
+    assert machine.execute() == "done" and teacher.demonstrations == 1
+    assert np.linalg.norm(teacher.start - reach_start) < 0.005
+    (taught,) = manager.taught.values()
+    assert abs(taught.where[0][0] - WALL_X[0]) < 0.015      # where the flag stopped it
+    with pytest.raises(ValueError, match="teach_from"):
+        RecoveryConfig(teach_from="there")
+
+
 @pytest.mark.parametrize("back_off", [0.0, 0.02])
-def test_before_a_demonstration_the_arm_backs_off_what_it_hit(models, back_off):
-    """``back_off`` m back towards where the behaviour started: away from the wall the
-    flag left it pressed against, the same way each time."""
+def test_taught_from_here_the_arm_backs_off_what_it_hit(models, back_off):
+    """``teach_from`` "here": ``back_off`` m back towards where the behaviour started,
+    away from the wall the flag left it pressed against, the same way each time."""
     machine, live, tap = task(models, wall)
     arm, held = tap.inner, []
     hold = arm.hold
     arm.hold = lambda: (held.append(arm.pose.position.copy()), hold())
     teacher = StartTeacher(held)
-    RecoveryManager(machine, live, teacher, RecoveryConfig(back_off=back_off)).install()
+    RecoveryManager(machine, live, teacher, RecoveryConfig(teach_from="here", back_off=back_off)).install()
     reach_start = arm.read().pose.position.copy()
     assert machine.execute() == "done" and teacher.demonstrations == 1
     np.testing.assert_allclose(teacher.start, teacher.held_before[-1])   # held there

@@ -106,10 +106,17 @@ class RecoveryConfig:
     - ``pause``: s the arm holds before it re-enters a behaviour, for the cause of an
       accidental anomaly (a person who steps back, a tool taken away) to go;
     - ``return_speed``: m/s of the move back to the start of the re-entered behaviour;
-    - ``back_off``: m the arm moves back towards where the interrupted behaviour started
-      before a taught recovery or a demonstration (0: not at all). Held where the flag
-      stopped it, the arm may still press on what it hit, harder or softer each time:
-      the recovery then starts clear of it, the same way every time;
+    - ``teach_from``: where a demonstration, and a taught recovery later, starts:
+      ``"start"``, the interrupted behaviour's start (book 6.6, eq. 6.4: the taught
+      behaviour B_h shares the start node of B_j; the arm goes back there first, as in
+      reverse execution), or ``"here"``, where the flag stopped the arm, backed off by
+      ``back_off``. From the start, a taught motion runs from where it was taught;
+      from wherever an anomaly stopped the arm, measured on the raised lid, it often
+      went on into the lid (its shape is learned relative to a start that moves);
+    - ``back_off``: with ``teach_from`` "here", m the arm moves back towards where the
+      interrupted behaviour started before a taught recovery or a demonstration (0: not
+      at all). Held where the flag stopped it, the arm may still press on what it hit,
+      harder or softer each time: the recovery then starts clear of it;
     - ``max_reverse_attempts``: reverse executions of one (label, behaviour) before it
       counts as persistent and the human is asked for a demonstration (book 6.6);
     - ``max_recoveries``: recoveries per episode (the run, or since the last
@@ -140,6 +147,7 @@ class RecoveryConfig:
     min_counts: int = 3
     pause: float = 1.0
     return_speed: float = 0.15
+    teach_from: str = "start"
     back_off: float = 0.02
     max_reverse_attempts: int = 2
     max_recoveries: int = 10
@@ -162,6 +170,8 @@ class RecoveryConfig:
         if self.watch_after > self.taught_runs:
             raise ValueError(f"watch_after ({self.watch_after}) must be <= taught_runs "
                              f"({self.taught_runs})")
+        if self.teach_from not in ("start", "here"):
+            raise ValueError(f"RecoveryConfig.teach_from must be 'start' or 'here', got {self.teach_from!r}")
         for name in ("alpha", "pause", "return_speed", "back_off", "noise", "taught_settle",
                      "taught_probability", "taught_radius"):
             value = getattr(self, name)
@@ -366,18 +376,20 @@ class RecoveryManager:
             if known is not None and known.state != behaviour:
                 known.add_where(self._hand())
                 self._tried.add(known.state)
-                self._back_off(base)
+                self._make_way(base)
                 return self._event(t, behaviour, label, "taught", known.state)
             if self.human.needs_demonstration(label, base):
                 # before asking the human again, what was taught here for another label
                 untried = [x for (_, b), x in self.taught.items()
                            if b == base and x.state not in self._tried and x.state != behaviour]
-                self._back_off(base)
+                where = self._hand()
+                self._make_way(base)
                 if untried:
+                    untried[0].add_where(where)
                     self._tried.add(untried[0].state)
                     return self._event(t, behaviour, label, "taught", untried[0].state,
                                        "taught for another label, not tried in this episode")
-                return self._event(t, behaviour, label, "demonstrated", self._teach(ud, base, label))
+                return self._event(t, behaviour, label, "demonstrated", self._teach(ud, base, label, where))
             candidates = [b for b in self.history if b in self.skills]
             if base not in candidates:
                 candidates.append(base)
@@ -439,6 +451,15 @@ class RecoveryManager:
         for _ in range(int(round(self.config.pause / robot.control_period))):
             robot.step()
 
+    def _make_way(self, behaviour: str) -> None:
+        """Before a demonstration or a taught recovery: back to ``behaviour``'s start
+        (``teach_from`` "start", when it started in this episode), else back off."""
+        start = self.starts.get(behaviour)
+        if self.config.teach_from == "start" and start is not None:
+            self._return_to(start)
+        else:
+            self._back_off(behaviour)
+
     def _back_off(self, behaviour: str) -> None:
         """Move ``back_off`` m (at most the way there) back towards where ``behaviour``
         started in this episode, in at least 0.3 s, and hold."""
@@ -488,7 +509,9 @@ class RecoveryManager:
         return GIVE_UP if target == GIVE_UP else f"{REENTER}{target}"
 
     # -- human interaction ------------------------------------------------------------
-    def _teach(self, ud: Any, behaviour: str, label: str) -> str:
+    def _teach(self, ud: Any, behaviour: str, label: str, where: np.ndarray) -> str:
+        """Ask for a demonstration of ``behaviour`` from where the arm is now to its
+        goal, and add it as a taught state (``where``: the hand at the anomaly)."""
         skill = self.skills[behaviour]
         start, goal = motion_start(self.live.robot), skill.goal(ud)
         times, positions, quaternions = self.teacher.demonstrate(behaviour, label, start, goal)
@@ -505,7 +528,7 @@ class RecoveryManager:
             # behaviour would start off its own start, where its model flags it.
             offset, rotation = np.zeros(3), quat_identity()
         taught = _Taught(label, behaviour, name.upper(), name, dmp, offset, rotation,
-                         float(times[-1]), where=[np.asarray(start.position, dtype=float)])
+                         float(times[-1]), where=[np.asarray(where, dtype=float)])
         self._add_taught(taught)
         return taught.state
 
