@@ -349,3 +349,22 @@ def test_taught_from_here_the_arm_backs_off_what_it_hit(models, back_off):
         towards = (reach_start - flagged) / np.linalg.norm(reach_start - flagged)
         assert float(moved @ towards) == pytest.approx(back_off, rel=1e-6)
         assert np.linalg.norm(moved) == pytest.approx(back_off, rel=1e-6)
+
+
+def test_a_taught_recovery_waits_for_the_task_to_want_its_behaviour(models, tmp_path):
+    """A taught recovery does its behaviour's job: when the task's re-entry hook would
+    not run that behaviour now (kitting: the object was lost, LIFT has nothing to lift),
+    the robot reverses instead, where the hook says."""
+    teacher = _taught_as_push_x(models, tmp_path)
+    machine, live, tap = task(models, wall, seed=11)
+    asked = []
+
+    def reentry(ud, target):
+        asked.append(target)
+        return "BACK" if target == "REACH" else target
+
+    again = RecoveryManager(machine, live, teacher, store=tmp_path, reentry=reentry).install()
+    machine.execute()
+    first = again.events[0]
+    assert (first.behaviour, first.action, first.target) == ("REACH", "asked", "BACK"), again.events
+    assert asked[:2] == ["REACH", "REACH"]     # asked for the taught one, then for the reversal

@@ -373,7 +373,7 @@ class RecoveryManager:
                                    f"more than {self.config.max_recoveries} recoveries in this episode")
             base = next((x.behaviour for x in self.taught.values() if x.state == behaviour), behaviour)
             known = self._taught_for(label, base, report)
-            if known is not None and known.state != behaviour:
+            if known is not None and known.state != behaviour and self._would_reenter(ud, base):
                 known.add_where(self._hand())
                 self._tried.add(known.state)
                 self._make_way(base)
@@ -382,6 +382,8 @@ class RecoveryManager:
                 # before asking the human again, what was taught here for another label
                 untried = [x for (_, b), x in self.taught.items()
                            if b == base and x.state not in self._tried and x.state != behaviour]
+                if untried and not self._would_reenter(ud, base):
+                    untried = []
                 where = self._hand()
                 self._make_way(base)
                 if untried:
@@ -439,6 +441,12 @@ class RecoveryManager:
                      near[0][0], near[0][1])
             return near[0][2]
         return None
+
+    def _would_reenter(self, ud: Any, behaviour: str) -> bool:
+        """Whether the task's re-entry hook lets ``behaviour`` run again now. A taught
+        recovery does that behaviour's job; when the task would go elsewhere instead
+        (kitting: the object was lost, so LIFT has nothing to lift), it does not apply."""
+        return self.reentry is None or self.reentry(ud, behaviour) == behaviour
 
     def _hand(self) -> np.ndarray:
         """Where the hand is (RECOVER runs with the arm held where the flag stopped it)."""
