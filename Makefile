@@ -64,8 +64,8 @@ $(GEN_INIT) &: $(MSG_SRC) | $(PY)
 # test selected, e.g. by PYTEST_ARGS='-k x') is no failure of either half.
 UNIT_JOBS ?= 2
 test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS workers; extra args: PYTEST_ARGS='-k x'
-	$(ENV) $(PY) -m pytest test/integration $(PYTEST_ARGS) || [ $$? -eq 5 ]
-	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) --dist loadfile test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
+	$(ENV) $(PY) -m pytest --durations=10 test/integration $(PYTEST_ARGS) || [ $$? -eq 5 ]
+	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) --dist loadfile --durations=10 test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
 demo: setup ## the kitting experiment if its models are missing, live runs under roslaunch, a summary; QUICK=1 smaller; DEMO_ARGS='--runs 2 gui:=true'
 	$(ENV) OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection demo $(if $(QUICK),--quick) $(DEMO_ARGS)
