@@ -9,6 +9,7 @@
   <arg name="host" default="127.0.0.1" doc="address to serve on: 127.0.0.1 this machine only; 0.0.0.0 every interface (anyone on the network can then watch)" />
   <arg name="port" default="8765" doc="port of the page; 0 = any free port (logged)" />
   <arg name="anomaly_topic" default="/introspection/anomaly" doc="AnomalyEvent topic" />
+  <arg name="diagnosis_topic" default="/introspection/diagnosis" doc="the same events again with their diagnosis (the task runner's)" />
   <arg name="loglik_topic" default="/introspection/loglik" doc="log-likelihood of the running skill (std_msgs/Float64)" />
   <arg name="threshold_topic" default="/introspection/loglik_threshold" doc="its threshold (std_msgs/Float64)" />
   <arg name="history" default="2000" doc="log-likelihood points the page shows" />
@@ -18,6 +19,7 @@
     <param name="host" value="$(arg host)" type="str" />
     <param name="port" value="$(arg port)" type="int" />
     <param name="anomaly_topic" value="$(arg anomaly_topic)" />
+    <param name="diagnosis_topic" value="$(arg diagnosis_topic)" />
     <param name="loglik_topic" value="$(arg loglik_topic)" />
     <param name="threshold_topic" value="$(arg threshold_topic)" />
     <param name="history" value="$(arg history)" type="int" />

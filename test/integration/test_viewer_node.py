@@ -73,19 +73,24 @@ def test_the_page_follows_a_running_task_in_chromium(ros_master, ros_node, ros_e
         loglik = rospy.Publisher("/introspection/loglik", Float64, queue_size=10)
         threshold = rospy.Publisher("/introspection/loglik_threshold", Float64, queue_size=10)
         anomaly = rospy.Publisher("/introspection/anomaly", AnomalyEvent, queue_size=10)
+        diagnosis = rospy.Publisher("/introspection/diagnosis", AnomalyEvent, queue_size=10)
         wait_for(lambda: loglik.get_num_connections() and anomaly.get_num_connections()
-                 and threshold.get_num_connections(), 10, "the viewer's subscriptions")
+                 and threshold.get_num_connections() and diagnosis.get_num_connections(), 10,
+                 "the viewer's subscriptions")
         for k in range(50):
             loglik.publish(Float64(-10.0 * k))
             threshold.publish(Float64(-300.0))
             time.sleep(0.005)
+        # as the introspection node flags it, then as the task runner names it
         event = AnomalyEvent(skill="move", task_path="/EXAMPLE/WORK/MOVE", detector="gradient",
-                             score=-500.0, threshold=-300.0, label="human_collision",
-                             probability=0.93)
+                             score=-500.0, threshold=-300.0)
         event.header.stamp = rospy.Time.now()
         anomaly.publish(event)
         browser.wait_for("document.querySelectorAll('#events tr').length >= 2", 10)
-        assert "human_collision" in browser.script("return document.getElementById('events').textContent;")
+        event.label, event.probability = "human_collision", 0.93
+        diagnosis.publish(event)
+        browser.wait_for("document.getElementById('events').textContent.includes('human_collision')", 10)
+        assert "0.93" in browser.script("return document.getElementById('events').textContent;")
         shot = browser.screenshot(Path(ros_env["ROS_HOME"]) / "viewer_screenshot.png")
         assert shot.stat().st_size > 10_000
         # PREPARE and PLACE take no time (the page may never show them); WORK lasts 4 s:

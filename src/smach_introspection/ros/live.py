@@ -15,7 +15,7 @@ execution of the same skill may arrive late). The motion is preempted from the
 subscriber's callback, so it stops within one control period of the event's arrival;
 the arm then holds, still tagged with the skill, until the window after the flag has
 been sensed (the diagnosis node reads it from Redis), and the classify service names
-the anomaly. A failed diagnosis is logged and reported with label "" (the manager
+the anomaly; the events go out again with that name on ``/introspection/diagnosis``. A failed diagnosis is logged and reported with label "" (the manager
 treats it as "unknown"); it never stops the task.
 """
 from __future__ import annotations
@@ -55,7 +55,8 @@ class RosIntrospection(LiveIntrospection):
     def __init__(self, bundle: Any, robot: SampleTap, settings: IntrospectionSettings | None = None,
                  anomaly_topic: str = "/introspection/anomaly",
                  classify_service: str = "/introspection/classify",
-                 end_wait: float = 0.5, classify_timeout: float = 5.0) -> None:
+                 end_wait: float = 0.5, classify_timeout: float = 5.0,
+                 diagnosis_topic: str = "/introspection/diagnosis") -> None:
         super().__init__(bundle, robot, settings)
         self.remote_skills = frozenset(bundle.introspectors)  # what the nodes loaded
         self.classify_service = classify_service
@@ -66,6 +67,8 @@ class RosIntrospection(LiveIntrospection):
         self._lock = threading.Lock()
         self._classify = rospy.ServiceProxy(classify_service, Classify)
         self._sub = rospy.Subscriber(anomaly_topic, AnomalyEvent, self._on_event, queue_size=100)
+        self._diagnosis_pub = rospy.Publisher(diagnosis_topic, AnomalyEvent, queue_size=20) \
+            if diagnosis_topic else None
 
     def monitor(self, skill: str, motion_done: threading.Event) -> SkillMonitorState:
         if skill in self.remote_skills:
@@ -129,8 +132,21 @@ class RosIntrospection(LiveIntrospection):
         return str(answer.label), float(answer.probability), dict(
             zip((str(x) for x in answer.labels), (float(p) for p in answer.probabilities)))
 
+    def publish_diagnosis(self, events: list[AnomalyEvent], label: str, probability: float) -> None:
+        """The events that stopped a skill, again with their diagnosis (the viewer's
+        anomaly table shows it; the monitors do not listen here)."""
+        if self._diagnosis_pub is None or not label:
+            return
+        for event in events:
+            self._diagnosis_pub.publish(AnomalyEvent(
+                header=event.header, skill=event.skill, task_path=event.task_path,
+                detector=event.detector, score=event.score, threshold=event.threshold,
+                label=label, probability=float(probability)))
+
     def close(self) -> None:
         self._sub.unregister()
+        if self._diagnosis_pub is not None:
+            self._diagnosis_pub.unregister()
 
 
 class RosMonitorState(SkillMonitorState):
@@ -221,6 +237,7 @@ class RosMonitorState(SkillMonitorState):
             finally:
                 robot.set_active_skill("")
         label, probability, probabilities = live.classify(self.skill, t, self._start)
+        live.publish_diagnosis(events, label, probability)
         ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
         LOG.info("skill %s: anomaly at t=%.3f (%s)%s", self.skill, t, ", ".join(fired),
                  f": {label} p={probability:.2f}" if label else "")

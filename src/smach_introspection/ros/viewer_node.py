@@ -5,11 +5,12 @@ log-likelihood against its threshold (``smach_introspection.viewer``).
 
 In: ``/introspection/<~server_name>/structure`` and ``status`` (an
 ``IntrospectionServer``: the task runner's), ``~anomaly_topic``
-(/introspection/anomaly), ``~loglik_topic`` (/introspection/loglik) and
-``~threshold_topic`` (/introspection/loglik_threshold). Open ``http://<~host>:<~port>/``.
+(/introspection/anomaly), ``~diagnosis_topic`` (/introspection/diagnosis: the same
+events again with their diagnosis, from the task runner), ``~loglik_topic``
+(/introspection/loglik) and ``~threshold_topic`` (/introspection/loglik_threshold). Open ``http://<~host>:<~port>/``.
 
 Parameters: ``~server_name`` (task), ``~host`` (127.0.0.1: this machine only; 0.0.0.0
-serves every interface), ``~port`` (8765; 0 = any free port, logged), the three topics,
+serves every interface), ``~port`` (8765; 0 = any free port, logged), the four topics,
 ``~history`` (2000 log-likelihood points kept) and ``~max_events`` (50). Bad values: exit
 2 with a fatal log naming the parameter.
 """
@@ -29,6 +30,7 @@ class ViewerNodeSettings(RosParams):
     host: str = "127.0.0.1"
     port: int = 8765
     anomaly_topic: str = "/introspection/anomaly"
+    diagnosis_topic: str = "/introspection/diagnosis"
     loglik_topic: str = "/introspection/loglik"
     threshold_topic: str = "/introspection/loglik_threshold"
     history: int = 2000
@@ -45,7 +47,7 @@ class ViewerNodeSettings(RosParams):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"~{name} must be an integer >= 1, got {value!r}")
-        for name in ("anomaly_topic", "loglik_topic", "threshold_topic"):
+        for name in ("anomaly_topic", "diagnosis_topic", "loglik_topic", "threshold_topic"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"~{name} must be a topic name")
 
@@ -75,6 +77,7 @@ class ViewerNode:
             rospy.Subscriber(f"{base}/structure", TaskStructure, self._structure, queue_size=5),
             rospy.Subscriber(f"{base}/status", TaskStatus, self._status, queue_size=100),
             rospy.Subscriber(s.anomaly_topic, AnomalyEvent, self._anomaly, queue_size=50),
+            rospy.Subscriber(s.diagnosis_topic, AnomalyEvent, self._anomaly, queue_size=50),
             rospy.Subscriber(s.loglik_topic, Float64, self._loglik, queue_size=200),
             rospy.Subscriber(s.threshold_topic, Float64, self._threshold, queue_size=200),
         ]
