@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections import deque
 import math
 import time
 from dataclasses import asdict, dataclass
@@ -155,7 +156,7 @@ class TaskRunner:
         if s.reset_service:
             from smach_introspection.srv import ResetSim
             self._reset = rospy.ServiceProxy(s.reset_service, ResetSim)
-        self._injected: list[dict[str, Any]] = []
+        self._injected: deque[dict[str, Any]] = deque(maxlen=10000)   # ground truth, bounded
         self._injected_sub = None
         if s.injected_topic:
             from smach_introspection.msg import InjectedAnomaly
