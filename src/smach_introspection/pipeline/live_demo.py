@@ -104,19 +104,20 @@ def run_live(config: LiveDemoConfig, folder: Path, say: Callable[[str], None] = 
 
 
 def _follow(child: subprocess.Popen, log_path: Path, timeout: float, say: Callable[[str], None]) -> None:
-    """Wait for roslaunch, passing the task runner's run lines and the viewer's address on."""
+    """Wait for roslaunch, passing the task runner's run lines and the viewer's address on
+    (reading only what the log gained since the last look: it grows for minutes)."""
     deadline = time.monotonic() + timeout
-    seen = 0
     keep = ("task_runner: run ", "viewer: serving", "task_runner: kitting ready")
-    while child.poll() is None:
-        if time.monotonic() > deadline:
-            raise DemoError(f"the live runs took longer than {timeout:.0f} s (log {log_path})")
-        time.sleep(0.5)
-        lines = log_path.read_text(errors="replace").splitlines()
-        for line in lines[seen:]:
-            if any(k in line for k in keep):
-                say("  " + line.split("]: ", 1)[-1][:200])
-        seen = len(lines)
+    partial = ""
+    with open(log_path, errors="replace") as log:
+        while child.poll() is None:
+            if time.monotonic() > deadline:
+                raise DemoError(f"the live runs took longer than {timeout:.0f} s (log {log_path})")
+            time.sleep(0.5)
+            *lines, partial = (partial + log.read()).split("\n")
+            for line in lines:
+                if any(k in line for k in keep):
+                    say("  " + line.split("]: ", 1)[-1][:200])
 
 
 def _stop(child: subprocess.Popen) -> None:
