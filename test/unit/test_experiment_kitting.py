@@ -142,3 +142,32 @@ def test_recordings_on_two_processes_merge_into_one_dataset(tmp_path):
     assert runs == {"run000_seed3000", "run001_seed3001", "run002_seed3002"}
     assert not (tmp_path / "nominal" / "runs").exists()      # the per-run folders are gone
     assert outcomes[1].result["runs"] == 3 and outcomes[1].result["succeeded"] == 3
+
+
+def _run(injected, recoveries, completed=True):
+    return {"injected": [{"label": "tool_collision", "time": t} for t in injected],
+            "recoveries": [{"time": t, "action": a} for t, a in recoveries],
+            "completed": completed}
+
+
+def test_a_demonstration_counts_against_the_anomaly_it_followed_only():
+    from smach_introspection.pipeline.kitting_experiment import anomaly_outcomes
+
+    runs = [
+        # recovered at 10, the anomaly at 20 ended in a demonstration, the one at 30 was fine
+        _run([10.0, 20.0, 30.0], [(10.2, "asked"), (20.2, "reversed"), (24.0, "demonstrated"),
+                                  (30.2, "taught")]),
+        # a false alarm that came back before any anomaly: attributed to none
+        _run([50.0], [(5.0, "reversed"), (9.0, "demonstrated"), (50.2, "reversed")]),
+        # a run that did not complete recovers nothing
+        _run([10.0], [(10.2, "reversed")], completed=False),
+        _run([], []),
+    ]
+    out = anomaly_outcomes(runs)
+    assert out["anomalies_injected"] == 5
+    assert out["anomalies_recovered"] == 3
+    assert out["anomaly_recovery_rate"] == pytest.approx(3 / 5)
+    assert out["anomalies_recovered_strict"] == 0
+    assert out["anomaly_recovery_rate_strict"] == 0.0
+    assert out["unattributed_demonstrations"] == 1
+    assert anomaly_outcomes([_run([], [])])["anomaly_recovery_rate"] is None

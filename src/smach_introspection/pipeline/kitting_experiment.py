@@ -281,17 +281,36 @@ def _recovery_side_by_side(jobs: dict[str, dict[str, Any]], n_jobs: int) -> dict
 
 
 def anomaly_outcomes(per_run: list[dict[str, Any]]) -> dict[str, Any]:
-    """Per injected anomaly: was it recovered from? Yes when its run completed (every
-    object the human left in the box) with no demonstration asked in it: the robot got
-    over it by itself (a reverse execution, or a recovery taught in an earlier run)."""
-    injected = recovered = 0
+    """Per injected anomaly: was it recovered from?
+
+    ``anomaly_recovery_rate`` (the book's recovery success rate, 4.4.4: per anomaly): an
+    anomaly is recovered when its run completed (every object the human left in the
+    box) and no demonstration was asked from its onset up to the next injected
+    anomaly's onset (the end of the run for the last one): the robot got over it by
+    itself (a reverse execution, or a recovery taught in an earlier run). A
+    demonstration before a run's first injected anomaly (a false alarm that kept coming
+    back) is attributed to none and counted in ``unattributed_demonstrations``.
+
+    ``anomaly_recovery_rate_strict``: every anomaly of a run with any demonstration
+    counts as not recovered, also those recovered from before it."""
+    injected = recovered = strict = unattributed = 0
     for run in per_run:
-        n = len(run["injected"])
-        injected += n
-        demonstrated = any(e["action"] == "demonstrated" for e in run["recoveries"])
-        recovered += n if run["completed"] and not demonstrated else 0
+        onsets = sorted(float(a["time"]) for a in run["injected"])
+        demonstrations = [float(e["time"]) for e in run["recoveries"]
+                          if e["action"] == "demonstrated"]
+        injected += len(onsets)
+        unattributed += sum(1 for t in demonstrations if not onsets or t < onsets[0])
+        if not run["completed"]:
+            continue
+        strict += 0 if demonstrations else len(onsets)
+        ends = onsets[1:] + [float("inf")]
+        recovered += sum(1 for start, end in zip(onsets, ends)
+                         if not any(start <= t < end for t in demonstrations))
     return {"anomalies_injected": injected, "anomalies_recovered": recovered,
-            "anomaly_recovery_rate": recovered / injected if injected else None}
+            "anomaly_recovery_rate": recovered / injected if injected else None,
+            "anomalies_recovered_strict": strict,
+            "anomaly_recovery_rate_strict": strict / injected if injected else None,
+            "unattributed_demonstrations": unattributed}
 
 
 def run_kitting_experiment(config: ExperimentConfig, out: Path, until: str | None = None,

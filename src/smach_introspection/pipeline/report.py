@@ -26,7 +26,8 @@ BOOK = {
     "detection_f1_gradient": (0.64, "Table 4.5: kitting, gradient detector (acc 0.861)"),
     "diagnosis_accuracy": (0.971, "Table 5.1: 7 classes, HDPHMM-AR-moVB"),
     "accidental_recovery_rate": (0.93, "4.4.4: reverse execution, 85-93 % (ours: injected "
-                                       "anomalies whose run completed with no demonstration)"),
+                                       "anomalies got over with no demonstration before the "
+                                       "next one, in a run that completed)"),
     "persistent_recovery_rate": (0.8095, "6.7.2: wall collision after one demonstration"),
 }
 #: what the issue asks of the default config
@@ -57,6 +58,7 @@ def headline(results: dict[str, Any]) -> dict[str, Any]:
         attempted = sum(c["attempted"] for c in rec["accidental"]["recoveries"].values())
         succeeded = sum(c["succeeded"] for c in rec["accidental"]["recoveries"].values())
         out["accidental_recovery_rate"] = rec["accidental"]["anomaly_recovery_rate"]
+        out["accidental_recovery_rate_strict"] = rec["accidental"].get("anomaly_recovery_rate_strict")
         out["accidental_recovery_attempts_succeeded"] = succeeded / attempted if attempted else None
         out["accidental_completion_rate"] = rec["accidental"]["completion_rate"]
     if "persistent" in rec:
@@ -295,7 +297,10 @@ def _recovery_section(rec: dict | None) -> str:
         out.append(table(["", "value"], [
             ["runs completed", s["completion_rate"]], ["objects placed", s["placed_rate"]],
             ["anomalies injected", s["anomalies_injected"]],
-            ["... recovered from (run completed, nobody demonstrated)", s["anomaly_recovery_rate"]],
+            ["... recovered from (run completed, no demonstration before the next one)",
+             s["anomaly_recovery_rate"]],
+            ["... in runs with no demonstration at all", s.get("anomaly_recovery_rate_strict")],
+            ["demonstrations before a run's first anomaly", s.get("unattributed_demonstrations")],
             ["human requests", s["human_requests"]],
             ["completed after the last request", s["unaided_rate_after_learning"]],
             ["runs after the first demonstration", s["runs_after_demonstration"]],
