@@ -87,19 +87,25 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
         def object_in_box(self, obj):
             return self.boxed
 
+        def release_pose(self, obj, slot):
+            return Pose(np.array([0.45, 0.3 + 0.1 * slot, 0.05]), np.array([0.0, 0.0, 0.0, 1.0]))
+
     class Arm:
         load = 0.0                     # N on each tactile pad
         one_side = False               # only the left pad is pressed (a bump, not a grasp)
+        height = 0.08                  # m, the TCP's (down in the box: < 0.05 + 0.12 / 2)
 
         def read(self):
             pads = np.full((4, 7), self.load / 28)
             right = np.zeros((4, 7)) if self.one_side else pads
-            return type("Frame", (), {"tactile_left": pads, "tactile_right": right})()
+            pose = Pose(np.array([0.45, 0.4, self.height]), np.array([0.0, 0.0, 0.0, 1.0]))
+            return type("Frame", (), {"tactile_left": pads, "tactile_right": right, "pose": pose})()
 
     world, arm = World(), Arm()
     hook = kitting_reentry(world, arm)
     ud = UserData()
     ud.counted = None
+    ud.slot = 1
     ud.object = SeenObject("cube", Pose(np.array([0.5, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])))
     world.where = Pose(np.array([0.52, 0.03, 0.0]), np.array([0.0, 0.0, 0.0, 1.0]))
     assert hook(ud, "PICK") == "PICK"                            # seen again, elsewhere
@@ -113,6 +119,12 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     assert hook(ud, "PRE_PLACE") == "PRE_PICK"                   # lost, seen again
     world.boxed = True            # placed, not counted: finish its cycle, whatever was chosen
     assert [hook(ud, s) for s in ("PLACE", "LIFT", "HOME", "PRE_PICK", "RETRACT")] == ["RETRACT"] * 5
+    arm.height = 0.2              # it fell into the box from above: count it, no retract
+    assert [hook(ud, s) for s in ("PLACE", "PRE_PICK", "RETRACT")] == ["COUNT"] * 3
+    world.release_pose = lambda obj, slot: (_ for _ in ()).throw(RuntimeError("service gone"))
+    assert hook(ud, "PLACE") == "RETRACT"                        # no release pose: as if down
+    del world.release_pose
+    arm.height = 0.08
     ud.counted = "cube"           # counted: the next object's business
     assert hook(ud, "HOME") == "HOME"
     world.boxed = False

@@ -15,6 +15,7 @@ the simulated cell with its simulated human, or a real cell with a camera.
 """
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Protocol
@@ -27,6 +28,8 @@ from smach_introspection.robot import Pose, Robot
 from smach_introspection.skills import SkillState
 
 from .demonstrations import Demonstration, record_demonstration, via_point_path
+
+LOG = logging.getLogger(__name__)
 
 SKILLS: tuple[str, ...] = ("home", "pre_pick", "pick", "lift", "pre_place", "place", "retract")
 
@@ -139,15 +142,20 @@ class CountPlaced(smach.State):
 CARRY_TACTILE = 2.0
 
 
-def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
+def kitting_reentry(world: Any, robot: Robot | None = None,
+                    config: KittingConfig | None = None) -> Any:
     """What the recovery manager calls before re-entering a state of the kitting task.
 
     - Carrying the object (the fingers' tactile pads feel it), going back to HOME,
       PRE_PICK or PICK would lose it: the robot takes it on to PRE_PLACE instead.
     - Not carrying it, with the object in the box but not counted yet (released before
-      the anomaly was flagged, or the anomaly came in RETRACT): the robot goes on with
-      RETRACT whatever was chosen, so that the object is counted and the next one goes
-      to the next slot, not onto this one.
+      the anomaly was flagged, the anomaly came in RETRACT, or it slipped out of the
+      hand into the box), whatever was chosen, the robot finishes the object's cycle,
+      so that it is counted and the next one goes to the next slot, not onto this one:
+      with RETRACT when the hand is down in the box (less than half the approach
+      height above the slot's release pose), else with COUNT. RETRACT's start is then
+      where the previous object's retract began, in its slot: going back there from
+      above the box would take the hand down onto what lies in the box.
     - Not carrying it otherwise, LIFT, PRE_PLACE and PLACE have nothing to do: it lost
       the object, and fetches it again like this:
     - before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
@@ -155,9 +163,23 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
       dropped out of reach) it asks for the next object (NEXT_OBJECT) instead.
 
     Without ``robot`` the carrying checks are left out; without ``world.locate`` the
-    looking again; without ``world.object_in_box`` the box check."""
+    looking again; without ``world.object_in_box`` the box check; without
+    ``world.release_pose`` (or when it fails) the hand counts as down in the box."""
     locate = getattr(world, "locate", None)
     in_box = getattr(world, "object_in_box", None)
+    down = (config or KittingConfig()).approach_height / 2
+
+    def hand_in_box(ud: Any, frame: Any) -> bool:
+        slot = getattr(ud, "slot", None)
+        release_pose = getattr(world, "release_pose", None)
+        if release_pose is None or slot is None:
+            return True
+        try:
+            release = release_pose(ud.object, slot)
+        except Exception as error:  # a world service that went away: the safe default
+            LOG.warning("re-entry: no release pose for %s in slot %s (%s)", ud.object.name, slot, error)
+            return True
+        return float(frame.pose.position[2]) < float(release.position[2]) + down
 
     def reentry(ud: Any, target: str) -> str:
         if ud.object is None:
@@ -168,8 +190,8 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
             if carrying and target in ("HOME", "PRE_PICK", "PICK"):
                 return "PRE_PLACE"
             if not carrying and in_box is not None and in_box(ud.object) \
-                    and ud.counted != ud.object.name and target != "RETRACT":
-                return "RETRACT"    # placed, not counted yet: finish its cycle first
+                    and ud.counted != ud.object.name:   # placed, not counted: finish its cycle
+                return "RETRACT" if hand_in_box(ud, frame) else "COUNT"
             if not carrying and target in ("LIFT", "PRE_PLACE", "PLACE"):
                 target = "PRE_PICK"
         if target not in ("PRE_PICK", "PICK") or locate is None:
@@ -185,8 +207,8 @@ def kitting_reentry(world: Any, robot: Robot | None = None) -> Any:
 
 #: the userdata the re-entry hook reads and writes, and the states beyond the skills it
 #: may send the robot to, each with the skill whose start the arm goes back to first
-REENTRY_KEYS = ("object", "counted")
-REENTRY_TARGETS = {"NEXT_OBJECT": "PRE_PICK"}
+REENTRY_KEYS = ("object", "counted", "slot")
+REENTRY_TARGETS = {"NEXT_OBJECT": "PRE_PICK", "COUNT": "PRE_PICK"}
 
 
 def skill_goals(world: KittingWorld, config: KittingConfig) -> dict[str, Any]:
