@@ -294,6 +294,11 @@ def test_where_a_recovery_was_taught_it_is_used_whatever_the_label(models, tmp_p
         assert actions == [("push_z", "taught")], actions
         (taught,) = again.taught.values()
         assert len(taught.where) == 2          # and now here too
+        # kept at once, with the files the description names (a restart finds both)
+        meta = json.loads((tmp_path / "taught" / f"{taught.name}.taught.json").read_text())
+        np.testing.assert_allclose(meta["where"], [w.tolist() for w in taught.where])
+        assert all((tmp_path / "taught" / meta[k]).exists() for k in ("runs", "introspector") if k in meta)
+        assert "runs" in meta
     assert teacher.demonstrations == 1
 
 

@@ -375,6 +375,7 @@ class RecoveryManager:
             known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour and self._would_reenter(ud, base):
                 known.add_where(self._hand())
+                self._save_taught(known, files=False)
                 self._tried.add(known.state)
                 self._make_way(base)
                 return self._event(t, behaviour, label, "taught", known.state)
@@ -388,6 +389,7 @@ class RecoveryManager:
                 self._make_way(base)
                 if untried:
                     untried[0].add_where(where)
+                    self._save_taught(untried[0], files=False)
                     self._tried.add(untried[0].state)
                     return self._event(t, behaviour, label, "taught", untried[0].state,
                                        "taught for another label, not tried in this episode")
@@ -615,23 +617,36 @@ class RecoveryManager:
         atomic_write(self.store / "policies.json",
                      json.dumps(policies_to_dict(self.reverse, self.human), indent=1) + "\n")
         for taught in self.taught.values() if taught_too else ():
-            folder = self.store / "taught"
-            meta = {"format": _TAUGHT_FORMAT, "version": 2 if taught.relative else 1,
-                    "label": taught.label,
-                    "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
-                    "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
-                    "duration": taught.duration, "dmp": taught.dmp.to_dict(),
-                    "trained_on": taught.trained_on, "where": [w.tolist() for w in taught.where]}
-            if taught.runs:
-                meta["runs"] = f"{taught.name}.runs.npz"
+            self._save_taught(taught, files=True)
+
+    def _save_taught(self, taught: _Taught, files: bool) -> None:
+        """A taught behaviour's description (``<name>.taught.json``, which names its
+        files); with ``files`` its recorded runs and its model as well. Without, only
+        the description is rewritten (new positions in ``where``): the files it names
+        are those written last."""
+        if self.store is None:
+            return
+        folder = self.store / "taught"
+        meta = {"format": _TAUGHT_FORMAT, "version": 2 if taught.relative else 1,
+                "label": taught.label,
+                "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
+                "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
+                "duration": taught.duration, "dmp": taught.dmp.to_dict(),
+                "trained_on": taught.trained_on, "where": [w.tolist() for w in taught.where]}
+        runs = folder / f"{taught.name}.runs.npz"
+        if taught.runs and (files or runs.exists()):
+            meta["runs"] = runs.name
+            if files:
                 buffer = io.BytesIO()
                 np.savez(buffer, *[np.asarray(r, dtype=float) for r in taught.runs])
-                atomic_write(folder / meta["runs"], buffer.getvalue())
-            model = self.live.bundle.introspectors.get(taught.name)
-            if model is not None:
+                atomic_write(runs, buffer.getvalue())
+        model = self.live.bundle.introspectors.get(taught.name)
+        introspector = folder / f"{taught.name}.introspector.json"
+        if model is not None and (files or introspector.exists()):
+            if files:
                 model.save(folder / f"{taught.name}.introspector")
-                meta["introspector"] = f"{taught.name}.introspector.json"
-            atomic_write(folder / f"{taught.name}.taught.json", json.dumps(meta) + "\n")
+            meta["introspector"] = introspector.name
+        atomic_write(folder / f"{taught.name}.taught.json", json.dumps(meta) + "\n")
 
     def _load(self) -> None:
         if self.store is None or not (self.store / "graph.json").exists():
