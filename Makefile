@@ -68,7 +68,7 @@ test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS work
 	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) --dist loadfile --durations=10 test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
 demo: setup ## the kitting experiment if its models are missing, live runs under roslaunch, a summary; QUICK=1 smaller; DEMO_ARGS='--runs 2 gui:=true'
-	$(ENV) OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection demo $(if $(QUICK),--quick) $(DEMO_ARGS)
+	$(ENV) OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection demo $(if $(filter-out 0 no false,$(QUICK)),--quick) $(DEMO_ARGS)
 
 example: setup ## roslaunch smach_introspection example.launch (the example task); args: EXAMPLE_ARGS='steps:=20'
 	$(ENV) roslaunch smach_introspection example.launch $(EXAMPLE_ARGS)
