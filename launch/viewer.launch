@@ -13,6 +13,7 @@
   <arg name="loglik_topic" default="/introspection/loglik" doc="log-likelihood of the running skill (std_msgs/Float64)" />
   <arg name="threshold_topic" default="/introspection/loglik_threshold" doc="its threshold (std_msgs/Float64)" />
   <arg name="history" default="2000" doc="log-likelihood points the page shows" />
+  <arg name="collapse" default="IntrospectiveSkill" doc="container kinds drawn as one node each (comma separated; an introspective skill's motion and monitor are one box); empty: every state" />
 
   <node pkg="smach_introspection" type="viewer_node.py" name="viewer" output="screen">
     <param name="server_name" value="$(arg server_name)" type="str" />
@@ -23,5 +24,6 @@
     <param name="loglik_topic" value="$(arg loglik_topic)" />
     <param name="threshold_topic" value="$(arg threshold_topic)" />
     <param name="history" value="$(arg history)" type="int" />
+    <param name="collapse" value="$(arg collapse)" type="str" />
   </node>
 </launch>

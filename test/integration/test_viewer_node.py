@@ -1,7 +1,8 @@
 """The live viewer (ros/viewer_node.py) in a real headless Chromium, during a real run:
 the example task (example.launch: a StateMachine with a Concurrence, its
 IntrospectionServer) on the session's master, the viewer node launched beside it. The
-page must draw the graph, follow the active state as it changes, and show the
+page must draw the graph (its Concurrence collapsed into one node, marked while a state
+inside it runs), follow the active state as it changes, and show the
 log-likelihood and anomaly topics; a screenshot of the page while the task works is
 saved (its path is printed)."""
 from __future__ import annotations
@@ -49,7 +50,8 @@ def test_the_page_follows_a_running_task_in_chromium(ros_master, ros_node, ros_e
 
     port = free_port()
     url = f"http://127.0.0.1:{port}/"
-    viewer = _launch(ros_master, "viewer.launch", "server_name:=example", f"port:={port}")
+    viewer = _launch(ros_master, "viewer.launch", "server_name:=example", f"port:={port}",
+                     "collapse:=Concurrence")
     task = browser = None
     try:
         def up():
@@ -69,6 +71,12 @@ def test_the_page_follows_a_running_task_in_chromium(ros_master, ros_node, ros_e
         browser.wait_for("document.querySelectorAll('#graph g.node').length >= 3", 10)
         highlighted = browser.wait_for("document.querySelectorAll('#graph g.node.active').length", 10)
         assert highlighted >= 1
+        # WORK is one node; it is marked while MOVE and MONITOR inside it run
+        assert browser.script("return !!document.getElementById('/EXAMPLE/WORK') && "
+                              "!document.getElementById('/EXAMPLE/WORK/MOVE');")
+        if first.startswith("/EXAMPLE/WORK/"):
+            assert browser.wait_for("document.getElementById('/EXAMPLE/WORK')"
+                                    ".classList.contains('active')", 10)
         # the plot and the events table follow their topics
         loglik = rospy.Publisher("/introspection/loglik", Float64, queue_size=10)
         threshold = rospy.Publisher("/introspection/loglik_threshold", Float64, queue_size=10)

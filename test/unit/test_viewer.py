@@ -57,6 +57,31 @@ def test_nested_structure_gives_clusters_and_full_path_nodes():
     assert re.search(r'"/KITTING:failed" \[id="/KITTING:failed", label="failed", shape=ellipse, style=dashed', dot)
 
 
+def test_a_collapsed_container_is_one_node_left_by_its_outcomes():
+    dot = structure_dot(kitting(), "/KITTING", collapse=["Concurrence"])
+    assert "cluster_/KITTING/PLACE" not in dot
+    assert '"/KITTING/PLACE" [id="/KITTING/PLACE", label="PLACE\n(Concurrence)"' in dot
+    assert "/KITTING/PLACE/MOVE" not in dot and "/KITTING/PLACE:done" not in dot
+    assert '"/KITTING/PICK" -> "/KITTING/PLACE" [label="succeeded"];' in dot      # no lhead
+    assert '"/KITTING/PLACE" -> "/KITTING:succeeded" [label="done"];' in dot
+    assert structure_dot(kitting(), "/KITTING", collapse=["Other"]) == structure_dot(kitting(), "/KITTING")
+
+
+@needs_dot
+def test_a_collapsed_container_renders_with_its_path_as_id_and_its_kind_below_its_name():
+    state = ViewerState(collapse={"Concurrence"})
+    state.set_structure(kitting(), "/KITTING")
+    state.set_structure(kitting(("RECOVER_1",)), "/KITTING")
+    svg = render_svg(state.dot()[1])
+    assert {"/KITTING/PICK", "/KITTING/PLACE", "/KITTING/RECOVER_1"} <= svg_ids(svg)
+    texts = re.findall(r"<text[^>]*>([^<]*)</text>", svg)
+    assert "PLACE" in texts and "(Concurrence)" in texts
+    # the structure keeps every state: the page marks the node for the states under it
+    assert state.snapshot()["learned"] == ["/KITTING/RECOVER_1"]
+    with pytest.raises(ValueError, match="collapse"):
+        ViewerState(collapse="Concurrence")
+
+
 def test_structure_dot_rejects_an_unknown_root_and_malformed_containers():
     with pytest.raises(ValueError, match="root '/OTHER'"):
         structure_dot(kitting(), "/OTHER")

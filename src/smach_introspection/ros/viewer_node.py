@@ -11,8 +11,9 @@ events again with their diagnosis, from the task runner), ``~loglik_topic``
 
 Parameters: ``~server_name`` (task), ``~host`` (127.0.0.1: this machine only; 0.0.0.0
 serves every interface), ``~port`` (8765; 0 = any free port, logged), the four topics,
-``~history`` (2000 log-likelihood points kept) and ``~max_events`` (50). Bad values: exit
-2 with a fatal log naming the parameter.
+``~history`` (2000 log-likelihood points kept), ``~max_events`` (50) and ``~collapse``
+(IntrospectiveSkill: the container kinds drawn as one node each, comma separated; ""
+draws every state). Bad values: exit 2 with a fatal log naming the parameter.
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ class ViewerNodeSettings(RosParams):
     threshold_topic: str = "/introspection/loglik_threshold"
     history: int = 2000
     max_events: int = 50
+    collapse: str = "IntrospectiveSkill"
 
     def __post_init__(self) -> None:
         if not isinstance(self.server_name, str) or not self.server_name or "/" in self.server_name:
@@ -47,6 +49,8 @@ class ViewerNodeSettings(RosParams):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"~{name} must be an integer >= 1, got {value!r}")
+        if not isinstance(self.collapse, str):
+            raise ValueError(f"~collapse must be container kinds separated by commas, got {self.collapse!r}")
         for name in ("anomaly_topic", "diagnosis_topic", "loglik_topic", "threshold_topic"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"~{name} must be a topic name")
@@ -67,7 +71,8 @@ class ViewerNode:
         from smach_introspection.viewer import ViewerServer, ViewerState
 
         s = settings
-        self.state = ViewerState(history=s.history, max_events=s.max_events)
+        self.state = ViewerState(history=s.history, max_events=s.max_events,
+                                 collapse=[k.strip() for k in s.collapse.split(",") if k.strip()])
         try:
             self.server = ViewerServer(self.state, s.host, s.port).start()
         except OSError as error:

@@ -6,6 +6,12 @@ name and its ``id`` are the path, and Graphviz writes the name into the node's
 ``<title>``. Clusters get ``id="cluster_<path>"``, container outcomes
 ``id="<container path>:<outcome>"``.
 
+Collapsed containers. ``structure_dot(..., collapse=kinds)`` draws every container of
+one of those kinds as a single node (``id`` its path, its kind under its name), with
+its outcomes on the edges that leave it: an introspective skill (the motion, its
+monitor and their outcomes) is one box, as in the book's task graphs. Its states are
+still in the structure; the page marks the node when one of them is active.
+
 DOT quoting. Node names are quoted strings, in which Graphviz only unescapes ``\\"``
 (``\\\\`` stays two characters), so a path with a backslash gets a doubled one in its
 ``<title>``; its ``id`` (an escString, where ``\\\\`` is one backslash) stays exact,
@@ -17,7 +23,7 @@ from __future__ import annotations
 
 import logging
 import subprocess
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from smach_introspection.core.introspection import ContainerInfo
@@ -128,18 +134,24 @@ def _empty_id(container_path: str) -> str:
 class _DotWriter:
     """Emits one task tree; the containers' specs are needed to tell clusters from leaves."""
 
-    def __init__(self, specs: Mapping[str, ContainerSpec]) -> None:
+    def __init__(self, specs: Mapping[str, ContainerSpec], collapse: Collection[str] = ()) -> None:
         self.specs = specs
+        self.collapse = frozenset(collapse)
         self.lines: list[str] = []
+
+    def is_cluster(self, path: str) -> bool:
+        """A container drawn with its states (not one collapsed into a node)."""
+        spec = self.specs.get(path)
+        return spec is not None and spec.kind not in self.collapse
 
     def emit(self, indent: str, text: str) -> None:
         self.lines.append(indent + text)
 
     def entry(self, path: str) -> str:
         """The node an edge into ``path`` ends at: a leaf, or a container's initial leaf."""
-        spec = self.specs.get(path)
-        if spec is None:
+        if not self.is_cluster(path):
             return path
+        spec = self.specs[path]
         if not spec.children:
             return _empty_id(path)
         initial = [label for label in spec.initial_states if label in spec.children]
@@ -155,8 +167,12 @@ class _DotWriter:
     def body(self, spec: ContainerSpec, indent: str, outcomes: Sequence[str]) -> None:
         for label in spec.children:
             path = spec.child_path(label)
-            if path in self.specs:
+            if self.is_cluster(path):
                 self.cluster(self.specs[path], label, spec, indent)
+            elif path in self.specs:    # collapsed: one node, its kind under its name
+                text = f"{label}\n({self.specs[path].kind})"
+                self.emit(indent, f"{quote_id(path)} [id={quote_text(path)}, label={quote_text(text)}, "
+                                  f"tooltip={quote_text(path)}];")
             else:
                 self.emit(indent, f"{quote_id(path)} [id={quote_text(path)}, label={quote_text(label)}, "
                                   f"tooltip={quote_text(path)}];")
@@ -184,20 +200,21 @@ class _DotWriter:
         if src not in spec.children:
             return  # an edge from nowhere: nothing to draw it from
         src_path = spec.child_path(src)
-        tail = _outcome_id(src_path, outcome) if src_path in self.specs else src_path
+        tail = _outcome_id(src_path, outcome) if self.is_cluster(src_path) else src_path
         attrs = f"label={quote_text(outcome)}"
         if dst in spec.children:
             dst_path = spec.child_path(dst)
             head = self.entry(dst_path)
-            if dst_path in self.specs and dst != src:  # lhead is invalid from inside the cluster
+            if self.is_cluster(dst_path) and dst != src:  # lhead is invalid from inside the cluster
                 attrs += f", lhead={quote_id('cluster_' + dst_path)}"
         else:
             head = _outcome_id(spec.path, dst)
         self.emit(indent, f"{quote_id(tail)} -> {quote_id(head)} [{attrs}];")
 
 
-def structure_dot(containers: Sequence[Mapping], root: str) -> str:
-    """Graphviz DOT of the tree under container ``root`` (its path, e.g. "/KITTING").
+def structure_dot(containers: Sequence[Mapping], root: str, collapse: Collection[str] = ()) -> str:
+    """Graphviz DOT of the tree under container ``root`` (its path, e.g. "/KITTING"),
+    with the containers whose kind is in ``collapse`` drawn as one node each.
 
     Raises ValueError if the containers are malformed or ``root`` is not among them.
     """
@@ -206,7 +223,7 @@ def structure_dot(containers: Sequence[Mapping], root: str) -> str:
         raise ValueError(f"root {root!r} is not among the containers {list(specs)}")
     top = specs[root]
     label = top.path.rsplit("/", 1)[-1] or top.path
-    writer = _DotWriter(specs)
+    writer = _DotWriter(specs, collapse)
     writer.emit("", f"digraph {quote_id(root)} {{")
     writer.emit("  ", f"graph [{_GRAPH_ATTRS}, label={quote_text(f'{label} ({top.kind})')}];")
     writer.emit("  ", f"node [{_NODE_ATTRS}];")

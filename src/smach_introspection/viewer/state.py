@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import OrderedDict, deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 
 from .graph import ContainerSpec, leaf_paths, parse_structure, structure_dot
 
@@ -54,10 +54,15 @@ class ViewerState:
     #: Changes of the active set kept for ``snapshot()["transitions"]``.
     max_transitions = 100
 
-    def __init__(self, history: int = 2000, max_events: int = 50) -> None:
+    def __init__(self, history: int = 2000, max_events: int = 50,
+                 collapse: Collection[str] = ()) -> None:
         for name, value in (("history", history), ("max_events", max_events)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+        if isinstance(collapse, str) or not all(isinstance(k, str) for k in collapse):
+            raise ValueError(f"collapse must be a collection of container kinds, got {collapse!r}")
+        #: container kinds the graph draws as one node each (``structure_dot``)
+        self.collapse = frozenset(collapse)
         self._lock = threading.Lock()
         self._max_events = max_events
         self._structure_version = 0
@@ -81,7 +86,7 @@ class ViewerState:
     def set_structure(self, containers: list[dict], root: str) -> None:
         """A new task tree (the first, or one a recovery grew). ValueError if malformed."""
         specs = parse_structure(containers)
-        dot = structure_dot(containers, root)  # before any change: a bad tree changes nothing
+        dot = structure_dot(containers, root, self.collapse)  # before any change: a bad tree changes nothing
         leaves = leaf_paths(specs)
         with self._lock:
             if self._first_leaves is None:

@@ -106,12 +106,17 @@
     return keys.filter(Boolean).map((k) => (el.classList.contains("cluster") ? k.replace(/^cluster_/, "") : k));
   }
 
+  /* A node stands for its path and, when it is a collapsed container, for every state
+     under it; a cluster only for its own path (not for the whole task inside it). */
+  function covers(el, keys, paths) {
+    const node = el.classList.contains("node");
+    return keys.some((k) => paths.some((p) => p === k || (node && p.startsWith(k + "/"))));
+  }
+
   function highlight(state) {
-    const active = new Set(state.active);
-    const learned = new Set(state.learned);
     for (const { el, keys } of view.nodes) {
-      el.classList.toggle("active", keys.some((k) => active.has(k)));
-      el.classList.toggle("learned", keys.some((k) => learned.has(k)));
+      el.classList.toggle("active", covers(el, keys, state.active));
+      el.classList.toggle("learned", covers(el, keys, state.learned));
     }
   }
 
