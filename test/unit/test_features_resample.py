@@ -206,6 +206,19 @@ def test_a_silent_stream_is_stale_samples_are_dropped_not_invented(caplog):
     assert sync.stale_streams == []  # b came back
 
 
+def test_repeated_outages_are_all_counted_and_only_the_first_of_a_stream_is_warned(caplog):
+    sync = StreamSynchronizer({"a": 1, "b": 1}, 100, stale_after=0.1)
+    ta = np.arange(0, 500) * 0.004                       # 2 s at 250 Hz
+    tb = np.array([t for t in np.arange(0, 2, 0.01) if (t % 0.5) < 0.2])   # silent 0.3 s of every 0.5
+    msgs = sorted([(t, "a", t, [t]) for t in ta] + [(t + 0.002, "b", t, [-t]) for t in tb])
+    with caplog.at_level(logging.DEBUG, logger="smach_introspection.features.resample"):
+        run(sync, [m[1:] for m in msgs])
+    assert sync.n_stale_events == 4 and len(sync.events) == 4    # the last one at the end
+    stale = [r for r in caplog.records if "stale" in r.getMessage()]
+    assert [r.levelno for r in stale] == [logging.WARNING] + [logging.DEBUG] * 3
+    assert "outage 4" in stale[-1].getMessage()
+
+
 def test_a_stream_that_never_sends_is_reported_once_and_nothing_is_emitted():
     sync = StreamSynchronizer({"a": 1, "b": 1}, 10, stale_after=0.5)
     emitted = sum(sync.push("a", t, [1.0]) for t in np.arange(0, 3, 0.05))

@@ -243,6 +243,7 @@ class _Stream:
     has_data: bool = False
     filled: int = 0  # the last grid index this stream has written (valid once started)
     stale: bool = False
+    outages: int = 0
 
 
 SKIP_REASONS = ("nonfinite", "wrong_length", "out_of_order")
@@ -484,13 +485,17 @@ class StreamSynchronizer:
 
     def _record_stale(self, s: _Stream, now: float) -> None:
         s.stale = True
+        s.outages += 1
         self.n_stale_events += 1
         event = StaleEvent(s.name, s.last_t if s.has_data else None, now)
         self.events.append(event)
-        LOG.warning("stream %r is stale: no message since %s (now %.6f, limit %.3f s); "
-                    "grid samples are dropped, not invented", s.name,
-                    "its start" if event.last_stamp is None else f"{event.last_stamp:.6f}",
-                    now, self.stale_after)
+        # the first outage of a stream is news; the later ones are counted (n_stale_events,
+        # events), not each logged: a node catching up on a queue has dozens in a second
+        LOG.log(logging.WARNING if s.outages == 1 else logging.DEBUG,
+                "stream %r is stale: no message since %s (now %.6f, limit %.3f s); grid "
+                "samples are dropped, not invented%s", s.name,
+                "its start" if event.last_stamp is None else f"{event.last_stamp:.6f}",
+                now, self.stale_after, "" if s.outages == 1 else f" (outage {s.outages})")
 
     def _check_stale(self) -> None:
         horizon = self._clock - self.stale_after

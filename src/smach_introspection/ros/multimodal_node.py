@@ -432,7 +432,13 @@ class MultimodalNode:
          p.orientation.z, p.orientation.w) = raw[6:13].tolist()
         v = msg.twist
         v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z = raw[13:19].tolist()
-        self._pub.publish(msg)
+        try:
+            self._pub.publish(msg)
+        except rospy.ROSException:
+            if not rospy.is_shutdown():
+                raise
+            # shutting down: a callback still running on a queued message finds the topic
+            # closed; nobody listens any more (the buffer still gets the sample)
 
     # --- life cycle ------------------------------------------------------------------------
     def summary(self) -> str:
