@@ -196,3 +196,14 @@ def test_bad_gripper_force_is_refused(fresh: SimRobot):
             fresh.close_gripper(bad)  # type: ignore[arg-type]
     fresh.close_gripper(500.0)  # above the hand's limit: clamped, not refused
     assert fresh._gripper_force == fresh.config.gripper_max_force
+
+
+def test_a_set_point_a_few_periods_away_is_limited_without_a_warning(fresh: SimRobot, caplog):
+    here = fresh.tcp_pose
+    near = Pose(here.position + np.array([0.0, 0.0, 0.02]), here.orientation)   # 2 periods' travel
+    with caplog.at_level(logging.DEBUG, logger="smach_introspection.robot.sim.robot"):
+        fresh.command_pose(near)
+        motion.wait(fresh, 0.2)
+    assert fresh.stats.speed_limited > 0
+    jumps = [r for r in caplog.records if "approaching it" in r.getMessage()]
+    assert jumps and all(r.levelno == logging.DEBUG for r in jumps)

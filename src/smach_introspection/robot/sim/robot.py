@@ -55,6 +55,9 @@ _IK_POSITION_OK = 1e-3  # m: a worse IK residual means the target is out of reac
 _IK_ORIENTATION_OK = 0.01  # rad
 _ZERO_TWIST = Twist()
 _ZERO_VELOCITIES = [0.0] * 7
+#: a set-point more than this many control periods' travel away is logged as a warning
+#: (a shorter jump at DEBUG: the speed limit covers it in a few periods)
+JUMP_WARNING = 5.0
 _FINGER_SYMMETRY_TIME = 0.02  # s, time constant pulling the fingers to their mean position
 
 
@@ -332,9 +335,13 @@ class SimRobot(Robot):
         if limited:
             self.stats.speed_limited += 1
             if not self._limiting:
-                _log.warning("SimRobot: set-point %.3f m / %.3f rad away; approaching it at "
-                             "%.2f m/s, %.2f rad/s", dist, angle, cfg.max_linear_speed,
-                             cfg.max_angular_speed)
+                # a jump of a few periods' travel is what a motion's first set-point after
+                # a hold looks like; a larger one is news (a command far from the arm)
+                far = dist > JUMP_WARNING * max_dist or angle > JUMP_WARNING * max_angle
+                _log.log(logging.WARNING if far else logging.DEBUG,
+                         "SimRobot: set-point %.3f m / %.3f rad away; approaching it at "
+                         "%.2f m/s, %.2f rad/s", dist, angle, cfg.max_linear_speed,
+                         cfg.max_angular_speed)
             scale = min(max_dist / dist if dist > 0 else 1.0, max_angle / angle if angle > 0 else 1.0)
             self._sp_pos = self._sp_pos + dp * scale
             rotvec = rotation_vector(self._cmd_rot @ self._sp_rot.T)
