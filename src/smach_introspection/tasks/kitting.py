@@ -153,9 +153,9 @@ def kitting_reentry(world: Any, robot: Robot | None = None,
       hand into the box), whatever was chosen, the robot finishes the object's cycle,
       so that it is counted and the next one goes to the next slot, not onto this one:
       with RETRACT when the hand is down in the box (less than half the approach
-      height above the slot's release pose), else with COUNT. RETRACT's start is then
-      where the previous object's retract began, in its slot: going back there from
-      above the box would take the hand down onto what lies in the box.
+      height above the slot's release pose), else with COUNT. From above the box,
+      RETRACT (whose start this object's cycle has not seen) would run from wherever
+      the hand is, a motion its model does not know, and be flagged again and again.
     - Not carrying it otherwise, LIFT, PRE_PLACE and PLACE have nothing to do: it lost
       the object, and fetches it again like this:
     - before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
