@@ -93,7 +93,7 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     class Arm:
         load = 0.0                     # N on each tactile pad
         one_side = False               # only the left pad is pressed (a bump, not a grasp)
-        height = 0.08                  # m, the TCP's (down in the box: < 0.05 + 0.12 / 2)
+        height = 0.12                  # m, the TCP's (down in the box: < 0.05 + 0.75 * 0.12)
 
         def read(self):
             pads = np.full((4, 7), self.load / 28)
@@ -124,7 +124,7 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     world.release_pose = lambda obj, slot: (_ for _ in ()).throw(RuntimeError("service gone"))
     assert hook(ud, "PLACE") == "RETRACT"                        # no release pose: as if down
     del world.release_pose
-    arm.height = 0.08
+    arm.height = 0.12
     ud.counted = "cube"           # counted: the next object's business
     assert hook(ud, "HOME") == "HOME"
     world.boxed = False

@@ -136,6 +136,10 @@ class CountPlaced(smach.State):
         return "done"
 
 
+#: share of the approach height above a slot's release pose below which the hand is
+#: down in the box (its retract, which rises the whole approach height, not done yet)
+REENTRY_RETRACT_ABOVE = 0.75
+
 #: N on each tactile pad above which the fingers hold something: a 40 N grasp presses both
 #: pads with 30-40 N each (measured on the nominal lifts); a tool or a hand that bumps
 #: into the fingers mostly presses one
@@ -151,11 +155,13 @@ def kitting_reentry(world: Any, robot: Robot | None = None,
     - Not carrying it, with the object in the box but not counted yet (released before
       the anomaly was flagged, the anomaly came in RETRACT, or it slipped out of the
       hand into the box), whatever was chosen, the robot finishes the object's cycle,
-      so that it is counted and the next one goes to the next slot, not onto this one:
-      with RETRACT when the hand is down in the box (less than half the approach
-      height above the slot's release pose), else with COUNT. From above the box,
-      RETRACT (whose start this object's cycle has not seen) would run from wherever
-      the hand is, a motion its model does not know, and be flagged again and again.
+      so that it is counted and the next one goes to the next slot, not onto this one.
+      With the hand down in the box (less than ``REENTRY_RETRACT_ABOVE`` of the approach
+      height above the slot's release pose), RETRACT: it runs again from its start.
+      Higher, COUNT: the arm goes straight to where PRE_PICK started, a move clear of the
+      box's walls from about where a retract ends. (From above the box, a RETRACT whose
+      start this cycle has not seen would run from wherever the hand is, a motion its
+      model does not know, and be flagged again and again.)
     - Not carrying it otherwise, LIFT, PRE_PLACE and PLACE have nothing to do: it lost
       the object, and fetches it again like this:
     - before PRE_PICK or PICK it looks again for the object (``world.locate``: after a
@@ -167,7 +173,7 @@ def kitting_reentry(world: Any, robot: Robot | None = None,
     ``world.release_pose`` (or when it fails) the hand counts as down in the box."""
     locate = getattr(world, "locate", None)
     in_box = getattr(world, "object_in_box", None)
-    down = (config or KittingConfig()).approach_height / 2
+    down = (config or KittingConfig()).approach_height * REENTRY_RETRACT_ABOVE
 
     def hand_in_box(ud: Any, frame: Any) -> bool:
         slot = getattr(ud, "slot", None)
