@@ -18,12 +18,13 @@
   <arg name="classify_timeout" default="2.0" doc="s (wall) the classify service waits beyond the window's end" />
   <arg name="lockstep" default="false" doc="the introspection node reports each sample done on robot_ns/step_done, for a sim in lockstep (sim.launch lockstep:=true)" />
 
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
   <group ns="introspection">
-    <node pkg="smach_introspection" type="redis_node.py" name="redis" output="screen" required="true">
+    <node pkg="smach_introspection" type="redis_node.py" name="redis" machine="$(arg machine)" output="screen" required="true">
       <param name="redis_url" value="$(arg redis_url)" />
     </node>
 
-    <node pkg="smach_introspection" type="multimodal_node.py" name="multimodal" output="screen" required="true">
+    <node pkg="smach_introspection" type="multimodal_node.py" name="multimodal" machine="$(arg machine)" output="screen" required="true">
       <param name="models" value="$(arg models)" />
       <param name="robot" value="$(arg robot)" />
       <param name="rate" value="$(arg rate)" type="double" />
@@ -39,13 +40,13 @@
       <param name="external_torque_topic" value="$(arg robot_ns)/external_torques" />
     </node>
 
-    <node pkg="smach_introspection" type="introspection_node.py" name="introspection" output="screen" required="true">
+    <node pkg="smach_introspection" type="introspection_node.py" name="introspection" machine="$(arg machine)" output="screen" required="true">
       <param name="models" value="$(arg models)" />
       <param name="task_path" value="$(arg task_path)" />
       <param if="$(arg lockstep)" name="step_done_topic" value="$(arg robot_ns)/step_done" />
     </node>
 
-    <node pkg="smach_introspection" type="diagnosis_node.py" name="diagnosis" output="screen" required="true">
+    <node pkg="smach_introspection" type="diagnosis_node.py" name="diagnosis" machine="$(arg machine)" output="screen" required="true">
       <param name="models" value="$(arg models)" />
       <param name="robot" value="$(arg robot)" />
       <param name="timeout" value="$(arg classify_timeout)" type="double" />

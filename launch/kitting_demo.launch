@@ -21,14 +21,16 @@
        /introspection/kinesthetic_demo (msg/KinestheticDemo) when asked on
        /introspection/demonstration_request.
 
-       Over several machines: declare them and put each include in a group, e.g.
-         <machine name="rig" address="rig.local" env-loader="/opt/si/env.sh" user="robot" />
-         <group> <arg name="machine" value="rig" /> ... </group>
-       and give the nodes machine="rig" in sim.launch / introspection.launch (roslaunch
-       starts them there over ssh; ROS_MASTER_URI must reach this master from there, and
-       each machine needs this package installed, which env-loader sets up). The
-       introspection nodes must run on one machine with the redis they share, or pass
-       redis_url:=redis://HOST:6379/0 of a Redis every one of them reaches. -->
+       Over several machines: declare them in a launch file of <machine> tags, e.g.
+         <launch>
+           <machine name="rig" address="rig.local" user="robot" env-loader="/opt/si/env.sh" />
+         </launch>
+       and name it and where each part runs:
+         machines:=$PWD/machines.launch sim_machine:=rig introspection_machine:=rig
+       roslaunch starts those nodes there over ssh (the env-loader sets up ROS and this
+       package there and runs its arguments; ROS_MASTER_URI must reach this master from
+       there). The four introspection nodes run together: they share the redis one of
+       them starts (or redis_url:=redis://HOST:6379/0 of a Redis they all reach). -->
   <arg name="experiment" default="$(optenv SMACH_INTROSPECTION_EXPERIMENT)" doc="output directory of smach-introspection experiment kitting (its models/bundle and skills)" />
   <arg name="models" default="$(arg experiment)/models/bundle" doc="models directory (default: the experiment's)" />
   <arg name="skills" default="$(arg experiment)/skills" doc="the skills' DMPs (default: the experiment's)" />
@@ -63,6 +65,13 @@
   <arg name="viewer_host" default="127.0.0.1" doc="the viewer's address (0.0.0.0: every interface)" />
   <arg name="viewer_port" default="8765" doc="the viewer's port (0: any free one, logged)" />
 
+  <arg name="machines" default="" doc="a launch file of &lt;machine&gt; tags to run parts of the system on; empty: everything here" />
+  <arg name="sim_machine" default="" doc="machine of the sim node (one of machines:=); empty: this one" />
+  <arg name="introspection_machine" default="" doc="machine of redis, multimodal, introspection and diagnosis" />
+  <arg name="task_machine" default="" doc="machine of the task runner (recovery manager, introspection server)" />
+  <arg name="viewer_machine" default="" doc="machine of the viewer" />
+  <include if="$(eval arg('machines') != '')" file="$(arg machines)" />
+
   <include if="$(arg sim)" file="$(find smach_introspection)/launch/sim.launch">
     <arg name="rate_factor" value="$(arg rate_factor)" />
     <arg name="seed" value="$(arg seed)" />
@@ -74,6 +83,7 @@
     <arg name="anomaly_labels" value="$(arg anomaly_labels)" />
     <arg name="lid" value="$(arg lid)" />
     <arg name="simulated_teacher" value="true" />
+    <arg name="machine" value="$(arg sim_machine)" />
   </include>
   <param unless="$(arg sim)" name="/use_sim_time" value="$(arg use_sim_time)" />
 
@@ -83,6 +93,7 @@
     <arg name="robot_ns" value="$(arg robot_ns)" />
     <arg name="redis_url" value="$(arg redis_url)" />
     <arg name="lockstep" value="$(arg lockstep)" />
+    <arg name="machine" value="$(arg introspection_machine)" />
   </include>
 
   <include file="$(find smach_introspection)/launch/task_runner.launch">
@@ -103,10 +114,12 @@
     <arg name="demo_timeout" value="$(arg demo_timeout)" />
     <arg name="exit_when_done" value="$(arg exit_when_done)" />
     <arg name="required" value="$(arg exit_when_done)" />
+    <arg name="machine" value="$(arg task_machine)" />
   </include>
 
   <include if="$(arg viewer)" file="$(find smach_introspection)/launch/viewer.launch">
     <arg name="host" value="$(arg viewer_host)" />
     <arg name="port" value="$(arg viewer_port)" />
+    <arg name="machine" value="$(arg viewer_machine)" />
   </include>
 </launch>

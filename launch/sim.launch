@@ -25,7 +25,8 @@
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />
 
-  <node pkg="smach_introspection" type="sim_node.py" name="sim" output="screen" required="true">
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <node pkg="smach_introspection" type="sim_node.py" name="sim" machine="$(arg machine)" output="screen" required="true">
     <param name="rate_factor" value="$(arg rate_factor)" />
     <param if="$(eval seed != '')" name="seed" value="$(arg seed)" />
     <param name="gui" value="$(arg gui)" />

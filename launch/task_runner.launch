@@ -28,7 +28,8 @@
   <arg name="required" default="false" doc="roslaunch ends when the runner does" />
   <arg name="server_name" default="task" doc="the task's tree and status go out on /introspection/NAME/{structure,status} (the viewer reads them); empty: not published" />
 
-  <node pkg="smach_introspection" type="task_runner_node.py" name="task_runner" output="screen" required="$(arg required)">
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <node pkg="smach_introspection" type="task_runner_node.py" name="task_runner" machine="$(arg machine)" output="screen" required="$(arg required)">
     <param name="models" value="$(arg models)" />
     <param name="store" value="$(arg store)" />
     <param name="runs" value="$(arg runs)" type="int" />

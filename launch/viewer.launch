@@ -15,7 +15,8 @@
   <arg name="history" default="2000" doc="log-likelihood points the page shows" />
   <arg name="collapse" default="IntrospectiveSkill" doc="container kinds drawn as one node each (comma separated; an introspective skill's motion and monitor are one box); empty: every state" />
 
-  <node pkg="smach_introspection" type="viewer_node.py" name="viewer" output="screen">
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <node pkg="smach_introspection" type="viewer_node.py" name="viewer" machine="$(arg machine)" output="screen">
     <param name="server_name" value="$(arg server_name)" type="str" />
     <param name="host" value="$(arg host)" type="str" />
     <param name="port" value="$(arg port)" type="int" />

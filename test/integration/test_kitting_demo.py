@@ -67,3 +67,48 @@ def test_make_demo_runs_the_kitting_task_live(tmp_path, ros_env, record_property
     record_property("demo_wall_s", round(wall, 1))
     print(f"demo {wall:.0f} s: {run['outcome']}, placed {run['placed']}/{run['objects']}, "
           f"{len(run['events'])} recoveries, sim {run['sim_time']:.0f} s in {run['wall_time']:.0f} s")
+
+
+MACHINES = """<launch>
+  <machine name="rig" address="192.0.2.7" user="robot" env-loader="/opt/si/env.sh" />
+  <machine name="desk" address="localhost" />
+</launch>
+"""
+# roslaunch's own loader, in a process with the package on ROS_PACKAGE_PATH: every node
+# with the machine it would be started on
+_NODE_MACHINES = """
+import json, sys
+import roslaunch.config, roslaunch.rlutil
+files = roslaunch.rlutil.resolve_launch_arguments(["smach_introspection", "kitting_demo.launch"])
+config = roslaunch.config.load_config_default([(files[0], sys.argv[1:])], 11311)
+print(json.dumps({n.namespace + n.name: (n.machine.name, n.machine.address) for n in config.nodes}))
+"""
+
+
+def test_each_part_of_the_demo_runs_on_the_machine_named_for_it(tmp_path, ros_env):
+    require_ros()
+    machines = tmp_path / "machines.launch"
+    machines.write_text(MACHINES)
+
+    def placed(*args):
+        done = subprocess.run([sys.executable, "-c", _NODE_MACHINES, "experiment:=/tmp/none", *args],
+                              env=ros_env, capture_output=True, text=True, timeout=60)
+        assert done.returncode == 0, done.stderr[-3000:]
+        return json.loads(done.stdout.strip().splitlines()[-1])
+
+    here = placed()
+    assert set(here) == {"/sim", "/introspection/redis", "/introspection/multimodal",
+                         "/introspection/introspection", "/introspection/diagnosis",
+                         "/task_runner", "/viewer"}, here
+    assert all(address == "localhost" for _, address in here.values()), here
+    spread = placed(f"machines:={machines}", "sim_machine:=rig", "introspection_machine:=desk",
+                    "viewer_machine:=desk")
+    assert spread["/sim"] == ["rig", "192.0.2.7"]
+    assert all(spread[n] == ["desk", "localhost"] for n in spread if n.startswith("/introspection/"))
+    assert spread["/viewer"] == ["desk", "localhost"]
+    assert spread["/task_runner"][1] == "localhost"
+    # a machine nobody declared is roslaunch's error, not a silent local start
+    done = subprocess.run([sys.executable, "-c", _NODE_MACHINES, "experiment:=/tmp/none",
+                           "task_machine:=nowhere"], env=ros_env, capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode != 0 and "nowhere" in done.stderr
