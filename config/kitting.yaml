@@ -11,7 +11,9 @@ skills:                      # one scripted kinesthetic demonstration per skill 
 record:                      # executions of the task in simulation, a cell (seed) per run
   objects: 4                 # objects per run (1-6)
   nominal:
-    runs: 8
+    runs: 16                 # 8 flagged 6.5 % of the held-out nominal executions (F1 0.907,
+                             # accidental recovery 0.953, strict 0.837); 16 flag 3.4 % (F1
+                             # 0.925, 0.977, strict 0.922), for about a minute more
     seed: 3000
     anomaly_rate: 0.0
   anomalous:
@@ -31,7 +33,7 @@ train:                       # as `smach-introspection train`
   calibration_folds: 3
   seed: 0
   false_alarm: null          # the detectors' target share of nominal executions flagged
-                             # (null: theirs, 0.01). Measured on this config: 0.001 flags 2.7 %
+                             # (null: theirs, 0.01). Measured with 8 nominal runs: 0.001 flags 2.7 %
                              # of the held-out nominal executions instead of 6.2 % (F1 0.914
                              # vs 0.907) but misses more lid contacts: the persistent runs then
                              # completed 18 of 21 instead of 21, the accidental ones no better

@@ -42,7 +42,7 @@ class RecordSection:
 @dataclass(frozen=True)
 class RecordConfig:
     objects: int = 4
-    nominal: RecordSection = RecordSection(8, 3000)
+    nominal: RecordSection = RecordSection(16, 3000)
     anomalous: RecordSection = RecordSection(48, 4000, 0.35)
 
 
