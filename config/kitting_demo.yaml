@@ -1,12 +1,12 @@
 # The experiment `make demo` runs (smach-introspection demo) before the live runs, when
 # its folder has no models yet: the phases of config/kitting.yaml on fewer runs, sized to
-# fit the demo's 10 minutes on 2 cores (about 3 of them). Its numbers are noisier than
+# fit the demo's 10 minutes on 2 cores (about 2.5 of them). Its numbers are noisier than
 # the default config's, which are the ones to compare with the book.
 name: kitting-demo
 jobs: 2
 record:
   objects: 3
-  nominal: {runs: 6, seed: 3000}
+  nominal: {runs: 12, seed: 3000}    # 6 flagged 7.1 % of held-out nominal executions, 12 flag 4.1 % (+30 s)
   anomalous: {runs: 18, seed: 4000, anomaly_rate: 0.35}
 train:
   set: {n_iter: 80}
