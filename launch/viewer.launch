@@ -14,6 +14,7 @@
   <arg name="threshold_topic" default="/introspection/loglik_threshold" doc="its threshold (std_msgs/Float64)" />
   <arg name="history" default="2000" doc="log-likelihood points the page shows" />
   <arg name="collapse" default="IntrospectiveSkill" doc="container kinds drawn as one node each (comma separated; an introspective skill's motion and monitor are one box); empty: every state" />
+  <arg name="hide_outcomes" default="preempted" doc="outcomes whose edges to a container's outcome are left out (comma separated); empty: every edge" />
 
   <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
   <node pkg="smach_introspection" type="viewer_node.py" name="viewer" machine="$(arg machine)" output="screen">
@@ -26,5 +27,6 @@
     <param name="threshold_topic" value="$(arg threshold_topic)" />
     <param name="history" value="$(arg history)" type="int" />
     <param name="collapse" value="$(arg collapse)" type="str" />
+    <param name="hide_outcomes" value="$(arg hide_outcomes)" type="str" />
   </node>
 </launch>

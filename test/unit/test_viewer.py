@@ -67,6 +67,19 @@ def test_a_collapsed_container_is_one_node_left_by_its_outcomes():
     assert structure_dot(kitting(), "/KITTING", collapse=["Other"]) == structure_dot(kitting(), "/KITTING")
 
 
+def test_hidden_outcomes_leave_out_their_edges_to_a_container_outcome_only():
+    structure = kitting()
+    structure[0]["edges"].append(["PICK", "preempted", "preempted"])
+    structure[0]["edges"].append(["PLACE", "preempted", "PICK"])       # to a state: kept
+    dot = structure_dot(structure, "/KITTING", hide=["preempted"])
+    assert '"/KITTING/PICK" -> "/KITTING:preempted"' not in dot
+    assert '"/KITTING/PLACE:preempted" -> "/KITTING/PICK" [label="preempted"];' in dot
+    assert '"/KITTING:preempted" [id=' in dot                 # the outcome node stays
+    assert '"/KITTING/PICK" -> "/KITTING:preempted"' in structure_dot(structure, "/KITTING")
+    with pytest.raises(ValueError, match="hide"):
+        ViewerState(hide="preempted")
+
+
 @needs_dot
 def test_a_collapsed_container_renders_with_its_path_as_id_and_its_kind_below_its_name():
     state = ViewerState(collapse={"Concurrence"})

@@ -11,9 +11,11 @@ events again with their diagnosis, from the task runner), ``~loglik_topic``
 
 Parameters: ``~server_name`` (task), ``~host`` (127.0.0.1: this machine only; 0.0.0.0
 serves every interface), ``~port`` (8765; 0 = any free port, logged), the four topics,
-``~history`` (2000 log-likelihood points kept), ``~max_events`` (50) and ``~collapse``
+``~history`` (2000 log-likelihood points kept), ``~max_events`` (50), ``~collapse``
 (IntrospectiveSkill: the container kinds drawn as one node each, comma separated; ""
-draws every state). Bad values: exit 2 with a fatal log naming the parameter.
+draws every state) and ``~hide_outcomes`` (preempted: the outcomes whose edges to a
+container's outcome are left out; "" draws them all). Bad values: exit 2 with a fatal
+log naming the parameter.
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ class ViewerNodeSettings(RosParams):
     history: int = 2000
     max_events: int = 50
     collapse: str = "IntrospectiveSkill"
+    hide_outcomes: str = "preempted"
 
     def __post_init__(self) -> None:
         if not isinstance(self.server_name, str) or not self.server_name or "/" in self.server_name:
@@ -49,11 +52,16 @@ class ViewerNodeSettings(RosParams):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"~{name} must be an integer >= 1, got {value!r}")
-        if not isinstance(self.collapse, str):
-            raise ValueError(f"~collapse must be container kinds separated by commas, got {self.collapse!r}")
+        for name in ("collapse", "hide_outcomes"):
+            if not isinstance(getattr(self, name), str):
+                raise ValueError(f"~{name} must be names separated by commas, got {getattr(self, name)!r}")
         for name in ("anomaly_topic", "diagnosis_topic", "loglik_topic", "threshold_topic"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"~{name} must be a topic name")
+
+
+def _names(text: str) -> list[str]:
+    return [name.strip() for name in text.split(",") if name.strip()]
 
 
 def containers_of(msg) -> list[dict]:
@@ -72,7 +80,7 @@ class ViewerNode:
 
         s = settings
         self.state = ViewerState(history=s.history, max_events=s.max_events,
-                                 collapse=[k.strip() for k in s.collapse.split(",") if k.strip()])
+                                 collapse=_names(s.collapse), hide=_names(s.hide_outcomes))
         try:
             self.server = ViewerServer(self.state, s.host, s.port).start()
         except OSError as error:

@@ -6,6 +6,11 @@ name and its ``id`` are the path, and Graphviz writes the name into the node's
 ``<title>``. Clusters get ``id="cluster_<path>"``, container outcomes
 ``id="<container path>:<outcome>"``.
 
+Hidden outcomes. ``structure_dot(..., hide=outcomes)`` leaves out the edges by those
+outcomes to their container's outcome (every state's ``preempted``, say): they say
+nothing about the task's flow, and in a task of many states they are most of the
+lines. The container's outcome node itself stays.
+
 Collapsed containers. ``structure_dot(..., collapse=kinds)`` draws every container of
 one of those kinds as a single node (``id`` its path, its kind under its name), with
 its outcomes on the edges that leave it: an introspective skill (the motion, its
@@ -134,9 +139,11 @@ def _empty_id(container_path: str) -> str:
 class _DotWriter:
     """Emits one task tree; the containers' specs are needed to tell clusters from leaves."""
 
-    def __init__(self, specs: Mapping[str, ContainerSpec], collapse: Collection[str] = ()) -> None:
+    def __init__(self, specs: Mapping[str, ContainerSpec], collapse: Collection[str] = (),
+                 hide: Collection[str] = ()) -> None:
         self.specs = specs
         self.collapse = frozenset(collapse)
+        self.hide = frozenset(hide)
         self.lines: list[str] = []
 
     def is_cluster(self, path: str) -> bool:
@@ -199,6 +206,8 @@ class _DotWriter:
         """A container child leaves by its outcome node; entering one ends at its border."""
         if src not in spec.children:
             return  # an edge from nowhere: nothing to draw it from
+        if outcome in self.hide and dst not in spec.children:
+            return
         src_path = spec.child_path(src)
         tail = _outcome_id(src_path, outcome) if self.is_cluster(src_path) else src_path
         attrs = f"label={quote_text(outcome)}"
@@ -212,9 +221,11 @@ class _DotWriter:
         self.emit(indent, f"{quote_id(tail)} -> {quote_id(head)} [{attrs}];")
 
 
-def structure_dot(containers: Sequence[Mapping], root: str, collapse: Collection[str] = ()) -> str:
+def structure_dot(containers: Sequence[Mapping], root: str, collapse: Collection[str] = (),
+                  hide: Collection[str] = ()) -> str:
     """Graphviz DOT of the tree under container ``root`` (its path, e.g. "/KITTING"),
-    with the containers whose kind is in ``collapse`` drawn as one node each.
+    with the containers whose kind is in ``collapse`` drawn as one node each and no
+    edges by an outcome in ``hide`` to a container's outcome.
 
     Raises ValueError if the containers are malformed or ``root`` is not among them.
     """
@@ -223,7 +234,7 @@ def structure_dot(containers: Sequence[Mapping], root: str, collapse: Collection
         raise ValueError(f"root {root!r} is not among the containers {list(specs)}")
     top = specs[root]
     label = top.path.rsplit("/", 1)[-1] or top.path
-    writer = _DotWriter(specs, collapse)
+    writer = _DotWriter(specs, collapse, hide)
     writer.emit("", f"digraph {quote_id(root)} {{")
     writer.emit("  ", f"graph [{_GRAPH_ATTRS}, label={quote_text(f'{label} ({top.kind})')}];")
     writer.emit("  ", f"node [{_NODE_ATTRS}];")

@@ -55,14 +55,17 @@ class ViewerState:
     max_transitions = 100
 
     def __init__(self, history: int = 2000, max_events: int = 50,
-                 collapse: Collection[str] = ()) -> None:
+                 collapse: Collection[str] = (), hide: Collection[str] = ()) -> None:
         for name, value in (("history", history), ("max_events", max_events)):
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-        if isinstance(collapse, str) or not all(isinstance(k, str) for k in collapse):
-            raise ValueError(f"collapse must be a collection of container kinds, got {collapse!r}")
-        #: container kinds the graph draws as one node each (``structure_dot``)
+        for name, names in (("collapse", collapse), ("hide", hide)):
+            if isinstance(names, str) or not all(isinstance(k, str) for k in names):
+                raise ValueError(f"{name} must be a collection of names, got {names!r}")
+        #: container kinds the graph draws as one node each, and the outcomes whose edges
+        #: to a container's outcome it leaves out (``structure_dot``)
         self.collapse = frozenset(collapse)
+        self.hide = frozenset(hide)
         self._lock = threading.Lock()
         self._max_events = max_events
         self._structure_version = 0
@@ -86,7 +89,7 @@ class ViewerState:
     def set_structure(self, containers: list[dict], root: str) -> None:
         """A new task tree (the first, or one a recovery grew). ValueError if malformed."""
         specs = parse_structure(containers)
-        dot = structure_dot(containers, root, self.collapse)  # before any change: a bad tree changes nothing
+        dot = structure_dot(containers, root, self.collapse, self.hide)  # before any change: a bad tree changes nothing
         leaves = leaf_paths(specs)
         with self._lock:
             if self._first_leaves is None:
