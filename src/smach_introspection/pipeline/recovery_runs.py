@@ -112,7 +112,7 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
                                       RecoveryConfig(episode_start=("NEXT_OBJECT",)),
                                       store=config.store,
-                                      reentry=kitting_reentry(human, tap), reentry_keys=REENTRY_KEYS,
+                                      reentry=kitting_reentry(human, tap, tempo), reentry_keys=REENTRY_KEYS,
                                       reentry_targets=REENTRY_TARGETS).install()
             if i == 0:
                 graphs = {"before": _draw(manager.graph, config.store, "graph_before")}
