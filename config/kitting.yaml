@@ -21,6 +21,13 @@ record:                      # executions of the task in simulation, a cell (see
     seed: 4000
     anomaly_rate: 0.35       # probability of an anomaly per skill execution
     anomalies: random        # or a comma list of labels (see `record --help`)
+  diagnosis:                 # more runs, kept for their anomalous executions only (the
+    runs: 192                # diagnoser's windows): a run's nominal executions come before
+    seed: 5000               # its first anomaly, so mostly the first object's, and 240
+    anomaly_rate: 0.35       # runs of them skewed the skill models (7.0 % of nominal
+    anomalies: random        # executions flagged instead of 3.4 %). Diagnosis with 48
+                             # runs' windows: 0.947; runs 0 for none. Seeds must not
+                             # overlap the other recordings'
 
 train:                       # as `smach-introspection train`
   model: shdp-var            # a family of config/models.yaml
@@ -48,6 +55,9 @@ evaluate:                    # folds over recorded runs
   diagnosis_methods: [features, random_forest, gaussian_nb]   # the first is the headline
   diagnosis_folds: 5
   diagnosis_window: 0.2
+  diagnosis_learning_curve: [0.25, 0.5, 0.75]   # shares of each training fold the headline
+                                        # diagnoser is also trained on: the report's table
+                                        # says whether more anomalous runs would still pay
 
 recovery:                    # task runs with the recovery manager, learning run to run
   objects: 4

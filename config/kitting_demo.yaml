@@ -8,6 +8,7 @@ record:
   objects: 3
   nominal: {runs: 12, seed: 3000}    # 6 flagged 7.1 % of held-out nominal executions, 12 flag 4.1 % (+30 s)
   anomalous: {runs: 18, seed: 4000, anomaly_rate: 0.35}
+  diagnosis: {runs: 0}               # no runs for the diagnoser alone
 train:
   set: {n_iter: 80}
 evaluate:

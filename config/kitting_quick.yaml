@@ -8,6 +8,7 @@ record:
   objects: 2
   nominal: {runs: 4, seed: 3000}
   anomalous: {runs: 8, seed: 4000, anomaly_rate: 0.35}
+  diagnosis: {runs: 0}               # no runs for the diagnoser alone
 train:
   set: {n_iter: 40}
 evaluate:

@@ -109,7 +109,10 @@ def _graph(args):
             arg("--objects", type=int, default=6, help="objects per run (default: 6)"),
             arg("--keep-after-anomaly", action="store_true",
                 help="also write the executions that follow an anomaly in a run, as nominal "
-                     "(by default they are left out: the cell has changed)"))
+                     "(by default they are left out: the cell has changed)"),
+            arg("--no-nominal", action="store_true",
+                help="write the anomalous executions only: more windows for the diagnoser "
+                     "without piling up first-object executions for the skill models"))
 def _record(args):
     from pathlib import Path
 
@@ -119,7 +122,8 @@ def _record(args):
         config = RecordConfig(out=Path(args.out), runs=args.runs, seed=args.seed,
                               anomalies=parse_anomalies(args.anomalies), objects=args.objects,
                               anomaly_probability=args.anomaly_rate,
-                              keep_after_anomaly=args.keep_after_anomaly)
+                              keep_after_anomaly=args.keep_after_anomaly,
+                              keep_nominal=not args.no_nominal)
     except ValueError as error:
         print("%s record: %s" % (PROG, error), file=sys.stderr)
         return 2
@@ -284,6 +288,10 @@ diagnosis: a window of features from --window s before to --after s after every
                 help="diagnosis: seconds after the anomaly time (default: --window)"),
             arg("--augment", type=int, metavar="N",
                 help="diagnosis: augment classes with fewer than N training windows"),
+            arg("--train-fraction", type=float, default=1.0, metavar="SHARE",
+                help="diagnosis: train each fold on this share of its training windows "
+                     "(per class, at least one of each) and test on the whole fold: a "
+                     "point of a learning curve (default: 1)"),
             arg("--partial", choices=("skip", "pad"), default="skip",
                 help="diagnosis: a window that overruns the execution's start or end is "
                      "skipped (the book's protocol; default) or padded with the edge "
@@ -370,7 +378,8 @@ def _evaluate(args):
                           None if method == "knn_dtw" else {"contact": not args.no_contact})
                 result = evaluation.evaluate_diagnosis_windows(
                     data, method, args.window, args.folds, args.seed, args.augment, params,
-                    after=args.after, channel_names=names, partial=args.partial)
+                    after=args.after, channel_names=names, partial=args.partial,
+                    train_fraction=args.train_fraction)
             else:
                 kept = [] if args.plots and traces is None else None  # plots: the first family
                 result = evaluation.evaluate_detection(
@@ -400,6 +409,7 @@ def _evaluate(args):
         report["augment"] = args.augment
         report["partial"] = args.partial
         report["contact"] = not args.no_contact
+        report["train_fraction"] = args.train_fraction
     for family in families:
         if len(families) > 1:
             print("== %s" % family)
@@ -550,9 +560,11 @@ def _print_comparison(kind, by_family):
 
 def _print_evaluation(kind, result):
     if kind == "diagnosis":
-        print("%s: %d windows, accuracy %.3f, macro F1 %.3f (%d skipped)" % (
-            result["method"], result["windows"], result["accuracy"], result["macro_f1"],
-            len(result["skipped"])))
+        print("%s: %d windows, accuracy %.3f, macro F1 %.3f (%d skipped; %.0f training "
+              "windows per fold)" % (
+                  result["method"], result["windows"], result["accuracy"], result["macro_f1"],
+                  len(result["skipped"]), sum(result["trained_per_fold"])
+                  / max(1, len(result["trained_per_fold"]))))
         width = max(len(c) for c in result["classes"])
         for label, row in zip(result["classes"], result["confusion"]):
             print("  %-*s %s" % (width, label, " ".join("%3d" % v for v in row)))

@@ -116,6 +116,21 @@ def test_diagnosis_on_real_recordings(birl, tmp_path):
     assert 0.0 <= result["accuracy"] <= 1.0
 
 
+def test_diagnosis_on_a_share_of_each_training_fold(birl, tmp_path, capsys):
+    out = tmp_path / "diagnosis.json"
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "1.0", "--folds", "3",
+                 "--train-fraction", "0.5", "--json", str(out)]) == 0
+    report = json.loads(out.read_text())
+    assert report["train_fraction"] == 0.5
+    # 4 training windows per fold in full: 2 of its 3 or 4 tool collisions are kept, and
+    # the one human collision where it is in the training fold (twice of three)
+    assert sorted(report["results"]["trained_per_fold"]) == [2, 3, 3]
+    assert np.sum(report["results"]["confusion"]) == 6
+    assert "training windows per fold" in capsys.readouterr().out
+    assert main(["evaluate", "diagnosis", "--dataset", birl, "--train-fraction", "0"]) == 2
+    assert "train_fraction must be in (0, 1]" in capsys.readouterr().err
+
+
 def test_diagnosis_needs_two_classes(birl, tmp_path, capsys):
     assert main(["evaluate", "diagnosis", "--dataset", birl, "--window", "30"]) == 2
     assert "at least 2 anomaly classes" in capsys.readouterr().err

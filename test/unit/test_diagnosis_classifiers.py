@@ -259,3 +259,34 @@ def test_contact_features_tell_where_the_hand_was_hit():
     accuracy = float(np.mean(with_contact.predict(X_test) == y_test))
     book_accuracy = float(np.mean(book_only.predict(X_test) == y_test))
     assert accuracy >= 0.95 and accuracy > book_accuracy + 0.05, (accuracy, book_accuracy)
+
+
+class _CountingForest(FeatureDiagnoser):
+    """A feature diagnoser that notes the labels of every training set it is fitted on."""
+    fitted: list[np.ndarray] = []
+
+    def fit(self, X, y):
+        _CountingForest.fitted.append(np.asarray(y))
+        return super().fit(X, y)
+
+
+def test_a_learning_curve_point_trains_each_fold_on_its_share_of_every_class():
+    X, y = shapes(20, seed=3, n_classes=3)
+    y = y.copy()
+    y[:17] = "class1"            # 3 class0, 37 class1, 20 class2
+    _CountingForest.fitted = []
+    whole = evaluate_diagnosis(X, y, _CountingForest("random_forest"), folds=3, seed=0)
+    full_sizes = [len(labels) for labels in _CountingForest.fitted]
+    _CountingForest.fitted = []
+    part = evaluate_diagnosis(X, y, _CountingForest("random_forest"), folds=3, seed=0,
+                              train_fraction=0.25)
+    assert len(_CountingForest.fitted) == 3
+    assert part.trained_per_fold == [len(labels) for labels in _CountingForest.fitted]
+    assert whole.trained_per_fold == full_sizes
+    for labels, full in zip(_CountingForest.fitted, full_sizes):
+        assert set(labels) == {"class0", "class1", "class2"}  # the rare class kept once
+        assert len(labels) <= 0.25 * full + 3
+    assert part.confusion.sum() == whole.confusion.sum() == len(y)  # every window tested
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="train_fraction"):
+            evaluate_diagnosis(X, y, "random_forest", folds=3, train_fraction=bad)

@@ -19,6 +19,7 @@ record:
   objects: 2
   nominal: {runs: 2, seed: 3000}
   anomalous: {runs: 4, seed: 4000, anomaly_rate: 0.5}
+  diagnosis: {runs: 2, seed: 5000, anomaly_rate: 0.5}
 train: {set: {n_iter: 10}, calibration_folds: 0}
 evaluate: {folds: 2, diagnosis_folds: 2}
 recovery:
@@ -60,6 +61,24 @@ def test_every_phase_ran_and_the_summary_holds_its_numbers(experiment):
     csvs = list((out / "nominal" / "dataset" / "skills").glob("*/nominal/*.csv"))
     assert len(csvs) == nominal["trials"]["nominal"] > 0
     assert len(json.loads((out / "nominal" / "dataset" / "runs.json").read_text())) == 2
+    # the diagnosis runs add anomalous executions only, and their windows are diagnosed
+    extra = summary["results"]["diagnosis_runs"]
+    assert extra["runs"] == 2 and "nominal" not in extra["trials"]
+    assert not list((out / "diagnosis_runs" / "dataset" / "skills").glob("*/nominal/*.csv"))
+    def anomalies(kind):
+        files = list((out / kind / "dataset" / "skills").glob("*/anomalous/*.json"))
+        return len(files), sum(len(json.loads(f.read_text())["anomalies"]) for f in files)
+    extra_trials, extra_anomalies = anomalies("diagnosis_runs")
+    assert extra_trials == extra["trials"]["anomalous"] > 0
+    headline = summary["results"]["diagnosis"]["methods"]["features"]
+    assert headline["windows"] + summary["results"]["diagnosis"]["skipped"] \
+        == anomalies("anomalous")[1] + extra_anomalies
+    diagnosis = summary["results"]["diagnosis"]
+    curve = diagnosis["learning_curve"]
+    assert [p["train_fraction"] for p in curve] == [0.25, 0.5, 0.75, 1.0]
+    trained = [p["trained_per_fold"] for p in curve]
+    assert trained == sorted(trained) and trained[0] < trained[-1]
+    assert curve[-1]["accuracy"] == diagnosis["methods"][diagnosis["headline"]]["accuracy"]
 
 
 def test_the_report_shows_every_table_and_its_figures_exist(experiment):
@@ -75,6 +94,7 @@ def test_the_report_shows_every_table_and_its_figures_exist(experiment):
     for image in images:
         assert (out / image).is_file(), image
     assert "0.971" in page     # the book's diagnosis number beside ours
+    assert "<h3>Learning curve: features" in page
 
 
 def test_a_second_run_keeps_the_phases_and_a_change_redoes_its_own(experiment, capsys):
@@ -98,6 +118,12 @@ def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys):
     bad.write_text("record: {nominal: {runs: 0}}")
     assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "record.nominal.runs must be >= 1" in capsys.readouterr().err
+    bad.write_text("evaluate: {diagnosis_learning_curve: [0.5, 1.5]}")
+    assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "diagnosis_learning_curve must be shares in (0, 1)" in capsys.readouterr().err
+    bad.write_text("record: {diagnosis: {runs: 10, seed: 4040}}")
+    assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert "record.anomalous and record.diagnosis share seeds" in capsys.readouterr().err
     assert main(["experiment", "kitting", "--out", str(tmp_path / "o"), "--until", "nope"]) == 2
     assert "unknown phase 'nope'" in capsys.readouterr().err
 

@@ -54,6 +54,21 @@ def test_record_with_injected_anomalies_labels_the_right_trials(tmp_path, capsys
     assert after_slip >= 1 and len(nominal) + 1 + after_slip == sum(runs[0]["trials"].values())
 
 
+def test_an_anomalies_only_recording_writes_no_nominal_execution(tmp_path, capsys):
+    out = tmp_path / "rec"
+    assert main(["record", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "object_slip",
+                 "--anomaly-rate", "1", "--no-nominal", "--out", str(out)]) == 0
+    (run,) = json.loads((out / "runs.json").read_text())
+    data = Dataset.open(out)
+    assert all(not list(data.trials(skill, "nominal")) for skill in data.skills())
+    (trial,) = [t for skill in data.skills() for t in data.trials(skill, "anomalous")]
+    assert trial.anomalies[0].label == "object_slip"
+    # the executions before the slip were simulated and counted, not written
+    assert run["trials"]["nominal_not_kept"] >= 3 and "nominal" not in run["trials"]
+    assert main(["record", "kitting", "--no-nominal", "--out", str(tmp_path / "x")]) == 2
+    assert "nothing to record" in capsys.readouterr().err
+
+
 def test_anomaly_argument_parsing():
     assert parse_anomalies("none") == () and parse_anomalies("random") is None
     assert parse_anomalies("object_slip, no_object") == ("object_slip", "no_object")

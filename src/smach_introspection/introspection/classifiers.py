@@ -529,12 +529,14 @@ class DiagnosisReport:
     tested: np.ndarray
     folds: list[np.ndarray] = field(default_factory=list)
     synthetic_per_fold: list[int] = field(default_factory=list)
+    trained_per_fold: list[int] = field(default_factory=list)   # real training windows
 
 
 def evaluate_diagnosis(X, y, method="random_forest", folds: int = 5, seed: int = 0, *,
                        augment_min_count: int | None = None, synthetic=None, groups=None,
                        method_params: Mapping | None = None,
-                       augment_params: Mapping | None = None) -> DiagnosisReport:
+                       augment_params: Mapping | None = None,
+                       train_fraction: float = 1.0) -> DiagnosisReport:
     """Stratified k-fold cross-validation of a diagnoser on real windows.
 
     ``method``: a name of ``DIAGNOSERS`` (built by :func:`make_diagnoser` with
@@ -549,7 +551,13 @@ def evaluate_diagnosis(X, y, method="random_forest", folds: int = 5, seed: int =
     from that fold's training windows only. Windows marked in ``synthetic`` (e.g. made
     beforehand) are never tested and, since they may have been built from windows of a
     test fold, not trained on either: they are dropped, with a warning.
+
+    ``train_fraction`` < 1 trains every fold on that share of its training windows (drawn
+    per class, at least one of each) and tests on the whole test fold: points of a
+    learning curve, which tell whether more recordings would still pay.
     """
+    if not 0.0 < train_fraction <= 1.0:
+        raise ValueError(f"train_fraction must be in (0, 1], got {train_fraction}")
     windows = as_window_list(X)
     y = np.asarray(y)
     if len(windows) != len(y):
@@ -584,10 +592,13 @@ def evaluate_diagnosis(X, y, method="random_forest", folds: int = 5, seed: int =
             splits = list(splitter.split(np.zeros(len(index)), y_real, g))
     y_pred = np.empty(len(index), dtype=object)
     proba = np.zeros((len(index), len(classes)))
-    fold_tests, n_synth = [], []
+    fold_tests, n_synth, n_trained = [], [], []
     for f, (train, test) in enumerate(splits):
+        if train_fraction < 1.0:
+            train = _stratified_share(train, y_real[train], train_fraction, seed * 1000 + f)
         train_w = [windows[index[i]] for i in train]
         train_y = y_real[train]
+        n_trained.append(len(train))
         made = 0
         if augment_min_count:
             aug = augment_sparse_classes(train_w, train_y, augment_min_count,
@@ -614,4 +625,15 @@ def evaluate_diagnosis(X, y, method="random_forest", folds: int = 5, seed: int =
         log_loss=float(log_loss(y_real, clipped / clipped.sum(axis=1, keepdims=True),
                                 labels=classes)),
         y_true=y_real, y_pred=y_pred, proba=proba, tested=index,
-        folds=fold_tests, synthetic_per_fold=n_synth)
+        folds=fold_tests, synthetic_per_fold=n_synth, trained_per_fold=n_trained)
+
+
+def _stratified_share(rows: np.ndarray, labels: np.ndarray, share: float,
+                      seed: int) -> np.ndarray:
+    """``share`` of ``rows`` drawn per label (at least one of each), in their order."""
+    rng = np.random.default_rng(seed)
+    kept = []
+    for label in np.unique(labels):
+        of_label = rows[labels == label]
+        kept.append(rng.choice(of_label, max(1, round(share * len(of_label))), replace=False))
+    return np.sort(np.concatenate(kept))

@@ -334,10 +334,11 @@ def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: 
                                method_params: dict | None = None,
                                after: float | None = None,
                                channel_names: list[str] | None = None,
-                               partial: str = "skip") -> dict:
+                               partial: str = "skip", train_fraction: float = 1.0) -> dict:
     """Stratified k-fold over the anomaly windows (augmentation inside training folds).
     ``channel_names`` (the features' names) go to a window-feature diagnoser, which
-    needs them for its contact features."""
+    needs them for its contact features; ``train_fraction`` as in
+    :func:`classifiers.evaluate_diagnosis`."""
     from .classifiers import evaluate_diagnosis
 
     if channel_names is not None and method not in ("hmm", "knn_dtw"):
@@ -347,9 +348,10 @@ def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: 
         raise ValueError(f"diagnosis needs windows of at least 2 anomaly classes, found "
                          f"{sorted(set(y))} ({len(skipped)} skipped)")
     report = evaluate_diagnosis(X, y, method, folds, seed, augment_min_count=augment_min_count,
-                                method_params=method_params)
+                                method_params=method_params, train_fraction=train_fraction)
     return {"method": method, "windows": len(X), "skipped": [list(s) for s in skipped],
             "accuracy": report.accuracy, "macro_f1": report.macro_f1,
             "log_loss": report.log_loss, "classes": report.classes.tolist(),
             "confusion": report.confusion.tolist(),
+            "trained_per_fold": report.trained_per_fold,
             "class_counts": {c: int((y == c).sum()) for c in report.classes}}

@@ -44,6 +44,10 @@ class RecordConfig:
     objects: int = 4
     nominal: RecordSection = RecordSection(16, 3000)
     anomalous: RecordSection = RecordSection(48, 4000, 0.35)
+    #: runs kept for their anomalous executions only: more windows for the diagnoser and
+    #: its evaluation, without piling the first object's nominal executions (a run's
+    #: nominal ones come before its first anomaly) into the skill models; runs 0 for none
+    diagnosis: RecordSection = RecordSection(192, 5000, 0.35)
 
 
 @dataclass(frozen=True)
@@ -77,6 +81,9 @@ class EvaluateSection:
     diagnosis_methods: tuple[str, ...] = ("features", "random_forest", "gaussian_nb")
     diagnosis_folds: int = 5
     diagnosis_window: float = 0.2
+    #: shares of each training fold the headline diagnoser is also trained on (a learning
+    #: curve: does accuracy still grow with more anomalous recordings?); () for none
+    diagnosis_learning_curve: tuple[float, ...] = (0.25, 0.5, 0.75)
 
 
 @dataclass(frozen=True)
@@ -126,8 +133,17 @@ class ExperimentConfig:
             section = getattr(r, name)
             _check(section.runs >= 1, f"record.{name}.runs must be >= 1")
             _check(0.0 <= section.anomaly_rate <= 1.0, f"record.{name}.anomaly_rate must be in [0, 1]")
+        _check(r.diagnosis.runs >= 0, "record.diagnosis.runs must be >= 0")
+        _check(0.0 < r.diagnosis.anomaly_rate <= 1.0, "record.diagnosis.anomaly_rate must be in (0, 1]")
         _check(r.nominal.anomaly_rate == 0.0, "record.nominal.anomaly_rate must be 0")
         _check(r.anomalous.anomaly_rate > 0.0, "record.anomalous.anomaly_rate must be > 0")
+        recorded = [(name, getattr(r, name)) for name in ("nominal", "anomalous", "diagnosis")]
+        for i, (name, a) in enumerate(recorded):
+            for other, b in recorded[i + 1:]:
+                _check(a.runs == 0 or b.runs == 0 or a.seed + a.runs <= b.seed
+                       or b.seed + b.runs <= a.seed,
+                       f"record.{name} and record.{other} share seeds ({a.seed}+{a.runs} and "
+                       f"{b.seed}+{b.runs} runs): they would record the same cells twice")
         _check(self.train.window > 0, "train.window must be > 0")
         fa = self.train.false_alarm
         _check(fa is None or (isinstance(fa, (int, float)) and not isinstance(fa, bool)
@@ -136,6 +152,9 @@ class ExperimentConfig:
         _check(e.folds >= 2 and e.diagnosis_folds >= 2, "evaluate folds must be >= 2")
         _check(e.tolerance > 0 and e.diagnosis_window > 0,
                "evaluate.tolerance and diagnosis_window must be > 0")
+        _check(all(isinstance(f, (int, float)) and not isinstance(f, bool) and 0.0 < f < 1.0
+                   for f in e.diagnosis_learning_curve),
+               "evaluate.diagnosis_learning_curve must be shares in (0, 1)")
         _check(bool(e.identification_models) and bool(e.detection_models)
                and bool(e.diagnosis_methods), "evaluate needs models and methods")
         for name in ("accidental", "persistent"):

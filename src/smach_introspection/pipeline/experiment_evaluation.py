@@ -120,7 +120,7 @@ def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     from smach_introspection.models.config import load_model_config
 
     e, t = config.evaluate, config.train
-    data, names = load_skill_data(datasets(ctx, "anomalous"), None, t.channels)
+    data, names = load_skill_data(datasets(ctx, "anomalous", "diagnosis_runs"), None, t.channels)
     out, figures = {}, []
     for name in e.diagnosis_methods:
         method = "ensemble" if name == "features" else name
@@ -129,6 +129,14 @@ def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
         result = evaluate_diagnosis_windows(data, method, e.diagnosis_window, e.diagnosis_folds,
                                             e.seed, None, params, channel_names=names)
         out[name] = result
+        if name == e.diagnosis_methods[0]:
+            points = [evaluate_diagnosis_windows(data, method, e.diagnosis_window,
+                                                 e.diagnosis_folds, e.seed, None, params,
+                                                 channel_names=names, train_fraction=f)
+                      for f in e.diagnosis_learning_curve]
+            curve = [{"train_fraction": f, "trained_per_fold": float(np.mean(r["trained_per_fold"])),
+                      "accuracy": r["accuracy"], "macro_f1": r["macro_f1"]}
+                     for f, r in zip((*e.diagnosis_learning_curve, 1.0), (*points, result))]
         figures.append(plots.plot_confusion(
             result["confusion"], result["classes"], ctx.folder / f"confusion_{name}.png",
             f"{name}: accuracy {result['accuracy']:.3f}").name)
@@ -137,7 +145,7 @@ def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
                                               "classes", "confusion", "class_counts")}
                         for m, r in out.items()},
             "skipped": len(next(iter(out.values()))["skipped"]) if out else 0,
-            "headline": e.diagnosis_methods[0], "figures": figures}
+            "headline": e.diagnosis_methods[0], "learning_curve": curve, "figures": figures}
 
 
 def timing(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:

@@ -31,7 +31,7 @@ from .experiment_config import ExperimentConfig
 from .phases import Phase, PhaseContext
 
 LOG = logging.getLogger(__name__)
-EXPERIMENT_PHASES = ("skills", "nominal", "anomalous", "models", "identification",
+EXPERIMENT_PHASES = ("skills", "nominal", "anomalous", "diagnosis_runs", "models", "identification",
                      "detection", "diagnosis", "timing", "recovery", "report")
 
 
@@ -47,20 +47,23 @@ def kitting_phases(config: ExperimentConfig) -> list[Phase]:
               lambda: [c.record.objects, c.section("record")["nominal"]]),
         Phase("anomalous", lambda ctx: record(ctx, c, "anomalous"),
               lambda: [c.record.objects, c.section("record")["anomalous"]]),
+        Phase("diagnosis_runs", lambda ctx: record(ctx, c, "diagnosis"),
+              lambda: [c.record.objects, c.section("record")["diagnosis"]]),
         Phase("models", lambda ctx: train_models(ctx, c), lambda: c.section("train"),
-              after=("nominal", "anomalous")),
+              after=("nominal", "anomalous", "diagnosis_runs")),
         Phase("identification", lambda ctx: evaluation.identification(ctx, c),
               lambda: [c.section("evaluate"), c.section("train")], after=("nominal", "anomalous")),
         Phase("detection", lambda ctx: evaluation.detection(ctx, c),
               lambda: [c.section("evaluate"), c.section("train")], after=("nominal", "anomalous")),
         Phase("diagnosis", lambda ctx: evaluation.diagnosis(ctx, c),
-              lambda: [c.section("evaluate"), c.section("train")], after=("anomalous",)),
+              lambda: [c.section("evaluate"), c.section("train")],
+              after=("anomalous", "diagnosis_runs")),
         Phase("timing", lambda ctx: evaluation.timing(ctx, c), lambda: c.section("timing"),
               after=("nominal", "models")),
         Phase("recovery", lambda ctx: recovery(ctx, c), lambda: c.section("recovery"),
               after=("models",)),
         Phase("report", lambda ctx: write_report(ctx, c), always=True,
-              after=("skills", "nominal", "anomalous", "models", "identification", "detection",
+              after=("skills", "nominal", "anomalous", "diagnosis_runs", "models", "identification", "detection",
                      "diagnosis", "timing", "recovery")),
     ]
 
@@ -101,28 +104,32 @@ def learn_skills(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
 
 # --- 2-3. recordings ---------------------------------------------------------------------
 
-def _record_one(job: tuple[Path, int, int, int, str, float]) -> dict[str, Any]:
+def _record_one(job: tuple[Path, int, int, int, str, float, bool]) -> dict[str, Any]:
     """One recorded run into its own folder (a worker process)."""
     from dataclasses import asdict
 
     from .record import RecordConfig, parse_anomalies, record_kitting
 
-    out, run, seed, objects, anomalies, rate = job
+    out, run, seed, objects, anomalies, rate, keep_nominal = job
     labels = () if rate == 0 else parse_anomalies(anomalies)
     summary, = record_kitting(RecordConfig(out=out, runs=1, seed=seed, first_run=run,
                                            anomalies=labels, objects=objects,
-                                           anomaly_probability=rate))
+                                           anomaly_probability=rate, keep_nominal=keep_nominal))
     return asdict(summary)
 
 
 def record(ctx: PhaseContext, config: ExperimentConfig, kind: str) -> dict[str, Any]:
-    """``kind`` runs (nominal or anomalous), one per job, merged into one dataset."""
+    """``kind`` runs (nominal, anomalous, or diagnosis: their anomalous executions only),
+    one per job, merged into one dataset."""
     from .parallel import parallel_map
 
     section = getattr(config.record, kind)
+    if section.runs == 0:
+        return {"runs": 0, "succeeded": 0, "trials": {}, "anomalies": {}, "sim_time_s": 0.0}
     staging = ctx.folder / "runs"
     jobs = [(staging / f"run{i:03d}", i, section.seed + i, config.record.objects,
-             section.anomalies, section.anomaly_rate) for i in range(section.runs)]
+             section.anomalies, section.anomaly_rate, kind != "diagnosis")
+            for i in range(section.runs)]
     summaries = parallel_map(_record_one, jobs, config.jobs, f"record {kind}", unit="run")
     dataset = ctx.folder / "dataset"
     merge_datasets([job[0] for job in jobs], dataset)
@@ -162,7 +169,9 @@ def merge_datasets(parts: list[Path], target: Path) -> None:
 
 
 def datasets(ctx: PhaseContext, *kinds: str) -> list[Path]:
-    return [ctx.input(kind) / "dataset" for kind in kinds]
+    """The datasets the phases ``kinds`` recorded; diagnosis_runs' only if it recorded any."""
+    return [ctx.input(kind) / "dataset" for kind in kinds
+            if kind != "diagnosis_runs" or (ctx.input(kind) / "dataset").is_dir()]
 
 
 # --- 4. models ---------------------------------------------------------------------------
@@ -174,7 +183,8 @@ def train_models(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
 
     t = config.train
     _, report = train(TrainConfig(
-        datasets=tuple(datasets(ctx, "nominal", "anomalous")), out=ctx.folder / "bundle",
+        datasets=tuple(datasets(ctx, "nominal", "anomalous", "diagnosis_runs")),
+        out=ctx.folder / "bundle",
         model=t.model, overrides=dict(t.set), window=t.window, channels=t.channels,
         detectors=tuple(t.detectors), diagnoser=t.diagnoser,
         calibration_folds=t.calibration_folds, seed=t.seed, jobs=config.jobs,

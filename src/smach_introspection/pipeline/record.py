@@ -9,7 +9,9 @@ same run is not written (``after_anomaly`` in the run's trial counts) unless
 ``keep_after_anomaly``: once an anomaly happened, the cell is no longer the one the
 skills were taught in (a dropped object on the table, a raised lid, an empty hand for
 the rest of the cycle), so what follows is no evidence of nominal behaviour; measured,
-such "nominal" executions held drops as deep as collisions. The CSV columns are the
+such "nominal" executions held drops as deep as collisions. Without ``keep_nominal``
+only the anomalous executions are written (``nominal_not_kept``): a recording made for
+its anomalies alone, the diagnoser's windows. The CSV columns are the
 raw channels (``features.raw.RAW_CHANNELS``), so any feature set can be computed from a
 recording later. A ``runs.json`` beside the dataset
 lists each run's seed, outcome and injected anomalies.
@@ -66,6 +68,11 @@ class RecordConfig:
     speed_variation: float = 0.15
     #: Write the executions that follow an anomaly in a run as nominal (see above).
     keep_after_anomaly: bool = False
+    #: Write the nominal executions at all. A run's nominal executions come before its
+    #: first anomaly, so mostly the first object's: many runs of them would skew the skill
+    #: models toward that object's paths (measured: HOME's and PRE_PICK's later paths were
+    #: then flagged 2-3 times as often). Off for more diagnosis windows alone.
+    keep_nominal: bool = True
     #: Index of the first run (run i uses seed + i and is named run<first_run + i>): a
     #: recording split over processes names its runs as one recording would.
     first_run: int = 0
@@ -79,6 +86,9 @@ class RecordConfig:
             raise ValueError("anomaly_probability must be in [0, 1]")
         if not 0.0 <= self.speed_variation < 0.5:
             raise ValueError("speed_variation must be in [0, 0.5)")
+        if not self.keep_nominal and (self.anomalies == () or self.anomaly_probability == 0.0):
+            raise ValueError("without the nominal executions and with no anomalies there is "
+                             "nothing to record")
 
 
 @dataclass
@@ -137,6 +147,9 @@ def record_kitting(config: RecordConfig) -> list[RunSummary]:
                 kind: Kind = "anomalous" if found else "nominal"
                 if not found and segment.start > first and not config.keep_after_anomaly:
                     summary.trials["after_anomaly"] = summary.trials.get("after_anomaly", 0) + 1
+                    continue
+                if not found and not config.keep_nominal:
+                    summary.trials["nominal_not_kept"] = summary.trials.get("nominal_not_kept", 0) + 1
                     continue
                 name = f"run{run:03d}_seed{seed}_{segment.skill}{segment.index}"
                 writer.write(segment.skill, kind, name, segment.times, segment.values, found)

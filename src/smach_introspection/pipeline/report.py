@@ -204,18 +204,21 @@ def _skills_section(skills: dict | None) -> str:
 
 def _record_section(r: dict[str, Any]) -> str:
     rows = []
-    for kind in ("nominal", "anomalous"):
+    for kind, title in (("nominal", "nominal"), ("anomalous", "anomalous"),
+                        ("diagnosis_runs", "diagnosis (anomalous executions only)")):
         rec = r.get(kind)
-        if rec:
-            rows.append([kind, rec["runs"], rec["succeeded"], rec["trials"].get("nominal", 0),
-                         rec["trials"].get("anomalous", 0), rec["trials"].get("after_anomaly", 0),
+        if rec and rec["runs"]:
+            left_out = rec["trials"].get("after_anomaly", 0) + rec["trials"].get("nominal_not_kept", 0)
+            rows.append([title, rec["runs"], rec["succeeded"], rec["trials"].get("nominal", 0),
+                         rec["trials"].get("anomalous", 0), left_out,
                          ", ".join(f"{k} {v}" for k, v in rec["anomalies"].items()) or "-",
                          rec["sim_time_s"]])
     if not rows:
         return ""
     return ("<h2>Recorded executions</h2>" + table(
         ["recording", "runs", "succeeded", "nominal executions", "anomalous executions",
-         "left out after an anomaly", "injected anomalies", "simulated s"], rows))
+         "left out (after an anomaly; nominal ones of diagnosis runs)", "injected anomalies",
+         "simulated s"], rows))
 
 
 def _models_section(models: dict | None) -> str:
@@ -276,6 +279,17 @@ def _diagnosis_section(diag: dict | None) -> str:
            table(["method", "windows", "accuracy", "macro F1"], rows),
            f"<p class='note'>{diag['skipped']} windows skipped (too close to an execution's start "
            f"or end). Book: 0.971 (HDPHMM-AR-moVB, 7 classes).</p>"]
+    curve = diag.get("learning_curve") or []
+    if len(curve) > 1:
+        rows = [[p["train_fraction"], round(p["trained_per_fold"]), p["accuracy"], p["macro_f1"]]
+                for p in curve]
+        out.append(f"<h3>Learning curve: {_e(diag['headline'])}</h3>"
+                   + table(["share of each training fold", "training windows", "accuracy",
+                            "macro F1"], rows)
+                   + "<p class='note'>Every fold's test windows are the same as above; only "
+                     "its training set is cut (per class, at least one of each). Accuracy "
+                     "still rising at the full share says more anomalous recordings "
+                     "would pay.</p>")
     for name, m in diag["methods"].items():
         classes = m["classes"]
         confusion = [[c, *row] for c, row in zip(classes, m["confusion"])]
