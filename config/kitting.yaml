@@ -25,9 +25,9 @@ record:                      # executions of the task in simulation, a cell (see
     runs: 192                # diagnoser's windows): a run's nominal executions come before
     seed: 5000               # its first anomaly, so mostly the first object's, and 240
     anomaly_rate: 0.35       # runs of them skewed the skill models (7.0 % of nominal
-    anomalies: random        # executions flagged instead of 3.4 %). Diagnosis with 48
-                             # runs' windows: 0.947; runs 0 for none. Seeds must not
-                             # overlap the other recordings'
+    anomalies: random        # executions flagged instead of 3.4 %). Diagnosis with the 48
+                             # anomalous runs' windows alone: 0.947, with these 0.977;
+                             # runs 0 for none. Seeds must not overlap the other recordings'
 
 train:                       # as `smach-introspection train`
   model: shdp-var            # a family of config/models.yaml

@@ -70,8 +70,9 @@ class RecordConfig:
     keep_after_anomaly: bool = False
     #: Write the nominal executions at all. A run's nominal executions come before its
     #: first anomaly, so mostly the first object's: many runs of them would skew the skill
-    #: models toward that object's paths (measured: HOME's and PRE_PICK's later paths were
-    #: then flagged 2-3 times as often). Off for more diagnosis windows alone.
+    #: models toward that object's paths (measured with 240 such runs: HOME's and
+    #: PRE_PICK's nominal executions were flagged about 3 times as often). Off for more
+    #: diagnosis windows alone.
     keep_nominal: bool = True
     #: Index of the first run (run i uses seed + i and is named run<first_run + i>): a
     #: recording split over processes names its runs as one recording would.
