@@ -24,6 +24,7 @@ record:
   objects: 2
   nominal: {runs: 4, seed: 3000}
   anomalous: {runs: 6, seed: 4000, anomaly_rate: 0.4}
+  diagnosis: {runs: 0}
 train: {set: {n_iter: 40}}
 """
 

@@ -31,8 +31,8 @@ from .experiment_config import ExperimentConfig
 from .phases import Phase, PhaseContext
 
 LOG = logging.getLogger(__name__)
-EXPERIMENT_PHASES = ("skills", "nominal", "anomalous", "diagnosis_runs", "models", "identification",
-                     "detection", "diagnosis", "timing", "recovery", "report")
+EXPERIMENT_PHASES = ("skills", "nominal", "anomalous", "diagnosis_runs", "models",
+                     "identification", "detection", "diagnosis", "timing", "recovery", "report")
 
 
 def kitting_phases(config: ExperimentConfig) -> list[Phase]:
@@ -63,8 +63,7 @@ def kitting_phases(config: ExperimentConfig) -> list[Phase]:
         Phase("recovery", lambda ctx: recovery(ctx, c), lambda: c.section("recovery"),
               after=("models",)),
         Phase("report", lambda ctx: write_report(ctx, c), always=True,
-              after=("skills", "nominal", "anomalous", "diagnosis_runs", "models", "identification", "detection",
-                     "diagnosis", "timing", "recovery")),
+              after=EXPERIMENT_PHASES[:-1]),
     ]
 
 
