@@ -14,6 +14,7 @@ train:
 evaluate:
   folds: 2
   diagnosis_methods: [features]
+  diagnosis_learning_curve: []       # a few seconds of the three minutes
 recovery:
   objects: 2
   accidental: {runs: 2, seed: 1000, anomaly_rate: 0.2}
