@@ -17,6 +17,7 @@ from smach_introspection.robot.sim.anomalies import (
     InjectedAnomaly,
     Planned,
     RandomSchedule,
+    kitting_injector,
     random_schedule,
 )
 from smach_introspection.robot.sim.human import SimulatedHuman
@@ -273,6 +274,28 @@ def test_undoing_the_wall():
                hook=undo_after_the_first_hit)
     assert [(e.skill, e.skill_index) for e in run.log if e.skill == "pre_place"] == [("pre_place", 0)]
     assert run.injector.wall is None and [e[0] for e in run.injector.events] == ["wall_raised", "wall_removed"]
+
+
+def test_the_kitting_lid_goes_up_as_the_first_pre_place_starts_even_if_it_is_cut_short():
+    # a pre_place stopped after two periods (a flag on its first samples) must not take the
+    # planned lid with it: it is raised in its first period and stays up
+    robot = SimRobot(SimConfig(seed=SEED, objects=1))
+    try:
+        injector = kitting_injector(robot, SimulatedHuman(robot.cell), SEED, lid=True)
+        for _ in range(3):
+            robot.step()
+        assert injector.wall is None
+        robot.set_active_skill("pre_place")
+        start = robot.now()
+        robot.step()
+        robot.step()
+        robot.set_active_skill("")
+        for _ in range(3):
+            robot.step()
+        assert [(kind, when) for kind, when, _ in injector.events] == [("wall_raised", start)]
+        assert injector.wall is not None and not injector.skipped
+    finally:
+        robot.close()
 
 
 # --- schedules ---------------------------------------------------------------------------------------------

@@ -78,6 +78,38 @@ def test_the_motion_stops_within_one_control_period_of_the_flag(bundle):
     assert all(not name.endswith("MOTION") for name, t in stepped_by if t > motion[-1])
 
 
+def _record_tags(tap):
+    """The robot's tag changes, with the arm's time of each."""
+    tags = []
+    original = tap.set_active_skill
+
+    def set_active_skill(skill):
+        tags.append((skill, tap.inner.t))
+        original(skill)
+
+    tap.set_active_skill = set_active_skill
+    return tags
+
+
+def test_the_hold_after_a_flag_is_part_of_the_same_tagged_execution(bundle):
+    # the monitor takes the tag over from the motion before stopping it: one execution
+    # (tag on, tag off), whoever counts executions by the tag, however threads interleave
+    live, tap, dmp = _live(bundle, bump(0.4, [0, 0, 1]))
+    skill = IntrospectiveSkill(make_skill(tap, dmp), live)
+    tags = _record_tags(tap)
+    ud = smach.UserData()
+    assert skill.execute(ud) == ANOMALY
+    assert [t for t, _ in tags] == ["reach", ""], tags
+    assert tags[-1][1] == pytest.approx(tap.now())          # cleared after the hold
+    assert tags[-1][1] >= ud.anomaly.time + live.after - PERIOD
+    # a nominal execution: the motion clears its own tag when it ends
+    live, tap, dmp = _live(bundle)
+    skill = IntrospectiveSkill(make_skill(tap, dmp), live)
+    tags = _record_tags(tap)
+    assert skill.execute(smach.UserData()) == "succeeded"
+    assert [t for t, _ in tags] == ["reach", ""], tags
+
+
 def test_make_introspective_wraps_skills_in_place(bundle):
     live, tap, dmp = _live(bundle, bump(0.4, [0, 0, 1]))
     task = smach.StateMachine(outcomes=["done", "recover"])

@@ -13,8 +13,8 @@ An event counts for a monitor when it is for its skill, from a watched detector 
 stamped at or after the execution's start (an end-of-execution event of the previous
 execution of the same skill may arrive late). The motion is preempted from the
 subscriber's callback, so it stops within one control period of the event's arrival;
-the arm then holds, still tagged with the skill, until the window after the flag has
-been sensed (the diagnosis node reads it from Redis), and the classify service names
+the arm then holds, still tagged with the skill (the tag taken over from the motion:
+one execution), until the window after the flag has been sensed (the diagnosis node reads it from Redis), and the classify service names
 the anomaly; the events go out again with that name on ``/introspection/diagnosis``. A failed diagnosis is logged and reported with label "" (the manager
 treats it as "unknown"); it never stops the task.
 """
@@ -162,12 +162,14 @@ class RosMonitorState(SkillMonitorState):
 
     # the container's hooks: attach before the motion starts, so no event is missed
     def prepare(self) -> None:
+        self._tag_kept = False
         self._events = queue.SimpleQueue()
         self._fired.clear()
         self._start = self.live.robot.now()
         self.live._attach(self)
 
     def release(self) -> None:
+        self._release_tag()
         self.live._detach(self)
 
     def offer(self, msg: AnomalyEvent) -> None:
@@ -179,8 +181,7 @@ class RosMonitorState(SkillMonitorState):
             return   # the previous execution's
         if not self._fired.is_set():
             self._fired.set()
-            if self.motion is not None:
-                self.motion.request_preempt()
+            self._stop_motion()
         self._events.put(msg)
 
     def execute(self, ud: Any) -> str:
@@ -230,12 +231,14 @@ class RosMonitorState(SkillMonitorState):
             # hold on, still tagged: the diagnosis node's window after the flag is sensed,
             # and one period more: the multimodal node's grid sample at the window's end
             # may only be made (still tagged) from the frame after it
-            robot.set_active_skill(self.skill)
+            self._hold_tagged()
             try:
                 while robot.now() < t + live.after + robot.control_period:
                     robot.step()
             finally:
-                robot.set_active_skill("")
+                self._release_tag()
+        else:
+            self._release_tag()   # the flag came as the motion ended: no hold
         label, probability, probabilities = live.classify(self.skill, t, self._start)
         live.publish_diagnosis(events, label, probability)
         ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)

@@ -90,8 +90,9 @@ class RosRobot(Robot):
         self._commanded = 0.0  # monotonic time of the last pose command
         self._stamped: tuple[float, Pose] | None = None  # the last set-point for a period
         self._tag_lock = threading.Lock()
-        self._wanted_tag = self._sent_tag = None  # type: str | None
-        self._tag_set = 0.0  # monotonic time the wanted tag was set
+        self._tags: list[str] = []  # tag changes not sent yet, in order
+        self._last_tag: str | None = None  # the newest tag set (sent or not)
+        self._tag_set = 0.0  # monotonic time the newest tag was set
         self._flusher = threading.Thread(target=self._flush_loop, name="tag-flush", daemon=True)
         self._closed = threading.Event()
         self._sub = rospy.Subscriber(self.sample_topic, MultimodalSample, self._on_sample,
@@ -237,31 +238,37 @@ class RosRobot(Robot):
         self._gripper_pub.publish(GripperCommand(command=GripperCommand.CLOSE, force=float(force)))
 
     def set_active_skill(self, skill: str) -> None:
+        """Queue a change of tag; every change goes out, in order, even several
+        between two periods: an execution that ends ("") and one of the same skill that
+        starts before the next period are two executions to the sim, as in-process."""
         with self._tag_lock:
-            self._wanted_tag, self._tag_set = skill, time.monotonic()
+            if skill != self._last_tag:
+                self._tags.append(skill)
+                self._last_tag = skill
+            self._tag_set = time.monotonic()
 
     def _send_tag(self, at_once: bool = False) -> None:
-        """Publish a changed tag, stamped with the period it applies from: the one
-        after the newest frame (the period of the next set-point; a late one is applied
-        then too). ``at_once`` (or no frame yet): stamp 0, from when it arrives."""
-        with self._tag_lock:
-            tag = self._wanted_tag
-            if tag is None or tag == self._sent_tag:
+        """Publish the queued tag changes, stamped with the period they apply from: the
+        one after the newest frame (the period of the next set-point; a late one is
+        applied then too). ``at_once`` (or no frame yet): stamp 0, from when they
+        arrive. Changes for one period keep their order (the sim applies each)."""
+        with self._tag_lock:  # held while publishing: two senders keep the order
+            if not self._tags:
                 return
-            self._sent_tag = tag
-        with self._cond:
-            newest = self._frame.time if self._frame is not None else 0.0
-            stamp = 0.0 if at_once else max(self._returned, newest)
-        msg = SkillTag(skill=tag)
-        msg.header.stamp = conv.to_time(stamp)
-        self._skill_pub.publish(msg)
+            with self._cond:
+                newest = self._frame.time if self._frame is not None else 0.0
+                stamp = 0.0 if at_once else max(self._returned, newest)
+            for tag in self._tags:
+                msg = SkillTag(skill=tag)
+                msg.header.stamp = conv.to_time(stamp)
+                self._skill_pub.publish(msg)
+            self._tags = []
 
     def _flush_loop(self) -> None:
         period = FLUSH * self.control_period
         while not self._closed.wait(period / 2):
             with self._tag_lock:
-                due = (self._wanted_tag is not None and self._wanted_tag != self._sent_tag
-                       and time.monotonic() - max(self._tag_set, self._stepped) > period)
+                due = bool(self._tags) and time.monotonic() - max(self._tag_set, self._stepped) > period
             if due:
                 self._send_tag(at_once=True)
             with self._command_lock:

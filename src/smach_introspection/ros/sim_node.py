@@ -33,7 +33,10 @@ Topics in:
     ~command/gripper       smach_introspection/GripperCommand ("open" / "close", force)
     ~command/active_skill  std_msgs/String: tags the following frames ("" for none)
     ~command/skill_tag     smach_introspection/SkillTag: the same, from the period at its
-                           ``header.stamp`` (0: at once), as pose set-points are applied
+                           ``header.stamp`` (0: at once), as pose set-points are applied;
+                           every tag is applied, in the order they arrived, also several
+                           in one period (the anomaly injector counts skill executions
+                           by them: none may be lost to a late or bunched delivery)
     ~step_done             smach_introspection/StepDone, under ``~lockstep`` only: a client
                            (the task's ``RosRobot``, the introspection node) is done with a
                            frame; see Lockstep below
@@ -252,7 +255,7 @@ class SimNodeStats:
     injections: int = 0  # requests accepted
     rejected_injections: int = 0
     injected: int = 0  # anomalies that happened (published on ~injected_anomalies)
-    skipped_injections: int = 0  # accepted, but their preconditions never came
+    skipped_injections: int = 0  # requested or planned, but their preconditions never came
 
     @property
     def bad_commands(self) -> int:
@@ -312,7 +315,7 @@ class SimNode:
         self._arrivals = 0
         self._latest_stamp = 0.0  # the time the last period started at (for MAX_AHEAD)
         self._pending_gripper: tuple[str, float | None] | None = None
-        self._pending_skill: str | None = None
+        self._pending_skills: list[tuple[int, str]] = []  # (arrival, tag): at the next period
         self._scheduled_skills: list[tuple[int, int, str]] = []  # heap of (slot, arrival, tag)
         self._requests: "queue.Queue[_Request]" = queue.Queue()
         self._running = threading.Event()
@@ -445,17 +448,19 @@ class SimNode:
 
     def _on_skill(self, msg: String) -> None:
         with self._lock:
-            self._pending_skill = msg.data
+            self._arrivals += 1
+            self._pending_skills.append((self._arrivals, msg.data))
 
     def _on_skill_tag(self, msg: SkillTag) -> None:
         stamp = msg.header.stamp.to_sec()
         with self._lock:
-            if stamp == 0.0:
-                self._pending_skill = msg.skill
-            elif len(self._scheduled_skills) >= MAX_SCHEDULED:
+            if len(self._scheduled_skills) + len(self._pending_skills) >= MAX_SCHEDULED:
                 self.stats.dropped_pose_commands += 1  # (the same bound, the same counter)
+                return
+            self._arrivals += 1
+            if stamp == 0.0:
+                self._pending_skills.append((self._arrivals, msg.skill))
             else:
-                self._arrivals += 1
                 heapq.heappush(self._scheduled_skills, (_slot(stamp), self._arrivals, msg.skill))
 
     def _handle_inject(self, request: Any) -> InjectAnomalyResponse:
@@ -526,14 +531,14 @@ class SimNode:
                 pose = max(due)[2]  # the latest stamp; of equal ones, the last to arrive
                 self.stats.superseded_pose_commands += len(due) - 1
             gripper, self._pending_gripper = self._pending_gripper, None
-            skill, self._pending_skill = self._pending_skill, None
-            tags = []
+            tags, self._pending_skills = self._pending_skills, []
             while self._scheduled_skills and self._scheduled_skills[0][0] <= due_by:
-                tags.append(heapq.heappop(self._scheduled_skills))
-            if tags:
-                skill = max(tags)[2]
+                _, arrival, tag = heapq.heappop(self._scheduled_skills)
+                tags.append((arrival, tag))
         robot = self.robot
-        if skill is not None:
+        # every change, in the order it came: an execution that ended and one that
+        # started in the same period are two to the injector
+        for _, skill in sorted(tags):
             robot.set_active_skill(skill)
             self.skill = skill
         if gripper is not None:
@@ -695,7 +700,8 @@ class SimNode:
         self._holding, self._last_command_time = True, None
         self.skill = ""
         with self._lock:
-            self._pending_pose = self._pending_gripper = self._pending_skill = None
+            self._pending_pose = self._pending_gripper = None
+            self._pending_skills = []
             self._scheduled, self._scheduled_skills = [], []
         self._reschedule = True
         self._count("resets")
@@ -707,7 +713,7 @@ class SimNode:
         tags from the first one, with the random anomalies and the lid of the settings
         (``anomalies.kitting_injector``, as in the recovery experiment)."""
         self._injector = self.human = None
-        self._reported = 0
+        self._reported = self._reported_events = self._reported_skips = 0
         self._injections: list[_Injection] = []
         if self._anomalies is None:
             return
@@ -805,10 +811,23 @@ class SimNode:
         self._injections = waiting
 
     def _report_injections(self) -> None:
-        """Publish what the injector logged since the last period (ground truth)."""
+        """Publish what the injector logged since the last period (ground truth), and
+        log the scene's changes (the lid raised) and the anomalies of its plan or
+        schedule that never could start (counted in ``skipped_injections``)."""
         injector = self._injector
         if injector is None:
             return
+        while self._reported_events < len(injector.events):
+            kind, when, _ = injector.events[self._reported_events]
+            self._reported_events += 1
+            rospy.loginfo(f"sim: {kind.replace('_', ' ')} at t={self._time_offset + when:.3f} s"
+                          + (f" in {injector.current_skill!r}" if injector.current_skill else ""))
+        while self._reported_skips < len(injector.skipped):
+            planned, reason = injector.skipped[self._reported_skips]
+            self._reported_skips += 1
+            self._count("skipped_injections")
+            rospy.logwarn(f"sim: {planned.label} planned in {planned.skill or 'no skill'!r} "
+                          f"was not injected: {reason}")
         while self._reported < len(injector.log):
             entry = injector.log[self._reported]
             self._reported += 1

@@ -6,7 +6,9 @@ the skill's live samples in this process:
   one step of the skill's SkillMonitor (O(1) per sample);
 - on a flag, the motion is preempted (it stops within one control period, holding the
   arm), the arm is held ``after`` s more so that the window after the flag is there (a
-  live arm goes on streaming the same way), the window is diagnosed, and the container
+  live arm goes on streaming the same way), still under the skill's tag, which the
+  monitor takes over from the motion before stopping it (``SkillState.keep_tag``: the
+  hold is part of the execution, never a second one), the window is diagnosed, and the container
   returns ``anomaly`` with an :class:`AnomalyReport` in userdata key ``anomaly``;
 - when the motion ends first, the monitor judges the whole execution (``finish``: the
   end-state detectors) and the container returns the motion's outcome, or ``anomaly``.
@@ -244,17 +246,42 @@ class SkillMonitorState(smach.State):
         self.motion: smach.State | None = None  # set by IntrospectiveSkill
         #: subscribed by IntrospectiveSkill before the motion starts: no frame is missed
         self.frames: Subscription | None = None
+        self._tag_kept = False  # the motion's tag is this monitor's to clear
 
     def prepare(self) -> None:
         """Called by the container before the motion starts: subscribe now, so that no
         frame is missed."""
+        self._tag_kept = False
         self.frames = self.live.robot.subscribe()
 
     def release(self) -> None:
         """Called by the container when it ends (the monitor may never have run)."""
+        self._release_tag()
         if self.frames is not None:
             self.live.robot.unsubscribe(self.frames)
             self.frames = None
+
+    def _stop_motion(self) -> None:
+        """At a flag: take the motion's tag over (the hold after the flag belongs to
+        the same execution), then preempt the motion."""
+        if self.motion is None:
+            return
+        keep = getattr(self.motion, "keep_tag", None)
+        self._tag_kept = bool(keep()) if keep is not None else False
+        self.motion.request_preempt()
+
+    def _hold_tagged(self) -> None:
+        """Before the hold after a flag: the arm is under the skill's tag (kept from
+        the motion, or set again if the motion had already ended and cleared it)."""
+        if not self._tag_kept:
+            self.live.robot.set_active_skill(self.skill)
+            self._tag_kept = True
+
+    def _release_tag(self) -> None:
+        """Clear the tag this monitor holds (after the hold, or when it ends early)."""
+        if self._tag_kept:
+            self._tag_kept = False
+            self.live.robot.set_active_skill("")
 
     def execute(self, ud: Any) -> str:
         frames = self.frames if self.frames is not None else self.live.robot.subscribe()
@@ -296,8 +323,7 @@ class SkillMonitorState(smach.State):
                 first = last
             fired = tuple(n for n in watched if step.flags.get(n))
             if fired:
-                if self.motion is not None:
-                    self.motion.request_preempt()   # before the ack: the motion sees it next
+                self._stop_motion()   # before the ack: the motion sees it next
                 frames.ack()
                 live.robot.unsubscribe(frames)
                 return self._anomaly(ud, times, values, frame.time, fired, at_end=False,
@@ -320,7 +346,7 @@ class SkillMonitorState(smach.State):
             raise RuntimeError(f"skill {self.skill}: the motion did not stop after the flag")
         # the motion has stopped (holding): hold on and sense the window after the flag
         robot.hold()
-        robot.set_active_skill(self.skill)
+        self._hold_tagged()
         try:
             while times and times[-1] < t + live.after - 0.5 * robot.control_period:
                 frame = robot.step()
@@ -329,7 +355,7 @@ class SkillMonitorState(smach.State):
                     times.append(frame.time)
                     values.append(x.copy())
         finally:
-            robot.set_active_skill("")
+            self._release_tag()
         label, probability, probabilities = live.diagnose(np.array(times), np.array(values), t)
         ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
         LOG.info("skill %s: anomaly at t=%.3f, %.2f s into it%s (%s)%s", self.skill, t,
@@ -363,6 +389,10 @@ class _Motion(smach.State):
     def request_preempt(self) -> None:
         super().request_preempt()
         self.skill.request_preempt()
+
+    def keep_tag(self) -> bool:
+        """``SkillState.keep_tag`` of the wrapped skill."""
+        return self.skill.keep_tag()
 
     def recall_preempt(self) -> None:
         super().recall_preempt()

@@ -5,10 +5,12 @@ control period.
 Preemption is checked every control period, so a skill stops within one period: it
 holds the arm where it is and returns ``preempted``. The frames the arm produces while
 the skill runs are tagged with the skill's name, which is what the recorder and the
-introspection monitors key on.
+introspection monitors key on. The tag ends with the execution, unless the execution's
+monitor took it over (``keep_tag``) to hold the arm under it after stopping the motion.
 """
 from __future__ import annotations
 
+import threading
 from typing import Any, Callable, Literal
 
 import numpy as np
@@ -77,10 +79,24 @@ class SkillState(smach.State):
         self.dmp_period = dmp_period
         #: The goal of the last run (where the arm was sent), for the task and for tests.
         self.last_goal: Pose | None = None
+        self._tag_lock = threading.Lock()
+        self._tagged = self._tag_kept = False
+
+    def keep_tag(self) -> bool:
+        """Leave the skill's tag on when this execution ends: the caller holds the arm
+        under it and clears it. A monitor that stops the motion does this, so that the
+        hold after its flag is part of the same execution to everyone who counts
+        executions by the tag (the simulator's anomaly injector, the recorder), whatever
+        the timing. False if the execution has already ended (its tag is cleared)."""
+        with self._tag_lock:
+            self._tag_kept = self._tagged
+            return self._tagged
 
     def execute(self, ud: Any) -> str:
         robot = self.robot
-        robot.set_active_skill(self.name)
+        with self._tag_lock:
+            self._tagged, self._tag_kept = True, False
+            robot.set_active_skill(self.name)
         try:
             goal = self.goal(ud)
             self.last_goal = goal
@@ -93,7 +109,10 @@ class SkillState(smach.State):
                 outcome = self._actuate_gripper()
             return outcome
         finally:
-            robot.set_active_skill("")
+            with self._tag_lock:
+                self._tagged = False
+                if not self._tag_kept:
+                    robot.set_active_skill("")
 
     def _move(self, goal: Pose) -> str:
         robot = self.robot

@@ -1005,15 +1005,17 @@ def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[st
     """The injector of one kitting run in the cell of ``seed``, as the recovery
     experiment and the sim node make it: each skill execution draws an anomaly of
     ``labels`` with probability ``rate`` (its own stream, ``[seed, 1]``), and with
-    ``lid`` the box's lid is raised in the run's first pre_place (the persistent
-    anomaly, ``wall_collision``) and stays up."""
+    ``lid`` the box's lid is raised as the run's first pre_place starts (the
+    persistent anomaly, ``wall_collision``) and stays up. At the start, not later in
+    the skill: a pre_place that is stopped early (a false alarm, another anomaly) must
+    not take the lid with it; if it cannot be raised then, the next pre_place tries."""
     unknown = [label for label in labels if label not in LABELS or label == WALL_COLLISION]
     if unknown:
         raise ValueError(f"random anomalies must be of {[a for a in LABELS if a != WALL_COLLISION]}, "
                          f"got {unknown} (the lid is the persistent one: lid=True)")
     if not 0.0 <= rate <= 1.0:
         raise ValueError(f"rate must be in [0, 1], got {rate}")
-    plan = [Planned(WALL_COLLISION, "pre_place", execution=0)] if lid else []
+    plan = [Planned(WALL_COLLISION, "pre_place", at=0.0)] if lid else []
     schedule = (random_schedule(np.random.default_rng([seed, 1]), rate, tuple(labels))
                 if labels and rate > 0 else None)
     return AnomalyInjector(robot, human, plan=plan, schedule=schedule, kitting=KittingConfig())
