@@ -1,8 +1,8 @@
 """The simulator's ground truth survives the ROS path's timing: a SimNode in lockstep
 (in this process, on the session's master) with the box's lid planned, driven by the
 task's robot client (``RosRobot``) through a pass that drags the hand over the lid's
-rim, with the skill tags late, bunched in one period, an execution cut short, and the
-client stalled mid-pass (to the sim, a stopped process: no commands, no StepDone). In
+rim (or stops against it), with the skill tags late, bunched in one period, an
+execution cut short, and the client stalled mid-pass (to the sim, a stopped process: no commands, no StepDone). In
 every episode the lid must be raised once, and its contact reported on
 ``~injected_anomalies`` exactly once, in the execution that touched it, with the onset
 that a contact watch of this test's own sees in the physics."""
@@ -22,9 +22,11 @@ pytestmark = pytest.mark.integration
 
 SEED = 7
 # the pass: from beside the box's near wall across it to over the box, the TCP a few mm
-# below the top of the lid's rim (0.199 m in this cell): the fingers drag over it
+# below the top of the lid's rim (0.199 m in this cell): the fingers drag over it; at
+# LOW the hand stops against the rim and stays there
 START = np.array([0.45, -0.20, 0.195])
 END = np.array([0.45, 0.05, 0.195])
+LOW = 0.16
 APPROACH_S, PASS_S = 2.0, 1.5
 _namespaces = itertools.count()
 
@@ -91,10 +93,10 @@ def lid_cell(ros_node):
         sim.close()
 
 
-def _episode(sim, robot, got, tags):
-    """A fresh episode, then: to the pass's start (untagged), the pass tagged as
-    ``tags(event, robot)`` says, a short hold. Returns the contact watch and the
-    wall_collision reports of the episode."""
+def _episode(sim, robot, got, tags, height):
+    """A fresh episode, then: to the pass's start (untagged), the pass at ``height``
+    tagged as ``tags(event, robot, n, steps)`` says, a short hold. Returns the contact
+    watch and the wall_collision reports of the episode."""
     from smach_introspection.robot.interface import Pose
     from smach_introspection.srv import ResetSim
     import rospy
@@ -106,14 +108,16 @@ def _episode(sim, robot, got, tags):
     del got[:]
     frame = robot.step()
     here, orientation = frame.pose.position.copy(), frame.pose.orientation.copy()
+    start, end = START.copy(), END.copy()
+    start[2] = end[2] = height
     period = robot.control_period
     for n in range(1, int(APPROACH_S / period) + 1):
-        robot.command_pose(Pose(_minimum_jerk(here, START, n * period / APPROACH_S), orientation))
+        robot.command_pose(Pose(_minimum_jerk(here, start, n * period / APPROACH_S), orientation))
         robot.step()
     steps = int(PASS_S / period)
     for n in range(1, steps + 1):
         tags("step", robot, n, steps)
-        robot.command_pose(Pose(_minimum_jerk(START, END, n * period / PASS_S), orientation))
+        robot.command_pose(Pose(_minimum_jerk(start, end, n * period / PASS_S), orientation))
         robot.step()
     tags("end", robot, steps, steps)
     robot.hold()
@@ -189,10 +193,14 @@ def _stalled(event, robot, n, steps):
 @pytest.mark.timeout(240)
 def test_the_lid_is_reported_once_with_its_onset_whatever_the_timing(lid_cell):
     sim, robot, got = lid_cell
-    cases = {"on time": (_on_time, 0), "cut short": (_cut_short, 1), "bunched": (_bunched, 1),
-             "late": (_Late(sim), 0), "stalled": (_stalled, 0)}
-    for name, (tags, execution) in cases.items():
-        watch, reports = _episode(sim, robot, got, tags)
+    late = _Late(sim)
+    cases = {"on time": (_on_time, 0, START[2]), "cut short": (_cut_short, 1, START[2]),
+             "bunched": (_bunched, 1, START[2]), "late": (late, 0, START[2]),
+             "stalled": (_stalled, 0, START[2]),
+             # held against the rim while the tag is cleared (on time and late)
+             "held": (_on_time, 0, LOW), "held, late": (late, 0, LOW)}
+    for name, (tags, execution, height) in cases.items():
+        watch, reports = _episode(sim, robot, got, tags, height)
         raised = [e for e in sim.injector.events if e[0] == "wall_raised"]
         assert len(raised) == 1, (name, sim.injector.events, sim.injector.skipped)
         assert watch.first is not None, f"{name}: the hand never touched the lid"

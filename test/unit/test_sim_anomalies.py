@@ -298,6 +298,39 @@ def test_the_kitting_lid_goes_up_as_the_first_pre_place_starts_even_if_it_is_cut
         robot.close()
 
 
+def test_a_lid_contact_is_one_entry_per_execution_not_per_tag_change():
+    from smach_introspection.robot.interface import Pose
+
+    robot = SimRobot(SimConfig(seed=SEED, objects=1))
+    try:
+        injector = kitting_injector(robot, SimulatedHuman(robot.cell), SEED, lid=True)
+        frame = robot.read()
+        here, orientation = frame.pose.position.copy(), frame.pose.orientation.copy()
+
+        def move(a, b, steps):
+            for n in range(1, steps + 1):
+                u = n / steps
+                robot.command_pose(Pose(a + (b - a) * (10 * u**3 - 15 * u**4 + 6 * u**5), orientation))
+                robot.step()
+
+        start, stop = np.array([0.45, -0.2, 0.16]), np.array([0.45, 0.05, 0.16])
+        move(here, start, 200)
+        robot.set_active_skill("pre_place")
+        move(start, stop, 150)              # too low: the hand stops against the lid's rim
+        assert len(injector.log) == 1 and injector.log[0].skill == "pre_place"
+        robot.set_active_skill("")          # the tag cleared, the arm still against the lid
+        for _ in range(30):
+            robot.step()
+        assert len(injector.log) == 1, injector.log
+        robot.set_active_skill("pre_place")  # a re-entry that starts against it
+        robot.step()
+        robot.step()                         # (seen in the contacts of its first period)
+        assert [(e.skill, e.skill_index, e.params["hit"]) for e in injector.log] == [
+            ("pre_place", 0, 1), ("pre_place", 1, 2)]
+    finally:
+        robot.close()
+
+
 # --- schedules ---------------------------------------------------------------------------------------------
 
 def test_random_schedules_are_reproducible_and_never_overlap():

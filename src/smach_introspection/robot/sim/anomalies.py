@@ -65,7 +65,9 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
     the robot is taught a motion that goes higher (``SimulatedHuman.demonstrate(start,
     goal, avoid=injector.wall)``). Other low passes over the near wall touch it too
     (pre_pick from a short object's slot). Each skill execution that touches the lid
-    logs one entry (``time``: the first contact; ``params["hit"]``: 1, 2, ...).
+    logs one entry (``time``: the first contact; ``params["hit"]``: 1, 2, ...); a
+    contact outside skills, one per fresh contact, but not the one that goes on after a
+    skill's tag is cleared.
     ``injector.undo_wall()`` takes the lid away.
 
 Scheduling: ``Planned`` anomalies (a skill, a time into it in seconds or as a fraction
@@ -912,8 +914,13 @@ class AnomalyInjector:
             return
         skill, index, execution = self._previous
         key = (execution, skill)
-        # one entry per skill execution (outside skills: per contact, 0.5 s apart)
-        if key != self._wall_logged or (not skill and self._wall_last < now - 0.5):
+        # one entry per skill execution that touches it (one that starts touching it
+        # too: a re-entry into the lid meets it again); outside skills, per fresh
+        # contact, 0.5 s apart: a contact that goes on as a skill's tag is cleared (the
+        # arm held against the lid after a flag) is the entry already made
+        continuing = self._wall_last >= now - self.world.control_period - _EPS
+        if (key != self._wall_logged if skill else
+                not continuing and (key != self._wall_logged or self._wall_last < now - 0.5)):
             self._wall_logged = key
             self._wall_hits += 1
             self.log.append(InjectedAnomaly(WALL_COLLISION, now - self.world.control_period, skill,
