@@ -48,7 +48,7 @@
   <arg name="objects" default="4" doc="objects the human hands over per run" />
   <arg name="anomaly_rate" default="0.2" doc="probability of an accidental anomaly per skill execution" />
   <arg name="anomaly_labels" default="human_collision,human_collision_with_object,tool_collision,object_slip,no_object" doc="the accidental anomalies drawn" />
-  <arg name="lid" default="true" doc="raise the box's lid in each run's first pre_place: the persistent anomaly, taught once, then passed" />
+  <arg name="lid" default="true" doc="raise the box's lid as each run's first pre_place starts: the persistent anomaly, taught once, then passed" />
 
   <arg name="robot_ns" default="/sim" doc="namespace of the arm's topics" />
   <arg name="robot" default="sim" doc="robot name in Redis: streams ROBOT/raw and ROBOT/features/SKILL" />

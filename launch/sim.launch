@@ -20,7 +20,7 @@
   <arg name="objects" default="" doc="objects the simulated human hands over per episode; empty: the config file's" />
   <arg name="anomaly_rate" default="0.0" doc="probability of an anomaly per skill execution, drawn from anomaly_labels" />
   <arg name="anomaly_labels" default="human_collision,human_collision_with_object,tool_collision,object_slip,no_object" doc="comma-separated accidental anomalies anomaly_rate draws from" />
-  <arg name="lid" default="false" doc="raise the box's lid in each episode's first pre_place (the persistent anomaly, wall_collision)" />
+  <arg name="lid" default="false" doc="raise the box's lid as each episode's first pre_place starts (the persistent anomaly, wall_collision)" />
   <arg name="simulated_teacher" default="false" doc="the simulated human answers demonstration requests on /introspection/kinesthetic_demo" />
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />

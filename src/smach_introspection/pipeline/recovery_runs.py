@@ -4,8 +4,8 @@ learning carried from run to run (one store), as a user's robot would.
 
 Each run is a fresh cell (seed + i) with the simulated human as the teacher. Anomalies
 are drawn per skill execution (``anomaly_rate``) from the given labels; a
-``wall_collision`` in the labels is persistent: the box's lid is raised in every run's
-first pre_place, and stays up. A run completes when the task succeeds with every object
+``wall_collision`` in the labels is persistent: the box's lid is raised as every run's
+first pre_place starts, and stays up. A run completes when the task succeeds with every object
 in the box, except those the human took away (an object the robot dropped on the
 table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
 often the human was needed, how the runs after the last human request went, the

@@ -58,7 +58,7 @@ config/sim.yaml), ``~gui`` (false), ``~publish_clock`` (false), ``~command_timeo
 ``~lockstep`` (false), ``~lockstep_timeout`` (0.5), ``~frame_id`` (world),
 ``~ft_frame_id`` (ft_sensor), and the episode's: ``~objects`` (the config's), anomalies
 on a schedule (``~anomaly_rate``, 0: none; ``~anomaly_labels``, the accidental ones),
-``~lid`` (false: raise the box's lid in each episode's first pre_place) and
+``~lid`` (false: raise the box's lid as each episode's first pre_place starts) and
 ``~simulated_teacher`` (false: the simulated human answers demonstration requests).
 Bad values: the node exits (2) with a fatal log naming the parameter.
 
@@ -176,7 +176,7 @@ class SimNodeSettings(RosParams):
     objects: int | None = None  # objects the human hands over per episode; None: the config's
     anomaly_rate: float = 0.0  # probability of an anomaly per skill execution
     anomaly_labels: str = ",".join(ACCIDENTAL)  # comma-separated: what anomaly_rate draws from
-    lid: bool = False  # raise the box's lid in each episode's first pre_place (persistent)
+    lid: bool = False  # raise the box's lid as each episode's first pre_place starts (persistent)
     simulated_teacher: bool = False  # the simulated human answers demonstration requests
 
     def __post_init__(self) -> None:
