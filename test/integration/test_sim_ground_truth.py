@@ -2,10 +2,10 @@
 (in this process, on the session's master) with the box's lid planned, driven by the
 task's robot client (``RosRobot``) through a pass that drags the hand over the lid's
 rim (or stops against it), with the skill tags late, bunched in one period, an
-execution cut short, and the client stalled mid-pass (to the sim, a stopped process: no commands, no StepDone). In
-every episode the lid must be raised once, and its contact reported on
-``~injected_anomalies`` exactly once, in the execution that touched it, with the onset
-that a contact watch of this test's own sees in the physics."""
+execution cut short, and the client stalled mid-pass (to the sim, a stopped process: no
+commands, no StepDone). In every episode the lid must be raised once, and its contact
+reported on ``~injected_anomalies`` exactly once, in the execution that touched it,
+with the onset that a contact watch of this test's own sees in the physics."""
 from __future__ import annotations
 
 import itertools

@@ -14,9 +14,10 @@ stamped at or after the execution's start (an end-of-execution event of the prev
 execution of the same skill may arrive late). The motion is preempted from the
 subscriber's callback, so it stops within one control period of the event's arrival;
 the arm then holds, still tagged with the skill (the tag taken over from the motion:
-one execution), until the window after the flag has been sensed (the diagnosis node reads it from Redis), and the classify service names
-the anomaly; the events go out again with that name on ``/introspection/diagnosis``. A failed diagnosis is logged and reported with label "" (the manager
-treats it as "unknown"); it never stops the task.
+one execution), until the window after the flag has been sensed (the diagnosis node
+reads it from Redis), and the classify service names the anomaly; the events go out
+again with that name on ``/introspection/diagnosis``. A failed diagnosis is logged and
+reported with label "" (the manager treats it as "unknown"); it never stops the task.
 """
 from __future__ import annotations
 

@@ -497,6 +497,7 @@ class SimNode:
             self._count("step_errors")
             rospy.logerr(f"sim: the simulation failed at t={self.sim_time():.2f} s "
                          f"({type(error).__name__}: {error}); starting a fresh episode")
+            self._report_injections()   # what the episode's injector logged is not lost
             self._reset(None)
             frame = self.robot.read()
         self._publish(frame)

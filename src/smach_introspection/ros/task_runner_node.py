@@ -61,6 +61,11 @@ from std_msgs.msg import String
 
 from smach_introspection.ros.params import RosParams
 
+#: wall s a run's end waits for the simulator's last ground truth messages (they go out
+#: on their own topic, in no order with the frames that ended the run)
+INJECTED_GRACE = 0.3
+
+
 @dataclass(frozen=True)
 class TaskRunnerSettings(RosParams):
     models: str = ""
@@ -209,12 +214,16 @@ class TaskRunner:
                 started, sim_start = time.monotonic(), self.robot.now()
                 rospy.logerr(f"task_runner: run {run} failed: {error}")
                 self.robot.hold()
+            sim_end = self.robot.now()
+            if self._injected_sub is not None:
+                time.sleep(INJECTED_GRACE)   # the last periods' ground truth still in flight
             result = {"run": run, "outcome": outcome, "error": error,
                       "events": [asdict(e) for e in self.manager.events[before:]],
                       "sim_time": round(self.robot.now() - sim_start, 3),
                       "wall_time": round(time.monotonic() - started, 3), **self._after_run(outcome)}
             if self._injected_sub is not None:
-                result["injected"] = [a for a in list(self._injected) if a["time"] >= sim_start]
+                result["injected"] = [a for a in list(self._injected)
+                                      if sim_start <= a["time"] <= sim_end]
             self.results.append(result)
             self.outcome_pub.publish(String(json.dumps(result)))
             rospy.loginfo(f"task_runner: run {run}: {outcome} after {result['sim_time']:.1f} s; "

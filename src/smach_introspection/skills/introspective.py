@@ -8,8 +8,9 @@ the skill's live samples in this process:
   arm), the arm is held ``after`` s more so that the window after the flag is there (a
   live arm goes on streaming the same way), still under the skill's tag, which the
   monitor takes over from the motion before stopping it (``SkillState.keep_tag``: the
-  hold is part of the execution, never a second one), the window is diagnosed, and the container
-  returns ``anomaly`` with an :class:`AnomalyReport` in userdata key ``anomaly``;
+  hold is part of the execution, never a second one), the window is diagnosed, and the
+  container returns ``anomaly`` with an :class:`AnomalyReport` in userdata key
+  ``anomaly``;
 - when the motion ends first, the monitor judges the whole execution (``finish``: the
   end-state detectors) and the container returns the motion's outcome, or ``anomaly``.
 
