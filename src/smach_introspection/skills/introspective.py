@@ -244,7 +244,7 @@ class SkillMonitorState(smach.State):
         self.skill = skill
         self.live = live
         self.motion_done = motion_done
-        self.motion: smach.State | None = None  # set by IntrospectiveSkill
+        self.motion: _Motion | None = None  # set by IntrospectiveSkill
         #: subscribed by IntrospectiveSkill before the motion starts: no frame is missed
         self.frames: Subscription | None = None
         self._tag_kept = False  # the motion's tag is this monitor's to clear
@@ -267,8 +267,7 @@ class SkillMonitorState(smach.State):
         the same execution), then preempt the motion."""
         if self.motion is None:
             return
-        keep = getattr(self.motion, "keep_tag", None)
-        self._tag_kept = bool(keep()) if keep is not None else False
+        self._tag_kept = self.motion.keep_tag()
         self.motion.request_preempt()
 
     def _hold_tagged(self) -> None:

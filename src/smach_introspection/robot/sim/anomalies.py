@@ -918,9 +918,12 @@ class AnomalyInjector:
         # too: a re-entry into the lid meets it again); outside skills, per fresh
         # contact, 0.5 s apart: a contact that goes on as a skill's tag is cleared (the
         # arm held against the lid after a flag) is the entry already made
-        continuing = self._wall_last >= now - self.world.control_period - _EPS
-        if (key != self._wall_logged if skill else
-                not continuing and (key != self._wall_logged or self._wall_last < now - 0.5)):
+        if skill:
+            new = key != self._wall_logged
+        else:
+            continuing = self._wall_last >= now - self.world.control_period - _EPS
+            new = not continuing and (key != self._wall_logged or self._wall_last < now - 0.5)
+        if new:
             self._wall_logged = key
             self._wall_hits += 1
             self.log.append(InjectedAnomaly(WALL_COLLISION, now - self.world.control_period, skill,
