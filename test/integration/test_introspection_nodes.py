@@ -99,7 +99,7 @@ def record_dataset(root: Path) -> dict:
     """Nominal executions of reach + back, and reach with human / tool collisions, on
     ``RECORD_JOBS`` processes (spawned: this process may hold rospy's threads)."""
     from smach_introspection.features.raw import RAW_CHANNELS
-    from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
+    from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("introspection-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_introspection_nodes.py"))
@@ -402,7 +402,7 @@ def _samples(bundle, dataset: Path, skill: str, kind: str, index: int = 0):
 
     from smach_introspection.features.resample import resample
     from smach_introspection.msg import MultimodalSample
-    from smach_introspection.pipeline.dataset import Dataset
+    from smach_introspection.dataset import Dataset
 
     data = Dataset.open(dataset)
     trial = list(data.trials(skill, kind))[index]

@@ -192,7 +192,7 @@ def _recorded(job: tuple) -> tuple:
 
 def record_dataset(root: Path) -> dict:
     from smach_introspection.features.raw import RAW_CHANNELS
-    from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
+    from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("recovery-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_recovery_nodes.py"))

@@ -10,7 +10,7 @@ import pytest
 from smach_introspection.cli import main
 from smach_introspection.features.raw import RAW_CHANNELS
 from smach_introspection.introspection.model_store import load_bundle
-from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
+from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter
 
 RATE = 100.0
 FAST = ["--set", "n_iter=10", "--calibration-folds", "2", "--window", "0.2"]

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from smach_introspection.pipeline.dataset import Anomaly, Dataset, DatasetError, DatasetInfo, DatasetWriter
+from smach_introspection.dataset import Anomaly, Dataset, DatasetError, DatasetInfo, DatasetWriter
 from smach_introspection.storage import atomic_write
 
 # The project's shared/ folder sits beside the checkout (as in CI); another place can be

@@ -13,7 +13,7 @@ from smach_introspection.introspection.windows import (
     to_time_series_array,
     windows_from_dataset,
 )
-from smach_introspection.pipeline.dataset import Anomaly, DatasetInfo, DatasetWriter
+from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter
 
 SHARED = Path(os.environ.get("SMACH_INTROSPECTION_SHARED", Path(__file__).resolve().parents[3] / "shared")) \
     / "datasets" / "birl-kitting-skill4"

@@ -150,7 +150,7 @@ def test_the_timing_refuses_unknown_skills_and_a_short_long_run(experiment):
 def test_recordings_on_two_processes_merge_into_one_dataset(tmp_path):
     import dataclasses
 
-    from smach_introspection.pipeline.dataset import Dataset
+    from smach_introspection.dataset import Dataset
     from smach_introspection.pipeline.experiment_config import (
         RecordConfig,
         RecordSection,

@@ -10,7 +10,7 @@ import pytest
 from smach_introspection.features.channel_sets import (
     ChannelSetError, available_sets, channel_names, matches, resolve_channels)
 from smach_introspection.features.extract import BOOK_FEATURES, POSE_FEATURES
-from smach_introspection.pipeline.dataset import Dataset
+from smach_introspection.dataset import Dataset
 
 SHARED = Path(os.environ.get("SMACH_INTROSPECTION_SHARED", Path(__file__).resolve().parents[3] / "shared")) \
     / "datasets" / "birl-kitting-skill4"

@@ -13,7 +13,7 @@ from smach_introspection.features.extract import (
     FeatureExtractor,
     extractor_for, extractor_from_dict, trial_features)
 from smach_introspection.features.raw import RAW_CHANNELS, channel_slice
-from smach_introspection.pipeline.dataset import Dataset, DatasetInfo, DatasetWriter
+from smach_introspection.dataset import Dataset, DatasetInfo, DatasetWriter
 
 SHARED = Path(os.environ.get("SMACH_INTROSPECTION_SHARED", Path(__file__).resolve().parents[3] / "shared")) \
     / "datasets" / "birl-kitting-skill4"

@@ -16,7 +16,7 @@ from smach_introspection.features.raw import RAW_CHANNELS
 from smach_introspection.features.scaling import (
     BOOK_DIVISORS, ConstantScaler, FeatureFileError, MinMaxScaler, NotFittedError, Standardizer,
     load_scaler, save_scaler, scaler_from_dict)
-from smach_introspection.pipeline.dataset import Dataset
+from smach_introspection.dataset import Dataset
 
 SHARED = Path(os.environ.get("SMACH_INTROSPECTION_SHARED", Path(__file__).resolve().parents[3] / "shared")) \
     / "datasets" / "birl-kitting-skill4"

@@ -8,7 +8,7 @@ import pytest
 
 from smach_introspection.cli import main
 from smach_introspection.features.raw import RAW_CHANNELS
-from smach_introspection.pipeline.dataset import Anomaly, Dataset
+from smach_introspection.dataset import Anomaly, Dataset
 from smach_introspection.pipeline.record import label_segments, parse_anomalies
 from smach_introspection.pipeline.recorder import Segment
 

@@ -21,7 +21,7 @@ from sklearn.base import clone
 from sklearn.model_selection import KFold
 
 from smach_introspection.models.base import HMMBase
-from smach_introspection.pipeline.dataset import recorded_run
+from smach_introspection.dataset import recorded_run
 
 from .identification import SkillIdentifier, score_identification, summarise
 from .introspector import LEVEL, LevelWatch, SkillIntrospector
@@ -268,7 +268,7 @@ def load_skill_data(roots, rate_hz: float | None = None, channels: str = "all",
     as nominal. Returns the data and the feature names."""
     from smach_introspection.features.channel_sets import resolve_channels
     from smach_introspection.features.extract import extractor_for, trial_features
-    from smach_introspection.pipeline.dataset import Dataset
+    from smach_introspection.dataset import Dataset
 
     data: dict[str, SkillData] = {}
     columns, names = None, None

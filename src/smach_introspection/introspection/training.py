@@ -164,14 +164,14 @@ class _Execution:
     raw: np.ndarray  # resampled raw columns (T, n_columns)
     times: np.ndarray
     anomalies: tuple[tuple[str, float], ...]  # real ones (not false_positive)
-    run: str = ""  # the recorded run (pipeline.dataset.recorded_run), "" if unknown
+    run: str = ""  # the recorded run (dataset.recorded_run), "" if unknown
 
 
 def _load(config: TrainConfig) -> tuple[dict[str, list[_Execution]], tuple[str, ...], float,
                                         list[tuple[str, str]]]:
     """Every execution of every dataset, resampled; (by skill, columns, rate, skipped)."""
     from smach_introspection.features.resample import ResampleError, resample
-    from smach_introspection.pipeline.dataset import (
+    from smach_introspection.dataset import (
         FALSE_POSITIVE, Dataset, DatasetError, recorded_run)
 
     opened = []

@@ -22,7 +22,7 @@ from typing import Iterable, Literal, NamedTuple
 
 import numpy as np
 
-from smach_introspection.pipeline.dataset import FALSE_POSITIVE, Dataset
+from smach_introspection.dataset import FALSE_POSITIVE, Dataset
 
 LOG = logging.getLogger(__name__)
 

@@ -152,7 +152,7 @@ def timing(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     """Replay nominal executions (the bundle's input channels) through the online path."""
     from smach_introspection.introspection.model_store import load_bundle
 
-    from .dataset import Dataset
+    from smach_introspection.dataset import Dataset
     from .online_timing import time_online_path
 
     bundle = load_bundle(ctx.input("models") / "bundle")

@@ -149,7 +149,7 @@ def record(ctx: PhaseContext, config: ExperimentConfig, kind: str) -> dict[str, 
 
 def merge_datasets(parts: list[Path], target: Path) -> None:
     """Move the trials of dataset folders of the same robot and columns into one."""
-    from .dataset import Dataset
+    from smach_introspection.dataset import Dataset
 
     info = None
     for part in parts:

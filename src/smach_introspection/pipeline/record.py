@@ -29,7 +29,7 @@ import numpy as np
 from smach_introspection.features.raw import RAW_CHANNELS
 from smach_introspection.storage import atomic_write
 
-from .dataset import Anomaly, DatasetInfo, DatasetWriter, Kind
+from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter, Kind
 from .recorder import RecordingRobot, Segment
 
 LOG = logging.getLogger(__name__)
