@@ -147,8 +147,7 @@ def _evaluate_recovery(args) -> int:
         run_recovery,
         save_summary,
     )
-    from smach_introspection.recovery.manager import ACCIDENTAL
-    from smach_introspection.robot.sim.anomalies import LABELS
+    from smach_introspection.robot.sim.anomalies import ACCIDENTAL, LABELS
 
     if not args.models:
         print("%s evaluate recovery: needs --models DIR (from train)" % PROG, file=sys.stderr)

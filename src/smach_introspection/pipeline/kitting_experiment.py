@@ -217,9 +217,7 @@ def _recovery_one(job: tuple[str, dict[str, Any], Any]) -> dict[str, Any]:
 def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     """The accidental and the persistent experiment, each with its own store: side by
     side on two processes, or one after the other with ``jobs`` 1."""
-    from smach_introspection.recovery.manager import ACCIDENTAL
-
-    from .recovery_runs import PERSISTENT
+    from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
 
     r = config.recovery
     bundle = ctx.input("models") / "bundle"

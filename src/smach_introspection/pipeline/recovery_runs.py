@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 
-from smach_introspection.recovery.manager import ACCIDENTAL, RecoveryConfig
+from smach_introspection.recovery.manager import RecoveryConfig
+from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
 from smach_introspection.storage import atomic_write
 
 LOG = logging.getLogger(__name__)
-PERSISTENT = "wall_collision"
 #: the detectors that flag in the live container: the best of ``evaluate detection``
 LIVE_DETECTORS = ("gradient", "level.gradient", "level.end_state")
 #: s before a recovery decision in which a contact with the persistent obstacle makes

@@ -78,9 +78,6 @@ REENTER = "reenter:"
 GIVE_UP = "give_up"
 #: m: a gripper this much narrower than at a behaviour's start is opened before re-entering it
 GRIPPER_SLACK = 0.01
-#: The anomalies that pass by themselves (book 6.5; the simulator's accidental ones).
-ACCIDENTAL = ("human_collision", "human_collision_with_object", "tool_collision", "object_slip",
-              "no_object")
 _TAUGHT_FORMAT = "smach_introspection.taught_behaviour"
 MAX_WHERE = 20
 
@@ -785,5 +782,5 @@ def _unique(name: str, taken: set[str]) -> str:
     return out
 
 
-__all__ = ["ACCIDENTAL", "GIVE_UP", "RECOVER", "REENTER", "RecoveryConfig", "RecoveryEvent",
+__all__ = ["GIVE_UP", "RECOVER", "REENTER", "RecoveryConfig", "RecoveryEvent",
            "RecoveryManager", "Teacher"]

@@ -107,7 +107,7 @@ from std_msgs.msg import Float32, Float32MultiArray, String
 from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag, StepDone
 from smach_introspection.robot.interface import Pose, SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, panda
-from smach_introspection.robot.sim.anomalies import LABELS, WALL_COLLISION
+from smach_introspection.robot.sim.anomalies import ACCIDENTAL
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.lockstep import LockstepGate
 from smach_introspection.ros.params import RosParams
@@ -123,8 +123,6 @@ LATE = 0.02  # s of wall time behind schedule that makes a step late (2 periods 
 MAX_LAG = 0.1  # s of wall time behind schedule after which the loop stops catching up
 MAX_SCHEDULED = 1000  # pose set-points waiting for their stamp; more are counted and dropped
 MAX_AHEAD = 10.0  # s: a set-point stamped further ahead is refused as a bad command
-#: what ``~anomaly_rate`` may draw (the lid is the persistent anomaly: ``~lid``)
-ACCIDENTAL = tuple(label for label in LABELS if label != WALL_COLLISION)
 SERVICE_TIMEOUT = 30.0  # s of wall time a service call waits for the loop
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
 

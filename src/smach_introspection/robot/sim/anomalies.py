@@ -102,6 +102,11 @@ NO_OBJECT = "no_object"
 WALL_COLLISION = "wall_collision"
 LABELS: tuple[str, ...] = (HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, TOOL_COLLISION,
                            OBJECT_SLIP, NO_OBJECT, WALL_COLLISION)
+#: The effects that pass by themselves (a person steps back, a tool is taken away, the
+#: object is let go of): what a random schedule draws and reverse execution recovers.
+ACCIDENTAL: tuple[str, ...] = tuple(label for label in LABELS if label != WALL_COLLISION)
+#: The effect that stays until the task changes (the lid over the box): what a human teaches.
+PERSISTENT = WALL_COLLISION
 
 #: The kitting skills each label may be injected in (``RandomSchedule`` default).
 DEFAULT_SKILLS: dict[str, tuple[str, ...]] = {
