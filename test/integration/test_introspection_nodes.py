@@ -419,10 +419,10 @@ def _samples(bundle, dataset: Path, skill: str, kind: str, index: int = 0):
 
 @pytest.fixture
 def introspection(ros_node, bundle):
-    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionSettings
+    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionNodeSettings
 
     ns = _ns("intro")
-    settings = IntrospectionSettings(models="unused", **{
+    settings = IntrospectionNodeSettings(models="unused", **{
         f"{n}_topic": f"{ns}/{n}" for n in ("sample", "anomaly", "loglik", "threshold", "identified")})
     node = IntrospectionNode(settings, bundle=bundle)
     yield node
@@ -462,10 +462,10 @@ def test_introspection_node_reports_each_sample_done_for_a_sim_in_lockstep(ros_n
     sample's events), stamped with the sample, and with the stream's interval (the sim's lockstep may let
     a monitor of a resampled stream be one sample behind)."""
     from smach_introspection.msg import MultimodalSample, StepDone
-    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionSettings
+    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionNodeSettings
 
     ns = _ns("intro_lockstep")
-    settings = IntrospectionSettings(models="unused", step_done_topic=f"{ns}/step_done", **{
+    settings = IntrospectionNodeSettings(models="unused", step_done_topic=f"{ns}/step_done", **{
         f"{n}_topic": f"{ns}/{n}" for n in ("sample", "anomaly", "loglik", "threshold", "identified")})
     node = IntrospectionNode(settings, bundle=bundle)
     done: list = []
@@ -496,14 +496,14 @@ def test_introspection_node_judges_the_end_of_an_execution_when_the_skill_change
 
     from smach_introspection.introspection.detectors import EndStateThreshold
     from smach_introspection.introspection.model_store import IntrospectionBundle
-    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionSettings
+    from smach_introspection.ros.introspection_node import IntrospectionNode, IntrospectionNodeSettings
 
     intro = copy.copy(bundle.introspectors["reach"])
     never = EndStateThreshold()
     never.shares_ = np.zeros(1)                  # no nominal execution ended anywhere
     intro.detectors_ = {"end_state": never}
     ns = _ns("intro_end")
-    node = IntrospectionNode(IntrospectionSettings(models="unused", identify=False, **{
+    node = IntrospectionNode(IntrospectionNodeSettings(models="unused", identify=False, **{
         f"{n}_topic": f"{ns}/{n}" for n in ("sample", "anomaly", "loglik", "threshold",
                                              "identified")}),
         bundle=IntrospectionBundle(bundle.pipeline, {"reach": intro}))
@@ -679,7 +679,7 @@ def test_redis_node_restarts_a_killed_server(ros_node):
 
 def test_node_settings_are_checked(ros_node):
     from smach_introspection.ros.diagnosis_node import DiagnosisSettings
-    from smach_introspection.ros.introspection_node import IntrospectionSettings
+    from smach_introspection.ros.introspection_node import IntrospectionNodeSettings
     from smach_introspection.ros.multimodal_node import MultimodalSettings
     from smach_introspection.ros.redis_node import RedisNodeSettings
 
@@ -689,8 +689,8 @@ def test_node_settings_are_checked(ros_node):
             (lambda: MultimodalSettings(models="m", stale_after=0), "~stale_after"),
             (lambda: MultimodalSettings(models="m", robot="a/b"), "~robot must be a plain name"),
             (lambda: MultimodalSettings(models="m", wrench_topic=""), "~wrench_topic"),
-            (lambda: IntrospectionSettings(models="m", identify_method="vote"), "~identify_method"),
-            (lambda: IntrospectionSettings(models="m", identify_smoothing=1.0), "~identify_smoothing"),
+            (lambda: IntrospectionNodeSettings(models="m", identify_method="vote"), "~identify_method"),
+            (lambda: IntrospectionNodeSettings(models="m", identify_smoothing=1.0), "~identify_smoothing"),
             (lambda: DiagnosisSettings(models="m", timeout=-1.0), "~timeout"),
             (lambda: DiagnosisSettings(models=""), "~models"),
             (lambda: RedisNodeSettings(redis_url="http://x"), "not a Redis URL"),
@@ -703,4 +703,4 @@ def test_node_settings_are_checked(ros_node):
         ("/m", 50.0, "arm", "/sim/wrench")
     from smach_introspection.ros.introspection_node import IntrospectionNode
     with pytest.raises(ValueError, match="no such models directory"):
-        IntrospectionNode(IntrospectionSettings(models="/nonexistent/models"))
+        IntrospectionNode(IntrospectionNodeSettings(models="/nonexistent/models"))

@@ -1,7 +1,8 @@
 """The raw channels of a sensor frame, flattened to one vector per sample.
 
-The external joint torques are NaN in the vector of a frame that has none (an arm
-without the estimate); features that do not use them are unaffected.
+A stream a frame does not carry is NaN in its vector: the external joint torques of an
+arm without the estimate, the taxels of a gripper without tactile pads. Features that do
+not use them are unaffected.
 
 Recordings store these raw channels (so that any feature set can be recomputed later);
 the feature extractors read them back by name.
@@ -29,27 +30,6 @@ RAW_CHANNELS: tuple[str, ...] = (
     "gripper.width",
     *(f"joint.external_torque.{i}" for i in range(N_JOINTS)),
 )
-_EXTERNAL = 20 + 2 * _TAXELS
-
-
-def frame_vector(frame: SensorFrame, out: np.ndarray | None = None) -> np.ndarray:
-    """``frame`` as a vector ordered like ``RAW_CHANNELS`` (written into ``out`` if given)."""
-    vector = np.empty(len(RAW_CHANNELS)) if out is None else out
-    vector[0:3] = frame.wrench.force
-    vector[3:6] = frame.wrench.torque
-    vector[6:9] = frame.pose.position
-    vector[9:13] = frame.pose.orientation
-    vector[13:16] = frame.twist.linear
-    vector[16:19] = frame.twist.angular
-    vector[19 : 19 + _TAXELS] = np.ravel(frame.tactile_left)
-    vector[19 + _TAXELS : 19 + 2 * _TAXELS] = np.ravel(frame.tactile_right)
-    vector[19 + 2 * _TAXELS] = frame.gripper_width
-    torques = frame.external_torques
-    if len(torques) == N_JOINTS:
-        vector[_EXTERNAL:_EXTERNAL + N_JOINTS] = torques
-    else:  # an arm without the estimate (or another joint count): not measured
-        vector[_EXTERNAL:_EXTERNAL + N_JOINTS] = np.nan
-    return vector
 
 
 def channel_slice(prefix: str) -> slice:
@@ -58,3 +38,40 @@ def channel_slice(prefix: str) -> slice:
     if not idx:
         raise KeyError(f"no raw channel starts with {prefix!r}")
     return slice(idx[0], idx[-1] + 1)
+
+
+#: Where each stream's channels stand in the raw vector.
+FORCE = channel_slice("wrench.force.")
+TORQUE = channel_slice("wrench.torque.")
+WRENCH = channel_slice("wrench.")
+POSITION = channel_slice("pose.position.")
+ORIENTATION = channel_slice("pose.orientation.")
+POSE = channel_slice("pose.")
+LINEAR = channel_slice("twist.linear.")
+ANGULAR = channel_slice("twist.angular.")
+TWIST = channel_slice("twist.")
+TACTILE_LEFT = channel_slice("tactile.left.")
+TACTILE_RIGHT = channel_slice("tactile.right.")
+GRIPPER = channel_slice("gripper.width")
+EXTERNAL_TORQUE = channel_slice("joint.external_torque.")
+
+
+def frame_vector(frame: SensorFrame, out: np.ndarray | None = None) -> np.ndarray:
+    """``frame`` as a vector ordered like ``RAW_CHANNELS`` (written into ``out`` if given)."""
+    vector = np.empty(len(RAW_CHANNELS)) if out is None else out
+    vector[FORCE] = frame.wrench.force
+    vector[TORQUE] = frame.wrench.torque
+    vector[POSITION] = frame.pose.position
+    vector[ORIENTATION] = frame.pose.orientation
+    vector[LINEAR] = frame.twist.linear
+    vector[ANGULAR] = frame.twist.angular
+    for columns, pad in ((TACTILE_LEFT, frame.tactile_left), (TACTILE_RIGHT, frame.tactile_right)):
+        taxels = np.ravel(pad)
+        vector[columns] = taxels if taxels.size == _TAXELS else np.nan  # no pad: not measured
+    vector[GRIPPER] = frame.gripper_width
+    torques = frame.external_torques
+    if len(torques) == N_JOINTS:
+        vector[EXTERNAL_TORQUE] = torques
+    else:  # an arm without the estimate (or another joint count): not measured
+        vector[EXTERNAL_TORQUE] = np.nan
+    return vector

@@ -27,6 +27,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32MultiArray, MultiArrayDimension, MultiArrayLayout
 
+from smach_introspection.features import raw as raw_columns
+from smach_introspection.features.raw import frame_vector
 from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample
 from smach_introspection.robot.interface import TACTILE_SHAPE, Pose, SensorFrame, Twist, Wrench
 
@@ -37,7 +39,7 @@ __all__ = [
     "clock_msg", "external_torque_msg", "external_torques_from_msg", "frame_from_sample",
     "gripper_command_from_msg", "injected_anomaly_msg", "joint_state_msg", "plain",
     "pose_command_from_msg", "pose_from_msg", "pose_stamped_msg", "pose_to_msg",
-    "sample_msg", "tactile_from_msg", "tactile_to_msg", "to_time", "twist_from_msg",
+    "sample_msg", "sample_msg_from_raw", "tactile_from_msg", "tactile_to_msg", "to_time", "twist_from_msg",
     "twist_stamped_msg", "twist_to_msg", "wrench_from_msg", "wrench_stamped_msg",
     "wrench_to_msg",
 ]
@@ -214,15 +216,34 @@ def sample_msg(frame: SensorFrame, stamp: float | genpy.Time, frame_id: str = "w
     """A ``MultimodalSample`` of one frame, tagged with ``skill`` (default: the frame's
     own tag). ``features``/``feature_names`` stay empty (derived features are computed
     downstream, see features/)."""
-    msg = MultimodalSample(
-        skill=frame.skill if skill is None else skill,
-        wrench=wrench_to_msg(frame.wrench), pose=pose_to_msg(frame.pose),
-        twist=twist_to_msg(frame.twist),
-        tactile_left=np.asarray(frame.tactile_left, dtype=np.float32).ravel().tolist(),
-        tactile_right=np.asarray(frame.tactile_right, dtype=np.float32).ravel().tolist(),
-        gripper_width=float(frame.gripper_width))
+    return sample_msg_from_raw(frame_vector(frame), stamp, frame_id,
+                               frame.skill if skill is None else skill)
+
+
+def sample_msg_from_raw(raw: np.ndarray, stamp: float | genpy.Time, frame_id: str, skill: str,
+                        feature_names: Sequence[str] = (),
+                        features: Sequence[float] = ()) -> MultimodalSample:
+    """A ``MultimodalSample`` of one raw vector (ordered like ``features.raw.RAW_CHANNELS``)
+    and, optionally, the features computed from it."""
+    msg = MultimodalSample(skill=skill, tactile_left=_taxels(raw[raw_columns.TACTILE_LEFT]),
+                           tactile_right=_taxels(raw[raw_columns.TACTILE_RIGHT]),
+                           gripper_width=float(raw[raw_columns.GRIPPER][0]),
+                           feature_names=list(feature_names), features=list(features))
     msg.header.stamp, msg.header.frame_id = to_time(stamp), frame_id
+    w, p, v = msg.wrench, msg.pose, msg.twist
+    w.force.x, w.force.y, w.force.z = raw[raw_columns.FORCE].tolist()
+    w.torque.x, w.torque.y, w.torque.z = raw[raw_columns.TORQUE].tolist()
+    p.position.x, p.position.y, p.position.z = raw[raw_columns.POSITION].tolist()
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = \
+        raw[raw_columns.ORIENTATION].tolist()
+    v.linear.x, v.linear.y, v.linear.z = raw[raw_columns.LINEAR].tolist()
+    v.angular.x, v.angular.y, v.angular.z = raw[raw_columns.ANGULAR].tolist()
     return msg
+
+
+def _taxels(columns: np.ndarray) -> list[float]:
+    """A pad's taxels for a message; none when the pad was not measured (NaN)."""
+    return [] if np.isnan(columns).all() else columns.tolist()
 
 
 def _pad(values: Sequence[float], name: str) -> np.ndarray:

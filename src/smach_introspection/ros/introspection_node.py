@@ -46,7 +46,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -54,45 +54,33 @@ import rospy
 from std_msgs.msg import Float64, String
 
 from smach_introspection.msg import AnomalyEvent, MultimodalSample, StepDone
-from smach_introspection.ros.params import RosParams, run_node
+from smach_introspection.introspection.identification import METHODS
+from smach_introspection.ros.params import RosParams, param, run_node
 
 _WARN_PERIOD = 5.0
 
 
 @dataclass(frozen=True)
-class IntrospectionSettings(RosParams):
-    models: str = ""
-    sample_topic: str = "/introspection/sample"
-    anomaly_topic: str = "/introspection/anomaly"
-    loglik_topic: str = "/introspection/loglik"
-    threshold_topic: str = "/introspection/loglik_threshold"
-    identified_topic: str = "/introspection/identified_skill"
-    step_done_topic: str = ""  # "": no StepDone (no sim in lockstep)
-    task_path: str = ""
-    identify: bool = True
-    identify_method: str = "loglik"
-    identify_smoothing: float = 0.0
+class IntrospectionNodeSettings(RosParams):
+    """The node's parameters (see ``ros/params.py`` for how they are checked)."""
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.models, str) or not self.models:
-            raise ValueError("~models must name a models directory (smach-introspection train)")
-        for f in fields(self):
-            value = getattr(self, f.name)
-            optional = f.name == "step_done_topic"
-            if f.name.endswith("_topic") and (not isinstance(value, str) or not (value or optional)):
-                raise ValueError(f"~{f.name} must be a topic name, got {value!r}")
-        if not isinstance(self.task_path, str):
-            raise ValueError(f"~task_path must be a string, got {self.task_path!r}")
-        if not isinstance(self.identify, bool):
-            raise ValueError(f"~identify must be true or false, got {self.identify!r}")
-        from smach_introspection.introspection.identification import METHODS
-        if self.identify_method not in METHODS:
-            raise ValueError(f"~identify_method must be one of {METHODS}, got {self.identify_method!r}")
-        smoothing = self.identify_smoothing
-        if isinstance(smoothing, bool) or not isinstance(smoothing, (int, float)) \
-                or not 0.0 <= smoothing < 1.0:
-            raise ValueError(f"~identify_smoothing must be in [0, 1), got {smoothing!r}")
-
+    models: str = param("", "models directory written by `smach-introspection train`",
+                        required=True, expect="name a models directory (smach-introspection train)")
+    sample_topic: str = param("/introspection/sample", "MultimodalSample in", required=True)
+    anomaly_topic: str = param("/introspection/anomaly", "AnomalyEvent out", required=True)
+    loglik_topic: str = param("/introspection/loglik", "Float64 out: the cumulative log-likelihood",
+                              required=True)
+    threshold_topic: str = param("/introspection/loglik_threshold",
+                                 "Float64 out: the loglik detector's threshold", required=True)
+    identified_topic: str = param("/introspection/identified_skill",
+                                  "String out: the skill the identifier names", required=True)
+    step_done_topic: str = param("", "StepDone out after each sample, for a sim in lockstep; "
+                                     "empty: none")
+    task_path: str = param("", "task path put into the anomaly events")
+    identify: bool = param(True, "identify the running skill over all skills' models")
+    identify_method: str = param("loglik", "how the identifier scores", choices=METHODS)
+    identify_smoothing: float = param(0.0, "exponential smoothing of the identifier's scores",
+                                      low=0.0, high=1.0, high_open=True)
 
 
 @dataclass
@@ -111,7 +99,7 @@ class IntrospectionNode:
     """Monitors the sample stream with a bundle (default: loaded from
     ``settings.models``). rospy must be initialised."""
 
-    def __init__(self, settings: IntrospectionSettings, bundle: Any = None) -> None:
+    def __init__(self, settings: IntrospectionNodeSettings, bundle: Any = None) -> None:
         from smach_introspection.introspection.model_store import load_bundle
 
         self.settings = s = settings
@@ -267,8 +255,8 @@ def main() -> int:
         return (f"skills {', '.join(node.bundle.skills)}; detectors {', '.join(detectors)}; "
                 f"events on {node.anomaly_topic}")
 
-    return run_node("introspection", IntrospectionSettings, IntrospectionNode, started,
+    return run_node("introspection", IntrospectionNodeSettings, IntrospectionNode, started,
                     stopped=lambda node: node.summary())
 
 
-__all__ = ["IntrospectionNode", "IntrospectionSettings", "IntrospectionStats"]
+__all__ = ["IntrospectionNode", "IntrospectionNodeSettings", "IntrospectionStats"]

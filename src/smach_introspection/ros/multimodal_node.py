@@ -55,7 +55,7 @@ import math
 import threading
 import time
 from collections import deque
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -64,20 +64,21 @@ from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32, Float32MultiArray, String
 
-from smach_introspection.features.raw import N_JOINTS, RAW_CHANNELS, channel_slice
+from smach_introspection.features import raw as raw_columns
+from smach_introspection.features.raw import N_JOINTS, RAW_CHANNELS
 from smach_introspection.features.resample import StreamSynchronizer
 from smach_introspection.msg import MultimodalSample, SkillTag
 from smach_introspection.ros import conversions as conv
-from smach_introspection.ros.params import RosParams, run_node
+from smach_introspection.ros.params import RosParams, param, run_node
 
 CLOCK_JUMP = 1.0  # s: a stamp this far behind the newest one restarts the synchroniser
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
-_TAXELS = 28
-_TACTILE_LEFT = slice(19, 19 + _TAXELS)
-_TACTILE_RIGHT = slice(19 + _TAXELS, 19 + 2 * _TAXELS)
-_GRIPPER = 19 + 2 * _TAXELS
-_STAMPED = (("wrench", 6), ("pose", 7), ("twist", 6))  # = RAW_CHANNELS[0:19], in order
-_EXTERNAL = channel_slice("joint.external_torque")
+#: the stamped streams the synchroniser joins, in the order of their raw channels
+_STAMPED = tuple((name, columns.stop - columns.start) for name, columns in (
+    ("wrench", raw_columns.WRENCH), ("pose", raw_columns.POSE), ("twist", raw_columns.TWIST)))
+_STAMPED_COLUMNS = slice(raw_columns.WRENCH.start, raw_columns.TWIST.stop)
+assert _STAMPED_COLUMNS.stop - _STAMPED_COLUMNS.start == sum(n for _, n in _STAMPED)
+_EXTERNAL = raw_columns.EXTERNAL_TORQUE
 
 
 def raw_stream(robot: str) -> str:
@@ -92,59 +93,39 @@ def feature_stream(robot: str, skill: str) -> str:
     return f"{robot}/features/{skill}"
 
 
-def _number(value: Any, name: str, minimum: float, strict: bool = True) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        number = math.nan
-    if isinstance(value, bool) or not math.isfinite(number) or number < minimum \
-            or (strict and number == minimum):
-        raise ValueError(f"~{name} must be a number {'>' if strict else '>='} {minimum}, "
-                         f"got {value!r}")
-    return number
-
-
 @dataclass(frozen=True)
 class MultimodalSettings(RosParams):
-    """The node's parameters, checked."""
+    """The node's parameters (see ``ros/params.py`` for how they are checked)."""
 
-    models: str = ""
-    rate: float = 0.0  # 0: the models' rate (else 100 Hz)
-    stale_after: float = 0.2
-    robot: str = "robot"
-    wrench_topic: str = "/sim/wrench"
-    pose_topic: str = "/sim/pose"
-    twist_topic: str = "/sim/twist"
-    tactile_left_topic: str = "/sim/tactile/left"
-    tactile_right_topic: str = "/sim/tactile/right"
-    gripper_topic: str = "/sim/gripper/width"
-    skill_topic: str = "/sim/command/active_skill"
-    skill_tag_topic: str = "/sim/command/skill_tag"
-    external_torque_topic: str = "/sim/external_torques"
-    sample_topic: str = "/introspection/sample"
-    buffer: bool = True
-    redis_url: str = ""
-    redis_url_topic: str = "/introspection/redis/url"
-    redis_timeout: float = 30.0
-
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        if not isinstance(self.models, str) or not self.models:
-            raise ValueError("~models must name a models directory (smach-introspection train)")
-        set_(self, "rate", _number(self.rate, "rate", 0.0, strict=False))
-        set_(self, "stale_after", _number(self.stale_after, "stale_after", 0.0))
-        set_(self, "redis_timeout", _number(self.redis_timeout, "redis_timeout", 0.0))
-        if not isinstance(self.robot, str) or not self.robot or "/" in self.robot:
-            raise ValueError(f"~robot must be a plain name (no '/'), got {self.robot!r}")
-        for f in fields(self):
-            if f.name.endswith("_topic") and (not isinstance(getattr(self, f.name), str)
-                                              or not getattr(self, f.name)):
-                raise ValueError(f"~{f.name} must be a topic name, got {getattr(self, f.name)!r}")
-        if not isinstance(self.buffer, bool):
-            raise ValueError(f"~buffer must be true or false, got {self.buffer!r}")
-        if not isinstance(self.redis_url, str):
-            raise ValueError(f"~redis_url must be a string, got {self.redis_url!r}")
-
+    models: str = param("", "models directory written by `smach-introspection train`",
+                        required=True, expect="name a models directory (smach-introspection train)")
+    rate: float = param(0.0, "sample rate in Hz; 0: the rate the models were trained at", low=0.0)
+    stale_after: float = param(0.2, "s without a message after which a stream is stale",
+                               low=0.0, low_open=True)
+    robot: str = param("robot", "robot name: Redis streams ROBOT/raw and ROBOT/features/SKILL",
+                       required=True, plain=True)
+    wrench_topic: str = param("/sim/wrench", "WrenchStamped at the F/T sensor", required=True)
+    pose_topic: str = param("/sim/pose", "PoseStamped of the tool centre point", required=True)
+    twist_topic: str = param("/sim/twist", "TwistStamped of the tool centre point", required=True)
+    tactile_left_topic: str = param("/sim/tactile/left", "Float32MultiArray of the left pad (4 x 7)",
+                                    required=True)
+    tactile_right_topic: str = param("/sim/tactile/right",
+                                     "Float32MultiArray of the right pad (4 x 7)", required=True)
+    gripper_topic: str = param("/sim/gripper/width", "Float32 gripper opening in m", required=True)
+    skill_topic: str = param("/sim/command/active_skill", "String: the skill running (a tag)",
+                             required=True)
+    skill_tag_topic: str = param("/sim/command/skill_tag", "SkillTag: stamped skill tags",
+                                 required=True)
+    external_torque_topic: str = param("/sim/external_torques",
+                                       "JointState: external joint torques (read only when the "
+                                       "models use them)", required=True)
+    sample_topic: str = param("/introspection/sample", "where the MultimodalSample goes out",
+                              required=True)
+    buffer: bool = param(True, "append raw samples and features to the Redis buffer")
+    redis_url: str = param("", "the Redis to use; empty: the URL published on ~redis_url_topic")
+    redis_url_topic: str = param("/introspection/redis/url", "latched topic with the Redis URL",
+                                 required=True)
+    redis_timeout: float = param(30.0, "s to wait for the Redis URL", low=0.0, low_open=True)
 
 
 @dataclass
@@ -388,12 +369,14 @@ class MultimodalNode:
 
     def _on_grid_sample(self, t: float, vector: np.ndarray) -> None:
         raw = self._raw
-        raw[:19] = vector[:19]
+        n_stamped = _STAMPED_COLUMNS.stop - _STAMPED_COLUMNS.start
+        raw[_STAMPED_COLUMNS] = vector[:n_stamped]
         if self.uses_external_torques:
-            raw[_EXTERNAL] = vector[19:]
+            raw[_EXTERNAL] = vector[n_stamped:]
         limit = self.settings.stale_after
-        for name, columns in (("tactile_left", _TACTILE_LEFT), ("tactile_right", _TACTILE_RIGHT),
-                              ("gripper", slice(_GRIPPER, _GRIPPER + 1))):
+        for name, columns in (("tactile_left", raw_columns.TACTILE_LEFT),
+                              ("tactile_right", raw_columns.TACTILE_RIGHT),
+                              ("gripper", raw_columns.GRIPPER)):
             held = self._held[name]
             if held is None or t - held[0] > limit:
                 self.stats.held_stale += 1
@@ -420,18 +403,8 @@ class MultimodalNode:
         self.stats.samples += 1
 
     def _publish(self, t: float, skill: str, raw: np.ndarray, features: np.ndarray) -> None:
-        msg = MultimodalSample(skill=skill, tactile_left=raw[_TACTILE_LEFT].tolist(),
-                               tactile_right=raw[_TACTILE_RIGHT].tolist(),
-                               gripper_width=float(raw[_GRIPPER]),
-                               feature_names=self._feature_names, features=features.tolist())
-        msg.header.stamp = conv.to_time(t)
-        msg.header.frame_id = self._frame_id
-        w, p = msg.wrench, msg.pose
-        w.force.x, w.force.y, w.force.z, w.torque.x, w.torque.y, w.torque.z = raw[0:6].tolist()
-        (p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y,
-         p.orientation.z, p.orientation.w) = raw[6:13].tolist()
-        v = msg.twist
-        v.linear.x, v.linear.y, v.linear.z, v.angular.x, v.angular.y, v.angular.z = raw[13:19].tolist()
+        msg = conv.sample_msg_from_raw(raw, t, self._frame_id, skill, self._feature_names,
+                                       features.tolist())
         try:
             self._pub.publish(msg)
         except rospy.ROSException:

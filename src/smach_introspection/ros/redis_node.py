@@ -25,7 +25,6 @@ nodes that use the buffer.
 from __future__ import annotations
 
 import json
-import math
 import threading
 from dataclasses import dataclass
 from typing import Any
@@ -34,7 +33,7 @@ import rospy
 from std_msgs.msg import String
 
 from smach_introspection.buffer import RedisServer, normalize_url
-from smach_introspection.ros.params import RosParams, run_node
+from smach_introspection.ros.params import RosParams, param, run_node
 
 URL_TOPIC = "/introspection/redis/url"
 URL_PARAM = "/introspection/redis_url"
@@ -42,28 +41,21 @@ URL_PARAM = "/introspection/redis_url"
 
 @dataclass(frozen=True)
 class RedisNodeSettings(RosParams):
-    redis_url: str = ""
-    dir: str = ""
-    persistent: bool = False
-    check_period: float = 0.1
-    url_param: str = URL_PARAM
+    """The node's parameters (see ``ros/params.py`` for how they are checked)."""
+
+    redis_url: str = param("", "use this Redis (redis://host:port or a unix socket path) instead "
+                               "of starting a private redis-server")
+    dir: str = param("", "directory of the private server's socket and files; empty: a new "
+                         "temporary one")
+    persistent: bool = param(False, "keep the private server's data across restarts (AOF)")
+    check_period: float = param(0.1, "s between checks that the server is alive",
+                                low=0.0, low_open=True)
+    url_param: str = param(URL_PARAM, "parameter the URL is also written to; empty: none")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.redis_url, str):
-            raise ValueError(f"~redis_url must be a string, got {self.redis_url!r}")
+        super().__post_init__()
         if self.redis_url:
             normalize_url(self.redis_url)  # ValueError names what is wrong
-        if not isinstance(self.dir, str):
-            raise ValueError(f"~dir must be a path, got {self.dir!r}")
-        if not isinstance(self.persistent, bool):
-            raise ValueError(f"~persistent must be true or false, got {self.persistent!r}")
-        period = self.check_period
-        if isinstance(period, bool) or not isinstance(period, (int, float)) \
-                or not math.isfinite(period) or period <= 0:
-            raise ValueError(f"~check_period must be a number > 0, got {period!r}")
-        if not isinstance(self.url_param, str):
-            raise ValueError(f"~url_param must be a parameter name, got {self.url_param!r}")
-
 
 
 class RedisNode:

@@ -9,13 +9,9 @@ In: ``/introspection/<~server_name>/structure`` and ``status`` (an
 events again with their diagnosis, from the task runner), ``~loglik_topic``
 (/introspection/loglik) and ``~threshold_topic`` (/introspection/loglik_threshold). Open ``http://<~host>:<~port>/``.
 
-Parameters: ``~server_name`` (task), ``~host`` (127.0.0.1: this machine only; 0.0.0.0
-serves every interface), ``~port`` (8765; 0 = any free port, logged), the four topics,
-``~history`` (2000 log-likelihood points kept), ``~max_events`` (50), ``~collapse``
-(IntrospectiveSkill: the container kinds drawn as one node each, comma separated; ""
-draws every state) and ``~hide_outcomes`` (preempted: the outcomes whose edges to a
-container's outcome are left out; "" draws them all). Bad values: exit 2 with a fatal
-log naming the parameter.
+Parameters: ``ViewerNodeSettings`` (``docs/ros.md``); ``~host`` 127.0.0.1 serves this
+machine only, 0.0.0.0 every interface; ``~port`` 0 takes any free port (logged). Bad
+values: exit 2 with a fatal log naming the parameter.
 """
 from __future__ import annotations
 
@@ -24,40 +20,29 @@ from dataclasses import dataclass
 import rospy
 from std_msgs.msg import Float64
 
-from smach_introspection.ros.params import RosParams, run_node
+from smach_introspection.ros.params import RosParams, param, run_node
 
 
 @dataclass(frozen=True)
 class ViewerNodeSettings(RosParams):
-    server_name: str = "task"
-    host: str = "127.0.0.1"
-    port: int = 8765
-    anomaly_topic: str = "/introspection/anomaly"
-    diagnosis_topic: str = "/introspection/diagnosis"
-    loglik_topic: str = "/introspection/loglik"
-    threshold_topic: str = "/introspection/loglik_threshold"
-    history: int = 2000
-    max_events: int = 50
-    collapse: str = "IntrospectiveSkill"
-    hide_outcomes: str = "preempted"
+    """The node's parameters (see ``ros/params.py`` for how they are checked)."""
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.server_name, str) or not self.server_name or "/" in self.server_name:
-            raise ValueError(f"~server_name must be a name without '/', got {self.server_name!r}")
-        if not isinstance(self.host, str) or not self.host:
-            raise ValueError(f"~host must be an address, got {self.host!r}")
-        if isinstance(self.port, bool) or not isinstance(self.port, int) or not 0 <= self.port < 65536:
-            raise ValueError(f"~port must be an integer in [0, 65535], got {self.port!r}")
-        for name in ("history", "max_events"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"~{name} must be an integer >= 1, got {value!r}")
-        for name in ("collapse", "hide_outcomes"):
-            if not isinstance(getattr(self, name), str):
-                raise ValueError(f"~{name} must be names separated by commas, got {getattr(self, name)!r}")
-        for name in ("anomaly_topic", "diagnosis_topic", "loglik_topic", "threshold_topic"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise ValueError(f"~{name} must be a topic name")
+    server_name: str = param("task", "the introspection server to show (its topics' prefix)",
+                             required=True, plain=True)
+    host: str = param("127.0.0.1", "address the web page listens on", required=True)
+    port: int = param(8765, "port of the web page; 0: any free one", low=0, high=65535)
+    anomaly_topic: str = param("/introspection/anomaly", "AnomalyEvent in", required=True)
+    diagnosis_topic: str = param("/introspection/diagnosis", "diagnoses in", required=True)
+    loglik_topic: str = param("/introspection/loglik", "Float64 in: the log-likelihood",
+                              required=True)
+    threshold_topic: str = param("/introspection/loglik_threshold",
+                                 "Float64 in: the loglik threshold", required=True)
+    history: int = param(2000, "log-likelihood points kept for the plot", low=1)
+    max_events: int = param(50, "anomaly events kept in the list", low=1)
+    collapse: str = param("IntrospectiveSkill", "container kinds drawn as one node each, "
+                                                "comma-separated; empty: every state drawn")
+    hide_outcomes: str = param("preempted", "outcomes whose edges to a container's outcome are "
+                                            "left out, comma-separated; empty: all drawn")
 
 
 def _names(text: str) -> list[str]:
