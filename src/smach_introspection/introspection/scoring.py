@@ -1,4 +1,4 @@
-"""Scoring detections per execution, as the evaluation protocol of issue #5 states:
+"""Scoring detections per execution, by the evaluation protocol of docs/introspection.md:
 
 - a held-out nominal execution (``false_positive`` labels count as nominal) with any flag
   is a false positive, else a true negative;
