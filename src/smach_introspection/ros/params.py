@@ -21,6 +21,8 @@ The rules, for every node:
 from __future__ import annotations
 
 import math
+import re
+import sys
 from dataclasses import MISSING, Field, dataclass, field, fields
 from typing import Any, Callable
 
@@ -211,6 +213,21 @@ NODE_SETTINGS: dict[str, str] = {
 }
 
 
+_TABLE = re.compile(r"(<!-- params: (?P<node>[\w.]+) -->\n)(?P<table>.*?)(<!-- /params -->)", re.S)
+
+
+def update_tables(text: str) -> str:
+    """``text`` (Markdown) with every block between ``<!-- params: NODE_TYPE -->`` and
+    ``<!-- /params -->`` replaced by that node's :func:`markdown_table`."""
+    return _TABLE.sub(lambda m: m.group(1) + markdown_table(settings_class(m.group("node")))
+                      + m.group(4), text)
+
+
+def documented_nodes(text: str) -> list[str]:
+    """The node types whose parameter tables ``text`` holds."""
+    return [m.group("node") for m in _TABLE.finditer(text)]
+
+
 def settings_class(node_type: str) -> type:
     """The settings class of the node script ``node_type`` (see ``NODE_SETTINGS``)."""
     import importlib
@@ -256,3 +273,27 @@ def run_node(name: str, settings_cls: type, node_cls: Callable[[Any], Any],
             rospy.loginfo(f"{name}: {stopped(node)}")
         node.close()
     return int(code or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m smach_introspection.ros.params docs/ros.md``: rewrite the file's
+    parameter tables from the declarations."""
+    from pathlib import Path
+
+    from smach_introspection.storage import atomic_write
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m smach_introspection.ros.params MARKDOWN_FILE", file=sys.stderr)
+        return 2
+    path = Path(args[0])
+    text = path.read_text()
+    updated = update_tables(text)
+    if updated != text:
+        atomic_write(path, updated)
+    print(f"{path}: parameter tables of {', '.join(documented_nodes(text)) or 'no node'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
