@@ -886,6 +886,29 @@ def _demo(args):
     return 0
 
 
+@subcommand("results", "write the results page (Markdown) of an experiment's summary.json",
+            arg("--summary", required=True, metavar="JSON",
+                help="an experiment's summary.json, e.g. runs/kitting/summary.json"),
+            arg("--out", required=True, metavar="MD", help="the page to write, e.g. docs/results.md"),
+            arg("--commit", metavar="HASH",
+                help="the commit that measured it (default: this checkout's HEAD)"),
+            arg("--command", default="make experiment",
+                help="the command that measured it (default: %(default)s)"))
+def _results(args):
+    from smach_introspection.pipeline.results_page import (
+        ResultsPageError, current_commit, write_results_page)
+
+    commit = args.commit or current_commit()
+    try:
+        if not commit:
+            raise ResultsPageError("no --commit given and no git checkout here to take HEAD from")
+        print("wrote %s" % write_results_page(args.summary, args.out, commit, args.command))
+    except ResultsPageError as error:
+        print("%s results: %s" % (PROG, error), file=sys.stderr)
+        return 2
+    return 0
+
+
 def _print_headline(summary):
     from smach_introspection.pipeline.report import BOOK, TARGETS
 

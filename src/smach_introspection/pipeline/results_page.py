@@ -1,0 +1,195 @@
+"""``docs/results.md``: the headline tables of one measured experiment, written from its
+``summary.json`` so that the page never says what the run did not measure.
+
+The page is generated, never edited by hand (``smach-introspection results``). It is
+dated by the summary's ``written`` time and names the commit and the command that
+produced it. The book's numbers and the targets are ``report.BOOK`` and
+``report.TARGETS``, the same the HTML report shows.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from smach_introspection.storage import atomic_write
+
+from .report import BOOK, TARGETS
+
+#: summary.json's headline keys, in the order and with the words of the page
+HEADLINE = (
+    ("identification_accuracy", "skill identification accuracy"),
+    ("detection_f1", "anomaly detection F1 (the live detectors)"),
+    ("diagnosis_accuracy", "diagnosis accuracy"),
+    ("accidental_recovery_rate", "accidental anomalies recovered from, per anomaly"),
+    ("accidental_recovery_rate_strict", "... counting every anomaly of a run with a demonstration as not recovered"),
+    ("persistent_recovery_rate", "raised lid passed with nobody asked, after one demonstration"),
+)
+
+
+class ResultsPageError(ValueError):
+    """A summary that cannot make a results page."""
+
+
+def _cell(value: Any, digits: int = 3) -> str:
+    if value is None:
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        return f"{value:.{digits}f}"
+    return str(value).replace("|", "\\|").replace("\n", " ")
+
+
+def markdown_table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """A GitHub Markdown table; the first column is left-aligned, the others right."""
+    lines = ["| " + " | ".join(_cell(h) for h in header) + " |",
+             "|" + "|".join([":---"] + ["---:"] * (len(header) - 1)) + "|"]
+    lines += ["| " + " | ".join(_cell(v) for v in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _headline(summary: dict[str, Any]) -> str:
+    rows = []
+    for key, label in HEADLINE:
+        if key not in summary:
+            continue
+        book = BOOK.get(key, (None, ""))[0]
+        rows.append([label, summary[key], book, TARGETS.get(key)])
+    if summary.get("online_us_per_sample") is not None:
+        ratio = summary.get("online_peer_ratio")
+        rows.append(["online path, µs per sample", f"{summary['online_us_per_sample']:.1f}"
+                     + (f" ({ratio:.1f}x faster than a plain peer)" if ratio else ""), None, None])
+    if not rows:
+        raise ResultsPageError("summary.json has none of the headline numbers")
+    return "## Headline\n\n" + markdown_table(["", "ours", "book", "target"], rows)
+
+
+def _recorded(results: dict[str, Any]) -> str:
+    rows = []
+    for kind, title in (("nominal", "nominal"), ("anomalous", "anomalous"),
+                        ("diagnosis_runs", "diagnosis runs (anomalous executions only)")):
+        rec = results.get(kind)
+        if rec and rec.get("runs"):
+            trials = rec.get("trials", {})
+            rows.append([title, rec["runs"], rec.get("succeeded"), trials.get("nominal", 0),
+                         trials.get("anomalous", 0), sum(rec.get("anomalies", {}).values())])
+    if not rows:
+        return ""
+    return ("## Recorded executions\n\n" + markdown_table(
+        ["recording", "runs", "succeeded", "nominal executions", "anomalous executions",
+         "injected anomalies"], rows))
+
+
+def _detection(det: dict[str, Any] | None) -> str:
+    if not det:
+        return ""
+    family, headline = det["family"], det["headline"]
+    methods = det["results"][family]
+    rows = [[f"**{name}**" if name == headline else name, m["precision"], m["recall"], m["f1"],
+             m["accuracy"], m["nominal_flagged_rate"]] for name, m in methods.items()]
+    out = [f"## Anomaly detection ({family}, folds over recorded runs)\n",
+           f"The headline is **{headline}**, the detectors the live container uses.\n",
+           markdown_table(["detector", "precision", "recall", "F1", "accuracy",
+                           "nominal executions flagged"], rows)]
+    labels = det.get("recall_per_label") or {}
+    if labels:
+        out += ["", markdown_table(["anomaly", "executions", f"recall ({headline})"],
+                                   [[k, v["executions"], v["recall"]] for k, v in labels.items()])]
+    return "\n".join(out)
+
+
+def _diagnosis(diag: dict[str, Any] | None) -> str:
+    if not diag:
+        return ""
+    rows = [[name, m["windows"], m["accuracy"], m["macro_f1"]] for name, m in diag["methods"].items()]
+    out = ["## Diagnosis\n", markdown_table(["method", "windows", "accuracy", "macro F1"], rows)]
+    curve = diag.get("learning_curve") or []
+    if len(curve) > 1:
+        out += ["", f"Learning curve of `{diag['headline']}` (the same test windows in every row):", "",
+                markdown_table(["share of each training fold", "training windows", "accuracy", "macro F1"],
+                               [[p["train_fraction"], round(p["trained_per_fold"]), p["accuracy"],
+                                 p["macro_f1"]] for p in curve])]
+    return "\n".join(out)
+
+
+def _recovery(rec: dict[str, Any] | None) -> str:
+    if not rec:
+        return ""
+    keys = (("runs", "runs"), ("completion_rate", "runs completed"),
+            ("anomalies_injected", "anomalies injected"),
+            ("anomaly_recovery_rate", "anomalies recovered from"),
+            ("anomaly_recovery_rate_strict", "... in runs with no demonstration"),
+            ("human_requests", "human requests"),
+            ("obstacle_unaided_after_demonstration_rate",
+             "lid passed with nobody asked, after the first demonstration"))
+    kinds = list(rec)
+    rows = [[label, *[rec[k].get(key) for k in kinds]] for key, label in keys]
+    rows.append(["taught behaviours", *[", ".join(rec[k].get("taught", [])) or "-" for k in kinds]])
+    return "## Recovery\n\n" + markdown_table(["", *kinds], rows)
+
+
+def _timing(t: dict[str, Any] | None) -> str:
+    if not t:
+        return ""
+    rows = [["mean per sample", f"{t['mean_us']:.1f} µs"],
+            ["99th percentile", f"{t['p99_us']:.1f} µs"],
+            ["plain peer, mean", f"{t['peer_mean_us']:.1f} µs"],
+            ["share of a 10 ms sensor period", f"{t['period_share']:.4f}"]]
+    return (f"## Online path\n\nFeatures, identification over {t['skills']} skill models and the "
+            f"running skill's monitor, replayed on {t['executions']} recorded executions, one core.\n\n"
+            + markdown_table(["", ""], rows))
+
+
+def results_markdown(summary: dict[str, Any], commit: str, command: str) -> str:
+    """The results page of one experiment's ``summary.json`` (as loaded)."""
+    if not commit or not command:
+        raise ResultsPageError("the page needs the commit and the command that measured it")
+    config = summary.get("config") or {}
+    written = str(summary.get("written", "")).partition("T")[0] or "an unknown date"
+    details = ([f"config `{config['source']}`"] if config.get("source") else []) + (
+        [f"{config['jobs']} processes"] if config.get("jobs") else [])
+    where = f" ({', '.join(details)})" if details else ""
+    elapsed = summary.get("elapsed_s")
+    results = summary.get("results") or {}
+    parts = [
+        "# Results",
+        "<!-- Generated by `smach-introspection results` from summary.json; do not edit by hand. -->",
+        f"The latest measured run of the kitting experiment: `{command}` at commit `{commit}`{where}, "
+        f"written {written}" + (f"; its phases took {elapsed:.0f} s." if elapsed is not None else ".")
+        + " How the numbers are measured: [the experiment](experiment.md).",
+        _headline(summary), _recorded(results), _detection(results.get("detection")),
+        _diagnosis(results.get("diagnosis")), _recovery(results.get("recovery")),
+        _timing(results.get("timing")),
+    ]
+    return "\n\n".join(p for p in parts if p) + "\n"
+
+
+def current_commit(directory: str | Path = ".") -> str:
+    """The short hash of HEAD in ``directory``'s git checkout ("" outside one)."""
+    try:
+        done = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=directory,
+                              capture_output=True, text=True, timeout=10, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return done.stdout.strip() if done.returncode == 0 else ""
+
+
+def write_results_page(summary_path: str | Path, out: str | Path, commit: str,
+                       command: str) -> Path:
+    """Read ``summary_path`` and write its page to ``out`` atomically."""
+    path = Path(summary_path)
+    try:
+        summary = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ResultsPageError(f"{path} does not exist") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise ResultsPageError(f"{path}: not readable JSON ({error})") from None
+    if not isinstance(summary, dict):
+        raise ResultsPageError(f"{path}: expected a JSON object")
+    try:
+        text = results_markdown(summary, commit, command)
+    except (KeyError, TypeError) as error:
+        raise ResultsPageError(f"{path}: not a summary.json of experiment kitting ({error!r})") from None
+    return atomic_write(out, text)
