@@ -208,7 +208,7 @@ def _evaluate_recovery(args) -> int:
 
 EVALUATE_HELP = """\
 Measure skill identification or anomaly detection on a dataset in the layout of
-shared/datasets/FORMAT.md (the book's feature vector when the columns are raw channels,
+docs/dataset-format.md (the book's feature vector when the columns are raw channels,
 the columns themselves otherwise).
 
 Folds: when the trial names say which recorded run they come from (record names them
@@ -426,7 +426,8 @@ def _evaluate(args):
 
 @subcommand("train", "fit the introspection models (features, skill models, detectors, diagnoser)",
             arg("--dataset", action="append", required=True, metavar="DIR",
-                help="dataset folder (FORMAT.md); repeat to pool folders of the same robot"),
+                help="dataset folder (docs/dataset-format.md); repeat to pool folders of the "
+                     "same robot"),
             arg("--out", required=True, metavar="MODELS_DIR",
                 help="bundle directory to write (replaced if it holds a bundle)"),
             arg("--model", default="shdp-var",

@@ -1,5 +1,5 @@
 """Read and write per-skill multimodal time series in the dataset layout of
-``shared/datasets/FORMAT.md``::
+``docs/dataset-format.md``::
 
     <dataset>/dataset.json                        name, robot, rate_hz, features, source
     <dataset>/skills/<skill>/nominal/<trial>.csv  time + feature columns
@@ -29,7 +29,7 @@ LOG = logging.getLogger(__name__)
 
 Kind = Literal["nominal", "anomalous"]
 KINDS: tuple[Kind, ...] = ("nominal", "anomalous")
-#: A flag raised on a nominal execution; FORMAT.md says to score it as nominal.
+#: A flag raised on a nominal execution; docs/dataset-format.md says to score it as nominal.
 FALSE_POSITIVE = "false_positive"
 
 
@@ -112,7 +112,8 @@ class Dataset:
         root = Path(root)
         meta = root / "dataset.json"
         if not meta.is_file():
-            raise DatasetError(f"{root} is not a dataset: no dataset.json (see FORMAT.md)")
+            raise DatasetError(f"{root} is not a dataset: no dataset.json "
+                               "(see docs/dataset-format.md)")
         data = _read_json(meta)
         try:
             info = DatasetInfo(

@@ -129,6 +129,8 @@ def _check_cli(rest: list[str]) -> list[str]:
         known = subcommand_flags()["version"]  # the global options only (and -h)
         return [f"flag {t}" for t in rest if t.startswith("--") and t.split("=")[0] not in known]
     name = rest[0]
+    if name.isupper():  # a placeholder, as in "smach-introspection COMMAND --help"
+        return []
     if name not in subcommand_flags():
         return [f"subcommand {PROG} {name}"]
     known = subcommand_flags()[name]
@@ -165,7 +167,7 @@ def table_problems(text: str) -> list[str]:
 
 
 def _slug(heading: str) -> str:
-    text = re.sub(r"[`*_]", "", heading.strip().lstrip("#").strip()).lower()
+    text = heading.strip().lstrip("#").strip().lower()
     return re.sub(r"\s", "-", re.sub(r"[^\w\- ]", "", text))
 
 

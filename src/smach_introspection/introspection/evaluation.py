@@ -1,5 +1,5 @@
-"""Offline evaluation of identification and detection on a dataset in the FORMAT.md
-layout, with the protocol the ``evaluate`` command states in its help.
+"""Offline evaluation of identification and detection on a dataset in the layout of
+docs/dataset-format.md, with the protocol the ``evaluate`` command states in its help.
 
 The data arrive as ``SkillData``: per skill, the feature matrices of its nominal and
 anomalous executions (see ``load_skill_data``). Every split is over executions; models,
@@ -261,7 +261,7 @@ def _fit_scaler(factory: Callable | None, sequences: list[np.ndarray]):
 
 def load_skill_data(roots, rate_hz: float | None = None, channels: str = "all",
                     skills: list[str] | None = None) -> tuple[dict[str, SkillData], list[str]]:
-    """Every trial of the datasets ``roots`` (FORMAT.md layout; several folders of the
+    """Every trial of the datasets ``roots`` (docs/dataset-format.md; several folders of the
     same robot and columns add up) as features: the book's vector when the columns are
     the raw channels, the columns themselves otherwise; resampled to ``rate_hz`` if
     given; restricted to the channel set ``channels``. ``false_positive`` labels count

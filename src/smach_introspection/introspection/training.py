@@ -1,6 +1,6 @@
 """``smach-introspection train``: datasets -> one introspection bundle (``model_store``).
 
-From one or more datasets in the FORMAT.md layout (same columns), resampled to one rate:
+From one or more datasets (docs/dataset-format.md, same columns), resampled to one rate:
 
 1. one FeaturePipeline (extractor for the columns, channel set, z-score scaler) fitted on
    the nominal executions of *all* skills, so that every skill model lives in one feature
@@ -18,7 +18,7 @@ From one or more datasets in the FORMAT.md layout (same columns), resampled to o
    HMMs on the simulated kitting set), or ``"hmm"`` one HMM per class (book Alg. 1);
 4. the bundle, written atomically (``model_store.save_bundle``).
 
-``false_positive`` labels count as nominal (FORMAT.md). Everything is seeded.
+``false_positive`` labels count as nominal (docs/dataset-format.md). Everything is seeded.
 """
 from __future__ import annotations
 

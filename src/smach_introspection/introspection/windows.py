@@ -132,8 +132,8 @@ def windows_from_dataset(dataset: Dataset | str | Path, skills: Iterable[str] | 
     either half). ``length="auto"`` resamples every window to the number of samples the
     interval spans at the data set's rate, ``round((before + after) * rate_hz) + 1``;
     an integer gives that length; None keeps the raw samples. ``false_positive`` flags
-    (raised on a nominal execution) are dropped by default (FORMAT.md scores them as
-    nominal); ``"class"`` keeps them as their own class ``"false_positive"``.
+    (raised on a nominal execution) are dropped by default (docs/dataset-format.md scores
+    them as nominal); ``"class"`` keeps them as their own class ``"false_positive"``.
     """
     if false_positive not in ("ignore", "class"):
         raise ValueError(f"false_positive must be 'ignore' or 'class', got {false_positive!r}")

@@ -1,4 +1,4 @@
-"""Record kitting runs in simulation as a dataset (``shared/datasets/FORMAT.md`` layout).
+"""Record kitting runs in simulation as a dataset (``docs/dataset-format.md`` layout).
 
 Each run is one seed: a new cell (objects, noise), the skills learned from their scripted
 demonstrations, then the task with all sensors on and, if asked, anomalies injected.

@@ -151,7 +151,7 @@ class InjectedAnomaly:
     params: dict[str, Any] = field(default_factory=dict)
 
     def as_label(self) -> dict[str, Any]:
-        """The entry of a dataset trial's JSON (``FORMAT.md``): label and time."""
+        """The entry of a dataset trial's JSON (``docs/dataset-format.md``): label and time."""
         return {"label": self.label, "time": float(self.time)}
 
 
