@@ -208,7 +208,7 @@ def _evaluate_recovery(args) -> int:
 
 EVALUATE_HELP = """\
 Measure skill identification or anomaly detection on a dataset in the layout of
-shared/datasets/FORMAT.md (the book's feature vector when the columns are raw channels,
+docs/dataset-format.md (the book's feature vector when the columns are raw channels,
 the columns themselves otherwise).
 
 Folds: when the trial names say which recorded run they come from (record names them
@@ -426,7 +426,8 @@ def _evaluate(args):
 
 @subcommand("train", "fit the introspection models (features, skill models, detectors, diagnoser)",
             arg("--dataset", action="append", required=True, metavar="DIR",
-                help="dataset folder (FORMAT.md); repeat to pool folders of the same robot"),
+                help="dataset folder (docs/dataset-format.md); repeat to pool folders of the "
+                     "same robot"),
             arg("--out", required=True, metavar="MODELS_DIR",
                 help="bundle directory to write (replaced if it holds a bundle)"),
             arg("--model", default="shdp-var",
@@ -883,6 +884,29 @@ def _demo(args):
     save_live_summary(summary, folder)
     print(format_live(summary))
     print("live runs: %s; demo %.0f s" % (folder, time.monotonic() - started))
+    return 0
+
+
+@subcommand("results", "write the results page (Markdown) of an experiment's summary.json",
+            arg("--summary", required=True, metavar="JSON",
+                help="an experiment's summary.json, e.g. runs/kitting/summary.json"),
+            arg("--out", required=True, metavar="MD", help="the page to write, e.g. docs/results.md"),
+            arg("--commit", metavar="HASH",
+                help="the commit that measured it (default: this checkout's HEAD)"),
+            arg("--command", default="make experiment",
+                help="the command that measured it (default: %(default)s)"))
+def _results(args):
+    from smach_introspection.pipeline.results_page import (
+        ResultsPageError, current_commit, write_results_page)
+
+    commit = args.commit or current_commit()
+    try:
+        if not commit:
+            raise ResultsPageError("no --commit given and no git checkout here to take HEAD from")
+        print("wrote %s" % write_results_page(args.summary, args.out, commit, args.command))
+    except ResultsPageError as error:
+        print("%s results: %s" % (PROG, error), file=sys.stderr)
+        return 2
     return 0
 
 
