@@ -29,10 +29,10 @@ from smach_introspection.buffer.encoding import (
     format_id,
     id_ms,
     make_id,
-    pack_xadd,
     parse_id,
     time_ms,
 )
+from smach_introspection.buffer.wire import pack_xadd
 
 
 def bits(array: np.ndarray) -> np.ndarray:

@@ -187,23 +187,3 @@ class SampleCodec:
             raise SampleFormatError(f"stream {stream!r}: a sample has {len(payload)} bytes, "
                                     f"expected {self.nbytes} (width {self.width})")
         return float(np.frombuffer(payload, dtype=_F64, count=1)[0])
-
-
-# ------------------------------------------------------------------ wire protocol
-
-def _bulk(item: bytes) -> bytes:
-    return b"$%d\r\n%s\r\n" % (len(item), item)
-
-
-def pack_xadd(key: bytes, entry_id: int, payload: bytes, minid: int | None = None) -> bytes:
-    """``XADD key [MINID ~ minid] id v payload`` in RESP, for pipelining: about twice as
-    fast as redis-py's generic packer, and the flusher's hot path."""
-    ident = format_id(entry_id)
-    if minid is None:
-        head = b"*5\r\n$4\r\nXADD\r\n"
-        trim = b""
-    else:
-        head = b"*8\r\n$4\r\nXADD\r\n"
-        trim = b"$5\r\nMINID\r\n$1\r\n~\r\n" + _bulk(b"%d" % (minid >> _SEQ_BITS))
-    return b"".join((head, _bulk(key), trim, _bulk(ident), b"$1\r\nv\r\n",
-                     b"$%d\r\n" % len(payload), payload, b"\r\n"))
