@@ -67,7 +67,8 @@ def test_gradient_threshold_is_the_books_outlier_rule():
     detector = GradientThreshold(rule="book", settle=0).fit(traces)
     expected = values.min() - (values.max() - values.min()) / 2
     assert detector.threshold_ == pytest.approx(expected)
-    assert detector.update(0, expected - 1e-9, 0)[0] and not detector.update(0, expected + 1e-9, 0)[0]
+    run = detector.start()
+    assert run.update(0, expected - 1e-9, 0)[0] and not run.update(0, expected + 1e-9, 0)[0]
 
 
 def test_hidden_state_thresholds_are_per_state_with_a_default_for_unseen_states():
@@ -98,7 +99,8 @@ def test_patience_needs_consecutive_samples_beyond_the_threshold():
     detector = GradientThreshold(patience=3).fit(_traces())
     low = detector.threshold_ - 1
     high = detector.threshold_ + 1
-    verdicts = [detector.update(0, v, 0)[0] for v in (low, low, high, low, low, low)]
+    run = detector.start()
+    verdicts = [run.update(0, v, 0)[0] for v in (low, low, high, low, low, low)]
     assert verdicts == [False, False, False, False, False, True]
     with pytest.raises(ValueError, match="patience"):
         GradientThreshold(patience=0)
@@ -106,7 +108,7 @@ def test_patience_needs_consecutive_samples_beyond_the_threshold():
 
 def test_not_ready_samples_are_never_flagged():
     detector = GradientThreshold().fit(_traces())
-    assert detector.update(np.nan, -1e9, -1, ready=False)[0] is False
+    assert detector.start().update(np.nan, -1e9, -1, ready=False)[0] is False
 
 
 @pytest.mark.parametrize("name", sorted(DETECTORS))
@@ -326,7 +328,7 @@ def test_non_finite_extremes_and_constant_increments_give_finite_thresholds():
     for name in ("gradient", "hidden_state"):
         detector = make_detector(name, settle=0).fit(flat)
         assert not detector.flags(flat[0]).any()
-        assert detector.update(0.0, 0.9, 0)[0]
+        assert detector.start().update(0.0, 0.9, 0)[0]
 
 
 @pytest.mark.parametrize("name", PER_SAMPLE)
@@ -430,3 +432,25 @@ def test_the_first_ready_sample_of_an_execution_is_neither_flagged_nor_calibrate
         assert sum(every.flags(t)[40:44].any() for t in fresh) < 18
     with pytest.raises(ValueError, match="settle must be an integer >= 0"):
         make_detector(name, settle=-1)
+
+
+@pytest.mark.parametrize("name", sorted(DETECTORS))
+def test_runs_of_one_fitted_detector_are_independent_and_leave_it_unchanged(name):
+    traces = _traces()
+    detector = make_detector(name).fit(traces)
+    saved = detector.to_dict()
+    trace = traces[0]
+    first, second = detector.start(), detector.start()
+    for t in range(len(trace.loglik)):
+        ready = bool(trace.state[t] >= 0)
+        step = (trace.loglik[t], trace.increment[t], int(trace.state[t]), ready)
+        a = first.update(*step)
+        if t % 2 == 0:       # the second run lags: interleaved steps must not mix state
+            continue
+        second.update(*step)
+    assert detector.to_dict() == saved
+    fresh = detector.start()
+    replay = [fresh.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
+                           bool(trace.state[t] >= 0)) for t in range(len(trace.loglik))]
+    assert np.allclose([r[1] for r in replay][-1:], [a[1]], equal_nan=True)
+    assert fresh.finish() == first.finish()

@@ -30,13 +30,13 @@ def test_end_state_flags_only_the_last_sample_of_an_execution_ending_elsewhere()
                                   [False, False, True, False])
     assert not detector.flags(_trace([-1, -1])).any()              # never ready
     # online: no sample flags, finish() judges the end
-    detector.reset()
-    steps = [detector.update(0.0, -1.0, s) for s in (1, 1, 0)]
+    run = detector.start()
+    steps = [run.update(0.0, -1.0, s) for s in (1, 1, 0)]
     assert not any(flag for flag, _, _ in steps)
     assert steps[-1][1:] == (0.0, 0.01)
-    assert detector.finish() == (True, 0.0, 0.01)
-    detector.reset()
-    assert detector.finish()[0] is False
+    assert run.finish() == (True, 0.0, 0.01)
+    run.reset()
+    assert run.finish()[0] is False
     stricter = EndStateThreshold(false_alarm=0.05).fit(nominal)
     assert stricter.flags(_trace([-1, 0, 1, 2]))[-1]                # 3 % < 5 %
 

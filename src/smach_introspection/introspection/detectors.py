@@ -57,6 +57,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from .detector_runs import DerivativeRun, DetectorRun, EndStateRun
+
 LOG = logging.getLogger(__name__)
 DETECTORS: dict[str, type["Detector"]] = {}
 RULES = ("book", "extreme")
@@ -183,12 +185,14 @@ def _robust_location_scale(values: np.ndarray) -> tuple[float, float]:
 
 
 class Detector(ABC):
-    """Fitted on nominal traces; ``reset()`` per execution; ``update`` per sample.
+    """Fitted on nominal traces, then unchanged: ``start()`` gives each execution its
+    own ``DetectorRun`` (``update`` per sample, ``finish`` at the end).
 
     ``rule`` chooses how thresholds are set ("book" or "extreme", see the module);
     ``false_alarm`` is the extreme rule's target probability that a nominal execution is
     flagged."""
     name = ""
+    run_class: type[DetectorRun] = DetectorRun
 
     def __init__(self, patience: int = 1, rule: str = "extreme", false_alarm: float = 0.01,
                  settle: int = 1):
@@ -210,9 +214,6 @@ class Detector(ABC):
         self.settle = int(settle)
         self.gumbel_: Gumbel | None = None
         self.fallback_ = False
-        self._beyond = 0
-        self._index = 0
-        self._settled = 0
 
     @abstractmethod
     def fit(self, traces: list[Trace]) -> "Detector":
@@ -223,48 +224,27 @@ class Detector(ABC):
                              state: int) -> tuple[float, float]:
         """The monitored value and its threshold at sample ``index`` of the execution."""
 
-    def reset(self) -> None:
-        self._beyond = 0
-        self._index = 0
-        self._settled = 0
+    def start(self) -> DetectorRun:
+        """Fresh per-execution state for one execution (the detector itself is shared)."""
+        return self.run_class(self)
 
     def judged(self, trace: Trace) -> np.ndarray:
         """The indices of the samples of ``trace`` this detector judges: the ready ones
         after the first ``settle``."""
         return np.flatnonzero(trace.state >= 0)[self.settle:]
 
-    def update(self, loglik: float, increment: float, state: int,
-               ready: bool = True) -> tuple[bool, float, float]:
-        """(flag, signal, threshold) for the next sample of the execution."""
-        index = self._index
-        self._index += 1
-        if not ready:
-            return False, float("nan"), float("nan")
-        value, threshold = self.signal_and_threshold(index, loglik, increment, state)
-        if self._settled < self.settle:
-            self._settled += 1
-            return False, value, threshold
-        self._beyond = self._beyond + 1 if value < threshold else 0
-        return self._beyond >= self.patience, value, threshold
-
-    def finish(self) -> tuple[bool, float, float]:
-        """(flag, signal, threshold) when the execution has ended; only detectors that
-        judge the whole execution (``end_state``) can flag here."""
-        return False, float("nan"), float("nan")
-
     def flags(self, trace: Trace) -> np.ndarray:
         """Offline: the flag of every sample of one execution's trace (a flag of
         ``finish()`` goes on the last ready sample)."""
-        self.reset()
+        run = self.start()
         out = np.zeros(len(trace.loglik), dtype=bool)
         for t in range(len(out)):
             ready = trace.state[t] >= 0
-            out[t] = self.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
-                                 ready)[0]
+            out[t] = run.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
+                                ready)[0]
         ready = np.flatnonzero(trace.state >= 0)
-        if ready.size and self.finish()[0]:
+        if ready.size and run.finish()[0]:
             out[ready[-1]] = True
-        self.reset()
         return out
 
     def _fit_extremes(self, extremes: list[float], tail: str) -> Gumbel | None:
@@ -521,7 +501,7 @@ class LogLikelihoodDerivative(LogLikelihoodThreshold):
     rule, or with the extreme rule the Gumbel quantile of the per-execution min (F1
     then uses the calibrated c, and ``gumbel_`` is the derivative's fit)."""
     name = "loglik_derivative"
-    _previous: float | None = None
+    run_class = DerivativeRun
 
     def fit(self, traces: list[Trace]) -> "LogLikelihoodDerivative":
         super().fit(traces)
@@ -532,7 +512,6 @@ class LogLikelihoodDerivative(LogLikelihoodThreshold):
             margin = trace.loglik[ready] - np.array([self.threshold_at(i) for i in ready])
             # the first difference comes at the second ready sample
             derivatives.append(np.diff(margin)[max(self.settle - 1, 0):])
-        self._previous = None
         self.gumbel_ = None
         if self.rule == "extreme":
             extremes = [_run_extreme(d, self.patience, "min") for d in derivatives]
@@ -543,16 +522,9 @@ class LogLikelihoodDerivative(LogLikelihoodThreshold):
         self.derivative_threshold_ = _outlier_rule(values) if values.size else -np.inf
         return self
 
-    def reset(self) -> None:
-        super().reset()
-        self._previous = None
-
     def signal_and_threshold(self, index, loglik, increment, state):
-        margin = loglik - self.threshold_at(index)
-        previous, self._previous = self._previous, margin
-        if previous is None:
-            return np.inf, self.derivative_threshold_
-        return margin - previous, self.derivative_threshold_
+        raise TypeError("the margin derivative needs the previous sample's margin: "
+                        "follow an execution with start() (DerivativeRun)")
 
     def _state(self) -> dict:
         c_gumbel = getattr(self, "c_gumbel_", None)
@@ -564,7 +536,6 @@ class LogLikelihoodDerivative(LogLikelihoodThreshold):
         out = super()._restore(data)
         out.c_gumbel_ = Gumbel.from_dict(data.get("c_gumbel"))
         out.derivative_threshold_ = float(data["derivative_threshold"])
-        out._previous = None
         return out
 
 
@@ -576,37 +547,20 @@ class EndStateThreshold(Detector):
     signal is the share of the current state (what the end would score now). The
     threshold rule does not apply: the share itself is the calibrated probability."""
     name = "end_state"
+    run_class = EndStateRun
 
     def fit(self, traces: list[Trace]) -> "EndStateThreshold":
         traces = _ready(self, traces)
         ends = [int(t.state[t.state >= 0][-1]) for t in traces if np.any(t.state >= 0)]
         counts = np.bincount(ends, minlength=max(max(ends) + 1, 1))
         self.shares_ = counts / counts.sum()
-        self._last = -1
         return self
 
     def share(self, state: int) -> float:
         return float(self.shares_[state]) if 0 <= state < len(self.shares_) else 0.0
 
-    def reset(self) -> None:
-        super().reset()
-        self._last = -1
-
-    def update(self, loglik, increment, state, ready=True):
-        self._index += 1
-        if not ready:
-            return False, float("nan"), float("nan")
-        self._last = int(state)
-        return False, self.share(self._last), self.false_alarm
-
     def signal_and_threshold(self, index, loglik, increment, state):
         return self.share(int(state)), self.false_alarm
-
-    def finish(self) -> tuple[bool, float, float]:
-        if self._last < 0:
-            return False, float("nan"), float("nan")
-        share = self.share(self._last)
-        return share < self.false_alarm, share, self.false_alarm
 
     def _state(self) -> dict:
         return {"shares": self.shares_.tolist()}
@@ -616,7 +570,6 @@ class EndStateThreshold(Detector):
         out = cls(**cls._params(data))
         out._restore_fit(data)
         out.shares_ = np.asarray(data["shares"], dtype=float)
-        out._last = -1
         return out
 
 

@@ -195,11 +195,10 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
                                                          reference.std_[-1])])[:len(index)]
         thresholds = {}
         for m, detector in intro.detectors_.items():
-            detector.reset()
+            run = detector.start()
             thresholds[m] = np.array([
-                detector.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
-                                trace.state[t] >= 0)[2] for t in index])
-            detector.reset()
+                run.update(trace.loglik[t], trace.increment[t], int(trace.state[t]),
+                           trace.state[t] >= 0)[2] for t in index])
         traces.append(HeldOutTrace(skill, execution, trace.loglik, (mean - trace.loglik) / sigma,
                                    flags, thresholds))
         for m in methods:

@@ -257,7 +257,7 @@ class SkillMonitor:
     def __init__(self, model: HMMBase, detectors: dict[str, Detector],
                  level: tuple[np.ndarray, "SkillMonitor"] | None = None):
         self._filter = model.online_filter()
-        self._detectors = {n: Detector.from_dict(d.to_dict()) for n, d in detectors.items()}
+        self._detectors = {n: d.start() for n, d in detectors.items()}
         self._level = level
 
     def reset(self) -> None:
