@@ -1,6 +1,6 @@
 """Augmentation of sparse anomaly classes by DTW barycentres (book 5.4, Fig. 5.3;
 ``introspection/augmentation.py``) and the rule that synthetic windows are never tested
-(``classifiers.evaluate_diagnosis``)."""
+(``cross_validation.cross_validate_diagnosis``)."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,7 +8,8 @@ import pytest
 from dtaidistance import dtw_ndim
 
 from smach_introspection.introspection.augmentation import augment_sparse_classes
-from smach_introspection.introspection.classifiers import FeatureDiagnoser, evaluate_diagnosis
+from smach_introspection.introspection.classifiers import FeatureDiagnoser
+from smach_introspection.introspection.cross_validation import cross_validate_diagnosis
 
 
 def shapes(counts: dict[int, int], seed: int = 0, length: int = 40, noise: float = 0.3):
@@ -93,7 +94,8 @@ def test_augmentation_rejects_bad_arguments():
 
 def test_evaluation_augments_inside_training_folds_and_never_tests_synthetic_windows():
     X, y = shapes({0: 12, 1: 4, 2: 4}, seed=3)
-    report = evaluate_diagnosis(X, y, "logistic_regression", folds=4, seed=0, augment_min_count=8)
+    report = cross_validate_diagnosis(X, y, "logistic_regression", folds=4, seed=0,
+                                      augment_min_count=8)
     assert all(n > 0 for n in report.synthetic_per_fold)  # sparse classes augmented per fold
     tested = np.concatenate(report.folds)
     assert sorted(tested) == list(range(len(X)))  # every real window tested exactly once
@@ -103,7 +105,7 @@ def test_evaluation_augments_inside_training_folds_and_never_tests_synthetic_win
     # windows augmented beforehand: they are dropped, never tested nor trained on
     aug = augment_sparse_classes(X, y, 8, random_state=0)
     with pytest.warns(UserWarning, match="dropping 8 synthetic windows"):
-        pre = evaluate_diagnosis(aug.X, aug.y, "logistic_regression", folds=4, seed=0,
+        pre = cross_validate_diagnosis(aug.X, aug.y, "logistic_regression", folds=4, seed=0,
                                  synthetic=aug.synthetic)
     tested = np.concatenate(pre.folds)
     assert not aug.synthetic[tested].any() and len(tested) == len(X)
@@ -113,11 +115,11 @@ def test_evaluation_augments_inside_training_folds_and_never_tests_synthetic_win
 def test_evaluation_with_an_estimator_groups_and_class_order():
     X, y = shapes({0: 6, 1: 6}, seed=4)
     groups = np.repeat(np.arange(6), 2)  # two windows per trial: kept in one fold
-    report = evaluate_diagnosis(X, y, FeatureDiagnoser("gaussian_nb"), folds=3, seed=1,
+    report = cross_validate_diagnosis(X, y, FeatureDiagnoser("gaussian_nb"), folds=3, seed=1,
                                 groups=groups)
     for fold in report.folds:
         assert not set(groups[fold]) & set(groups[np.setdiff1d(np.arange(12), fold)])
     assert report.proba.shape == (12, 2)
     np.testing.assert_allclose(report.proba.sum(axis=1), 1.0)
     with pytest.raises(ValueError, match="two classes"):
-        evaluate_diagnosis(X[:6], y[:6], "ridge")
+        cross_validate_diagnosis(X[:6], y[:6], "ridge")

@@ -17,10 +17,10 @@ from smach_introspection.introspection.classifiers import (
     KNNDTW,
     FeatureDiagnoser,
     HMMDiagnoser,
-    evaluate_diagnosis,
     make_classifier,
     make_diagnoser,
 )
+from smach_introspection.introspection.cross_validation import cross_validate_diagnosis
 from smach_introspection.introspection.windows import windows_from_dataset
 from smach_introspection.models import StickyHDPHMM
 
@@ -218,7 +218,7 @@ def test_real_baxter_windows_run_through_every_family():
     ws = windows_from_dataset(SHARED, window=2.0)
     for name, kwargs in (("hmm", {"n_iter": 10, "n_states": 5}), ("random_forest", {}),
                          ("knn_dtw", {})):
-        report = evaluate_diagnosis(ws.X, ws.y, name, folds=3, seed=0, method_params=kwargs)
+        report = cross_validate_diagnosis(ws.X, ws.y, name, folds=3, seed=0, method_params=kwargs)
         assert list(report.classes) == ["human_collision", "tool_collision"]
         assert report.confusion.sum() == 6 and 0.0 <= report.accuracy <= 1.0
         assert 0.0 <= report.macro_f1 <= 1.0 and np.isfinite(report.log_loss)
@@ -275,10 +275,10 @@ def test_a_learning_curve_point_trains_each_fold_on_its_share_of_every_class():
     y = y.copy()
     y[:17] = "class1"            # 3 class0, 37 class1, 20 class2
     _CountingForest.fitted = []
-    whole = evaluate_diagnosis(X, y, _CountingForest("random_forest"), folds=3, seed=0)
+    whole = cross_validate_diagnosis(X, y, _CountingForest("random_forest"), folds=3, seed=0)
     full_sizes = [len(labels) for labels in _CountingForest.fitted]
     _CountingForest.fitted = []
-    part = evaluate_diagnosis(X, y, _CountingForest("random_forest"), folds=3, seed=0,
+    part = cross_validate_diagnosis(X, y, _CountingForest("random_forest"), folds=3, seed=0,
                               train_fraction=0.25)
     assert len(_CountingForest.fitted) == 3
     assert part.trained_per_fold == [len(labels) for labels in _CountingForest.fitted]
@@ -289,4 +289,4 @@ def test_a_learning_curve_point_trains_each_fold_on_its_share_of_every_class():
     assert part.confusion.sum() == whole.confusion.sum() == len(y)  # every window tested
     for bad in (0.0, 1.5):
         with pytest.raises(ValueError, match="train_fraction"):
-            evaluate_diagnosis(X, y, "random_forest", folds=3, train_fraction=bad)
+            cross_validate_diagnosis(X, y, "random_forest", folds=3, train_fraction=bad)

@@ -25,7 +25,7 @@ average: its synthetic windows are jittered copies of it.
 **Synthetic windows are for training only.** They are built from the windows they
 resemble, so testing on one (or on a real window whose class was augmented from it
 before the split) measures memory, not diagnosis. ``augment_sparse_classes`` marks them
-(``synthetic``); ``classifiers.evaluate_diagnosis`` augments inside each training fold
+(``synthetic``); ``cross_validation.cross_validate_diagnosis`` augments inside each training fold
 only and never puts a synthetic window in a test fold.
 """
 from __future__ import annotations

@@ -337,8 +337,8 @@ def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: 
     """Stratified k-fold over the anomaly windows (augmentation inside training folds).
     ``channel_names`` (the features' names) go to a window-feature diagnoser, which
     needs them for its contact features; ``train_fraction`` as in
-    :func:`classifiers.evaluate_diagnosis`."""
-    from .classifiers import evaluate_diagnosis
+    :func:`cross_validation.cross_validate_diagnosis`."""
+    from .cross_validation import cross_validate_diagnosis
 
     if channel_names is not None and method not in ("hmm", "knn_dtw"):
         method_params = {"channel_names": list(channel_names), **dict(method_params or {})}
@@ -346,8 +346,9 @@ def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: 
     if len(set(y)) < 2:
         raise ValueError(f"diagnosis needs windows of at least 2 anomaly classes, found "
                          f"{sorted(set(y))} ({len(skipped)} skipped)")
-    report = evaluate_diagnosis(X, y, method, folds, seed, augment_min_count=augment_min_count,
-                                method_params=method_params, train_fraction=train_fraction)
+    report = cross_validate_diagnosis(X, y, method, folds, seed,
+                                      augment_min_count=augment_min_count,
+                                      method_params=method_params, train_fraction=train_fraction)
     return {"method": method, "windows": len(X), "skipped": [list(s) for s in skipped],
             "accuracy": report.accuracy, "macro_f1": report.macro_f1,
             "log_loss": report.log_loss, "classes": report.classes.tolist(),
