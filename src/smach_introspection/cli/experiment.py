@@ -1,0 +1,185 @@
+"""Subcommands that run the kitting experiment: ``experiment`` (the offline pipeline,
+end to end) and ``demo`` (the live demonstration)."""
+import sys
+
+from .commands import LOG, PROG, arg, subcommand
+
+
+EXPERIMENT_HELP = """\
+Run the whole offline pipeline of the kitting task from nothing, seeded, into --out:
+scripted kinesthetic demonstrations -> DMPs (skills), nominal and anomalous executions
+(nominal, anomalous), the introspection models (models: the bundle the live system
+loads, --out/models/bundle), identification, detection and diagnosis measured over
+folds of recorded runs, the online path's cost (timing), task runs with recovery and
+learning (recovery: accidental anomalies; a persistent one taught once), and the report
+(--out/report.html, --out/summary.json).
+
+Resumable: a finished phase is kept (--out/phases/<phase>.json) and not redone, unless
+its section of the config, or a phase it reads, changed; an interrupted phase runs again
+from the start. --until stops after a phase; --redo runs phases again.
+"""
+
+
+@subcommand("experiment", "run the kitting experiment end to end: data, models, "
+                          "evaluations, recovery runs, report (resumable)",
+            arg("task", choices=["kitting"], help="the experiment to run"),
+            arg("--out", required=True, metavar="DIR", help="experiment folder (created or resumed)"),
+            arg("--config", metavar="YAML",
+                help="experiment config (default: config/kitting.yaml)"),
+            arg("--until", metavar="PHASE",
+                help="stop after this phase (e.g. models: just what the live demo needs)"),
+            arg("--redo", action="append", default=[], metavar="PHASE",
+                help="run this phase again even if it finished (repeatable)"),
+            arg("--jobs", type=int, help="processes (default: the config's jobs)"),
+            description=EXPERIMENT_HELP)
+def _experiment(args):
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from smach_introspection.pipeline.experiment_config import (
+        ExperimentConfigError,
+        load_experiment_config,
+    )
+    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
+    from smach_introspection.pipeline.phases import PhaseError
+
+    prog = "%s experiment" % PROG
+    try:
+        config = load_experiment_config(args.config)
+        if args.jobs is not None:
+            config = dataclasses.replace(config, jobs=args.jobs)
+        out = Path(args.out)
+        if out.exists() and not out.is_dir():
+            raise ExperimentConfigError("--out %s exists and is not a folder" % out)
+    except ExperimentConfigError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 2
+    started = time.monotonic()
+
+    def say(phase, text):
+        print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
+
+    try:
+        run_kitting_experiment(config, out, args.until, tuple(args.redo), say)
+    except ValueError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 2
+    except PhaseError as error:
+        LOG.debug("phase failed", exc_info=True)
+        print("%s: %s (the finished phases are kept; run again to resume)" % (prog, error),
+              file=sys.stderr)
+        return 1
+    summary_path = out / "summary.json"
+    if summary_path.is_file() and (args.until in (None, "report")):
+        import json
+        _print_headline(json.loads(summary_path.read_text()))
+        print("report: %s" % (out / "report.html"))
+    return 0
+
+
+DEMO_HELP = """\
+The project in one command (make demo): the kitting experiment into --out when it has no
+models yet (config/kitting_demo.yaml, or config/kitting_quick.yaml with --quick;
+resumable, so a second demo starts the live part at once), then the live system
+(roslaunch smach_introspection kitting_demo.launch: the simulated cell with anomalies on
+a schedule and a simulated human, the introspection nodes, redis, the task runner with
+recovery, the web viewer) for --runs task runs, then a table of what happened.
+
+Each live launch keeps its outcomes, what recovery learned and roslaunch's log in a new
+--out/live/NNN. Extra roslaunch arguments go after the options, e.g.
+  smach-introspection demo --out runs/demo gui:=true rate_factor:=1 anomaly_rate:=0.3
+(see launch/kitting_demo.launch for them all). Needs ROS: source tools/env.sh.
+"""
+
+
+@subcommand("demo", "the kitting experiment if its models are missing, then the live "
+                    "system under roslaunch for a few task runs, then a summary",
+            arg("--out", metavar="DIR",
+                help="experiment folder (default: runs/demo, with --quick runs/demo-quick)"),
+            arg("--quick", action="store_true",
+                help="the small experiment (config/kitting_quick.yaml) and one live run"),
+            arg("--config", metavar="YAML", help="experiment config (default: config/kitting_demo.yaml)"),
+            arg("--runs", type=int, help="live task runs (default: 2; 1 with --quick)"),
+            arg("--seed", type=int, default=100, help="run i is a fresh cell of seed+i (default: %(default)s)"),
+            arg("--timeout", type=float, default=900.0,
+                help="wall s the live part may take (default: %(default)s)"),
+            arg("--until", metavar="PHASE",
+                help="stop the experiment after this phase (models: all the live part needs; "
+                     "no evaluations and no report then)"),
+            arg("--no-live", action="store_true", help="stop after the experiment"),
+            arg("launch_args", nargs="*", metavar="NAME:=VALUE", help="more kitting_demo.launch arguments"),
+            description=DEMO_HELP)
+def _demo(args):
+    import time
+    from pathlib import Path
+
+    from smach_introspection.pipeline.experiment_config import (
+        DEFAULT_CONFIG,
+        ExperimentConfigError,
+        load_experiment_config,
+    )
+    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
+    from smach_introspection.pipeline.live_demo import (
+        DemoError, LiveDemoConfig, format_live, next_live_folder, run_live, save_live_summary,
+        summarise_live)
+    from smach_introspection.pipeline.phases import PhaseError
+
+    prog = "%s demo" % PROG
+    out = Path(args.out or ("runs/demo-quick" if args.quick else "runs/demo"))
+    started = time.monotonic()
+    try:
+        name = "kitting_quick.yaml" if args.quick else "kitting_demo.yaml"
+        config = load_experiment_config(args.config or DEFAULT_CONFIG.with_name(name))
+        live = LiveDemoConfig(out, runs=args.runs or (1 if args.quick else 2),
+                              objects=config.record.objects, seed=args.seed, timeout=args.timeout,
+                              launch_args=tuple(args.launch_args))
+        if out.exists() and not out.is_dir():
+            raise ExperimentConfigError("--out %s exists and is not a folder" % out)
+    except (ExperimentConfigError, ValueError) as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 2
+
+    def say(phase, text):
+        print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
+
+    try:
+        run_kitting_experiment(config, out, args.until, (), say)
+    except (ValueError, PhaseError) as error:
+        print("%s: %s (the finished phases are kept; run again to resume)" % (prog, error), file=sys.stderr)
+        return 1
+    if (out / "summary.json").is_file():
+        import json
+        _print_headline(json.loads((out / "summary.json").read_text()))
+        print("report: %s" % (out / "report.html"))
+    if args.no_live:
+        return 0
+    folder = next_live_folder(out)
+    try:
+        results = run_live(live, folder, lambda text: say("live", text))
+    except DemoError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return 1
+    summary = summarise_live(results)
+    save_live_summary(summary, folder)
+    print(format_live(summary))
+    print("live runs: %s; demo %.0f s" % (folder, time.monotonic() - started))
+    return 0
+
+
+def _print_headline(summary):
+    from smach_introspection.pipeline.report import BOOK, TARGETS
+
+    print("%-34s %8s %8s %8s" % ("", "ours", "book", "target"))
+    for key in ("identification_accuracy", "detection_f1", "diagnosis_accuracy",
+                "accidental_recovery_rate", "persistent_recovery_rate"):
+        ours = summary.get(key)
+        book = BOOK.get(key, (None,))[0]
+        target = TARGETS.get(key)
+        print("%-34s %8s %8s %8s" % (key, "-" if ours is None else "%.3f" % ours,
+                                     "-" if book is None else "%.3f" % book,
+                                     "-" if target is None else "%.2f" % target))
+    if summary.get("online_us_per_sample") is not None:
+        print("%-34s %8.1f us per sample (plain peer %.1fx slower)" % (
+            "online path", summary["online_us_per_sample"], summary["online_peer_ratio"]))
+    print("%-34s %8.0f s" % ("elapsed (all phases)", summary["elapsed_s"]))
