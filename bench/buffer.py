@@ -53,7 +53,7 @@ from smach_introspection.features.raw import RAW_CHANNELS  # noqa: E402
 
 RATE = 100.0
 PERIOD = 1.0 / RATE
-REQUIRED_STREAMS = 10  # issue #5: the buffer must sustain >= 10 streams at 100 Hz
+REQUIRED_STREAMS = 10  # the buffer must sustain >= 10 streams at 100 Hz (one robot's skills)
 CLOCK = time.perf_counter
 
 

@@ -1,4 +1,4 @@
-"""What the skill models learn from data with a known answer (issue #4's done-when).
+"""What the skill models learn from data with a known answer.
 
 How to run: ``.venv/bin/python bench/models_learning.py [--seeds S] [--jobs J]``
 (about a minute on 2 cores with the defaults).

@@ -43,10 +43,7 @@ book's rule); the extreme rule calibrates the level that n consecutive samples p
 ``settle`` (default 1): the first ready samples of an execution that a detector neither
 flags nor calibrates on. The first one scores the hand-over from the previous skill (its
 last command, the controller switching) under the initial-state distribution, not under
-a filtered state. Measured on the simulated kitting set, 6 of the 10 nominal executions
-that gradient flagged were flagged there, at 0.02 s (then, skills started from the noisy
-measured pose, a jolt in their first period; they start from the set-point now:
-``robot.interface.motion_start``).
+a filtered state, so a flag there says more about the hand-over than about the skill.
 """
 from __future__ import annotations
 
