@@ -15,9 +15,8 @@ of (L, d) arrays; ``predict``, ``predict_proba``, ``classes_``):
   raw windows (tslearn), not on features. Or ``"ensemble"`` (ours, the default of
   ``evaluate diagnosis --method features``): the soft vote of three of them (random
   forest, logistic regression and an RBF support vector machine), each weighting the
-  classes by their inverse frequency. Measured on 300 simulated kitting windows it
-  made 8 errors where the best single one made 11-13: the single ones drew the rare
-  anomalies of a skill into its most frequent one (wall_collision in pre_place).
+  classes by their inverse frequency, so that a skill's rare anomalies are not drawn
+  into its most frequent one, as a single classifier tends to do.
 
 Probabilities. Every diagnoser is calibrated on data its models did not see:
 
