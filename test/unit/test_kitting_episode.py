@@ -1,5 +1,7 @@
-"""One kitting run's anomalies (``anomalies.kitting_injector``, shared by the recovery
-experiment and the sim node) and the kitting skills read back from their folder."""
+"""One kitting run: its episode (tasks/kitting_episode.py, shared by the recovery
+experiment and the task runner node), its anomalies (``anomalies.kitting_injector``,
+shared by the recovery experiment and the sim node) and the kitting skills read back
+from their folder."""
 from __future__ import annotations
 
 import numpy as np
@@ -8,8 +10,59 @@ import pytest
 from smach_introspection.robot.sim import SimConfig, SimRobot
 from smach_introspection.robot.sim.anomalies import WALL_COLLISION, kitting_injector
 from smach_introspection.robot.sim.human import SimulatedHuman
-from smach_introspection.tasks.kitting import SKILLS, load_kitting_skills
+import smach_introspection.core as smach
+from smach_introspection.tasks.episode import PlainEpisode, TaskRun
+from smach_introspection.tasks.kitting import REENTRY_KEYS, REENTRY_TARGETS, SKILLS, load_kitting_skills
+from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode, KittingRun
 from smach_introspection.tasks.reach_back import skill_dmp
+
+
+def _machine():
+    machine = smach.StateMachine(outcomes=["succeeded", "failed"])
+    ud = machine.userdata
+    ud.placed, ud.object, ud.slot, ud.counted = 3, "an object", 2, "an object"
+    return machine
+
+
+def test_a_kitting_run_starts_with_nothing_placed_after_the_world_is_read_again():
+    machine, calls = _machine(), []
+    episode = KittingEpisode(object(), lambda: HandOvers(4, 0, 0),
+                             refresh=lambda: calls.append(machine.userdata.placed))
+    episode.begin(machine)
+    ud = machine.userdata
+    assert calls == [3]       # the world is read before the userdata starts afresh
+    assert (ud.placed, ud.object, ud.slot, ud.counted) == (0, None, 0, None)
+
+
+@pytest.mark.parametrize("outcome, placed, handed, completed", [
+    ("succeeded", 4, HandOvers(4, 0, 1), True),
+    ("succeeded", 3, HandOvers(4, 1, 0), True),     # the one taken back needs no place
+    ("succeeded", 3, HandOvers(4, 0, 0), False),    # one missing from the box
+    ("failed", 4, HandOvers(4, 0, 0), False),
+    ("error", 4, HandOvers(4, 0, 0), False),
+])
+def test_a_kitting_run_completes_with_every_object_the_human_left_in_the_box(outcome, placed, handed,
+                                                                              completed):
+    machine = _machine()
+    machine.userdata.placed = placed
+    end = KittingEpisode(object(), lambda: handed).finish(machine, outcome)
+    assert end == KittingRun(placed, handed.objects, handed.taken_back, handed.returned, completed)
+
+
+def test_a_kitting_episode_begins_at_each_object_and_reenters_through_the_kitting_hook():
+    episode = KittingEpisode(object(), lambda: HandOvers(1, 0, 0))
+    assert episode.starts == ("NEXT_OBJECT",)
+    assert episode.reentry.keys == REENTRY_KEYS and dict(episode.reentry.targets) == REENTRY_TARGETS
+    ud = smach.UserData()
+    ud.object = None
+    assert episode.reentry.hook(ud, "PICK") == "PICK"   # no object yet: nothing to redirect
+
+
+def test_a_plain_task_completes_when_it_succeeds():
+    plain = PlainEpisode()
+    assert plain.starts == () and plain.reentry.hook is None
+    assert plain.finish(_machine(), "succeeded") == TaskRun(True)
+    assert plain.finish(_machine(), "failed") == TaskRun(False)
 
 
 @pytest.fixture(scope="module")

@@ -3,6 +3,8 @@ into arrays (ros/demonstration.py), re-entry choices (ros/teacher.py), the runne
 settings, and the reach_back task. Messages are plain genpy objects: no master."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,7 @@ from smach_introspection.msg import KinestheticDemo  # generated: make msgs
 from smach_introspection.robot import Pose
 from smach_introspection.ros.demonstration import DemoAssembler, DemoError, demo_messages, detour_path
 from smach_introspection.ros.teacher import choose_reentry
+from smach_introspection.tasks.episode import Reentry
 
 START = Pose([0.4, 0.0, 0.45], [1.0, 0.0, 0.0, 0.0])
 GOAL = Pose([0.52, 0.0, 0.33], [1.0, 0.0, 0.0, 0.0])
@@ -109,6 +112,30 @@ def test_task_runner_settings_are_checked():
             TaskRunnerSettings(**{"models": "m", **kwargs} if kwargs else {})
 
 
+@dataclasses.dataclass(frozen=True)
+class CountedRun:
+    completed: bool
+    robot: str
+    runs: int
+
+
+class CountingEpisode:
+    """An episode of one's own (``tasks.episode.Episode``): its end says which robot ran
+    and how many runs there are."""
+
+    starts = ()
+    reentry = Reentry()
+
+    def __init__(self, robot, runs):
+        self.robot, self.runs = robot, runs
+
+    def begin(self, machine):
+        machine.userdata.begun = True
+
+    def finish(self, machine, outcome):
+        return CountedRun(outcome == "done" and machine.userdata.begun, self.robot, self.runs)
+
+
 def make_task(robot, settings):
     """A factory as a user's module would have it (``~task: module:make_task``)."""
     from smach_introspection.ros.live_tasks import LiveTask
@@ -117,11 +144,20 @@ def make_task(robot, settings):
     with machine:
         smach.StateMachine.add("NOTHING", smach.CBState(lambda ud: "done", outcomes=["done"]),
                                transitions={"done": "done"})
-    return LiveTask(machine, after_run=lambda outcome: {"robot": robot, "runs": settings.runs})
+    return LiveTask(machine, CountingEpisode(robot, settings.runs))
 
 
 def not_a_task(robot, settings):
     return "a task, believe me"
+
+
+def test_an_unknown_task_names_the_known_ones():
+    from smach_introspection.ros.live_tasks import LIVE_TASKS, build_live_task
+
+    with pytest.raises(ValueError, match="~task must be one of reach_back, kitting or package.module:factory, "
+                                         "got 'juggle'"):
+        build_live_task("juggle", "arm", None)
+    assert sorted(LIVE_TASKS) == ["kitting", "reach_back"]
 
 
 def test_a_task_of_ones_own_is_named_by_its_factory():
@@ -131,7 +167,9 @@ def test_a_task_of_ones_own_is_named_by_its_factory():
     name = f"{__name__}:make_task"
     settings = TaskRunnerSettings(models="m", task=name, runs=4)
     task = build_live_task(name, "arm", settings)
-    assert task.machine.execute() == "done" and task.after_run("done") == {"robot": "arm", "runs": 4}
+    task.episode.begin(task.machine)
+    assert task.machine.execute() == "done"
+    assert task.episode.finish(task.machine, "done") == CountedRun(True, "arm", 4)
     with pytest.raises(ValueError, match="no attribute"):
         build_live_task(f"{__name__}:no_such_factory", "arm", settings)
     with pytest.raises(ValueError, match="No module"):

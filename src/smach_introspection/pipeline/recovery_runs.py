@@ -5,9 +5,11 @@ learning carried from run to run (one store), as a user's robot would.
 Each run is a fresh cell (seed + i) with the simulated human as the teacher. Anomalies
 are drawn per skill execution (``anomaly_rate``) from the given labels; a
 ``wall_collision`` in the labels is persistent: the box's lid is raised as every run's
-first pre_place starts, and stays up. A run completes when the task succeeds with every object
-in the box, except those the human took away (an object the robot dropped on the
-table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
+first pre_place starts, and stays up. Each run goes through the kitting task's episode
+(tasks/kitting_episode.py, as under the task runner node): it starts with nothing
+placed, re-enters through the kitting re-entry hook, and completes when the task
+succeeds with every object the human left in the box (an object the robot dropped on
+the table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
 often the human was needed, how the runs after the last human request went, the
 recoveries attempted and succeeded per label, and the learned reverse distribution.
 The task graph is drawn into the store before the first run and after the last
@@ -25,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from smach_introspection.recovery.manager import RecoveryConfig
 from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
 from smach_introspection.storage import atomic_write
 
@@ -81,16 +82,10 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
     from smach_introspection.robot.sim.human import SimulatedHuman
     from smach_introspection.robot.sim.robot import SimRobot
     from smach_introspection.robot.sim.teacher import SimulatedTeacher
-    from smach_introspection.recovery.manager import RecoveryManager
     from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
-    from smach_introspection.tasks.kitting import (
-        REENTRY_KEYS,
-        REENTRY_TARGETS,
-        KittingConfig,
-        build_kitting_task,
-        kitting_reentry,
-        learn_kitting_skills,
-    )
+    from smach_introspection.tasks.episode import install_recovery
+    from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
+    from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode
 
     started = time.monotonic()
     results: list[RunResult] = []
@@ -108,24 +103,23 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
                                                   config.anomaly_rate, lid=PERSISTENT in config.anomalies)
             tap = SampleTap(robot)
             task = build_kitting_task(tap, human, skills, tempo)
+            episode = KittingEpisode(human, lambda: HandOvers(
+                len(human.cell.specs), len(human.taken_back), len(human.returned)), tap, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
-            manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
-                                      RecoveryConfig(episode_start=("NEXT_OBJECT",)),
-                                      store=config.store,
-                                      reentry=kitting_reentry(human, tap, tempo), reentry_keys=REENTRY_KEYS,
-                                      reentry_targets=REENTRY_TARGETS).install()
+            manager = install_recovery(task, episode, live, SimulatedTeacher(human, injector),
+                                       store=config.store)
             if i == 0:
                 graphs = {"before": _draw(manager.graph, config.store, "graph_before")}
+            episode.begin(task)
             start = robot.now()
             outcome = task.execute()
+            end = episode.finish(task, outcome)
             events = [asdict(e) for e in manager.events]
-            placed, taken = int(task.userdata.placed), len(human.taken_back)
-            result = RunResult(i, seed, outcome, placed, robot.now() - start,
+            result = RunResult(i, seed, outcome, end.placed, robot.now() - start,
                                [{"label": a.label, "time": round(a.time, 3), "skill": a.skill}
                                 for a in injector.log], events,
                                sum(e["action"] in ("asked", "demonstrated") for e in events),
-                               taken, len(human.returned),
-                               outcome == "succeeded" and placed + taken >= config.objects)
+                               end.taken_back, end.returned, end.completed)
         finally:
             robot.close()
         results.append(result)

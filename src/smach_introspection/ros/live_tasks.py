@@ -1,50 +1,57 @@
 """The tasks the task runner (ros/task_runner_node.py) can run, and the contract for
-your own: ``~task`` is ``reach_back``, ``kitting`` or ``package.module:factory``, a
-function ``factory(robot, settings) -> LiveTask``. ``robot`` is the task's arm (the
-``SampleTap`` around the ROS robot client: give it to every skill state, so the
-monitors see what the skills step); ``settings`` the runner's
+your own: ``~task`` is one of :data:`LIVE_TASKS` (``reach_back``, ``kitting``) or
+``package.module:factory``, a function ``factory(robot, settings) -> LiveTask``.
+``robot`` is the task's arm (the ``SampleTap`` around the ROS robot client: give it to
+every skill state, so the monitors see what the skills step); ``settings`` the runner's
 :class:`~smach_introspection.ros.task_runner_node.TaskRunnerSettings` (a task's own
 parameters it reads itself, e.g. ``rospy.get_param("~my_option")``).
 
-``LiveTask`` is the machine plus what recovery needs to know about it (the re-entry
-hook and its keys and targets, the states that begin an episode) and two optional hooks
-the runner calls around each run.
+``LiveTask`` is the machine plus its episode (``tasks.episode.Episode``: how a run
+starts, the re-entry hook, what "completed" means; the in-process recovery runs use
+the same one) and what the runner needs besides (the home pose it logs, a ``close``).
 """
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import smach_introspection.core as smach
-
-BUILTIN = ("reach_back", "kitting")
+from smach_introspection.tasks.episode import Episode, PlainEpisode
 
 
 @dataclass
 class LiveTask:
-    """``machine``: the task; ``reentry``, ``reentry_keys``, ``reentry_targets``: as
-    ``RecoveryManager`` takes them; ``episode_start``: as ``RecoveryConfig`` does;
-    ``before_run()``: called before each run (after the cell's reset), e.g. to start
-    the userdata afresh; ``after_run(outcome)``: fields added to the run's outcome."""
+    """``machine``: the task; ``episode``: how the runner runs it (``PlainEpisode``:
+    completed when it succeeded); ``home``: the pose it starts from, for the log;
+    ``close()``: called when the runner shuts down."""
 
     machine: smach.StateMachine
+    episode: Episode = PlainEpisode()
     home: Any = None
-    reentry: Callable[[Any, str], str] | None = None
-    reentry_keys: tuple[str, ...] = ()
-    reentry_targets: Mapping[str, str | None] = field(default_factory=dict)
-    episode_start: tuple[str, ...] = ()
-    before_run: Callable[[], None] | None = None
-    after_run: Callable[[str], dict[str, Any]] | None = None
     close: Callable[[], None] | None = None
 
 
-def check_task_name(name: object) -> None:
-    """A built-in task or ``module:function`` (imported only when the runner starts)."""
-    if not isinstance(name, str) or not (name in BUILTIN or _is_entry(name)):
-        raise ValueError(f"~task must be one of {BUILTIN} or package.module:factory, got {name!r}")
+@dataclass(frozen=True)
+class BuiltinTask:
+    """A task the runner knows by name: its factory and the settings it needs
+    (names of ``TaskRunnerSettings`` fields that must not be empty, each with why)."""
+
+    factory: Callable[[Any, Any], LiveTask]
+    needs: tuple[tuple[str, str], ...] = ()
+
+
+def check_task(name: object, settings: Any) -> None:
+    """A built-in task with the settings it needs, or ``module:function`` (imported only
+    when the runner starts)."""
+    if not isinstance(name, str) or not (name in LIVE_TASKS or _is_entry(name)):
+        raise ValueError(f"~task must be one of {', '.join(LIVE_TASKS)} or package.module:factory, "
+                         f"got {name!r}")
+    for field, why in LIVE_TASKS[name].needs if name in LIVE_TASKS else ():
+        if not getattr(settings, field):
+            raise ValueError(f"~{field} must name {why}")
 
 
 def _is_entry(name: str) -> bool:
@@ -55,11 +62,9 @@ def _is_entry(name: str) -> bool:
 
 def build_live_task(name: str, robot: Any, settings: Any) -> LiveTask:
     """The task ``name`` on ``robot``."""
-    check_task_name(name)
-    if name == "reach_back":
-        return reach_back(robot, settings)
-    if name == "kitting":
-        return kitting(robot, settings)
+    check_task(name, settings)
+    if name in LIVE_TASKS:
+        return LIVE_TASKS[name].factory(robot, settings)
     module_name, _, attribute = name.partition(":")
     try:
         factory = getattr(importlib.import_module(module_name), attribute)
@@ -81,39 +86,32 @@ def reach_back(robot: Any, settings: Any) -> LiveTask:
 
 def kitting(robot: Any, settings: Any) -> LiveTask:
     """tasks/kitting.py with the skills' DMPs from ``~skills`` and the cell behind the
-    world services under ``~world_ns``. Each run starts with nothing placed; its
-    outcome says what was placed and whether the run completed (succeeded, with every
-    object the human left in the box)."""
+    world services under ``~world_ns``; its episode (tasks/kitting_episode.py) asks the
+    world services how the hand-overs went."""
     from smach_introspection.ros.kitting_world import RosKittingWorld
-    from smach_introspection.tasks.kitting import (
-        REENTRY_KEYS,
-        REENTRY_TARGETS,
-        build_kitting_task,
-        kitting_reentry,
-        load_kitting_skills,
-    )
+    from smach_introspection.tasks.kitting import build_kitting_task, load_kitting_skills
+    from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode
 
     skills = load_kitting_skills(Path(settings.skills))
     world = RosKittingWorld(settings.world_ns)
     world.wait_ready(settings.ready_timeout)
     machine = build_kitting_task(robot, world, skills)
 
-    def before_run() -> None:
-        world.refresh()
-        ud = machine.userdata
-        ud.placed, ud.object, ud.slot, ud.counted = 0, None, 0, None
-
-    def after_run(outcome: str) -> dict[str, Any]:
+    def hand_overs() -> HandOvers:
         info = world.refresh()
-        placed = int(machine.userdata.placed)
-        return {"placed": placed, "objects": int(info.objects_total), "taken_back": int(info.taken_back),
-                "returned": int(info.returned),
-                "completed": outcome == "succeeded" and placed + info.taken_back >= info.objects_total}
+        return HandOvers(int(info.objects_total), int(info.taken_back), int(info.returned))
 
-    return LiveTask(machine, home=world.home_pose, reentry=kitting_reentry(world, robot),
-                    reentry_keys=REENTRY_KEYS, reentry_targets=REENTRY_TARGETS,
-                    episode_start=("NEXT_OBJECT",), before_run=before_run, after_run=after_run,
-                    close=world.close)
+    return LiveTask(machine, KittingEpisode(world, hand_overs, robot, refresh=world.refresh),
+                    home=world.home_pose, close=world.close)
 
 
-__all__ = ["BUILTIN", "LiveTask", "build_live_task", "check_task_name", "kitting", "reach_back"]
+#: the tasks ``~task`` names
+LIVE_TASKS: dict[str, BuiltinTask] = {
+    "reach_back": BuiltinTask(reach_back),
+    "kitting": BuiltinTask(kitting, needs=(
+        ("skills", "the directory of the kitting skills' DMPs "
+                   "(smach-introspection experiment kitting writes DIR/skills)"),)),
+}
+
+__all__ = ["LIVE_TASKS", "BuiltinTask", "LiveTask", "build_live_task", "check_task", "kitting",
+           "reach_back"]

@@ -25,8 +25,10 @@ Tasks (``~task``, ros/live_tasks.py): ``reach_back`` (tasks/reach_back.py), ``ki
 under ``~world_ns``, ros/kitting_world.py), or your own as ``package.module:factory``
 (a function of the robot and these settings returning a ``LiveTask``). With
 ``~reset_service`` (the sim node's ``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
-``~seed`` >= 0; a kitting run's outcome then also says what was placed and whether the
-run completed (succeeded with every object the human left in the box).
+``~seed`` >= 0. Each run goes through the task's episode (tasks/episode.py, the same
+as the in-process recovery runs): its start, its re-entry hook and its end, whose
+fields go into the run's outcome (``completed``; kitting, tasks/kitting_episode.py:
+also what was placed and what the human took back or handed again).
 
 Parameters: ``~models`` (required: the directory the introspection nodes load),
 ``~task`` (``reach_back``; ``kitting``; ``module:factory``), ``~runs`` (1), ``~store``
@@ -47,7 +49,6 @@ a fatal log naming the parameter.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 from collections import deque
 import math
@@ -96,15 +97,12 @@ class TaskRunnerSettings(RosParams):
     def __post_init__(self) -> None:
         if not isinstance(self.models, str) or not self.models:
             raise ValueError("~models must name a models directory (smach-introspection train)")
-        from smach_introspection.ros.live_tasks import check_task_name
-        check_task_name(self.task)
         for name in ("skills", "world_ns", "reset_service", "reentry_service", "injected_topic",
                      "results"):
             if not isinstance(getattr(self, name), str):
                 raise ValueError(f"~{name} must be a string, got {getattr(self, name)!r}")
-        if self.task == "kitting" and not self.skills:
-            raise ValueError("~skills must name the directory of the kitting skills' DMPs "
-                             "(smach-introspection experiment kitting writes DIR/skills)")
+        from smach_introspection.ros.live_tasks import check_task
+        check_task(self.task, self)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < -1:
             raise ValueError(f"~seed must be an integer >= 0, or -1 (keep the cell's), got {self.seed!r}")
         for name, low in (("runs", 1), ("max_reverse_attempts", 1), ("min_counts", 0),
@@ -134,7 +132,7 @@ class TaskRunner:
 
     def __init__(self, settings: TaskRunnerSettings) -> None:
         from smach_introspection.introspection.model_store import load_bundle
-        from smach_introspection.recovery.manager import RecoveryConfig, RecoveryManager
+        from smach_introspection.recovery.manager import RecoveryConfig
         from smach_introspection.ros.live import RosIntrospection
         from smach_introspection.ros.robot_client import RosRobot
         from smach_introspection.ros.teacher import RosTeacher
@@ -154,8 +152,8 @@ class TaskRunner:
                                   reentry_service=s.reentry_service)
         self.outcome_pub = rospy.Publisher("~outcome", String, queue_size=10, latch=True)
         self.done_pub = rospy.Publisher("~done", String, queue_size=1, latch=True)
-        self._manager_cls, self._config = RecoveryManager, RecoveryConfig(
-            max_reverse_attempts=s.max_reverse_attempts, min_counts=s.min_counts, pause=s.pause)
+        self._config = RecoveryConfig(max_reverse_attempts=s.max_reverse_attempts,
+                                      min_counts=s.min_counts, pause=s.pause)
         self.task: Any = None   # the LiveTask, built in prepare()
         self._reset = None
         if s.reset_service:
@@ -185,12 +183,10 @@ class TaskRunner:
         if self._reset is not None:
             self._reset.wait_for_service(timeout=s.ready_timeout)
         from smach_introspection.ros.live_tasks import build_live_task
+        from smach_introspection.tasks.episode import install_recovery
         self.task = task = build_live_task(s.task, self.robot, s)
-        config = dataclasses.replace(self._config, episode_start=tuple(task.episode_start))
-        self.manager = self._manager_cls(task.machine, self.live, self.teacher, config,
-                                         store=s.store or None, reentry=task.reentry,
-                                         reentry_keys=task.reentry_keys,
-                                         reentry_targets=task.reentry_targets).install()
+        self.manager = install_recovery(task.machine, task.episode, self.live, self.teacher,
+                                        self._config, store=s.store or None)
         if s.server_name:
             from smach_introspection.ros.introspection_server import IntrospectionServer
             self.server = IntrospectionServer(s.server_name, self.manager.machine,
@@ -220,7 +216,7 @@ class TaskRunner:
             result = {"run": run, "outcome": outcome, "error": error,
                       "events": [asdict(e) for e in self.manager.events[before:]],
                       "sim_time": round(self.robot.now() - sim_start, 3),
-                      "wall_time": round(time.monotonic() - started, 3), **self._after_run(outcome)}
+                      "wall_time": round(time.monotonic() - started, 3), **self._finish(outcome)}
             if self._injected_sub is not None:
                 result["injected"] = [a for a in list(self._injected)
                                       if sim_start <= a["time"] <= sim_end]
@@ -244,8 +240,8 @@ class TaskRunner:
                                "skill": msg.skill})
 
     def _fresh_cell(self, run: int) -> None:
-        """Before a run: reset the cell (when there is a reset service), then the
-        task's ``before_run``."""
+        """Before a run: reset the cell (when there is a reset service), then begin
+        the task's episode."""
         s = self.settings
         if self._reset is not None:
             answer = self._reset(set_seed=s.seed >= 0, seed=max(0, s.seed) + run)
@@ -254,18 +250,16 @@ class TaskRunner:
             rospy.loginfo(f"task_runner: run {run}: {answer.message}")
             self.client.forget_setpoint()
             self.robot.hold()
-        if self.task.before_run is not None:
-            self.task.before_run()
+        self.task.episode.begin(self.task.machine)
 
-    def _after_run(self, outcome: str) -> dict[str, Any]:
-        """The task's own fields of a run's outcome (kitting: placed, completed)."""
-        if self.task is None or self.task.after_run is None:
-            return {}
+    def _finish(self, outcome: str) -> dict[str, Any]:
+        """The task's own fields of a run's outcome (its episode's end: completed, and
+        for kitting what was placed)."""
         try:
-            return self.task.after_run(outcome)
+            return asdict(self.task.episode.finish(self.task.machine, outcome))
         except Exception as error:  # the run's outcome goes out anyway
-            rospy.logerr(f"task_runner: the task's after_run failed: {type(error).__name__}: {error}")
-            return {"after_run_error": f"{type(error).__name__}: {error}"}
+            rospy.logerr(f"task_runner: the episode's finish failed: {type(error).__name__}: {error}")
+            return {"finish_error": f"{type(error).__name__}: {error}"}
 
     def close(self) -> None:
         if self._injected_sub is not None:
