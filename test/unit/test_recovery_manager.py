@@ -203,7 +203,7 @@ def test_a_taught_goal_moves_and_turns_with_the_behaviours_goal():
     from types import SimpleNamespace
 
     from smach_introspection.dmp.quaternion import quat_angle, quat_from_axis_angle
-    from smach_introspection.recovery.manager import _Taught, _taught_goal
+    from smach_introspection.recovery.taught import TaughtBehaviour, taught_goal
     from smach_introspection.robot import Pose
 
     yaw = quat_from_axis_angle([0.0, 0.0, 1.0], np.pi / 2)
@@ -211,16 +211,12 @@ def test_a_taught_goal_moves_and_turns_with_the_behaviours_goal():
              Pose(np.array([0.3, 0.4, 0.1]), yaw)]
     skill = SimpleNamespace(goal=lambda ud: goals[ud])
     # taught on goal 0: the demonstration ended 2 cm along the goal's x, turned by 90 deg
-    taught = _Taught("push_z", "REACH", "T", "t", None, np.array([0.02, 0.0, 0.0]), yaw, 1.0)
-    first, second = _taught_goal(skill, taught)(0), _taught_goal(skill, taught)(1)
+    taught = TaughtBehaviour("push_z", "REACH", "T", "t", None, np.array([0.02, 0.0, 0.0]), yaw, 1.0)
+    first, second = taught_goal(skill, taught)(0), taught_goal(skill, taught)(1)
     np.testing.assert_allclose(first.position, [0.52, 0.0, 0.2], atol=1e-12)
     assert quat_angle(first.orientation, yaw) < 1e-9
     np.testing.assert_allclose(second.position, [0.3, 0.42, 0.1], atol=1e-12)   # x turned to y
     assert abs(quat_angle(second.orientation, goals[1].orientation) - np.pi / 2) < 1e-9
-    # a version 1 store kept the world offset and the absolute orientation
-    old = _Taught("push_z", "REACH", "T", "t", None, np.array([0.02, 0.0, 0.0]), yaw, 1.0,
-                  relative=False)
-    np.testing.assert_allclose(_taught_goal(skill, old)(1).position, [0.32, 0.4, 0.1])
 
 
 class MissingTeacher(Teacher):

@@ -26,32 +26,25 @@ the :class:`~smach_introspection.skills.AnomalyReport` and the behaviour it came
    and the arm moves back to where that behaviour started, so that it runs from the
    start its model knows.
 
-After every change the graph and the policies are saved atomically under ``store``,
-and the taught behaviours (DMP, goal, model) when one is added or trained; a new
-manager on the same store loads them and re-creates the taught states, so what was
-learned survives a restart or a crash.
+After every change the graph and the policies are saved atomically under ``store``
+(recovery/store.py), and the taught behaviours (DMP, goal, model) when one is added or
+trained; a new manager on the same store loads them and re-creates the taught states,
+so what was learned survives a restart or a crash. The arm's motions are in
+recovery/motions.py, what a taught behaviour is and how its model is trained in
+recovery/taught.py: this module decides.
 """
 from __future__ import annotations
 
-import io
-import json
 import logging
-import queue
-import re
 import threading
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
-from sklearn.base import clone
 
 import smach_introspection.core as smach
-from smach_introspection.dmp import CartesianDMP
-from smach_introspection.dmp.interpolation import minimum_jerk, slerp
-from smach_introspection.dmp.quaternion import quat_angle, quat_conjugate, quat_identity, quat_multiply
-from smach_introspection.introspection.introspector import SkillIntrospector
 from smach_introspection.robot import Pose, SensorFrame, motion_start
 from smach_introspection.skills import SkillState
 from smach_introspection.skills.skill_state import FAILED
@@ -62,24 +55,17 @@ from smach_introspection.skills.introspective import (
     LiveIntrospection,
     make_introspective,
 )
-from smach_introspection.storage import atomic_write
 
+from . import motions
 from .graph import TaskGraph
-from .policies import (
-    HumanInteractionPolicy,
-    ReverseExecutionPolicy,
-    policies_from_dict,
-    policies_to_dict,
-)
+from .policies import HumanInteractionPolicy, ReverseExecutionPolicy
+from .store import RecoveryStore
+from .taught import TaughtBehaviour, TaughtRun, from_demonstration, taught_goal, train_model
 
 LOG = logging.getLogger(__name__)
 RECOVER = "RECOVER"
 REENTER = "reenter:"
 GIVE_UP = "give_up"
-#: m: a gripper this much narrower than at a behaviour's start is opened before re-entering it
-GRIPPER_SLACK = 0.01
-_TAUGHT_FORMAT = "smach_introspection.taught_behaviour"
-MAX_WHERE = 20
 
 
 class Teacher(Protocol):
@@ -122,7 +108,7 @@ class RecoveryConfig:
     - ``episode_start``: states whose start begins a new episode: the behaviours to
       re-enter are those executed since, and the starts to return to are this episode's;
     - ``variants``/``noise``: Gaussian copies of a taught behaviour's runs and their
-      noise, in multiples of a run's own noise (:func:`synthetic_variants`), to train its
+      noise, in multiples of a run's own noise (``recovery.taught.synthetic_variants``), to train its
       model on;
     - ``taught_runs``: the real runs of a taught behaviour its model is retrained on,
       one more after each that works (a model from one run knows one start, and a
@@ -190,35 +176,6 @@ class RecoveryEvent:
     succeeded: bool = False
 
 
-@dataclass
-class _Taught:
-    label: str            # the anomaly it was taught for
-    behaviour: str        # the state it recovers (and continues with)
-    state: str            # its own state label
-    name: str             # its skill name (model key)
-    dmp: CartesianDMP
-    #: the demonstration's end in the frame of the behaviour's goal at teaching time:
-    #: position and rotation (with ``relative`` False, as stores of format version 1
-    #: kept them: the world offset from the goal, and the absolute orientation)
-    offset: np.ndarray
-    orientation: np.ndarray
-    duration: float
-    #: the model input of its real runs that worked (the first ``taught_runs``)
-    runs: list[np.ndarray] = field(default_factory=list)
-    trained_on: int = 0   # how many of them its model was trained on
-    relative: bool = True
-    #: where the hand was at the anomalies it was taught for and chosen for (the newest
-    #: ``MAX_WHERE``): a persistent cause is found there again
-    where: list[np.ndarray] = field(default_factory=list)
-
-    def seen_near(self, position: np.ndarray) -> float:
-        """m from ``position`` to the nearest of ``where`` (inf without any)."""
-        return min((float(np.linalg.norm(position - w)) for w in self.where), default=np.inf)
-
-    def add_where(self, position: np.ndarray) -> None:
-        self.where = [*self.where, np.asarray(position, dtype=float)][-MAX_WHERE:]
-
-
 class RecoveryManager:
     """Install on a task machine with :meth:`install`, then run the machine."""
 
@@ -239,14 +196,14 @@ class RecoveryManager:
         self.live = live
         self.teacher = teacher
         self.config = config or RecoveryConfig()
-        self.store = Path(store) if store is not None else None
+        self.store = RecoveryStore(store) if store is not None else None
         self.reverse = ReverseExecutionPolicy(self.config.alpha, self.config.min_counts)
         self.human = HumanInteractionPolicy(self.config.max_reverse_attempts)
         self.graph: TaskGraph | None = None
         self.events: list[RecoveryEvent] = []
         self.history: list[str] = []
         self.skills: dict[str, SkillState] = {}
-        self.taught: dict[tuple[str, str], _Taught] = {}
+        self.taught: dict[tuple[str, str], TaughtBehaviour] = {}
         self._pending: dict[str, tuple[str, str]] = {}   # behaviour -> (label, re-entered)
         #: the frame at which each behaviour of this run started (its start milestone)
         self.starts: dict[str, SensorFrame] = {}
@@ -335,7 +292,7 @@ class RecoveryManager:
         if pending is not None:          # its own re-entry choice worked: learn from it
             self.reverse.learn(pending[0], behaviour, pending[1])
 
-    def _continuation(self, taught: _Taught) -> str:
+    def _continuation(self, taught: TaughtBehaviour) -> str:
         """The graph key of the interrupted behaviour from the taught one's node on."""
         node = self.graph.behaviour(self._key(taught.state)).goal
         return next(b.key for b in self.graph.behaviours.values()
@@ -372,7 +329,7 @@ class RecoveryManager:
             known = self._taught_for(label, base, report)
             if known is not None and known.state != behaviour and self._would_reenter(ud, base):
                 known.add_where(self._hand())
-                self._save_taught(known, files=False)
+                self._save_taught(known)
                 self._tried.add(known.state)
                 self._make_way(base)
                 return self._event(t, behaviour, label, "taught", known.state)
@@ -386,7 +343,7 @@ class RecoveryManager:
                 self._make_way(base)
                 if untried:
                     untried[0].add_where(where)
-                    self._save_taught(untried[0], files=False)
+                    self._save_taught(untried[0])
                     self._tried.add(untried[0].state)
                     return self._event(t, behaviour, label, "taught", untried[0].state,
                                        "taught for another label, not tried in this episode")
@@ -406,7 +363,7 @@ class RecoveryManager:
                 self._pending[base] = (label, target)
             self.human.reversed(label, base)
             self.graph.record_reversal(self._key(base), label, self._key(target))
-            self._pause()
+            motions.hold_for(self.live.robot, self.config.pause)
             if self.reentry is not None:
                 redirected = self.reentry(ud, target)
                 if redirected != target:
@@ -415,10 +372,11 @@ class RecoveryManager:
                                          f"cannot go to")
                     LOG.info("re-entry of %s redirected to %s", target, redirected)
                     target = redirected
-            self._return_to(self.starts.get(self.reentry_targets.get(target) or target))
+            motions.return_to(self.live.robot, self.starts.get(self.reentry_targets.get(target) or target),
+                              self.config.return_speed)
             return self._event(t, behaviour, label, action, target)
 
-    def _taught_for(self, label: str, behaviour: str, report: Any) -> _Taught | None:
+    def _taught_for(self, label: str, behaviour: str, report: Any) -> TaughtBehaviour | None:
         """The recovery taught for ``label`` at ``behaviour``; else, when the diagnosis
         was unsure, the one taught for the likeliest other label that has at least
         ``taught_probability`` (one persistent cause is not always given one name: a
@@ -451,62 +409,14 @@ class RecoveryManager:
         """Where the hand is (RECOVER runs with the arm held where the flag stopped it)."""
         return np.asarray(self.live.robot.read().pose.position, dtype=float)
 
-    def _pause(self) -> None:
-        """Hold the arm ``pause`` s (stepping it, as a live arm goes on streaming)."""
-        robot = self.live.robot
-        robot.hold()
-        for _ in range(int(round(self.config.pause / robot.control_period))):
-            robot.step()
-
     def _make_way(self, behaviour: str) -> None:
         """Before a demonstration or a taught recovery: back to ``behaviour``'s start
         (``teach_from`` "start", when it started in this episode), else back off."""
         start = self.starts.get(behaviour)
         if self.config.teach_from == "start" and start is not None:
-            self._return_to(start)
+            motions.return_to(self.live.robot, start, self.config.return_speed)
         else:
-            self._back_off(behaviour)
-
-    def _back_off(self, behaviour: str) -> None:
-        """Move ``back_off`` m (at most the way there) back towards where ``behaviour``
-        started in this episode, in at least 0.3 s, and hold."""
-        start = self.starts.get(behaviour)
-        if start is None or self.config.back_off <= 0:
-            return
-        here = motion_start(self.live.robot)
-        way = start.pose.position - here.position
-        distance = float(np.linalg.norm(way))
-        if distance < 1e-3:
-            return
-        target = here.position + way * min(1.0, self.config.back_off / distance)
-        self._glide(here, Pose(target, here.orientation), shortest=0.3)
-
-    def _return_to(self, start: SensorFrame | None) -> None:
-        """Reverse execution proper: move back to where the re-entered behaviour started
-        (a minimum-jerk line at ``return_speed``), with the gripper open again if it was
-        open there, so that the behaviour runs again from its own start, as its model
-        knows it, instead of from wherever the anomaly left the arm."""
-        if start is None:
-            return
-        robot = self.live.robot
-        if start.gripper_width > robot.read().gripper_width + GRIPPER_SLACK:
-            robot.open_gripper()
-        self._glide(motion_start(robot), start.pose, shortest=0.5)
-
-    def _glide(self, here: Pose, to: Pose, shortest: float) -> None:
-        """A minimum-jerk line from ``here`` to ``to`` at ``return_speed`` (at least
-        ``shortest`` s), then hold."""
-        robot = self.live.robot
-        distance = float(np.linalg.norm(to.position - here.position))
-        steps = max(1, int(np.ceil(max(shortest, distance / self.config.return_speed)
-                                   / robot.control_period)))
-        u = minimum_jerk(np.arange(1, steps + 1) / steps)
-        quaternions = slerp(here.orientation, to.orientation, u)
-        for k in range(steps):
-            robot.command_pose(Pose(here.position + u[k] * (to.position - here.position),
-                                    quaternions[k]))
-            robot.step()
-        robot.hold()
+            motions.back_off(self.live.robot, start, self.config.back_off, self.config.return_speed)
 
     def _event(self, t, behaviour, label, action, target, why: str = "") -> str:
         self.events.append(RecoveryEvent(t, behaviour, label, action, "" if target == GIVE_UP else target))
@@ -521,42 +431,30 @@ class RecoveryManager:
         goal, and add it as a taught state (``where``: the hand at the anomaly)."""
         skill = self.skills[behaviour]
         start, goal = motion_start(self.live.robot), skill.goal(ud)
-        times, positions, quaternions = self.teacher.demonstrate(behaviour, label, start, goal)
-        dmp = CartesianDMP().fit(times, positions, quaternions)
-        name = _unique(f"{skill.name}_{label}", {t.name for t in self.taught.values()})
-        inverse = quat_conjugate(goal.orientation)
-        offset = _rotate(inverse, np.asarray(positions[-1], dtype=float) - goal.position)
-        rotation = quat_multiply(inverse, np.asarray(quaternions[-1], dtype=float))
-        if (float(np.linalg.norm(offset)) < skill.tolerance[0]
-                and quat_angle(rotation, quat_identity()) < skill.tolerance[1]):
-            # the person stopped on the goal (within the behaviour's tolerance): the
-            # taught goal is the goal itself. Kept, their few millimetres of stopping
-            # error would be added to every later goal (eq. 6.5), and the next
-            # behaviour would start off its own start, where its model flags it.
-            offset, rotation = np.zeros(3), quat_identity()
-        taught = _Taught(label, behaviour, name.upper(), name, dmp, offset, rotation,
-                         float(times[-1]), where=[np.asarray(where, dtype=float)])
+        demonstration = self.teacher.demonstrate(behaviour, label, start, goal)
+        taught = from_demonstration(skill, goal, label, behaviour, demonstration, where,
+                                    {t.name for t in self.taught.values()})
         self._add_taught(taught)
         return taught.state
 
-    def _add_taught(self, taught: _Taught) -> None:
+    def _add_taught(self, taught: TaughtBehaviour) -> None:
         skill = self.skills[taught.behaviour]
         # a demonstration that ends at the behaviour's goal does the behaviour's job (with
         # its gripper action): the task goes on from there; one that stops short hands
         # over to the behaviour, which goes on from where it ends
         done = float(np.linalg.norm(taught.offset)) < skill.tolerance[0]
-        motion = SkillState(taught.name, skill.robot, taught.dmp, _taught_goal(skill, taught),
+        motion = SkillState(taught.name, skill.robot, taught.dmp, taught_goal(skill, taught),
                             max(skill.duration, taught.duration / 2),
                             gripper=skill.gripper if done else None,
                             input_keys=tuple(skill.get_registered_input_keys()))
         after = self.machine.get_transitions(taught.behaviour).get("succeeded") if done else None
         transitions = {"succeeded": after or taught.behaviour, FAILED: RECOVER}
         if taught.name in self.live.bundle.introspectors:
-            self.machine.add(taught.state, _TaughtRun(IntrospectiveSkill(motion, self.live),
-                                                      taught, self.live),
+            self.machine.add(taught.state, TaughtRun(IntrospectiveSkill(motion, self.live),
+                                                     taught, self.live),
                              transitions={**transitions, ANOMALY: RECOVER})
         else:       # no model yet: its first execution is recorded to train one
-            self.machine.add(taught.state, _TaughtRun(motion, taught, self.live),
+            self.machine.add(taught.state, TaughtRun(motion, taught, self.live),
                              transitions=transitions)
         self._recover.register_outcomes([f"{REENTER}{taught.state}"])
         self.machine.set_transition(RECOVER, f"{REENTER}{taught.state}", taught.state)
@@ -565,7 +463,7 @@ class RecoveryManager:
             self.graph.add_exploring_node(self._key(taught.behaviour), taught.state, taught.label)
         self._save(taught_too=True)
 
-    def _after_taught_run(self, taught: _Taught) -> None:
+    def _after_taught_run(self, taught: TaughtBehaviour) -> None:
         """After its ``watch_after``-th successful run and each one more up to
         ``taught_runs``: (re)train the taught behaviour's model on Gaussian copies of
         every such run so far (book 6.6: of its first), and watch it from then on."""
@@ -578,29 +476,18 @@ class RecoveryManager:
             return
         base = self.live.bundle.introspectors[self.skills[taught.behaviour].name]
         rng = np.random.default_rng([len(self.taught), len(runs)])
-        per_run = max(2, int(np.ceil(self.config.variants / len(runs))))
-        copies, groups = [], []
-        for k, run in enumerate(runs):
-            copies += synthetic_variants(run, per_run, self.config.noise, rng)
-            groups += [k] * per_run
         settle = max(1, int(round(self.config.taught_settle / self.live.robot.control_period)))
-        # the skill's model family and detectors (no level watch: a few runs say little
-        # about the levels a behaviour may reach); with two runs or more the thresholds
-        # are set on copies of a run the fold's model never saw
-        model = SkillIntrospector(clone(base.model_),
-                                  {name: {"settle": settle} for name in base.detectors_},
-                                  calibration_folds=max(2, min(base.calibration_folds, 5)),
-                                  random_state=0).fit(copies, groups if len(runs) > 1 else None)
+        model, copies = train_model(base, runs, self.config.variants, self.config.noise, settle, rng)
         watched = taught.name in self.live.bundle.introspectors
         self.live.bundle.introspectors[taught.name] = model
         taught.trained_on = len(runs)
         if not watched:
             first = self.machine.get_children()[taught.state]
-            self.machine.replace(taught.state, _TaughtRun(IntrospectiveSkill(first.inner, self.live),
-                                                          taught, self.live),
+            self.machine.replace(taught.state, TaughtRun(IntrospectiveSkill(first.inner, self.live),
+                                                         taught, self.live),
                                  transitions={ANOMALY: RECOVER})
         LOG.info("taught behaviour %s: introspection model trained on %d copies of %d real "
-                 "runs", taught.name, len(copies), len(runs))
+                 "runs", taught.name, copies, len(runs))
         self._save(taught_too=True)
 
     # -- persistence ------------------------------------------------------------------
@@ -610,116 +497,29 @@ class RecoveryManager:
         its model trained)."""
         if self.store is None:
             return
-        self.graph.save(self.store / "graph.json")
-        atomic_write(self.store / "policies.json",
-                     json.dumps(policies_to_dict(self.reverse, self.human), indent=1) + "\n")
+        self.store.save_learning(self.graph, self.reverse, self.human)
         for taught in self.taught.values() if taught_too else ():
             self._save_taught(taught, files=True)
 
-    def _save_taught(self, taught: _Taught, files: bool) -> None:
-        """A taught behaviour's description (``<name>.taught.json``, which names its
-        files); with ``files`` its recorded runs and its model as well. Without, only
-        the description is rewritten (new positions in ``where``): the files it names
-        are those written last."""
-        if self.store is None:
-            return
-        folder = self.store / "taught"
-        meta = {"format": _TAUGHT_FORMAT, "version": 2 if taught.relative else 1,
-                "label": taught.label,
-                "behaviour": taught.behaviour, "state": taught.state, "name": taught.name,
-                "offset": taught.offset.tolist(), "orientation": taught.orientation.tolist(),
-                "duration": taught.duration, "dmp": taught.dmp.to_dict(),
-                "trained_on": taught.trained_on, "where": [w.tolist() for w in taught.where]}
-        runs = folder / f"{taught.name}.runs.npz"
-        if taught.runs and (files or runs.exists()):
-            meta["runs"] = runs.name
-            if files:
-                buffer = io.BytesIO()
-                np.savez(buffer, *[np.asarray(r, dtype=float) for r in taught.runs])
-                atomic_write(runs, buffer.getvalue())
-        model = self.live.bundle.introspectors.get(taught.name)
-        introspector = folder / f"{taught.name}.introspector.json"
-        if model is not None and (files or introspector.exists()):
-            if files:
-                model.save(folder / f"{taught.name}.introspector")
-            meta["introspector"] = introspector.name
-        atomic_write(folder / f"{taught.name}.taught.json", json.dumps(meta) + "\n")
+    def _save_taught(self, taught: TaughtBehaviour, files: bool = False) -> None:
+        """A taught behaviour's description; with ``files`` its runs and model too."""
+        if self.store is not None:
+            self.store.save_taught(taught, self.live.bundle.introspectors.get(taught.name), files)
 
     def _load(self) -> None:
-        if self.store is None or not (self.store / "graph.json").exists():
+        learned = self.store.load(set(self.skills)) if self.store is not None else None
+        if learned is None:
             return
-        self.graph = TaskGraph.load(self.store / "graph.json")
-        policies = self.store / "policies.json"
-        if policies.exists():
-            try:
-                self.reverse, self.human = policies_from_dict(json.loads(policies.read_text()))
-            except ValueError as error:
-                raise ValueError(f"{policies}: {error}") from None
-        for path in sorted((self.store / "taught").glob("*.taught.json")):
-            try:
-                meta = json.loads(path.read_text())
-                if meta.get("format") != _TAUGHT_FORMAT:
-                    raise ValueError(f"not a {_TAUGHT_FORMAT} file")
-                if meta.get("version") not in (1, 2):
-                    raise ValueError(f"version {meta.get('version')!r} is not supported (reads 1, 2)")
-                if meta["behaviour"] not in self.skills:
-                    raise ValueError(f"behaviour {meta['behaviour']!r} is not in this task")
-                taught = _Taught(str(meta["label"]), str(meta["behaviour"]), str(meta["state"]),
-                                 str(meta["name"]), CartesianDMP.from_dict(meta["dmp"]),
-                                 np.asarray(meta["offset"], dtype=float),
-                                 np.asarray(meta["orientation"], dtype=float),
-                                 float(meta["duration"]))
-                taught.trained_on = int(meta.get("trained_on", 1 if "introspector" in meta else 0))
-                taught.relative = meta["version"] == 2
-                taught.where = [np.asarray(w, dtype=float).reshape(3) for w in meta.get("where", [])][-MAX_WHERE:]
-                if "runs" in meta:
-                    with np.load(path.parent / _plain_name(meta["runs"]), allow_pickle=False) as runs:
-                        taught.runs = [runs[k] for k in sorted(runs.files, key=lambda k: int(k.split("_")[1]))]
-                if "introspector" in meta:
-                    self.live.bundle.introspectors[taught.name] = SkillIntrospector.load(
-                        path.parent / _plain_name(meta["introspector"]))
-            except (ValueError, KeyError, TypeError, OSError) as error:
-                raise ValueError(f"{path}: cannot load the taught behaviour ({error})") from None
+        self.graph = learned.graph
+        if learned.reverse is not None:
+            self.reverse, self.human = learned.reverse, learned.human
+        for taught, model in learned.taught:
+            if model is not None:
+                self.live.bundle.introspectors[taught.name] = model
             self._add_taught(taught)
         LOG.info("recovery: loaded %d taught behaviours and %d reverse counts from %s",
                  len(self.taught), sum(sum(v.values()) for v in self.reverse.counts.values()),
-                 self.store)
-
-
-class _TaughtRun(smach.State):
-    """A taught behaviour: ``inner`` (its SkillState, unwatched until it has a model,
-    then its IntrospectiveSkill), keeping the model input of each execution that works
-    (a subscription the tap does not wait for) to train its model on."""
-
-    def __init__(self, inner: smach.State, taught: _Taught, live: LiveIntrospection) -> None:
-        super().__init__(outcomes=inner.get_registered_outcomes(),
-                         input_keys=inner.get_registered_input_keys(),
-                         output_keys=inner.get_registered_output_keys())
-        self.inner, self.taught, self.live = inner, taught, live
-        self.name = taught.name
-
-    def execute(self, ud: Any) -> str:
-        frames = self.live.robot.subscribe(lockstep=False)
-        try:
-            outcome = self.inner.execute(ud)
-        finally:
-            self.live.robot.unsubscribe(frames)
-        samples = []
-        while True:
-            try:
-                frame = frames.get(timeout=0.0)
-            except queue.Empty:
-                break
-            x = self.live.features(frame) if frame.skill == self.name else None
-            if x is not None:
-                samples.append(x)
-        if outcome == "succeeded" and len(samples) >= 10:
-            self.taught.runs.append(np.array(samples))
-        return outcome
-
-    def request_preempt(self) -> None:
-        super().request_preempt()
-        self.inner.request_preempt()
+                 self.store.root)
 
 
 class _RecoverState(smach.State):
@@ -732,54 +532,6 @@ class _RecoverState(smach.State):
 
     def execute(self, ud: Any) -> str:
         return self.manager.decide(ud)
-
-
-def synthetic_variants(run: np.ndarray, n: int, scale: float, rng: np.random.Generator,
-                       smoothing: int = 9) -> list[np.ndarray]:
-    """``n`` executions like ``run`` (T, d) for training a model from one execution
-    (book 6.6): its smooth course (a moving average over ``smoothing`` samples) plus
-    fresh Gaussian noise with ``scale`` times the run's own noise per channel. Adding
-    noise on top of the run itself would keep its one noise realisation in every copy,
-    and the model would take the next real execution's for an anomaly."""
-    from scipy.ndimage import uniform_filter1d
-
-    smooth = uniform_filter1d(run, size=min(smoothing, len(run)), axis=0, mode="nearest")
-    spread = (run - smooth).std(axis=0)
-    return [smooth + scale * spread * rng.standard_normal(run.shape) for _ in range(n)]
-
-
-def _taught_goal(skill: SkillState, taught: _Taught):
-    """Eq. 6.5, N_g^h = P T: the demonstration's end P, kept in the frame T of the goal
-    of the behaviour it recovers, so that it moves and turns with that goal (a grasp
-    taught on one object's yaw fits the next object's)."""
-    def goal(ud: Any) -> Pose:
-        frame = skill.goal(ud)
-        if not taught.relative:
-            return Pose(frame.position + taught.offset, taught.orientation)
-        return Pose(frame.position + _rotate(frame.orientation, taught.offset),
-                    quat_multiply(frame.orientation, taught.orientation))
-    return goal
-
-
-def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``v`` rotated by the unit quaternion ``q`` (x, y, z, w)."""
-    return quat_multiply(quat_multiply(q, np.append(v, 0.0)), quat_conjugate(q))[:3]
-
-
-def _plain_name(name: Any) -> str:
-    """A file name from a taught behaviour's metadata: no directories in it."""
-    if not isinstance(name, str) or not name or "/" in name or "\\" in name or name.startswith("."):
-        raise ValueError(f"bad file name {name!r}")
-    return name
-
-
-def _unique(name: str, taken: set[str]) -> str:
-    base = re.sub(r"[^a-z0-9_]+", "_", name.lower())
-    out, n = base, 1
-    while out in taken:
-        n += 1
-        out = f"{base}_{n}"
-    return out
 
 
 __all__ = ["GIVE_UP", "RECOVER", "REENTER", "RecoveryConfig", "RecoveryEvent",
