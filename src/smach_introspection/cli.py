@@ -121,7 +121,7 @@ def _record(args):
     try:
         config = RecordConfig(out=Path(args.out), runs=args.runs, seed=args.seed,
                               anomalies=parse_anomalies(args.anomalies), objects=args.objects,
-                              anomaly_probability=args.anomaly_rate,
+                              anomaly_rate=args.anomaly_rate,
                               keep_after_anomaly=args.keep_after_anomaly,
                               keep_nominal=not args.no_nominal)
     except ValueError as error:

@@ -152,14 +152,14 @@ def test_recordings_on_two_processes_merge_into_one_dataset(tmp_path):
 
     from smach_introspection.dataset import Dataset
     from smach_introspection.pipeline.experiment_config import (
-        RecordConfig,
+        RecordBatch,
         RecordSection,
         load_experiment_config,
     )
     from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
 
-    config = dataclasses.replace(load_experiment_config(), jobs=2, record=RecordConfig(
-        objects=1, nominal=RecordSection(3, 3000), anomalous=RecordSection(1, 4000, 0.5)))
+    config = dataclasses.replace(load_experiment_config(), jobs=2, record=RecordSection(
+        objects=1, nominal=RecordBatch(3, 3000), anomalous=RecordBatch(1, 4000, 0.5)))
     outcomes = run_kitting_experiment(config, tmp_path, until="nominal")
     assert [o.name for o in outcomes] == ["skills", "nominal"]
     dataset = Dataset.open(tmp_path / "nominal" / "dataset")

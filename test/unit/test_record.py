@@ -70,7 +70,9 @@ def test_an_anomalies_only_recording_writes_no_nominal_execution(tmp_path, capsy
 
 
 def test_anomaly_argument_parsing():
-    assert parse_anomalies("none") == () and parse_anomalies("random") is None
+    from smach_introspection.robot.sim.anomalies import LABELS
+
+    assert parse_anomalies("none") == () and parse_anomalies("random") == LABELS
     assert parse_anomalies("object_slip, no_object") == ("object_slip", "no_object")
     with pytest.raises(ValueError, match="unknown anomaly labels"):
         parse_anomalies("object_slip,meteor")

@@ -5,6 +5,9 @@ default and documents every key).
 Unknown keys are errors naming the file and the key, so that a typo never silently runs
 the default. Each phase of the experiment reads one section; a phase is redone when its
 section (or a phase it depends on) changed, and only then (``pipeline/phases.py``).
+Each top-level key is a ``...Section`` dataclass (``RecordSection``, ``RecoverySection``,
+...), named apart from the classes its phase configures (``pipeline.record.RecordConfig``,
+``recovery.manager.RecoveryConfig``); a batch of runs inside one is a ``...Batch``.
 """
 from __future__ import annotations
 
@@ -23,31 +26,35 @@ class ExperimentConfigError(ValueError):
 
 
 @dataclass(frozen=True)
-class SkillsConfig:
+class SkillsSection:
     """Scripted kinesthetic demonstrations -> one DMP per skill, in a cell of ``seed``."""
 
     seed: int = 0
 
 
 @dataclass(frozen=True)
-class RecordSection:
+class RecordBatch:
     """Executions of the kitting task in simulation, one cell (seed) per run."""
 
     runs: int
     seed: int
     anomaly_rate: float = 0.0   # per skill execution; 0: nominal runs
-    anomalies: str = "random"   # random or a comma list of labels (with anomaly_rate > 0)
+    #: the labels drawn from (with anomaly_rate > 0), as ``record --anomalies`` takes
+    #: them (``pipeline.record.parse_anomalies``): random (every label) or a comma list
+    anomalies: str = "random"
 
 
 @dataclass(frozen=True)
-class RecordConfig:
+class RecordSection:
+    """The recordings: objects per run, and the batches of runs of each kind."""
+
     objects: int = 4
-    nominal: RecordSection = RecordSection(16, 3000)
-    anomalous: RecordSection = RecordSection(48, 4000, 0.35)
+    nominal: RecordBatch = RecordBatch(16, 3000)
+    anomalous: RecordBatch = RecordBatch(48, 4000, 0.35)
     #: runs kept for their anomalous executions only: more windows for the diagnoser and
     #: its evaluation, without piling the first object's nominal executions (a run's
     #: nominal ones come before its first anomaly) into the skill models; runs 0 for none
-    diagnosis: RecordSection = RecordSection(192, 5000, 0.35)
+    diagnosis: RecordBatch = RecordBatch(192, 5000, 0.35)
 
 
 @dataclass(frozen=True)
@@ -87,24 +94,27 @@ class EvaluateSection:
 
 
 @dataclass(frozen=True)
-class RecoverySection:
+class RecoveryBatch:
+    """Runs of one recovery experiment (``evaluate recovery``), one cell (seed) per run."""
+
     runs: int
     seed: int
     anomaly_rate: float = 0.0
 
 
 @dataclass(frozen=True)
-class RecoveryConfig:
-    """Runs with the recovery manager in charge, learning carried from run to run."""
+class RecoverySection:
+    """Runs with the recovery manager in charge, learning carried from run to run (the
+    manager's own settings are ``recovery.manager.RecoveryConfig``)."""
 
     objects: int = 4
-    accidental: RecoverySection = RecoverySection(50, 1000, 0.1)
+    accidental: RecoveryBatch = RecoveryBatch(50, 1000, 0.1)
     #: the box's lid is raised in every run: the human teaches once, then it passes alone
-    persistent: RecoverySection = RecoverySection(21, 2000)
+    persistent: RecoveryBatch = RecoveryBatch(21, 2000)
 
 
 @dataclass(frozen=True)
-class TimingConfig:
+class TimingSection:
     """The online path's cost per sample, replayed on recorded nominal executions."""
 
     executions: int = 20
@@ -117,12 +127,12 @@ class TimingConfig:
 class ExperimentConfig:
     name: str = "kitting"
     jobs: int = 2
-    skills: SkillsConfig = SkillsConfig()
-    record: RecordConfig = RecordConfig()
+    skills: SkillsSection = SkillsSection()
+    record: RecordSection = RecordSection()
     train: TrainSection = TrainSection()
     evaluate: EvaluateSection = EvaluateSection()
-    recovery: RecoveryConfig = RecoveryConfig()
-    timing: TimingConfig = TimingConfig()
+    recovery: RecoverySection = RecoverySection()
+    timing: TimingSection = TimingSection()
     source: str = ""  # the file it was read from (not part of any phase's fingerprint)
 
     def __post_init__(self) -> None:
@@ -130,9 +140,9 @@ class ExperimentConfig:
         r = self.record
         _check(r.objects >= 1, "record.objects must be >= 1")
         for name in ("nominal", "anomalous"):
-            section = getattr(r, name)
-            _check(section.runs >= 1, f"record.{name}.runs must be >= 1")
-            _check(0.0 <= section.anomaly_rate <= 1.0, f"record.{name}.anomaly_rate must be in [0, 1]")
+            batch = getattr(r, name)
+            _check(batch.runs >= 1, f"record.{name}.runs must be >= 1")
+            _check(0.0 <= batch.anomaly_rate <= 1.0, f"record.{name}.anomaly_rate must be in [0, 1]")
         _check(r.diagnosis.runs >= 0, "record.diagnosis.runs must be >= 0")
         _check(0.0 < r.diagnosis.anomaly_rate <= 1.0, "record.diagnosis.anomaly_rate must be in (0, 1]")
         _check(r.nominal.anomaly_rate == 0.0, "record.nominal.anomaly_rate must be 0")
@@ -158,9 +168,9 @@ class ExperimentConfig:
         _check(bool(e.identification_models) and bool(e.detection_models)
                and bool(e.diagnosis_methods), "evaluate needs models and methods")
         for name in ("accidental", "persistent"):
-            section = getattr(self.recovery, name)
-            _check(section.runs >= 0, f"recovery.{name}.runs must be >= 0")
-            _check(0.0 <= section.anomaly_rate <= 1.0,
+            batch = getattr(self.recovery, name)
+            _check(batch.runs >= 0, f"recovery.{name}.runs must be >= 0")
+            _check(0.0 <= batch.anomaly_rate <= 1.0,
                    f"recovery.{name}.anomaly_rate must be in [0, 1]")
         _check(self.recovery.objects >= 1, "recovery.objects must be >= 1")
         _check(self.timing.executions >= 1 and self.timing.repeats >= 1,

@@ -109,11 +109,11 @@ def _record_one(job: tuple[Path, int, int, int, str, float, bool]) -> dict[str, 
 
     from .record import RecordConfig, parse_anomalies, record_kitting
 
-    out, run, seed, objects, anomalies, rate, keep_nominal = job
-    labels = () if rate == 0 else parse_anomalies(anomalies)
+    out, run, seed, objects, anomalies, anomaly_rate, keep_nominal = job
+    labels = () if anomaly_rate == 0 else parse_anomalies(anomalies)
     summary, = record_kitting(RecordConfig(out=out, runs=1, seed=seed, first_run=run,
                                            anomalies=labels, objects=objects,
-                                           anomaly_probability=rate, keep_nominal=keep_nominal))
+                                           anomaly_rate=anomaly_rate, keep_nominal=keep_nominal))
     return asdict(summary)
 
 
@@ -122,13 +122,13 @@ def record(ctx: PhaseContext, config: ExperimentConfig, kind: str) -> dict[str, 
     one per job, merged into one dataset."""
     from .parallel import parallel_map
 
-    section = getattr(config.record, kind)
-    if section.runs == 0:
+    batch = getattr(config.record, kind)
+    if batch.runs == 0:
         return {"runs": 0, "succeeded": 0, "trials": {}, "anomalies": {}, "sim_time_s": 0.0}
     staging = ctx.folder / "runs"
-    jobs = [(staging / f"run{i:03d}", i, section.seed + i, config.record.objects,
-             section.anomalies, section.anomaly_rate, kind != "diagnosis")
-            for i in range(section.runs)]
+    jobs = [(staging / f"run{i:03d}", i, batch.seed + i, config.record.objects,
+             batch.anomalies, batch.anomaly_rate, kind != "diagnosis")
+            for i in range(batch.runs)]
     summaries = parallel_map(_record_one, jobs, config.jobs, f"record {kind}", unit="run")
     dataset = ctx.folder / "dataset"
     merge_datasets([job[0] for job in jobs], dataset)
@@ -222,10 +222,10 @@ def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     r = config.recovery
     bundle = ctx.input("models") / "bundle"
     plans = {"accidental": (r.accidental, ACCIDENTAL), "persistent": (r.persistent, (PERSISTENT,))}
-    jobs = {kind: {"models": bundle, "store": ctx.folder / kind, "runs": section.runs,
-                   "seed": section.seed, "anomalies": labels,
-                   "anomaly_rate": section.anomaly_rate, "objects": r.objects}
-            for kind, (section, labels) in plans.items() if section.runs > 0}
+    jobs = {kind: {"models": bundle, "store": ctx.folder / kind, "runs": batch.runs,
+                   "seed": batch.seed, "anomalies": labels,
+                   "anomaly_rate": batch.anomaly_rate, "objects": r.objects}
+            for kind, (batch, labels) in plans.items() if batch.runs > 0}
     if not jobs:
         return {}
     if config.jobs == 1:   # one after the other, in this process

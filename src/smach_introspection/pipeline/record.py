@@ -34,24 +34,26 @@ from .recorder import RecordingRobot, Segment
 
 LOG = logging.getLogger(__name__)
 
-ANOMALY_LABELS = (
-    "human_collision", "human_collision_with_object", "tool_collision",
-    "object_slip", "no_object", "wall_collision",
-)
+#: the word users write (``--anomalies``, the experiment YAML's ``anomalies``) for
+#: anomalies of every label; in Python "random anomalies" is that tuple of labels
+RANDOM = "random"
 
 
-def parse_anomalies(text: str) -> tuple[str, ...] | None:
-    """``none`` → (), ``random`` → None (any label, drawn per run), else a comma list."""
+def parse_anomalies(text: str) -> tuple[str, ...]:
+    """The labels anomalies are drawn from (per skill execution, at the anomaly rate):
+    ``none`` → (), ``random`` → every label of the simulator, else a comma list."""
+    from smach_introspection.robot.sim.anomalies import LABELS
+
     text = text.strip()
     if text == "none":
         return ()
-    if text == "random":
-        return None
+    if text == RANDOM:
+        return LABELS
     labels = tuple(label.strip() for label in text.split(",") if label.strip())
-    unknown = [label for label in labels if label not in ANOMALY_LABELS]
+    unknown = [label for label in labels if label not in LABELS]
     if unknown or not labels:
-        raise ValueError(f"unknown anomaly labels {unknown or [text]}; use none, random or "
-                         f"a comma-separated list of {', '.join(ANOMALY_LABELS)}")
+        raise ValueError(f"unknown anomaly labels {unknown or [text]}; use none, {RANDOM} or "
+                         f"a comma-separated list of {', '.join(LABELS)}")
     return labels
 
 
@@ -60,9 +62,9 @@ class RecordConfig:
     out: Path
     runs: int = 1
     seed: int = 0
-    anomalies: tuple[str, ...] | None = ()  # see parse_anomalies
+    anomalies: tuple[str, ...] = ()  # the labels drawn from (parse_anomalies); () none
     objects: int = 6
-    anomaly_probability: float = 0.15  # per skill execution, when anomalies are on
+    anomaly_rate: float = 0.15  # probability of an anomaly per skill execution, when anomalies are on
     #: Each run scales each skill's duration by a factor drawn in 1 ± this, so that
     #: nominal executions differ in speed too (as a person's tempo would).
     speed_variation: float = 0.15
@@ -83,11 +85,11 @@ class RecordConfig:
             raise ValueError("runs and objects must be at least 1")
         if self.first_run < 0:
             raise ValueError("first_run must be >= 0")
-        if not 0.0 <= self.anomaly_probability <= 1.0:
-            raise ValueError("anomaly_probability must be in [0, 1]")
+        if not 0.0 <= self.anomaly_rate <= 1.0:
+            raise ValueError("anomaly_rate must be in [0, 1]")
         if not 0.0 <= self.speed_variation < 0.5:
             raise ValueError("speed_variation must be in [0, 0.5)")
-        if not self.keep_nominal and (self.anomalies == () or self.anomaly_probability == 0.0):
+        if not self.keep_nominal and (not self.anomalies or self.anomaly_rate == 0.0):
             raise ValueError("without the nominal executions and with no anomalies there is "
                              "nothing to record")
 
@@ -177,11 +179,11 @@ def _run_tempo(config: RecordConfig, seed: int):
 def _attach_anomalies(robot, human, config: RecordConfig, seed: int, tempo):
     """Set up random injection for one run; returns a function giving the ground truth
     so far as (label, onset time) pairs (or None when anomalies are off)."""
-    if config.anomalies == ():
+    if not config.anomalies:
         return None
     from smach_introspection.robot.sim import anomalies
 
-    labels = anomalies.LABELS if config.anomalies is None else config.anomalies
-    schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]), config.anomaly_probability, labels)
+    schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]), config.anomaly_rate,
+                                         config.anomalies)
     injector = anomalies.AnomalyInjector(robot, human, schedule=schedule, kitting=tempo)
     return lambda: [(a.label, a.time) for a in injector.log]
