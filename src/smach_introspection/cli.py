@@ -178,27 +178,27 @@ def _evaluate_recovery(args) -> int:
     except (BundleError, ValueError) as error:
         print("%s evaluate recovery: %s" % (PROG, error), file=sys.stderr)
         return 2
-    after = summary["unaided_rate_after_learning"]
-    after_text = ("%.3f over %d runs" % (after, summary["runs_after_learning"])
+    after = summary.unaided_rate_after_learning
+    after_text = ("%.3f over %d runs" % (after, summary.runs_after_learning)
                   if after is not None else "no runs")
     print("completion %.3f over %d runs (objects placed %.3f); %d human requests; after the "
-          "last one: %s" % (summary["completion_rate"], summary["runs"], summary["placed_rate"],
-                            summary["human_requests"], after_text))
-    if summary["unaided_after_demonstration_rate"] is not None:
+          "last one: %s" % (summary.completion_rate, summary.runs, summary.placed_rate,
+                            summary.human_requests, after_text))
+    if summary.unaided_after_demonstration_rate is not None:
         print("runs after the first demonstration: %d; completed with nobody asked %.3f, "
               "completed without another demonstration %.3f" % (
-                  summary["runs_after_demonstration"], summary["unaided_after_demonstration_rate"],
-                  summary["no_demonstration_after_demonstration_rate"]))
-    if summary["obstacle_unaided_after_demonstration_rate"] is not None:
+                  summary.runs_after_demonstration, summary.unaided_after_demonstration_rate,
+                  summary.no_demonstration_after_demonstration_rate))
+    if summary.obstacle_unaided_after_demonstration_rate is not None:
         print("  completed with no human request after a contact with the raised lid: %.3f"
-              % summary["obstacle_unaided_after_demonstration_rate"])
-    for label, counts in summary["recoveries"].items():
+              % summary.obstacle_unaided_after_demonstration_rate)
+    for label, counts in summary.recoveries.items():
         print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
-    for row in summary["reverse_distribution"]:
+    for row in summary.reverse_distribution:
         print("  reverse %-28s in %-10s %s" % (row["label"], row["behaviour"], row["probabilities"]))
-    if summary["taught"]:
-        print("  taught: %s" % ", ".join(summary["taught"]))
-    for when, files in summary["graphs"].items():
+    if summary.taught:
+        print("  taught: %s" % ", ".join(summary.taught))
+    for when, files in summary.graphs.items():
         print("  task graph %s: %s" % (when, files.get("png", files["dot"])))
     if args.json:
         save_summary(summary, args.json)

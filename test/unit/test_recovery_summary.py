@@ -26,25 +26,25 @@ def test_the_rates_count_the_right_runs():
     ]
     config = RecoveryRunConfig(Path("m"), Path("s"), runs=5)
     summary = summarise(results, None, config, 1.0)
-    assert summary["completion_rate"] == pytest.approx(3 / 5)
-    assert summary["placed_rate"] == pytest.approx((4 * 4 + 2) / 5 / 4)
-    assert summary["human_requests"] == 4
+    assert summary.completion_rate == pytest.approx(3 / 5)
+    assert summary.placed_rate == pytest.approx((4 * 4 + 2) / 5 / 4)
+    assert summary.human_requests == 4
     # after the last request (run 2): runs 3 and 4
-    assert summary["unaided_rate_after_learning"] == pytest.approx(0.5) and summary["runs_after_learning"] == 2
+    assert summary.unaided_rate_after_learning == pytest.approx(0.5) and summary.runs_after_learning == 2
     # after the first demonstration (run 0): runs 1-4, completed with nobody asked: 1 and 4
-    assert summary["unaided_after_demonstration_rate"] == pytest.approx(0.5)
-    assert summary["runs_after_demonstration"] == 4
+    assert summary.unaided_after_demonstration_rate == pytest.approx(0.5)
+    assert summary.runs_after_demonstration == 4
     # ... and completed without another demonstration: 1, 2 and 4
-    assert summary["no_demonstration_after_demonstration_rate"] == pytest.approx(0.75)
-    assert summary["recoveries"]["wall"] == {"attempted": 7, "succeeded": 4}
-    assert summary["recoveries"]["tool"] == {"attempted": 1, "succeeded": 1}
+    assert summary.no_demonstration_after_demonstration_rate == pytest.approx(0.75)
+    assert summary.recoveries["wall"] == {"attempted": 7, "succeeded": 4}
+    assert summary.recoveries["tool"] == {"attempted": 1, "succeeded": 1}
 
 
 def test_without_a_demonstration_there_is_no_after():
     summary = summarise([run(0, True), run(1, True)], None,
                         RecoveryRunConfig(Path("m"), Path("s"), runs=2), 1.0)
-    assert summary["unaided_after_demonstration_rate"] is None
-    assert summary["unaided_rate_after_learning"] == 1.0 and summary["runs_after_learning"] == 2
+    assert summary.unaided_after_demonstration_rate is None
+    assert summary.unaided_rate_after_learning == 1.0 and summary.runs_after_learning == 2
 
 
 def test_the_obstacle_rate_counts_only_the_questions_after_a_contact_with_it():
@@ -66,7 +66,25 @@ def test_the_obstacle_rate_counts_only_the_questions_after_a_contact_with_it():
     ]
     persistent = RecoveryRunConfig(Path("m"), Path("s"), runs=5, anomalies=("wall_collision",))
     summary = summarise(results, None, persistent, 1.0)
-    assert summary["obstacle_unaided_after_demonstration_rate"] == pytest.approx(2 / 4)
-    assert summary["unaided_after_demonstration_rate"] == pytest.approx(0.0)
+    assert summary.obstacle_unaided_after_demonstration_rate == pytest.approx(2 / 4)
+    assert summary.unaided_after_demonstration_rate == pytest.approx(0.0)
     accidental = summarise(results, None, RecoveryRunConfig(Path("m"), Path("s"), runs=5), 1.0)
-    assert accidental["obstacle_unaided_after_demonstration_rate"] is None
+    assert accidental.obstacle_unaided_after_demonstration_rate is None
+
+
+def test_the_summary_file_has_the_keys_the_report_reads():
+    import json
+
+    summary = summarise([run(0, True, [("wall", "asked", True)]), run(1, False)], None,
+                        RecoveryRunConfig(Path("m"), Path("s"), runs=2), 1.0)
+    summary.graphs = {"before": {"dot": "graph_before.dot"}}
+    data = json.loads(json.dumps(summary.to_dict()))
+    assert list(data) == [
+        "completion_rate", "placed_rate", "human_requests", "unaided_rate_after_learning",
+        "runs_after_learning", "unaided_after_demonstration_rate", "runs_after_demonstration",
+        "no_demonstration_after_demonstration_rate", "obstacle_unaided_after_demonstration_rate",
+        "runs", "recoveries", "reverse_distribution", "taught", "config", "elapsed_s", "per_run",
+        "graphs"]
+    assert [r["completed"] for r in data["per_run"]] == [True, False]
+    assert data["recoveries"] == {"wall": {"attempted": 1, "succeeded": 1}}
+    assert data["config"]["models"] == "m" and data["graphs"]["before"]["dot"] == "graph_before.dot"

@@ -211,7 +211,7 @@ def _recovery_one(job: tuple[str, dict[str, Any], Any]) -> dict[str, Any]:
 
     summary = run_recovery(config, progress)
     save_summary(summary, Path(settings["store"]).with_suffix(".json"))
-    return summary
+    return summary.to_dict()
 
 
 def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:

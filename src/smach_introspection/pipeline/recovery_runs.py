@@ -74,7 +74,44 @@ class RunResult:
     completed: bool = False  # finished, with every object the human left in the box
 
 
-def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
+@dataclass
+class RecoverySummary:
+    """What ``evaluate recovery`` reports (:meth:`to_dict`: its ``summary.json``, which the
+    experiment's report reads by these names)."""
+
+    completion_rate: float
+    #: objects in the box over objects handed over: a run can finish with fewer (an
+    #: object that slipped out of reach, or that the human took away)
+    placed_rate: float
+    human_requests: int
+    #: the runs after the last one that asked the human
+    unaided_rate_after_learning: float | None
+    runs_after_learning: int
+    #: the runs after the first that needed a demonstration: completed with nobody asked
+    unaided_after_demonstration_rate: float | None
+    runs_after_demonstration: int
+    #: ... completed without another demonstration (the persistent anomaly passed with
+    #: what was taught; the human may still have been asked where to resume after
+    #: another anomaly)
+    no_demonstration_after_demonstration_rate: float | None
+    #: ... completed, with every recovery from a contact with the persistent obstacle
+    #: made without the human (None without the persistent anomaly)
+    obstacle_unaided_after_demonstration_rate: float | None
+    runs: int
+    recoveries: dict[str, dict[str, int]]   # label -> attempted, succeeded
+    reverse_distribution: list[dict[str, Any]]
+    taught: list[str]
+    config: dict[str, Any]
+    elapsed_s: float
+    per_run: list[RunResult]
+    #: the task graph before the first run and after the last: files by format
+    graphs: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
     from smach_introspection.robot.sim import anomalies
@@ -130,7 +167,7 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
     if manager is not None:
         graphs["after"] = _draw(manager.graph, config.store, "graph_after")
     summary = summarise(results, manager, config, time.monotonic() - started)
-    summary["graphs"] = graphs
+    summary.graphs = graphs
     return summary
 
 
@@ -148,7 +185,7 @@ def _draw(graph, folder: Path, name: str) -> dict[str, str]:
 
 
 def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
-              elapsed: float) -> dict[str, Any]:
+              elapsed: float) -> RecoverySummary:
     completed = [r.completed for r in results]
     requests = [r.human_requests for r in results]
     last = max((i for i, n in enumerate(requests) if n), default=-1)
@@ -174,28 +211,26 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
                 continue
             attempted[e["label"]] += 1
             succeeded[e["label"]] += bool(e["succeeded"])
-    return {
-        "completion_rate": float(np.mean(completed)),
-        # objects in the box over objects handed over: a run can finish with fewer (an
-        # object that slipped out of reach, or that the human took away)
-        "placed_rate": float(np.mean([r.placed for r in results])) / config.objects,
-        "human_requests": int(sum(requests)),
-        "unaided_rate_after_learning": float(np.mean(after)) if after else None,
-        "runs_after_learning": len(after),
-        "unaided_after_demonstration_rate": float(np.mean(following)) if following else None,
-        "runs_after_demonstration": len(following),
-        "no_demonstration_after_demonstration_rate": float(np.mean(untaught)) if untaught else None,
-        "obstacle_unaided_after_demonstration_rate":
-            float(np.mean(passed)) if passed and PERSISTENT in config.anomalies else None,
-        "runs": len(results),
-        "recoveries": {label: {"attempted": attempted[label], "succeeded": succeeded[label]}
-                       for label in sorted(attempted)},
-        "reverse_distribution": manager.reverse.table() if manager is not None else [],
-        "taught": sorted(t.state for t in manager.taught.values()) if manager is not None else [],
-        "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
-        "elapsed_s": round(elapsed, 1),
-        "per_run": [asdict(r) for r in results],
-    }
+    return RecoverySummary(
+        completion_rate=float(np.mean(completed)),
+        placed_rate=float(np.mean([r.placed for r in results])) / config.objects,
+        human_requests=int(sum(requests)),
+        unaided_rate_after_learning=float(np.mean(after)) if after else None,
+        runs_after_learning=len(after),
+        unaided_after_demonstration_rate=float(np.mean(following)) if following else None,
+        runs_after_demonstration=len(following),
+        no_demonstration_after_demonstration_rate=float(np.mean(untaught)) if untaught else None,
+        obstacle_unaided_after_demonstration_rate=(
+            float(np.mean(passed)) if passed and PERSISTENT in config.anomalies else None),
+        runs=len(results),
+        recoveries={label: {"attempted": attempted[label], "succeeded": succeeded[label]}
+                    for label in sorted(attempted)},
+        reverse_distribution=manager.reverse.table() if manager is not None else [],
+        taught=sorted(t.state for t in manager.taught.values()) if manager is not None else [],
+        config={k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
+        elapsed_s=round(elapsed, 1),
+        per_run=list(results),
+    )
 
 
 def _asked(event: dict[str, Any]) -> bool:
@@ -209,5 +244,5 @@ def _at_obstacle(event: dict[str, Any], run: RunResult) -> bool:
                for a in run.injected)
 
 
-def save_summary(summary: dict[str, Any], path: str | Path) -> Path:
-    return atomic_write(path, json.dumps(summary, indent=1) + "\n")
+def save_summary(summary: RecoverySummary, path: str | Path) -> Path:
+    return atomic_write(path, json.dumps(summary.to_dict(), indent=1) + "\n")
