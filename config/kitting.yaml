@@ -20,7 +20,7 @@ record:                      # executions of the task in simulation, a cell (see
     runs: 48
     seed: 4000
     anomaly_rate: 0.35       # probability of an anomaly per skill execution
-    anomalies: random        # or a comma list of labels (see `record --help`)
+    anomalies: random        # every label, or a comma list of them (see `record --help`)
   diagnosis:                 # more runs, kept for their anomalous executions only (the
     runs: 192                # diagnoser's windows): a run's nominal executions come before
     seed: 5000               # its first anomaly, so mostly the first object's, and 240
