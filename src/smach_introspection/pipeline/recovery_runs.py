@@ -5,9 +5,11 @@ learning carried from run to run (one store), as a user's robot would.
 Each run is a fresh cell (seed + i) with the simulated human as the teacher. Anomalies
 are drawn per skill execution (``anomaly_rate``) from the given labels; a
 ``wall_collision`` in the labels is persistent: the box's lid is raised as every run's
-first pre_place starts, and stays up. A run completes when the task succeeds with every object
-in the box, except those the human took away (an object the robot dropped on the
-table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
+first pre_place starts, and stays up. Each run goes through the kitting task's episode
+(tasks/kitting_episode.py, as under the task runner node): it starts with nothing
+placed, re-enters through the kitting re-entry hook, and completes when the task
+succeeds with every object the human left in the box (an object the robot dropped on
+the table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
 often the human was needed, how the runs after the last human request went, the
 recoveries attempted and succeeded per label, and the learned reverse distribution.
 The task graph is drawn into the store before the first run and after the last
@@ -25,7 +27,6 @@ from typing import Any
 
 import numpy as np
 
-from smach_introspection.recovery.manager import RecoveryConfig
 from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
 from smach_introspection.storage import atomic_write
 
@@ -73,7 +74,44 @@ class RunResult:
     completed: bool = False  # finished, with every object the human left in the box
 
 
-def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
+@dataclass
+class RecoverySummary:
+    """What ``evaluate recovery`` reports (:meth:`to_dict`: its ``summary.json``, which the
+    experiment's report reads by these names)."""
+
+    completion_rate: float
+    #: objects in the box over objects handed over: a run can finish with fewer (an
+    #: object that slipped out of reach, or that the human took away)
+    placed_rate: float
+    human_requests: int
+    #: the runs after the last one that asked the human
+    unaided_rate_after_learning: float | None
+    runs_after_learning: int
+    #: the runs after the first that needed a demonstration: completed with nobody asked
+    unaided_after_demonstration_rate: float | None
+    runs_after_demonstration: int
+    #: ... completed without another demonstration (the persistent anomaly passed with
+    #: what was taught; the human may still have been asked where to resume after
+    #: another anomaly)
+    no_demonstration_after_demonstration_rate: float | None
+    #: ... completed, with every recovery from a contact with the persistent obstacle
+    #: made without the human (None without the persistent anomaly)
+    obstacle_unaided_after_demonstration_rate: float | None
+    runs: int
+    recoveries: dict[str, dict[str, int]]   # label -> attempted, succeeded
+    reverse_distribution: list[dict[str, Any]]
+    taught: list[str]
+    config: dict[str, Any]
+    elapsed_s: float
+    per_run: list[RunResult]
+    #: the task graph before the first run and after the last: files by format
+    graphs: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
     from smach_introspection.robot.sim import anomalies
@@ -81,16 +119,10 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
     from smach_introspection.robot.sim.human import SimulatedHuman
     from smach_introspection.robot.sim.robot import SimRobot
     from smach_introspection.robot.sim.teacher import SimulatedTeacher
-    from smach_introspection.recovery.manager import RecoveryManager
     from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
-    from smach_introspection.tasks.kitting import (
-        REENTRY_KEYS,
-        REENTRY_TARGETS,
-        KittingConfig,
-        build_kitting_task,
-        kitting_reentry,
-        learn_kitting_skills,
-    )
+    from smach_introspection.tasks.episode import install_recovery
+    from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
+    from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode
 
     started = time.monotonic()
     results: list[RunResult] = []
@@ -108,24 +140,23 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
                                                   config.anomaly_rate, lid=PERSISTENT in config.anomalies)
             tap = SampleTap(robot)
             task = build_kitting_task(tap, human, skills, tempo)
+            episode = KittingEpisode(human, lambda: HandOvers(
+                len(human.cell.specs), len(human.taken_back), len(human.returned)), tap, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
-            manager = RecoveryManager(task, live, SimulatedTeacher(human, injector),
-                                      RecoveryConfig(episode_start=("NEXT_OBJECT",)),
-                                      store=config.store,
-                                      reentry=kitting_reentry(human, tap, tempo), reentry_keys=REENTRY_KEYS,
-                                      reentry_targets=REENTRY_TARGETS).install()
+            manager = install_recovery(task, episode, live, SimulatedTeacher(human, injector),
+                                       store=config.store)
             if i == 0:
                 graphs = {"before": _draw(manager.graph, config.store, "graph_before")}
+            episode.begin(task)
             start = robot.now()
             outcome = task.execute()
+            end = episode.finish(task, outcome)
             events = [asdict(e) for e in manager.events]
-            placed, taken = int(task.userdata.placed), len(human.taken_back)
-            result = RunResult(i, seed, outcome, placed, robot.now() - start,
+            result = RunResult(i, seed, outcome, end.placed, robot.now() - start,
                                [{"label": a.label, "time": round(a.time, 3), "skill": a.skill}
                                 for a in injector.log], events,
                                sum(e["action"] in ("asked", "demonstrated") for e in events),
-                               taken, len(human.returned),
-                               outcome == "succeeded" and placed + taken >= config.objects)
+                               end.taken_back, end.returned, end.completed)
         finally:
             robot.close()
         results.append(result)
@@ -136,7 +167,7 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
     if manager is not None:
         graphs["after"] = _draw(manager.graph, config.store, "graph_after")
     summary = summarise(results, manager, config, time.monotonic() - started)
-    summary["graphs"] = graphs
+    summary.graphs = graphs
     return summary
 
 
@@ -154,7 +185,7 @@ def _draw(graph, folder: Path, name: str) -> dict[str, str]:
 
 
 def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
-              elapsed: float) -> dict[str, Any]:
+              elapsed: float) -> RecoverySummary:
     completed = [r.completed for r in results]
     requests = [r.human_requests for r in results]
     last = max((i for i, n in enumerate(requests) if n), default=-1)
@@ -180,28 +211,26 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
                 continue
             attempted[e["label"]] += 1
             succeeded[e["label"]] += bool(e["succeeded"])
-    return {
-        "completion_rate": float(np.mean(completed)),
-        # objects in the box over objects handed over: a run can finish with fewer (an
-        # object that slipped out of reach, or that the human took away)
-        "placed_rate": float(np.mean([r.placed for r in results])) / config.objects,
-        "human_requests": int(sum(requests)),
-        "unaided_rate_after_learning": float(np.mean(after)) if after else None,
-        "runs_after_learning": len(after),
-        "unaided_after_demonstration_rate": float(np.mean(following)) if following else None,
-        "runs_after_demonstration": len(following),
-        "no_demonstration_after_demonstration_rate": float(np.mean(untaught)) if untaught else None,
-        "obstacle_unaided_after_demonstration_rate":
-            float(np.mean(passed)) if passed and PERSISTENT in config.anomalies else None,
-        "runs": len(results),
-        "recoveries": {label: {"attempted": attempted[label], "succeeded": succeeded[label]}
-                       for label in sorted(attempted)},
-        "reverse_distribution": manager.reverse.table() if manager is not None else [],
-        "taught": sorted(t.state for t in manager.taught.values()) if manager is not None else [],
-        "config": {k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
-        "elapsed_s": round(elapsed, 1),
-        "per_run": [asdict(r) for r in results],
-    }
+    return RecoverySummary(
+        completion_rate=float(np.mean(completed)),
+        placed_rate=float(np.mean([r.placed for r in results])) / config.objects,
+        human_requests=int(sum(requests)),
+        unaided_rate_after_learning=float(np.mean(after)) if after else None,
+        runs_after_learning=len(after),
+        unaided_after_demonstration_rate=float(np.mean(following)) if following else None,
+        runs_after_demonstration=len(following),
+        no_demonstration_after_demonstration_rate=float(np.mean(untaught)) if untaught else None,
+        obstacle_unaided_after_demonstration_rate=(
+            float(np.mean(passed)) if passed and PERSISTENT in config.anomalies else None),
+        runs=len(results),
+        recoveries={label: {"attempted": attempted[label], "succeeded": succeeded[label]}
+                    for label in sorted(attempted)},
+        reverse_distribution=manager.reverse.table() if manager is not None else [],
+        taught=sorted(t.state for t in manager.taught.values()) if manager is not None else [],
+        config={k: str(v) if isinstance(v, Path) else v for k, v in asdict(config).items()},
+        elapsed_s=round(elapsed, 1),
+        per_run=list(results),
+    )
 
 
 def _asked(event: dict[str, Any]) -> bool:
@@ -215,5 +244,5 @@ def _at_obstacle(event: dict[str, Any], run: RunResult) -> bool:
                for a in run.injected)
 
 
-def save_summary(summary: dict[str, Any], path: str | Path) -> Path:
-    return atomic_write(path, json.dumps(summary, indent=1) + "\n")
+def save_summary(summary: RecoverySummary, path: str | Path) -> Path:
+    return atomic_write(path, json.dumps(summary.to_dict(), indent=1) + "\n")
