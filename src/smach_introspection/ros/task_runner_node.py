@@ -30,28 +30,13 @@ as the in-process recovery runs): its start, its re-entry hook and its end, whos
 fields go into the run's outcome (``completed``; kitting, tasks/kitting_episode.py:
 also what was placed and what the human took back or handed again).
 
-Parameters: ``~models`` (required: the directory the introspection nodes load),
-``~task`` (``reach_back``; ``kitting``; ``module:factory``), ``~runs`` (1), ``~store``
-("" = nothing kept), ``~skills`` (kitting: the directory of the skills' DMPs, ``experiment kitting``'s ``DIR/skills``),
-``~world_ns`` (/sim/world), ``~reset_service`` ("" = none), ``~seed`` (-1 = keep the
-cell's), ``~reentry_service`` ("" = none: the human's ``ChooseReentry``, e.g.
-``/sim/human/choose_reentry``), ``~injected_topic`` ("" = none: the simulator's
-ground truth, ``/sim/injected_anomalies``, put into each run's outcome as ``injected``),
-``~results`` ("" = none: a JSON file the ``~done`` message and every run's outcome are
-written to, atomically, when all runs are over),
-``~robot_ns`` (/sim), ``~stale_after`` (1.0 s), ``~detectors`` (comma-separated, "" =
-all), ``~max_reverse_attempts`` (2), ``~min_counts`` (3), ``~pause`` (1.0 s),
-``~start_timeout`` (30 s) and ``~demo_timeout`` (120 s) of the teacher, ``~end_wait``
-(0.5 s), ``~wait_for_subscribers`` (0: outcome subscribers to wait for before the first
-run), ``~ready_timeout`` (60 s), ``~exit_when_done`` (false), ``~server_name``
-(``task``; "" = no introspection server). Bad values: exit 2 with
-a fatal log naming the parameter.
+Parameters: ``TaskRunnerSettings`` (``docs/ros.md``). Bad values: exit 2 with a fatal
+log naming the parameter.
 """
 from __future__ import annotations
 
 import json
 from collections import deque
-import math
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -60,7 +45,7 @@ from typing import Any
 import rospy
 from std_msgs.msg import String
 
-from smach_introspection.ros.params import RosParams
+from smach_introspection.ros.params import RosParams, param, run_node
 
 #: wall s a run's end waits for the simulator's last ground truth messages (they go out
 #: on their own topic, in no order with the frames that ended the run)
@@ -69,57 +54,52 @@ INJECTED_GRACE = 0.3
 
 @dataclass(frozen=True)
 class TaskRunnerSettings(RosParams):
-    models: str = ""
-    task: str = "reach_back"
-    runs: int = 1
-    store: str = ""
-    robot_ns: str = "/sim"
-    stale_after: float = 1.0
-    detectors: str = ""
-    max_reverse_attempts: int = 2
-    min_counts: int = 3
-    pause: float = 1.0
-    start_timeout: float = 30.0
-    demo_timeout: float = 120.0
-    end_wait: float = 0.5
-    wait_for_subscribers: int = 0
-    ready_timeout: float = 60.0
-    exit_when_done: bool = False
-    server_name: str = "task"
-    skills: str = ""
-    world_ns: str = "/sim/world"
-    reset_service: str = ""
-    seed: int = -1
-    reentry_service: str = ""
-    injected_topic: str = ""
-    results: str = ""
+    """The node's parameters (see ``ros/params.py`` for how they are checked)."""
+
+    models: str = param("", "models directory the introspection nodes load",
+                        required=True, expect="name a models directory (smach-introspection train)")
+    task: str = param("reach_back", "the task: a built-in one (ros/live_tasks.py) or "
+                                    "package.module:factory", required=True)
+    runs: int = param(1, "how many times the task runs", low=1)
+    store: str = param("", "directory of what recovery learned, kept across runs and restarts; "
+                           "empty: nothing kept")
+    robot_ns: str = param("/sim", "namespace of the arm's topics (sample, command/*)", required=True)
+    stale_after: float = param(1.0, "s without a sample after which the arm's data is stale",
+                               low=0.0, low_open=True)
+    detectors: str = param("", "comma-separated detectors whose events count; empty: all")
+    max_reverse_attempts: int = param(2, "reverse executions before a recurring anomaly asks for "
+                                         "a demonstration", low=1)
+    min_counts: int = param(3, "re-entry counts before the robot chooses without the human", low=0)
+    pause: float = param(1.0, "s the arm holds before re-entering a behaviour", low=0.0)
+    start_timeout: float = param(30.0, "s the teacher waits for a demonstration to start",
+                                 low=0.0, low_open=True)
+    demo_timeout: float = param(120.0, "s a demonstration may take", low=0.0, low_open=True)
+    end_wait: float = param(0.5, "wall s a monitor waits, after its motion ended, for the "
+                                 "introspection node's last events", low=0.0)
+    wait_for_subscribers: int = param(0, "outcome subscribers to wait for before the first run",
+                                      low=0)
+    ready_timeout: float = param(60.0, "s to wait for the arm's topics, the introspection nodes "
+                                       "and the services", low=0.0, low_open=True)
+    exit_when_done: bool = param(False, "exit after the last run")
+    server_name: str = param("task", "the task's tree and status go out on "
+                                     "/introspection/NAME/{structure,status}; empty: not published",
+                             plain=True, expect="be a name without '/'")
+    skills: str = param("", "kitting: directory of the skills' DMPs (experiment kitting's DIR/skills)")
+    world_ns: str = param("/sim/world", "kitting: namespace of the cell's world services")
+    reset_service: str = param("", "ResetSim service called before every run; empty: none")
+    seed: int = param(-1, "with ~reset_service: run i starts in the cell of seed + i; -1: keep "
+                          "the cell's seed", low=-1)
+    reentry_service: str = param("", "ChooseReentry service asked where to resume while the "
+                                     "counts are few; empty: re-run the behaviour")
+    injected_topic: str = param("", "InjectedAnomaly ground truth put into each run's outcome; "
+                                    "empty: none")
+    results: str = param("", "JSON file every run's outcome is written to when all runs are "
+                             "over; empty: none")
 
     def __post_init__(self) -> None:
-        if not isinstance(self.models, str) or not self.models:
-            raise ValueError("~models must name a models directory (smach-introspection train)")
-        for name in ("skills", "world_ns", "reset_service", "reentry_service", "injected_topic",
-                     "results"):
-            if not isinstance(getattr(self, name), str):
-                raise ValueError(f"~{name} must be a string, got {getattr(self, name)!r}")
+        super().__post_init__()
         from smach_introspection.ros.live_tasks import check_task
         check_task(self.task, self)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < -1:
-            raise ValueError(f"~seed must be an integer >= 0, or -1 (keep the cell's), got {self.seed!r}")
-        for name, low in (("runs", 1), ("max_reverse_attempts", 1), ("min_counts", 0),
-                          ("wait_for_subscribers", 0)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < low:
-                raise ValueError(f"~{name} must be an integer >= {low}, got {value!r}")
-        for name in ("stale_after", "pause", "start_timeout", "demo_timeout", "end_wait",
-                     "ready_timeout"):
-            value = getattr(self, name)
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-            if not ok or value < 0 or (value == 0 and name not in ("pause", "end_wait")):
-                raise ValueError(f"~{name} must be a number of seconds > 0, got {value!r}")
-        if not isinstance(self.detectors, str) or not isinstance(self.store, str):
-            raise ValueError("~detectors and ~store must be strings")
-        if not isinstance(self.server_name, str) or "/" in self.server_name:
-            raise ValueError(f"~server_name must be a name without '/', got {self.server_name!r}")
 
     def detector_names(self) -> tuple[str, ...] | None:
         names = tuple(n.strip() for n in self.detectors.split(",") if n.strip())
@@ -273,24 +253,12 @@ class TaskRunner:
 
 
 def main() -> int:
-    from smach_introspection.ros.rosout import route_library_logs
-
-    rospy.init_node("task_runner")
-    route_library_logs()
-    try:
-        settings = TaskRunnerSettings.from_params()
-        runner = TaskRunner(settings)
-    except (ValueError, RuntimeError, OSError) as error:
-        rospy.logfatal(f"task_runner: {error}")
-        return 2
-    try:
+    def spin(runner: TaskRunner) -> None:
         runner.prepare()
         runner.run()
-        if not settings.exit_when_done:
+        if not runner.settings.exit_when_done:
             rospy.spin()
-    except (ValueError, RuntimeError, rospy.ROSException) as error:
-        rospy.logfatal(f"task_runner: {error}")
-        return 1
-    finally:
-        runner.close()
-    return 0
+
+    return run_node("task_runner", TaskRunnerSettings, TaskRunner,
+                    started=lambda runner, settings: f"task {settings.task}, {settings.runs} run(s)",
+                    spin=spin)
