@@ -308,14 +308,15 @@ def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | N
     reason (book 5.4), ``"pad"`` repeats the edge sample (as the live diagnosis node
     does: it must answer every flag). Returns (windows, labels, execution ids, skipped)."""
     after = window if after is None else after
-    from .windows import cut_window
+    from .windows import WindowSpec, cut_window
 
     X, y, groups, skipped = [], [], [], []
     for skill, item in data.items():
         for execution in item.anomalous:
             rate = (len(execution.times) - 1) / max(execution.times[-1] - execution.times[0],
                                                     1e-9)
-            size = length or int(round((window + after) * rate)) + 1
+            spec = WindowSpec(window, after, rate)
+            size = length or spec.length
             for when, label in zip(execution.anomaly_times, execution.labels):
                 cut = cut_window(execution.times, execution.features, when, window, after,
                                  length=size, partial=partial)

@@ -1,4 +1,5 @@
-"""A trained introspection bundle on disk: everything the online nodes load.
+"""A trained introspection bundle on disk: everything the online nodes load (the bundle
+itself, and its diagnosis, is ``bundle.py``'s).
 
     bundle = IntrospectionBundle(pipeline, {"pick": introspector, ...}, diagnoser, window=1.0)
     save_bundle(bundle, "models/kitting")
@@ -42,7 +43,6 @@ import re
 import shutil
 import tempfile
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -54,8 +54,8 @@ from smach_introspection.features.scaling import FeatureFileError
 from smach_introspection.models.persistence import MODEL_CLASSES, ModelFileError, load_model, save_model
 from smach_introspection.storage import atomic_write
 
+from .bundle import BundleError, IntrospectionBundle, diagnoser_channels
 from .classifiers import FeatureDiagnoser, HMMDiagnoser
-from .identification import SkillIdentifier
 from .introspector import SkillIntrospector
 
 FORMAT = "smach_introspection.introspection_bundle"
@@ -86,92 +86,7 @@ SKOPS_TRUSTED = (
 )
 
 
-class BundleError(ValueError):
-    """A bundle directory that is missing, incomplete, corrupt or from another version."""
-
-
-@dataclass
-class IntrospectionBundle:
-    """What ``train`` produces: the features, one introspector per skill, a diagnoser.
-
-    ``window``: the +- seconds of the diagnoser's training windows (None without one);
-    ``metadata``: a JSON-able summary of the training (datasets, model family, counts);
-    ``diagnoser_scaled``: whether the diagnoser reads the pipeline's scaled model input
-    (bundles without ``diagnoser_input`` in their manifest) or, by default, the unscaled
-    features in physical units (its contact features need newtons): see
-    :meth:`diagnosis_window`.
-    """
-
-    pipeline: FeaturePipeline
-    introspectors: dict[str, SkillIntrospector]
-    diagnoser: HMMDiagnoser | FeatureDiagnoser | None = None
-    window: float | None = None
-    metadata: dict[str, Any] = field(default_factory=dict)
-    diagnoser_scaled: bool = False
-
-    def __post_init__(self) -> None:
-        if not self.introspectors:
-            raise BundleError("a bundle needs at least one skill")
-        for skill, intro in self.introspectors.items():
-            if not isinstance(skill, str) or not skill:
-                raise BundleError(f"skill names must be non-empty strings, got {skill!r}")
-            model = getattr(intro, "model_", None)
-            if model is None:
-                raise BundleError(f"skill {skill!r}: the introspector is not fitted")
-            if model.n_features_in_ != self.pipeline.n_features:
-                raise BundleError(f"skill {skill!r}: its model has {model.n_features_in_} "
-                                  f"features, the pipeline gives {self.pipeline.n_features}")
-        if self.diagnoser is not None:
-            channels = _diagnoser_channels(self.diagnoser)
-            if channels != self.pipeline.n_features:
-                raise BundleError(f"the diagnoser has {channels} channels, the "
-                                  f"pipeline gives {self.pipeline.n_features}")
-            if self.window is None or not (math.isfinite(self.window) and self.window > 0):
-                raise BundleError(f"a diagnoser needs its window (s > 0), got {self.window!r}")
-
-    @property
-    def skills(self) -> list[str]:
-        return list(self.introspectors)
-
-    @property
-    def rate_hz(self) -> float | None:
-        return self.pipeline.rate_hz
-
-    @property
-    def feature_names(self) -> tuple[str, ...]:
-        return self.pipeline.feature_names
-
-    @property
-    def classes(self) -> list[str]:
-        """The diagnoser's anomaly labels ([] without a diagnoser)."""
-        return [] if self.diagnoser is None else [str(c) for c in self.diagnoser.classes_]
-
-    def diagnosis_window(self, model_input) -> np.ndarray:
-        """A window of the scaled model input (what the multimodal node streams) as the
-        diagnoser reads it: unscaled, unless the diagnoser was trained on scaled windows."""
-        window = np.asarray(model_input, dtype=float)
-        if self.diagnoser_scaled or self.pipeline.scaler is None:
-            return window
-        return self.pipeline.scaler.inverse_transform(window)
-
-    def identifier(self, method: str = "loglik", smoothing: float = 0.0) -> SkillIdentifier:
-        """A SkillIdentifier over every skill's model."""
-        return SkillIdentifier({s: i.model_ for s, i in self.introspectors.items()}, method, smoothing)
-
-
 # --- the diagnoser ---------------------------------------------------------------------------
-def _diagnoser_channels(diagnoser: Any) -> int:
-    """How many feature channels a fitted diagnoser's windows have."""
-    if isinstance(diagnoser, HMMDiagnoser) and hasattr(diagnoser, "models_"):
-        return len(diagnoser.mean_)
-    if isinstance(diagnoser, FeatureDiagnoser) and hasattr(diagnoser, "model_"):
-        if diagnoser.features_ is not None:
-            return int(diagnoser.features_.n_channels_)
-        raise BundleError("a knn_dtw diagnoser (raw windows) cannot be stored in a bundle")
-    raise BundleError(f"the diagnoser ({type(diagnoser).__name__}) is not fitted, or not an "
-                      f"HMMDiagnoser or FeatureDiagnoser")
-
-
 def _plain(value: Any, where: str) -> Any:
     """``value`` as JSON (tuples tagged as {"__tuple__": [...]}, like models.persistence)."""
     if isinstance(value, (np.integer, np.floating, np.bool_)):
@@ -203,7 +118,7 @@ def save_diagnoser(diagnoser: HMMDiagnoser | FeatureDiagnoser, directory: str | 
     """Write a fitted diagnoser into ``directory``: an HMMDiagnoser as one model per
     class (``class_<i>.json/.npz``), a FeatureDiagnoser as ``diagnoser.skops``; then
     ``diagnoser.json`` (last). Returns its path."""
-    channels = _diagnoser_channels(diagnoser)
+    channels = diagnoser_channels(diagnoser)
     directory = Path(directory)
     if isinstance(diagnoser, FeatureDiagnoser):
         import skops.io
@@ -328,8 +243,8 @@ def _load_feature_diagnoser(meta_path: Path, meta: dict, classes: list[str]) -> 
     if [str(c) for c in diagnoser.classes_] != classes:
         raise BundleError(f"{meta_path}: {name} has classes {list(diagnoser.classes_)}, "
                           f"the file says {classes}")
-    if meta.get("channels") != _diagnoser_channels(diagnoser):
-        raise BundleError(f"{meta_path}: {name} reads {_diagnoser_channels(diagnoser)} channels, "
+    if meta.get("channels") != diagnoser_channels(diagnoser):
+        raise BundleError(f"{meta_path}: {name} reads {diagnoser_channels(diagnoser)} channels, "
                           f"the file says {meta.get('channels')!r}")
     return diagnoser
 

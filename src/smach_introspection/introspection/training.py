@@ -230,7 +230,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
     from .classifiers import FeatureDiagnoser, HMMDiagnoser
     from .introspector import LevelWatch, SkillIntrospector
     from .model_store import IntrospectionBundle, save_bundle
-    from .windows import cut_window
+    from .windows import WindowSpec
 
     started = time.monotonic()
     try:
@@ -300,7 +300,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
                  time.monotonic() - t0)
     if not introspectors:
         raise TrainingError("no skill has nominal executions")
-    diagnoser, length = None, int(round(2 * config.window * rate)) + 1
+    diagnoser, spec = None, WindowSpec.symmetric(config.window, rate)  # the bundle's window_spec
     windows, labels = [], []
     for skill, items in sorted(by_skill.items()):
         for e in items:
@@ -308,7 +308,7 @@ def train(config: TrainConfig) -> tuple[Any, TrainReport]:
                 continue
             features = pipeline.features(e.raw)  # unscaled: see IntrospectionBundle.diagnosis_window
             for label, when in e.anomalies:
-                cut = cut_window(e.times, features, when, config.window, config.window, length=length)
+                cut = spec.cut(e.times, features, when)
                 if cut.skipped:
                     report.skipped_windows.append((e.name, label, when, cut.reason))
                     continue

@@ -43,6 +43,44 @@ class Cut(NamedTuple):
         return self.values is None
 
 
+@dataclass(frozen=True)
+class WindowSpec:
+    """The diagnosis window: ``before`` and ``after`` s around a flag, resampled onto the
+    grid of ``rate_hz``. Training cuts its windows with it and a bundle keeps it, so the
+    diagnoser always reads windows of the length it was trained on."""
+    before: float
+    after: float
+    rate_hz: float
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.before) and np.isfinite(self.after) and self.before >= 0
+                and self.after >= 0 and self.before + self.after > 0):
+            raise ValueError(f"a window needs before, after >= 0 s (not both 0), got "
+                             f"{self.before!r}, {self.after!r}")
+        if not (np.isfinite(self.rate_hz) and self.rate_hz > 0):
+            raise ValueError(f"a window needs a rate > 0 Hz, got {self.rate_hz!r}")
+
+    @classmethod
+    def symmetric(cls, window: float, rate_hz: float) -> WindowSpec:
+        """The book's +-``window`` s."""
+        return cls(float(window), float(window), float(rate_hz))
+
+    @property
+    def length(self) -> int:
+        """Samples on the grid spanning ``[t - before, t + after]``, both ends included."""
+        return int(round((self.before + self.after) * self.rate_hz)) + 1
+
+    def with_halves(self, before: float | None = None, after: float | None = None) -> WindowSpec:
+        """This window with ``before`` / ``after`` replaced (None keeps them)."""
+        return WindowSpec(self.before if before is None else float(before),
+                          self.after if after is None else float(after), self.rate_hz)
+
+    def cut(self, times, values, t_flag: float, partial: Literal["skip", "pad"] = "skip") -> Cut:
+        """:func:`cut_window` of this window, resampled to :attr:`length`."""
+        return cut_window(times, values, t_flag, self.before, self.after, length=self.length,
+                          partial=partial)
+
+
 def cut_window(times, values, t_flag: float, before: float, after: float | None = None, *,
                length: int | None = None, partial: Literal["skip", "pad"] = "skip",
                tolerance: float | None = None) -> Cut:
@@ -130,8 +168,7 @@ def windows_from_dataset(dataset: Dataset | str | Path, skills: Iterable[str] | 
 
     ``window`` is the book's ±window_size in seconds (``before``/``after`` override
     either half). ``length="auto"`` resamples every window to the number of samples the
-    interval spans at the data set's rate, ``round((before + after) * rate_hz) + 1``;
-    an integer gives that length; None keeps the raw samples. ``false_positive`` flags
+    interval spans at the data set's rate (:attr:`WindowSpec.length`); an integer gives that length; None keeps the raw samples. ``false_positive`` flags
     (raised on a nominal execution) are dropped by default (FORMAT.md scores them as
     nominal); ``"class"`` keeps them as their own class ``"false_positive"``.
     """
@@ -141,7 +178,7 @@ def windows_from_dataset(dataset: Dataset | str | Path, skills: Iterable[str] | 
     before = window if before is None else before
     after = window if after is None else after
     if length == "auto":
-        length = int(round((before + after) * data.info.rate_hz)) + 1
+        length = WindowSpec(before, after, data.info.rate_hz).length
     X, y, trials, flags, skipped = [], [], [], [], []
     for skill in (data.skills() if skills is None else [str(s) for s in skills]):
         for trial in data.trials(skill, "anomalous"):

@@ -5,11 +5,10 @@ Service ``~service`` (default ``/introspection/classify``), smach_introspection/
 reads the window ``[anomaly_time - before, anomaly_time + after]`` of the feature stream
 ``<robot>/features/<skill>`` (``multimodal_node.feature_stream``; ``~robot`` as the
 multimodal node's), waiting for the part after the anomaly to arrive (at most ``after``
-+ ``~timeout`` s of wall time), resamples it onto the grid the diagnoser was trained on
-(``round((before + after) * rate) + 1`` points), undoes the scaling when the diagnoser
-reads physical units (``IntrospectionBundle.diagnosis_window``) and classifies it with
-the bundle's diagnoser (one for all skills: the features share one scaler). ``before`` and
-``after`` both 0 mean the training window (+-``window`` of the bundle).
++ ``~timeout`` s of wall time), checks it for holes and diagnoses it with
+``IntrospectionBundle.diagnose`` -- the call the in-process monitor makes on its own
+samples (one diagnoser for all skills: the features share one scaler). ``before`` and
+``after`` both 0 mean the training window (the bundle's ``window_spec``).
 
 Answers: the most probable label, its probability, and every label with its
 probability. Failures are service errors (``rospy.ServiceException`` on the caller's
@@ -90,7 +89,6 @@ class DiagnosisNode:
 
         self.settings = s = settings
         self.bundle = bundle if bundle is not None else load_bundle(s.models)
-        self.rate = float(self.bundle.rate_hz or 100.0)
         self.requests = 0
         self.failures = 0
         self._lock = threading.Lock()  # one classification at a time
@@ -114,13 +112,15 @@ class DiagnosisNode:
         """The diagnosis of the window around ``t`` in ``skill``'s feature stream;
         ``skill_start`` (> 0): the execution began then, and the window is cut there."""
         from smach_introspection.buffer import SampleBufferError, WindowUnavailable
-        from smach_introspection.introspection.windows import cut_window
+        from smach_introspection.introspection.bundle import DiagnosisUnavailable
         from smach_introspection.ros.multimodal_node import feature_stream
 
-        diagnoser = self.bundle.diagnoser
-        if diagnoser is None:
+        if self.bundle.diagnoser is None:
             raise DiagnosisError("no diagnoser was trained with these models (it needs windows "
                                  "of at least two anomaly classes): retrain with more anomalies")
+        spec = self.bundle.window_spec
+        if spec is None:
+            raise DiagnosisError("the models' features have no rate: no diagnosis window")
         if not skill or "/" in skill:
             raise DiagnosisError(f"skill must be a skill tag, got {skill!r}")
         values = (t, before, after, skill_start)
@@ -129,8 +129,9 @@ class DiagnosisNode:
             raise DiagnosisError(f"need anomaly_time > 0, before, after >= 0 and 0 <= skill_start "
                                  f"<= anomaly_time (finite), got {t!r}, {before!r}, {after!r}, "
                                  f"{skill_start!r}")
-        if before == 0 and after == 0:
-            before = after = float(self.bundle.window)
+        if before or after:
+            spec = spec.with_halves(before, after)
+        before, after = spec.before, spec.after
         stream = feature_stream(self.settings.robot, skill)
         start, end = t - before, t + after
         try:
@@ -144,7 +145,7 @@ class DiagnosisNode:
         except (SampleBufferError, OSError) as error:
             raise DiagnosisError(f"cannot read {stream} from Redis: {error}") from None
         times, data = window.times, window.values
-        period = 1.0 / self.rate
+        period = 1.0 / spec.rate_hz
         began = start
         if skill_start > 0:
             # the execution's first tagged sample comes when its motion starts, which
@@ -164,16 +165,13 @@ class DiagnosisNode:
             raise DiagnosisError(f"the window [{start:.3f}, {end:.3f}] s of {stream} has a hole "
                                  f"of {edges[worst]:.3f} s after t={where:.3f} (stale sensor "
                                  f"data upstream?): not classified")
-        length = int(round((before + after) * self.rate)) + 1
-        cut = cut_window(times, data, t, before, after, length=length, partial="pad")
-        if cut.skipped:
-            raise DiagnosisError(f"cannot cut the window: {cut.reason}")
-        with self._lock:
-            probabilities = diagnoser.predict_proba([self.bundle.diagnosis_window(cut.values)])[0]
-        labels = [str(c) for c in diagnoser.classes_]
-        best = int(np.argmax(probabilities))
-        return Diagnosis(labels[best], float(probabilities[best]), labels,
-                         [float(p) for p in probabilities], len(times), start, end)
+        try:
+            with self._lock:
+                verdict = self.bundle.diagnose(times, data, t, spec)
+        except DiagnosisUnavailable as error:
+            raise DiagnosisError(str(error)) from None
+        return Diagnosis(verdict.label, verdict.probability, list(verdict.probabilities),
+                         list(verdict.probabilities.values()), len(times), start, end)
 
     def _handle(self, request: Any) -> ClassifyResponse:
         self.requests += 1
