@@ -9,15 +9,12 @@ the models directory they loaded). A behaviour taught while the task runs gets i
 model in the task's process only (the nodes never hear of it): it is monitored in
 process, from the frames the tapped robot steps, as without ROS.
 
-An event counts for a monitor when it is for its skill, from a watched detector and
-stamped at or after the execution's start (an end-of-execution event of the previous
-execution of the same skill may arrive late). The motion is preempted from the
-subscriber's callback, so it stops within one control period of the event's arrival;
-the arm then holds, still tagged with the skill (the tag taken over from the motion:
-one execution), until the window after the flag has been sensed (the diagnosis node
-reads it from Redis), and the classify service names the anomaly; the events go out
-again with that name on ``/introspection/diagnosis``. A failed diagnosis is logged and
-reported with label "" (the manager treats it as "unknown"); it never stops the task.
+:class:`RosMonitorState` is ``skills.monitor.SkillMonitorState`` (the hold, the sensing
+and the diagnosis after a flag) with two plug-ins: :class:`EventFlags`, the node's
+events as its flags, and :class:`ServiceDiagnoser`, the classify service as its
+diagnosis. The diagnosed events go out again with their label on
+``/introspection/diagnosis``. A failed diagnosis is logged and reported with label ""
+(the manager treats it as "unknown"); it never stops the task.
 """
 from __future__ import annotations
 
@@ -30,16 +27,15 @@ from typing import Any
 
 import rospy
 
+from smach_introspection.introspection.bundle import Verdict
 from smach_introspection.msg import AnomalyEvent, MultimodalSample
+from smach_introspection.robot.interface import SensorFrame
 from smach_introspection.skills.introspective import (
-    ANOMALY,
-    NOMINAL,
-    AnomalyReport,
     IntrospectionSettings,
     LiveIntrospection,
     SampleTap,
-    SkillMonitorState,
 )
+from smach_introspection.skills.monitor import Flag, SkillMonitorState
 from smach_introspection.srv import Classify
 
 LOG = logging.getLogger(__name__)
@@ -64,7 +60,7 @@ class RosIntrospection(LiveIntrospection):
         self.end_wait = end_wait
         self.classify_timeout = classify_timeout
         self.events_received = 0
-        self._monitors: list[RosMonitorState] = []
+        self._sources: list[EventFlags] = []
         self._lock = threading.Lock()
         self._classify = rospy.ServiceProxy(classify_service, Classify)
         self._sub = rospy.Subscriber(anomaly_topic, AnomalyEvent, self._on_event, queue_size=100)
@@ -74,7 +70,7 @@ class RosIntrospection(LiveIntrospection):
     def monitor(self, skill: str, motion_done: threading.Event) -> SkillMonitorState:
         if skill in self.remote_skills:
             return RosMonitorState(skill, self, motion_done)
-        return SkillMonitorState(skill, self, motion_done)   # a taught behaviour: in process
+        return super().monitor(skill, motion_done)   # a taught behaviour: in process
 
     def wait_ready(self, timeout: float = 60.0, sample_topic: str = "/introspection/sample",
                    steady: float = 1.0) -> None:
@@ -106,32 +102,32 @@ class RosIntrospection(LiveIntrospection):
     def _on_event(self, msg: AnomalyEvent) -> None:
         self.events_received += 1
         with self._lock:
-            monitors = list(self._monitors)
-        for monitor in monitors:
-            monitor.offer(msg)
+            sources = list(self._sources)
+        for source in sources:
+            source.offer(msg)
 
-    def _attach(self, monitor: "RosMonitorState") -> None:
+    def _attach(self, source: EventFlags) -> None:
         with self._lock:
-            self._monitors.append(monitor)
+            self._sources.append(source)
 
-    def _detach(self, monitor: "RosMonitorState") -> None:
+    def _detach(self, source: EventFlags) -> None:
         with self._lock:
-            if monitor in self._monitors:
-                self._monitors.remove(monitor)
+            if source in self._sources:
+                self._sources.remove(source)
 
-    def classify(self, skill: str, t: float, skill_start: float = 0.0) -> tuple[str, float, dict[str, float]]:
-        """The diagnosis node's (label, probability, all probabilities) of the window
-        around ``t`` (cut at ``skill_start``, when the execution began, if > 0);
-        ("", 0, {}) with a warning when it cannot say."""
+    def classify(self, skill: str, t: float, skill_start: float = 0.0) -> Verdict:
+        """The diagnosis node's verdict on the window around ``t`` (cut at
+        ``skill_start``, when the execution began, if > 0); ``Verdict()`` with a warning
+        when it cannot say."""
         try:
             rospy.wait_for_service(self.classify_service, timeout=self.classify_timeout)
             answer = self._classify(skill=skill, anomaly_time=t, before=self.before, after=self.after,
                                     skill_start=max(0.0, min(skill_start, t)))
         except (rospy.ServiceException, rospy.ROSException) as error:
             LOG.warning("skill %s: no diagnosis of the anomaly at t=%.3f (%s)", skill, t, error)
-            return "", 0.0, {}
-        return str(answer.label), float(answer.probability), dict(
-            zip((str(x) for x in answer.labels), (float(p) for p in answer.probabilities)))
+            return Verdict()
+        return Verdict(str(answer.label), float(answer.probability), dict(
+            zip((str(x) for x in answer.labels), (float(p) for p in answer.probabilities))))
 
     def publish_diagnosis(self, events: list[AnomalyEvent], label: str, probability: float) -> None:
         """The events that stopped a skill, again with their diagnosis (the viewer's
@@ -150,102 +146,108 @@ class RosIntrospection(LiveIntrospection):
             self._diagnosis_pub.unregister()
 
 
-class RosMonitorState(SkillMonitorState):
-    """MONITOR of ``skill``: follows the introspection node's events for it."""
+class EventFlags:
+    """Flags from the introspection node's events (:meth:`RosIntrospection._on_event`
+    offers each to every attached source): an event counts when it is for the skill,
+    from a watched detector and stamped at or after the execution's start; the first one
+    preempts the motion from the subscriber's thread. The detectors that flagged the
+    same moment arrive together: those within two control periods join the flag."""
 
-    def __init__(self, skill: str, live: RosIntrospection, motion_done: threading.Event) -> None:
-        super().__init__(skill, live, motion_done)
-        self.live: RosIntrospection = live
+    #: an end-of-execution event comes because the tag changed: tagging the skill again
+    #: would start a new execution for the introspection node
+    retag_after_end = False
+
+    def __init__(self, live: RosIntrospection, skill: str) -> None:
+        self.live = live
+        self.skill = skill
+        self.watched = frozenset(live.detectors(skill))
         self._events: queue.SimpleQueue = queue.SimpleQueue()
-        self._start = math.inf
         self._fired = threading.Event()
-        self._watched = frozenset(live.detectors(skill))
+        self._monitor: SkillMonitorState | None = None
+        self._start = math.inf
 
-    # the container's hooks: attach before the motion starts, so no event is missed
-    def prepare(self) -> None:
-        self._tag_kept = False
+    def start(self, monitor: SkillMonitorState) -> None:
         self._events = queue.SimpleQueue()
         self._fired.clear()
-        self._start = self.live.robot.now()
+        self._start = monitor.started
+        self._monitor = monitor
         self.live._attach(self)
 
-    def release(self) -> None:
-        self._release_tag()
+    def stop(self) -> None:
         self.live._detach(self)
 
     def offer(self, msg: AnomalyEvent) -> None:
         """From the subscriber's thread: keep the events that count, and preempt the
         motion at the first one."""
-        if msg.skill != self.skill or msg.detector not in self._watched:
+        if msg.skill != self.skill or msg.detector not in self.watched:
             return
         if msg.header.stamp.to_sec() < self._start - 1e-6:
             return   # the previous execution's
         if not self._fired.is_set():
             self._fired.set()
-            self._stop_motion()
+            if self._monitor is not None:
+                self._monitor.stop_motion()
         self._events.put(msg)
 
-    def execute(self, ud: Any) -> str:
-        if not math.isfinite(self._start):
-            self.prepare()   # run outside an IntrospectiveSkill
-        try:
-            return self._follow_events(ud)
-        finally:
-            self.release()
-
-    def _follow_events(self, ud: Any) -> str:
+    def wait(self, monitor: SkillMonitorState) -> Flag | None:
         period = self.live.robot.control_period
-        ends = [n for n in self._watched if n in END_DETECTORS]
-        while not self.motion_done.is_set():
+        while not monitor.motion_done.is_set():
             try:
                 event = self._events.get(timeout=period)
             except queue.Empty:
-                if self.preempt_requested():
-                    self.service_preempt()
-                    return NOMINAL
+                if monitor.preempt_requested():
+                    monitor.service_preempt()
+                    return None
                 continue
-            return self._anomaly_from(ud, [event], at_end=False)
+            return self._flag(event, at_end=False)
+        ends = [n for n in self.watched if n in END_DETECTORS]
         deadline = time.monotonic() + (self.live.end_wait if ends else 0.0)
-        while True:
-            try:
-                event = self._events.get(timeout=max(0.0, deadline - time.monotonic()))
-            except queue.Empty:
-                return NOMINAL
-            # a flag that arrived just as the motion ended counts as during it
-            return self._anomaly_from(ud, [event], at_end=event.detector in END_DETECTORS)
+        try:
+            event = self._events.get(timeout=max(0.0, deadline - time.monotonic()))
+        except queue.Empty:
+            return None
+        # a flag that arrived just as the motion ended counts as during it
+        return self._flag(event, at_end=event.detector in END_DETECTORS)
 
-    def _anomaly_from(self, ud: Any, events: list[AnomalyEvent], at_end: bool) -> str:
-        live, robot = self.live, self.live.robot
-        if not self.motion_done.wait(timeout=max(1.0, 10 * robot.control_period)):
-            raise RuntimeError(f"skill {self.skill}: the motion did not stop after the flag")
-        t = min(e.header.stamp.to_sec() for e in events)
-        # collect the other detectors that flagged the same moment (they arrive together)
-        deadline = time.monotonic() + 2 * robot.control_period
+    def _flag(self, first: AnomalyEvent, at_end: bool) -> Flag:
+        events = [first]
+        deadline = time.monotonic() + 2 * self.live.robot.control_period
         while time.monotonic() < deadline:
             try:
                 events.append(self._events.get(timeout=max(0.0, deadline - time.monotonic())))
             except queue.Empty:
                 break
-        fired = tuple(dict.fromkeys(e.detector for e in events))
-        robot.hold()
-        if not at_end:
-            # hold on, still tagged: the diagnosis node's window after the flag is sensed,
-            # and one period more: the multimodal node's grid sample at the window's end
-            # may only be made (still tagged) from the frame after it
-            self._hold_tagged()
-            try:
-                while robot.now() < t + live.after + robot.control_period:
-                    robot.step()
-            finally:
-                self._release_tag()
-        else:
-            self._release_tag()   # the flag came as the motion ended: no hold
-        label, probability, probabilities = live.classify(self.skill, t, self._start)
-        live.publish_diagnosis(events, label, probability)
-        ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
-        LOG.info("skill %s: anomaly at t=%.3f (%s)%s", self.skill, t, ", ".join(fired),
-                 f": {label} p={probability:.2f}" if label else "")
-        return ANOMALY
+        return Flag(min(e.header.stamp.to_sec() for e in events),
+                    tuple(dict.fromkeys(e.detector for e in events)), at_end, tuple(events))
+
+    def diagnosed(self, flag: Flag, verdict: Verdict) -> None:
+        self.live.publish_diagnosis(list(flag.evidence), verdict.label, verdict.probability)
 
 
-__all__ = ["END_DETECTORS", "RosIntrospection", "RosMonitorState"]
+class ServiceDiagnoser:
+    """The diagnosis node's answer (:meth:`RosIntrospection.classify`), on the samples the
+    multimodal node buffered in Redis."""
+
+    def __init__(self, live: RosIntrospection) -> None:
+        self.live = live
+
+    def sense(self, frame: SensorFrame) -> None:
+        pass   # the multimodal node hears of the frame through the robot's topics
+
+    def sensed_until(self) -> float:
+        """The multimodal node's newest possible grid sample: it makes the one at ``g``
+        from the first frame after ``g``, one period behind the robot's clock."""
+        return self.live.robot.now() - self.live.robot.control_period
+
+    def diagnose(self, skill: str, t: float, started: float) -> Verdict:
+        return self.live.classify(skill, t, started)
+
+
+class RosMonitorState(SkillMonitorState):
+    """MONITOR of ``skill``: the introspection node's events, the diagnosis service."""
+
+    def __init__(self, skill: str, live: RosIntrospection, motion_done: threading.Event) -> None:
+        super().__init__(skill, live, motion_done, EventFlags(live, skill), ServiceDiagnoser(live))
+
+
+__all__ = ["END_DETECTORS", "EventFlags", "RosIntrospection", "RosMonitorState", "ServiceDiagnoser"]

@@ -17,8 +17,9 @@ the skill's live samples in this process:
 Wrapping is automatic and needs no change to a task's code: :func:`make_introspective`
 replaces every SkillState of a state machine tree (``StateMachine.replace``) by an
 :class:`IntrospectiveSkill` around it, and sends ``anomaly`` where the caller says.
-Under ROS the same container follows the introspection node's topic instead
-(``ros/``); the monitor here is the in-process equivalent for experiments.
+The MONITOR is ``monitor.SkillMonitorState`` with the in-process flag source and
+diagnoser; under ROS the same state follows the introspection node's events and asks the
+diagnosis node instead (``ros/live.py``).
 """
 from __future__ import annotations
 
@@ -26,24 +27,31 @@ import logging
 import math
 import queue
 import threading
-from collections import deque
-from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 import smach_introspection.core as smach
 from smach_introspection.features.raw import RAW_CHANNELS, frame_vector
+from smach_introspection.introspection.windows import WindowSpec
 from smach_introspection.robot import Robot, RobotWrapper
 from smach_introspection.robot.interface import SensorFrame
 
+from .monitor import (
+    ANOMALY,
+    GOAL_NOT_REACHED,
+    NOMINAL,
+    AnomalyReport,
+    BundleDiagnoser,
+    FilterFlags,
+    SampleWindow,
+    SkillMonitorState,
+)
 from .skill_state import FAILED, PREEMPTED, SkillState
 
 LOG = logging.getLogger(__name__)
-ANOMALY, NOMINAL = "anomaly", "nominal"
-#: the "detector" of a motion that ended without reaching its goal
-GOAL_NOT_REACHED = "goal_not_reached"
 MOTION, MONITOR = "MOTION", "MONITOR"
 
 
@@ -128,20 +136,6 @@ class SampleTap(RobotWrapper):
 
 
 @dataclass(frozen=True)
-class AnomalyReport:
-    """What the container puts in userdata ``anomaly``: the skill, the flag's time (the
-    robot's clock), the detectors that flagged, and the diagnosis ("" and 0 without a
-    diagnoser) with every class's probability."""
-    skill: str
-    time: float
-    detectors: tuple[str, ...]
-    label: str = ""
-    probability: float = 0.0
-    probabilities: Mapping[str, float] = field(default_factory=dict)
-    at_end: bool = False  # flagged by an end-of-execution detector
-
-
-@dataclass(frozen=True)
 class IntrospectionSettings:
     """``detectors``: the detectors whose flags count (None: every detector of each
     skill's introspector); ``before``/``after``: the diagnosis window around the flag,
@@ -187,18 +181,32 @@ class LiveIntrospection:
             raise ValueError(f"the models read channels the robot's frames lack: {missing}")
         self._inputs = np.array([position[c] for c in bundle.pipeline.input_channels])
         self.skipped_samples = 0
-        self.before = float(self.settings.before if self.settings.before is not None
-                            else bundle.window or 0.2)
-        self.after = float(self.settings.after if self.settings.after is not None
-                           else bundle.window or 0.2)
+        #: the diagnosis window: the bundle's, with the settings' halves (at the robot's
+        #: rate for models without one)
+        self.window = WindowSpec(
+            float(self.settings.before if self.settings.before is not None else bundle.window or 0.2),
+            float(self.settings.after if self.settings.after is not None else bundle.window or 0.2),
+            float(rate if rate is not None else 1.0 / robot.control_period))
+
+    @property
+    def before(self) -> float:
+        return self.window.before
+
+    @property
+    def after(self) -> float:
+        return self.window.after
 
     def watches(self, skill: str) -> bool:
         return skill in self.bundle.introspectors
 
-    def monitor(self, skill: str, motion_done: threading.Event) -> "SkillMonitorState":
-        """The MONITOR state of ``skill``'s container (a ROS variant returns one that
-        follows the introspection node's topics instead)."""
-        return SkillMonitorState(skill, self, motion_done)
+    def monitor(self, skill: str, motion_done: threading.Event) -> SkillMonitorState:
+        """The MONITOR state of ``skill``'s container: the skill's filters and the bundle's
+        diagnosis, in this process, on one buffer of samples (a ROS variant plugs in the
+        introspection node's events and the diagnosis service instead)."""
+        samples = SampleWindow(int(math.ceil((self.before + self.after)
+                                             / self.robot.control_period)) + 2)
+        return SkillMonitorState(skill, self, motion_done, FilterFlags(self, skill, samples),
+                                 BundleDiagnoser(self, samples))
 
     def features(self, frame: SensorFrame) -> np.ndarray | None:
         """The model input of one frame; None (counted, logged) when a value the models
@@ -215,153 +223,6 @@ class LiveIntrospection:
         names = self.bundle.introspectors[skill].detector_names
         wanted = self.settings.detectors
         return tuple(names) if wanted is None else tuple(n for n in names if n in wanted)
-
-    def diagnose(self, times: np.ndarray, values: np.ndarray, t: float) -> tuple[str, float, dict]:
-        """(label, probability, all probabilities) of the window around ``t`` of the
-        model-input samples ``values`` taken at ``times``; ("", 0, {}) without a diagnoser."""
-        from smach_introspection.introspection.windows import cut_window
-
-        diagnoser = self.bundle.diagnoser
-        if diagnoser is None or len(times) < 2:
-            return "", 0.0, {}
-        length = int(round((self.before + self.after) / self.robot.control_period)) + 1
-        cut = cut_window(times, values, t, self.before, self.after, length=length, partial="pad")
-        if cut.skipped:
-            LOG.warning("diagnosis at t=%.3f: %s", t, cut.reason)
-            return "", 0.0, {}
-        p = diagnoser.predict_proba([self.bundle.diagnosis_window(cut.values)])[0]
-        labels = [str(c) for c in diagnoser.classes_]
-        best = int(np.argmax(p))
-        return labels[best], float(p[best]), dict(zip(labels, (float(x) for x in p)))
-
-
-class SkillMonitorState(smach.State):
-    """MONITOR: follows the frames of ``skill`` until a flag (``anomaly``) or until the
-    motion has ended and the execution is judged (``nominal`` or ``anomaly``)."""
-
-    def __init__(self, skill: str, live: LiveIntrospection, motion_done: threading.Event) -> None:
-        super().__init__(outcomes=[ANOMALY, NOMINAL], output_keys=["anomaly"])
-        self.skill = skill
-        self.live = live
-        self.motion_done = motion_done
-        self.motion: _Motion | None = None  # set by IntrospectiveSkill
-        #: subscribed by IntrospectiveSkill before the motion starts: no frame is missed
-        self.frames: Subscription | None = None
-        self._tag_kept = False  # the motion's tag is this monitor's to clear
-
-    def prepare(self) -> None:
-        """Called by the container before the motion starts: subscribe now, so that no
-        frame is missed."""
-        self._tag_kept = False
-        self.frames = self.live.robot.subscribe()
-
-    def release(self) -> None:
-        """Called by the container when it ends (the monitor may never have run)."""
-        self._release_tag()
-        if self.frames is not None:
-            self.live.robot.unsubscribe(self.frames)
-            self.frames = None
-
-    def _stop_motion(self) -> None:
-        """At a flag: take the motion's tag over (the hold after the flag belongs to
-        the same execution), then preempt the motion."""
-        if self.motion is None:
-            return
-        self._tag_kept = self.motion.keep_tag()
-        self.motion.request_preempt()
-
-    def _hold_tagged(self) -> None:
-        """Before the hold after a flag: the arm is under the skill's tag (kept from
-        the motion, or set again if the motion had already ended and cleared it)."""
-        if not self._tag_kept:
-            self.live.robot.set_active_skill(self.skill)
-            self._tag_kept = True
-
-    def _release_tag(self) -> None:
-        """Clear the tag this monitor holds (after the hold, or when it ends early)."""
-        if self._tag_kept:
-            self._tag_kept = False
-            self.live.robot.set_active_skill("")
-
-    def execute(self, ud: Any) -> str:
-        frames = self.frames if self.frames is not None else self.live.robot.subscribe()
-        try:
-            return self._follow(ud, frames)
-        finally:
-            self.live.robot.unsubscribe(frames)
-            self.frames = None
-
-    def _follow(self, ud: Any, frames: Subscription) -> str:
-        live = self.live
-        monitor = live.bundle.introspectors[self.skill].monitor()
-        watched = live.detectors(self.skill)
-        keep = int(math.ceil((live.before + live.after) / live.robot.control_period)) + 2
-        times: deque[float] = deque(maxlen=keep)
-        values: deque[np.ndarray] = deque(maxlen=keep)
-        waited, last, first = 0.0, math.nan, math.nan
-        while True:
-            try:
-                frame = frames.get(timeout=0.05)
-            except queue.Empty:
-                if self.motion_done.is_set():
-                    break
-                waited += 0.05
-                if waited > live.settings.frame_timeout:
-                    raise RuntimeError(f"skill {self.skill}: no frame for {waited:.1f} s while "
-                                       f"the motion runs (is the robot stepping?)") from None
-                continue
-            waited = 0.0
-            x = live.features(frame) if frame.skill == self.skill else None
-            if x is None:
-                frames.ack()
-                continue
-            step = monitor.step(x)
-            times.append(frame.time)
-            values.append(x.copy())
-            last = frame.time
-            if math.isnan(first):
-                first = last
-            fired = tuple(n for n in watched if step.flags.get(n))
-            if fired:
-                self._stop_motion()   # before the ack: the motion sees it next
-                frames.ack()
-                live.robot.unsubscribe(frames)
-                return self._anomaly(ud, times, values, frame.time, fired, at_end=False,
-                                     started=first)
-            frames.ack()
-        live.robot.unsubscribe(frames)
-        ended = monitor.finish()
-        fired = tuple(n for n in watched if n in ended and ended[n][0])
-        if getattr(self.motion, "outcome", None) == FAILED and live.settings.failure_is_anomaly:
-            fired = (*fired, GOAL_NOT_REACHED)
-        if fired and math.isfinite(last):
-            return self._anomaly(ud, times, values, last, fired, at_end=True, started=first)
-        return NOMINAL
-
-    def _anomaly(self, ud, times, values, t, fired, at_end, started) -> str:
-        """Hold, sense the window after the flag, diagnose; ``started``: the time of the
-        skill's first sample (for the log)."""
-        live, robot = self.live, self.live.robot
-        if not self.motion_done.wait(timeout=max(1.0, 10 * robot.control_period)):
-            raise RuntimeError(f"skill {self.skill}: the motion did not stop after the flag")
-        # the motion has stopped (holding): hold on and sense the window after the flag
-        robot.hold()
-        self._hold_tagged()
-        try:
-            while times and times[-1] < t + live.after - 0.5 * robot.control_period:
-                frame = robot.step()
-                x = live.features(frame)
-                if x is not None:
-                    times.append(frame.time)
-                    values.append(x.copy())
-        finally:
-            self._release_tag()
-        label, probability, probabilities = live.diagnose(np.array(times), np.array(values), t)
-        ud.anomaly = AnomalyReport(self.skill, t, fired, label, probability, probabilities, at_end)
-        LOG.info("skill %s: anomaly at t=%.3f, %.2f s into it%s (%s)%s", self.skill, t,
-                 t - started, ", at its end" if at_end else "",
-                 ", ".join(fired), f": {label} p={probability:.2f}" if label else "")
-        return ANOMALY
 
 
 class _Motion(smach.State):
@@ -471,6 +332,6 @@ def _machines(root: smach.Container) -> Iterable[smach.StateMachine]:
             yield from _machines(child)
 
 
-__all__ = ["ANOMALY", "AnomalyReport", "IntrospectionSettings", "IntrospectiveSkill",
-           "LiveIntrospection", "NOMINAL", "SampleTap", "SkillMonitorState", "Subscription",
-           "make_introspective"]
+__all__ = ["ANOMALY", "AnomalyReport", "GOAL_NOT_REACHED", "IntrospectionSettings",
+           "IntrospectiveSkill", "LiveIntrospection", "NOMINAL", "SampleTap", "SkillMonitorState",
+           "Subscription", "make_introspective"]
