@@ -121,3 +121,19 @@ def test_windows_from_the_real_baxter_skill():
     # a 3 s half-window no longer fits in front of every flag
     wide = windows_from_dataset(SHARED, window=3.0)
     assert len(wide) + len(wide.skipped) == 6 and len(wide.skipped) >= 1
+
+
+def test_a_window_spec_is_the_length_rule_and_cuts_on_its_grid():
+    from smach_introspection.introspection.windows import WindowSpec
+
+    spec = WindowSpec(0.5, 0.3, RATE)
+    assert spec.length == 9 and WindowSpec.symmetric(0.2, 100.0).length == 41
+    times, values = ramp()
+    cut = spec.cut(times, values, 102.0)
+    np.testing.assert_array_equal(cut.values, cut_window(times, values, 102.0, 0.5, 0.3,
+                                                         length=9).values)
+    assert spec.cut(times, values, 100.2).skipped                       # too close to the start
+    assert spec.cut(times, values, 100.2, partial="pad").values.shape == (9, 2)
+    for bad in ((0.0, 0.0, RATE), (-1.0, 1.0, RATE), (1.0, 1.0, 0.0), (1.0, float("nan"), RATE)):
+        with pytest.raises(ValueError):
+            WindowSpec(*bad)

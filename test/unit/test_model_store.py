@@ -276,3 +276,31 @@ def test_the_diagnoser_reads_unscaled_features_and_older_bundles_scaled_ones(bun
     manifest_path.write_text(json.dumps({**manifest, "diagnoser_input": "pixels"}))
     with pytest.raises(BundleError, match="diagnoser_input"):
         load_bundle(tmp_path / "m")
+
+
+def test_a_bundle_owns_its_diagnosis_window_and_diagnoses_model_input(bundle, tmp_path):
+    from smach_introspection.introspection.bundle import DiagnosisUnavailable, Verdict
+    from smach_introspection.introspection.windows import WindowSpec
+
+    save_bundle(bundle, tmp_path / "m")
+    loaded = load_bundle(tmp_path / "m")   # the manifest's window and rate, no new field
+    assert loaded.window_spec == bundle.window_spec == WindowSpec(1.0, 1.0, 10.0)
+    assert loaded.window_spec.length == 21
+    rng = np.random.default_rng(7)
+    for kind in ("spike", "ramp"):
+        raw = np.vstack([0.1 * rng.standard_normal((10, 3)), _window(rng, kind),
+                         0.1 * rng.standard_normal((10, 3))])
+        times = 5.0 + np.arange(len(raw)) / 10.0
+        verdict = loaded.diagnose(times, loaded.pipeline.scaler.transform(raw), times[20])
+        p = bundle.diagnoser.predict_proba([raw[10:31]])[0]   # unscaled, as in training
+        expected = Verdict.of(bundle.classes, p)   # (scaled and back: round-off apart)
+        assert verdict.label == expected.label and verdict.probability == pytest.approx(p.max())
+        assert list(verdict.probabilities.values()) == pytest.approx(p, rel=1e-9)
+        assert verdict.label == kind and list(verdict.probabilities) == bundle.classes
+    # another window: the same grid rate, other halves
+    short = loaded.window_spec.with_halves(after=0.5)
+    assert (short.before, short.after, short.length) == (1.0, 0.5, 16)
+    with pytest.raises(DiagnosisUnavailable, match="two"):
+        loaded.diagnose(times[:1], raw[:1], times[0])
+    with pytest.raises(DiagnosisUnavailable, match="no diagnoser"):
+        IntrospectionBundle(bundle.pipeline, bundle.introspectors).diagnose(times, raw, times[20])
