@@ -20,8 +20,9 @@ by the wall clock alone, it ran ahead of them on a loaded machine: the test was 
 out of ``make test`` after a fresh-clone CI run failed it with the sim 217 steps late
 and a flag 2.5 s after the push (6 of 7 runs passed). In lockstep it passed with six
 busy loops on the two cores. The monitor holds one period past the diagnosis window
-(skills/monitor.py, ``SkillMonitorState.hold`` with ros/live.py's ServiceDiagnoser): in lockstep the window's last grid sample, made from the frame after
-it, was otherwise tagged with the next skill (3 of 6 windows refused).
+(``SkillMonitorState.hold`` in skills/monitor.py, with ros/live.py's ServiceDiagnoser):
+in lockstep the window's last grid sample, made from the frame after it, was otherwise
+tagged with the next skill (3 of 6 windows refused).
 
 Since skills start from the set-point (``robot.interface.motion_start``) a nominal
 ``reach`` is no longer flagged for its start; before, 5 of 11 runs passed (after the
