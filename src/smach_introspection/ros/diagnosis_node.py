@@ -18,9 +18,7 @@ arrived in time, Redis unreachable, samples lost: ``buffer.WindowUnavailable``),
 window with a hole longer than ``~max_gap`` s (sensor data that went stale upstream:
 the multimodal node drops those samples instead of inventing them).
 
-Parameters: ``~models``, ``~robot`` ("robot"), ``~timeout`` (2.0 s), ``~max_gap`` (0:
-2.5 sample periods), ``~service``, ``~redis_url`` / ``~redis_url_topic`` /
-``~redis_timeout`` (as the multimodal node).
+Parameters: ``DiagnosisSettings`` (``docs/ros.md``).
 """
 from __future__ import annotations
 
@@ -32,38 +30,27 @@ from typing import Any
 import numpy as np
 import rospy
 
-from smach_introspection.ros.params import RosParams, run_node
+from smach_introspection.ros.params import RosParams, param, run_node
 from smach_introspection.srv import Classify, ClassifyResponse
 
 
 @dataclass(frozen=True)
 class DiagnosisSettings(RosParams):
-    models: str = ""
-    robot: str = "robot"
-    timeout: float = 2.0
-    max_gap: float = 0.0
-    service: str = "/introspection/classify"
-    redis_url: str = ""
-    redis_url_topic: str = "/introspection/redis/url"
-    redis_timeout: float = 30.0
+    """The node's parameters (see ``ros/params.py`` for how they are checked)."""
 
-    def __post_init__(self) -> None:
-        if not isinstance(self.models, str) or not self.models:
-            raise ValueError("~models must name a models directory (smach-introspection train)")
-        if not isinstance(self.robot, str) or not self.robot or "/" in self.robot:
-            raise ValueError(f"~robot must be a plain name (no '/'), got {self.robot!r}")
-        for name in ("timeout", "max_gap", "redis_timeout"):
-            value = getattr(self, name)
-            ok = isinstance(value, (int, float)) and not isinstance(value, bool) \
-                and math.isfinite(value) and value >= 0
-            if not ok or (name == "redis_timeout" and value == 0):
-                raise ValueError(f"~{name} must be a number >= 0, got {value!r}")
-        for name in ("service", "redis_url_topic"):
-            if not isinstance(getattr(self, name), str) or not getattr(self, name):
-                raise ValueError(f"~{name} must be a name, got {getattr(self, name)!r}")
-        if not isinstance(self.redis_url, str):
-            raise ValueError(f"~redis_url must be a string, got {self.redis_url!r}")
-
+    models: str = param("", "models directory written by `smach-introspection train`",
+                        required=True, expect="name a models directory (smach-introspection train)")
+    robot: str = param("robot", "robot name: the windows come from ROBOT/features/SKILL",
+                       required=True, plain=True)
+    timeout: float = param(2.0, "wall s a request waits beyond the window's end for its samples",
+                           low=0.0)
+    max_gap: float = param(0.0, "s of a hole in a window that makes it undiagnosable; 0: 2.5 "
+                                "sample periods", low=0.0)
+    service: str = param("/introspection/classify", "the Classify service offered", required=True)
+    redis_url: str = param("", "the Redis to read; empty: the URL published on ~redis_url_topic")
+    redis_url_topic: str = param("/introspection/redis/url", "latched topic with the Redis URL",
+                                 required=True)
+    redis_timeout: float = param(30.0, "s to wait for the Redis URL", low=0.0, low_open=True)
 
 
 class DiagnosisError(Exception):
