@@ -75,7 +75,8 @@ def test_a_preempted_skill_stops_within_one_control_period(cell):
 
 
 def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_next():
-    from smach_introspection.tasks.kitting import SeenObject, kitting_reentry
+    from smach_introspection.robot import SeenObject
+    from smach_introspection.tasks.kitting import kitting_reentry
 
     class World:
         where = None

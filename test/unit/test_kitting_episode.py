@@ -1,4 +1,4 @@
-"""One kitting run's anomalies (``anomalies.kitting_injector``, shared by the recovery
+"""One kitting run's anomalies (``kitting_sim.kitting_injector``, shared by the recovery
 experiment and the sim node) and the kitting skills read back from their folder."""
 from __future__ import annotations
 
@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 
 from smach_introspection.robot.sim import SimConfig, SimRobot
-from smach_introspection.robot.sim.anomalies import WALL_COLLISION, kitting_injector
+from smach_introspection.robot.sim.anomalies import WALL_COLLISION
 from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.tasks.kitting import SKILLS, load_kitting_skills
+from smach_introspection.tasks.kitting_sim import kitting_injector
 from smach_introspection.tasks.reach_back import skill_dmp
 
 

@@ -17,11 +17,11 @@ from smach_introspection.robot.sim.anomalies import (
     InjectedAnomaly,
     Planned,
     RandomSchedule,
-    kitting_injector,
     random_schedule,
 )
 from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
+from smach_introspection.tasks.kitting_sim import injector_task, kitting_injector
 
 SEED = 0
 DT = 0.01
@@ -68,7 +68,7 @@ class Run:
 def _run(plan=(), n_objects=1, schedule=None, injector=True, hook=None) -> Run:
     with SimRobot(SimConfig(seed=SEED)) as robot:
         human = SimulatedHuman(robot.cell, n_objects=n_objects)
-        inj = AnomalyInjector(robot, human, plan=plan, schedule=schedule) if injector else None
+        inj = AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=injector_task()) if injector else None
         skills = learn_kitting_skills(robot, human)
         if hook is not None:
             robot.world.add_step_hook(lambda world: hook(inj))
@@ -398,3 +398,24 @@ def test_planned_validation():
         random_schedule(0, 1.5)
     entry = InjectedAnomaly("object_slip", 12.5, "lift", 0, {"mass": 0.1})
     assert entry.as_label() == {"label": "object_slip", "time": 12.5}
+
+
+def test_the_injector_refuses_what_the_task_numbers_it_was_given_cannot_time():
+    with SimRobot(SimConfig(seed=SEED)) as robot:
+        human = SimulatedHuman(robot.cell)
+        with pytest.raises(ValueError, match=r"no duration known for skills \['pre_pick'\]"):
+            AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", fraction=0.5)])
+        with pytest.raises(ValueError, match="no duration known"):
+            AnomalyInjector(robot, human, schedule=random_schedule(0, 0.5))
+        with pytest.raises(ValueError, match="transfer's height"):
+            AnomalyInjector(robot, human, plan=[Planned("wall_collision", "pre_place", at=0.0)])
+        timed = AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", at=0.5)])
+        with pytest.raises(ValueError, match="transfer's height"):
+            timed.raise_wall()
+        timed.remove()
+        task = injector_task(KittingConfig(approach_height=0.1, transfer_clearance=0.05))
+        assert task.durations == dict(KittingConfig().durations)
+        injector = AnomalyInjector(robot, human, schedule=random_schedule(0, 0.5), task=task)
+        layout = robot.cell.layout
+        assert injector.transfer_bottom() == pytest.approx(0.15 + layout.box.floor_top + layout.place_clearance)
+        injector.remove()

@@ -26,6 +26,7 @@ from smach_introspection.robot.sim.human import (
     demo_arrays,
 )
 from smach_introspection.tasks.kitting import KittingConfig, above, build_kitting_task, learn_kitting_skills
+from smach_introspection.tasks.kitting_sim import injector_task
 
 H = KittingConfig().approach_height
 
@@ -178,7 +179,7 @@ def cell_with_lid():
     """A cell whose box lid stands up in the way of the learned transfer."""
     robot = SimRobot(SimConfig(seed=0))
     human = SimulatedHuman(robot.cell, n_objects=2)
-    injector = AnomalyInjector(robot, human)
+    injector = AnomalyInjector(robot, human, task=injector_task())
     lid = injector.raise_wall(penetration=0.006, stiffness=1000.0)
     yield robot, human, injector, lid
     robot.close()
@@ -257,7 +258,7 @@ def test_a_taught_transfer_no_longer_hits_the_lid():
     def kitting(teach: bool) -> list:
         with SimRobot(SimConfig(seed=0)) as robot:
             human = SimulatedHuman(robot.cell, n_objects=2)
-            injector = AnomalyInjector(robot, human)
+            injector = AnomalyInjector(robot, human, task=injector_task())
             skills = learn_kitting_skills(robot, human)
             lid = injector.raise_wall(penetration=0.006, stiffness=1000.0)
             if teach:

@@ -180,8 +180,9 @@ def _attach_anomalies(robot, human, config: RecordConfig, seed: int, tempo):
     if config.anomalies == ():
         return None
     from smach_introspection.robot.sim import anomalies
+    from smach_introspection.tasks.kitting_sim import injector_task
 
     labels = anomalies.LABELS if config.anomalies is None else config.anomalies
     schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]), config.anomaly_probability, labels)
-    injector = anomalies.AnomalyInjector(robot, human, schedule=schedule, kitting=tempo)
+    injector = anomalies.AnomalyInjector(robot, human, schedule=schedule, task=injector_task(tempo))
     return lambda: [(a.label, a.time) for a in injector.log]

@@ -76,7 +76,7 @@ class RunResult:
 def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
-    from smach_introspection.robot.sim import anomalies
+    from smach_introspection.tasks.kitting_sim import kitting_injector
     from smach_introspection.robot.sim.config import SimConfig
     from smach_introspection.robot.sim.human import SimulatedHuman
     from smach_introspection.robot.sim.robot import SimRobot
@@ -104,8 +104,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> dict[str, Any]:
             human = SimulatedHuman(robot.cell)
             skills = learn_kitting_skills(robot, human)
             tempo = KittingConfig()
-            injector = anomalies.kitting_injector(robot, human, seed, random_labels,
-                                                  config.anomaly_rate, lid=PERSISTENT in config.anomalies)
+            injector = kitting_injector(robot, human, seed, random_labels,
+                                        config.anomaly_rate, lid=PERSISTENT in config.anomalies)
             tap = SampleTap(robot)
             task = build_kitting_task(tap, human, skills, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))

@@ -41,6 +41,15 @@ class Pose:
 
 
 @dataclass(frozen=True)
+class SeenObject:
+    """An object ready to be picked, as a cell's perception reports it: its name and the
+    TCP pose that grasps it."""
+
+    name: str
+    grasp_pose: Pose
+
+
+@dataclass(frozen=True)
 class Twist:
     """Linear (m/s) and angular (rad/s) velocity."""
 

@@ -14,10 +14,9 @@ from typing import Any
 
 import rospy
 
-from smach_introspection.robot import Pose, Robot
+from smach_introspection.robot import Pose, Robot, SeenObject
 from smach_introspection.ros import conversions as conv
 from smach_introspection.srv import LocateObject, NextObject, ReleasePose, WorldInfo
-from smach_introspection.tasks.kitting import SeenObject
 
 LOG = logging.getLogger(__name__)
 #: s of robot time between two ``next_object`` questions

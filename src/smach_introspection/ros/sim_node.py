@@ -720,7 +720,8 @@ class SimNode:
             from smach_introspection.robot.sim.human import SimulatedHuman
             s = self.settings
             self.human = SimulatedHuman(self.robot.cell)
-            self._injector = self._anomalies.kitting_injector(
+            from smach_introspection.tasks.kitting_sim import kitting_injector
+            self._injector = kitting_injector(
                 self.robot, self.human, self.config.seed, s.labels(), s.anomaly_rate, s.lid)
         except Exception as error:  # a broken module must not take the simulator down
             self._anomalies = None

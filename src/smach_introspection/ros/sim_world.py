@@ -47,7 +47,7 @@ from smach_introspection.srv import (
     WorldInfo,
     WorldInfoResponse,
 )
-from smach_introspection.tasks.kitting import SeenObject
+from smach_introspection.robot import SeenObject
 
 if TYPE_CHECKING:
     from smach_introspection.ros.sim_node import SimNode

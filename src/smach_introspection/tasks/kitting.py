@@ -24,7 +24,7 @@ import numpy as np
 
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
-from smach_introspection.robot import Pose, Robot
+from smach_introspection.robot import Pose, Robot, SeenObject
 from smach_introspection.skills import SkillState
 
 from .demonstrations import Demonstration, record_demonstration, via_point_path
@@ -32,14 +32,6 @@ from .demonstrations import Demonstration, record_demonstration, via_point_path
 LOG = logging.getLogger(__name__)
 
 SKILLS: tuple[str, ...] = ("home", "pre_pick", "pick", "lift", "pre_place", "place", "retract")
-
-
-@dataclass(frozen=True)
-class SeenObject:
-    """An object ready to be picked: its name and the TCP pose that grasps it."""
-
-    name: str
-    grasp_pose: Pose
 
 
 class KittingWorld(Protocol):

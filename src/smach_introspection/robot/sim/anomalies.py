@@ -12,7 +12,7 @@ params)``::
     injector = AnomalyInjector(robot, human, plan=[
         Planned("human_collision", "pre_pick", at=0.8),                  # 0.8 s into pre_pick
         Planned("object_slip", "pre_place", fraction=0.4, execution=1),  # in the 2nd pre_place
-    ])                                   # or schedule=random_schedule(seed, 0.1)
+    ], task=injector_task())             # or schedule=random_schedule(seed, 0.1)
     task = build_kitting_task(robot, human, learn_kitting_skills(robot, human))
     task.execute()
     injector.log                         # [InjectedAnomaly(...), ...]
@@ -70,10 +70,13 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
     skill's tag is cleared.
     ``injector.undo_wall()`` takes the lid away.
 
+(``injector_task`` of ``tasks/kitting_sim.py``: the numbers of the kitting task the
+injector needs, a ``TaskProfile``.)
+
 Scheduling: ``Planned`` anomalies (a skill, a time into it in seconds or as a fraction
-of its duration, an execution index or any), ``schedule_at`` (a world time) and/or a
-``RandomSchedule`` (a probability per skill execution, the labels allowed). Never two
-at once: an anomaly whose time has come waits while another is going on (and for
+of its duration, an execution index or any) and/or a ``RandomSchedule`` (a probability
+per skill execution, the labels allowed); ``inject`` starts one now (``injections.py``
+queues requests for a world time). Never two at once: an anomaly whose time has come waits while another is going on (and for
 ``guard`` s after it, and while the robot touches the raised lid), and one whose
 preconditions do not hold (carrying or not, a moving hand for a tool, an object to take
 back) waits for them until its skill ends. What never started is in
@@ -87,8 +90,6 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 import pybullet
-
-from smach_introspection.tasks.kitting import KittingConfig
 
 from . import panda
 from .robot import SimRobot
@@ -282,12 +283,27 @@ class AnomalyConfig:
     lid_rim_radius: float = 0.012  # its folded edge
     lid_friction: float = 0.4
     #: The lowest point of a carried object on the learned transfer (m above the table);
-    #: None: from ``KittingConfig`` and the cell (approach height + transfer clearance +
-    #: box floor + place clearance), which is where the kitting skills' demonstration
-    #: carries every object (the skills shift their paths with the object's height).
+    #: None: from the injector's ``TaskProfile`` and the cell (approach height + transfer
+    #: clearance + box floor + place clearance), which is where the kitting skills'
+    #: demonstration carries every object (the skills shift their paths with the
+    #: object's height).
     transfer_bottom: float | None = None
     # pacing
     guard: float = 0.3  # s after an anomaly ends before the next may start
+
+
+@dataclass(frozen=True)
+class TaskProfile:
+    """What the injector knows of the task it disturbs, as plain numbers (the task side
+    makes it from its own configuration: ``tasks/kitting_sim.injector_task``): each
+    skill's duration (s), for ``Planned.fraction`` and the random schedule's windows;
+    the approach height above a release pose and the transfer's clearance over it (m),
+    which place the raised lid's rim just below the carried object. None: not known
+    (a lid then needs ``AnomalyConfig.transfer_bottom``)."""
+
+    durations: Mapping[str, float] = field(default_factory=dict)
+    approach_height: float | None = None
+    transfer_clearance: float | None = None
 
 
 # --- the raised lid (wall_collision) ---------------------------------------------------------
@@ -747,9 +763,9 @@ class AnomalyInjector:
     """Injects anomalies into ``robot``'s cell as a step hook of its world (added on
     construction; ``remove()`` takes it out). ``human`` is the cell's
     ``SimulatedHuman`` (it pushes and takes objects back). ``plan``: ``Planned``
-    anomalies; ``schedule``: a ``RandomSchedule``; ``durations``: the skills' durations
-    for ``Planned.fraction`` (default: ``KittingConfig``'s); ``rng``: parameter draws
-    (default: the world's "anomalies" stream).
+    anomalies; ``schedule``: a ``RandomSchedule``; ``task``: the skills' durations (for
+    ``Planned.fraction`` and the schedule) and the transfer's height (for the lid);
+    ``rng``: parameter draws (default: the world's "anomalies" stream).
 
     ``log`` lists what happened (``InjectedAnomaly``), ``skipped`` the (planned, reason)
     that never could, ``events`` other changes (the lid raised / removed), ``wall`` the
@@ -758,21 +774,21 @@ class AnomalyInjector:
 
     def __init__(self, robot: SimRobot, human: Any, plan: Sequence[Planned] = (),
                  schedule: RandomSchedule | None = None, *, config: AnomalyConfig | None = None,
-                 rng: np.random.Generator | None = None, durations: Mapping[str, float] | None = None,
-                 kitting: KittingConfig | None = None) -> None:
+                 rng: np.random.Generator | None = None, task: TaskProfile | None = None) -> None:
         self.robot = robot
         self.human = human
         self.world: SimWorld = robot.world
         self.cell = robot.cell
         self.config = config or AnomalyConfig()
-        self.kitting = kitting or KittingConfig()
-        self.durations = dict(durations if durations is not None else self.kitting.durations)
+        self.task = task or TaskProfile()
+        self.durations = dict(self.task.durations)
         self.rng = rng if rng is not None else self.world.config.rng("anomalies")
         self.schedule = schedule
         self._plans: list[Planned] = list(plan)
         for p in self._plans:
             if not isinstance(p, Planned):
                 raise TypeError(f"plan entries must be Planned, got {p!r}")
+        self._check_task()
         self.log: list[InjectedAnomaly] = []
         self.skipped: list[tuple[Planned, str]] = []
         self.events: list[tuple[str, float, dict[str, Any]]] = []
@@ -797,6 +813,20 @@ class AnomalyInjector:
         self.world.add_step_hook(self)
         self._installed = True
 
+    def _check_task(self) -> None:
+        """Refuse a plan or schedule the task's numbers cannot time, before the run
+        rather than as a skill starts."""
+        needs = {p.skill for p in self._plans if p.at is None}
+        labels = {p.label for p in self._plans}
+        if self.schedule is not None:
+            labels.update(self.schedule.labels)
+            needs.update(s for label in self.schedule.labels for s in self.schedule.skills[label])
+        missing = sorted(needs - set(self.durations))
+        if missing:
+            raise ValueError(f"no duration known for skills {missing}: give task=TaskProfile(durations=...)")
+        if WALL_COLLISION in labels:
+            self.transfer_bottom()
+
     # --- installation ---------------------------------------------------------------------
     def remove(self) -> None:
         """Stop injecting (a raised lid and anything already placed stay)."""
@@ -813,7 +843,7 @@ class AnomalyInjector:
             self.events.append(("wall_removed", self.world.time, {}))
             self.wall = None
 
-    # --- injecting now or at a time ------------------------------------------------------------
+    # --- injecting now ------------------------------------------------------------
     def inject(self, label: str, **params: Any) -> bool:
         """Start ``label`` now, outside the schedule (``params`` as for ``Planned``);
         False if its preconditions do not hold now or another anomaly is going on."""
@@ -827,17 +857,6 @@ class AnomalyInjector:
         if label != WALL_COLLISION:
             self._effects.append(effect)
         return True
-
-    def schedule_at(self, label: str, time: float, **params: Any) -> str:
-        """Inject ``label`` at world time ``time`` (or as soon after as its
-        preconditions hold and nothing else is going on), within the skill execution
-        going on now (skipped if that ends first), or, with no skill running, whenever it
-        can. Returns the skill it is tied to ("" for none)."""
-        skill = self.current_skill
-        planned = Planned(label, skill, at=max(0.0, time - self.skill_start) if skill else 0.0,
-                          execution=self.skill_index if skill else None, params=params)
-        self._pending.append(_Pending(planned, float(time), bool(skill)))
-        return skill
 
     def raise_wall(self, **params: Any) -> RaisedLid:
         """Raise the lid now (``wall_collision``; ``params``: penetration, rim_y,
@@ -1010,27 +1029,11 @@ class AnomalyInjector:
         """The height of a carried object's lowest point on the learned transfer."""
         if self.config.transfer_bottom is not None:
             return float(self.config.transfer_bottom)
+        task = self.task
+        if task.approach_height is None or task.transfer_clearance is None:
+            raise ValueError("the lid needs the transfer's height: give task=TaskProfile(approach_height=..., "
+                             "transfer_clearance=...) or AnomalyConfig(transfer_bottom=...)")
         layout = self.cell.layout
-        return float(self.kitting.approach_height + self.kitting.transfer_clearance
+        return float(task.approach_height + task.transfer_clearance
                      + layout.box.floor_top + layout.place_clearance)
 
-
-def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[str] = (),
-                     rate: float = 0.0, lid: bool = False) -> AnomalyInjector:
-    """The injector of one kitting run in the cell of ``seed``, as the recovery
-    experiment and the sim node make it: each skill execution draws an anomaly of
-    ``labels`` with probability ``rate`` (its own stream, ``[seed, 1]``), and with
-    ``lid`` the box's lid is raised as the run's first pre_place starts (the
-    persistent anomaly, ``wall_collision``) and stays up. At the start, not later in
-    the skill: a pre_place that is stopped early (a false alarm, another anomaly) must
-    not take the lid with it; if it cannot be raised then, the next pre_place tries."""
-    unknown = [label for label in labels if label not in LABELS or label == WALL_COLLISION]
-    if unknown:
-        raise ValueError(f"random anomalies must be of {[a for a in LABELS if a != WALL_COLLISION]}, "
-                         f"got {unknown} (the lid is the persistent one: lid=True)")
-    if not 0.0 <= rate <= 1.0:
-        raise ValueError(f"rate must be in [0, 1], got {rate}")
-    plan = [Planned(WALL_COLLISION, "pre_place", at=0.0)] if lid else []
-    schedule = (random_schedule(np.random.default_rng([seed, 1]), rate, tuple(labels))
-                if labels and rate > 0 else None)
-    return AnomalyInjector(robot, human, plan=plan, schedule=schedule, kitting=KittingConfig())

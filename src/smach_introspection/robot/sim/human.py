@@ -31,14 +31,13 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ..interface import Pose, Robot
+from ..interface import Pose, Robot, SeenObject
 from .cell import KittingCell
 from .objects import ObjectSpec
 from .transforms import quat_to_matrix
 from .world import SimWorld
 
 from smach_introspection.dmp.interpolation import minimum_jerk, slerp
-from smach_introspection.tasks.kitting import SeenObject
 
 #: Targets of a push: the Panda links from the elbow to the hand, and the carried object.
 PUSH_LINKS: tuple[str, ...] = ("panda_link4", "panda_link5", "panda_link6", "panda_link7", "panda_hand")

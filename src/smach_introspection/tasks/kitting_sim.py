@@ -1,0 +1,52 @@
+"""The kitting task in the simulated cell: what the anomaly injector must know of the task
+(``injector_task``) and the injector of one kitting run (``kitting_injector``), as the
+recovery experiment and the sim node make it. The simulator knows no task; this module
+hands it kitting's numbers."""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+import numpy as np
+
+from smach_introspection.robot.sim.anomalies import (
+    LABELS,
+    WALL_COLLISION,
+    AnomalyInjector,
+    Planned,
+    TaskProfile,
+    random_schedule,
+)
+from smach_introspection.robot.sim.robot import SimRobot
+
+from .kitting import KittingConfig
+
+
+def injector_task(config: KittingConfig | None = None) -> TaskProfile:
+    """The numbers of ``config`` (default: ``KittingConfig()``) the injector times and
+    places its anomalies by: the skills' durations and the transfer's height."""
+    config = config or KittingConfig()
+    return TaskProfile(durations=dict(config.durations), approach_height=config.approach_height,
+                       transfer_clearance=config.transfer_clearance)
+
+
+def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[str] = (),
+                     rate: float = 0.0, lid: bool = False,
+                     config: KittingConfig | None = None) -> AnomalyInjector:
+    """The injector of one kitting run in the cell of ``seed``: each skill execution
+    draws an anomaly of ``labels`` with probability ``rate`` (its own stream,
+    ``[seed, 1]``), and with ``lid`` the box's lid is raised as the run's first
+    pre_place starts (the persistent anomaly, ``wall_collision``) and stays up. At the
+    start, not later in the skill: a pre_place that is stopped early (a false alarm,
+    another anomaly) must not take the lid with it; if it cannot be raised then, the
+    next pre_place tries. ``config``: the task's timing and geometry (default:
+    ``KittingConfig()``)."""
+    unknown = [label for label in labels if label not in LABELS or label == WALL_COLLISION]
+    if unknown:
+        raise ValueError(f"random anomalies must be of {[a for a in LABELS if a != WALL_COLLISION]}, "
+                         f"got {unknown} (the lid is the persistent one: lid=True)")
+    if not 0.0 <= rate <= 1.0:
+        raise ValueError(f"rate must be in [0, 1], got {rate}")
+    plan = [Planned(WALL_COLLISION, "pre_place", at=0.0)] if lid else []
+    schedule = (random_schedule(np.random.default_rng([seed, 1]), rate, tuple(labels))
+                if labels and rate > 0 else None)
+    return AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=injector_task(config))
