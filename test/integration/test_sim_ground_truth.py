@@ -45,7 +45,7 @@ class ContactWatch:
             return
         if world.client.getContactPoints(bodyA=lid.body, bodyB=self.sim.robot.body_id):
             # contacts are those of the last period's physics, which began a period ago
-            self.first = self.sim._time_offset + world.time - world.control_period
+            self.first = self.sim.episodes.time_offset + world.time - world.control_period
 
 
 def _in_loop(sim, action):
@@ -53,7 +53,7 @@ def _in_loop(sim, action):
     def run(_):
         action()
         return True
-    answer = sim._submit(run, None, lambda message: message)
+    answer = sim.calls.submit(run, None, lambda message: message)
     assert answer is True, answer
 
 
@@ -81,7 +81,7 @@ def lid_cell(ros_node):
     thread.start()
     robot = RosRobot(ns, stale_after=10.0)
     try:
-        wait_for(lambda: sim._running.is_set(), 10.0, "the sim loop")
+        wait_for(lambda: sim.calls.running.is_set(), 10.0, "the sim loop")
         robot.wait_ready(20.0)
         wait_for(lambda: sub.get_num_connections() > 0, 10.0, "the ground truth topic")
         yield sim, robot, got

@@ -258,10 +258,7 @@ def test_services_are_served_by_the_loop(ros_node, sim, sim_module):
         bad = inject(label="tool_collision", delay=-1.0, at_time=0.0, params="")
         assert not bad.ok
         answer = inject(label="tool_collision", delay=0.1, at_time=0.0, params="")
-        if sim_module.load_anomalies()[0] is None:
-            assert not answer.ok and "anomaly injection not available" in answer.message
-        else:
-            assert answer.ok, answer.message
+        assert answer.ok, answer.message
         before = sim.sim_time()
         done = reset(set_seed=True, seed=9)
         assert done.ok, done.message
@@ -274,15 +271,6 @@ def test_services_are_served_by_the_loop(ros_node, sim, sim_module):
     assert sim.stats.step_errors == 0
 
 
-@pytest.fixture
-def anomalies(sim_module):
-    """robot/sim/anomalies.py (written beside this node): skip until it is committed."""
-    module, why = sim_module.load_anomalies()
-    if module is None:
-        pytest.skip(f"anomaly injection not available yet: {why}")
-    return module
-
-
 def _inject(sim, ros_node, **request):
     """Call ~inject_anomaly while stepping the sim here (the service waits for the loop)."""
     import threading
@@ -291,16 +279,16 @@ def _inject(sim, ros_node, **request):
     ros_node.wait_for_service(sim.topic("inject_anomaly"), timeout=10.0)
     request = {"delay": 0.0, "at_time": 0.0, "params": "", **request}
     answer = []
-    sim._running.set()  # step_once serves the requests, as run() would
+    sim.calls.running.set()  # step_once serves the requests, as run() would
     caller = threading.Thread(target=lambda: answer.append(proxy(**request)))
     caller.start()
     _step_until(sim, lambda _: bool(answer), "the service's answer")
     caller.join()
-    sim._running.clear()
+    sim.calls.running.clear()
     return answer[0]
 
 
-def test_injected_anomalies_happen_and_are_reported(ros_node, sim, anomalies):
+def test_injected_anomalies_happen_and_are_reported(ros_node, sim):
     from smach_introspection.msg import InjectedAnomaly
     got = []
     sub = ros_node.Subscriber(sim.topic("injected_anomalies"), InjectedAnomaly, got.append)
@@ -333,7 +321,7 @@ def test_injected_anomalies_happen_and_are_reported(ros_node, sim, anomalies):
         sub.unregister()
 
 
-def test_an_anomaly_that_cannot_start_is_dropped(ros_node, sim, anomalies):
+def test_an_anomaly_that_cannot_start_is_dropped(ros_node, sim):
     # a zero push direction passes the request's checks but fails when the push starts
     answer = _inject(sim, ros_node, label="human_collision", params="{direction: [0, 0, 0]}")
     assert answer.ok, answer.message
@@ -342,7 +330,7 @@ def test_an_anomaly_that_cannot_start_is_dropped(ros_node, sim, anomalies):
     assert sim.stats.step_errors == 0 and sim.stats.resets == 0
 
 
-def test_an_anomaly_waits_for_its_preconditions_until_its_skill_ends(ros_node, sim, anomalies):
+def test_an_anomaly_waits_for_its_preconditions_until_its_skill_ends(ros_node, sim):
     from std_msgs.msg import String
     skill = _publisher(ros_node, sim.topic("command/active_skill"), String)
     skill.publish(String("lift"))
@@ -516,7 +504,7 @@ def running_sim(sim):
     """The ``sim`` fixture's node, stepping as fast as it can in a thread of its own."""
     thread = threading.Thread(target=sim.run, daemon=True)
     thread.start()
-    wait_for(lambda: sim._running.is_set(), 10.0, "the sim loop")
+    wait_for(lambda: sim.calls.running.is_set(), 10.0, "the sim loop")
     yield sim
     sim.stop()
     thread.join(5.0)

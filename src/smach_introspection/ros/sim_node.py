@@ -21,15 +21,11 @@ Stamps are simulated time when ``~publish_clock`` is set (run the other nodes wi
 Topics in:
     ~command/pose          geometry_msgs/PoseStamped (frame ``world`` or ""): a streamed
                            Cartesian set-point, applied at the start of the first control
-                           period at or after ``header.stamp`` (the time of the newest frame
-                           then); among those due in one period the latest stamp (to the
-                           microsecond) wins, and of equal ones the last to arrive. A
-                           client can thus send set-points ahead of time, and a hiccup of
-                           the transport (or of the sim's pacing) does not hold the arm for a
-                           period. Stamp 0: at the next period, and the set-points still
-                           scheduled are dropped (a hold after a preemption). No new one for
-                           ``~command_timeout`` s of simulated time (0.5): the arm holds where
-                           it is.
+                           period at or after ``header.stamp`` (robot/sim/setpoints.py: the
+                           latest stamp due wins; stamp 0: the next period, dropping those
+                           still scheduled). Set-points sent ahead of time ride out a hiccup
+                           of the transport or of the pacing. No new one for
+                           ``~command_timeout`` s of simulated time (0.5): the arm holds.
     ~command/gripper       smach_introspection/GripperCommand ("open" / "close", force)
     ~command/active_skill  std_msgs/String: tags the following frames ("" for none)
     ~command/skill_tag     smach_introspection/SkillTag: the same, from the period at its
@@ -71,43 +67,40 @@ s of wall time (a task that waits for a person, say) no longer holds the loop un
 next ``StepDone``. ``~rate_factor`` stays the upper bound of the pace (0: as fast as the
 slowest client).
 
-Threads: rospy's callbacks only hand commands and service requests over; the loop thread
-alone touches the simulator, applying them at the start of the next control period.
-Pacing follows a monotonic clock. A period that starts more than ``LATE`` s (of wall
-time, and more than one period) behind its slot is counted (``stats.late_steps``) and
-warned about (throttled). With wall-clock stamps a short hiccup is caught up (the mean
-rate holds) and only a lag of more than ``MAX_LAG`` s is given up (``stats.resyncs``);
-under ``~publish_clock`` every late period is given up at once: simulated time promises
-no mean rate, and catching up would send frames back to back, too fast for the task and
-the monitors to answer each one (missed frames, a jolt of the arm).
+Threads: rospy's callbacks only hand commands and service requests over
+(robot/sim/loop_calls.py); the loop thread alone touches the simulator, applying them at
+the start of the next control period. Pacing (robot/sim/pacing.py) follows a monotonic
+clock; late periods are counted (``stats.late_steps``) and warned about (throttled).
+With wall-clock stamps a short hiccup is caught up (the mean rate holds) and only a long
+lag is given up (``stats.resyncs``); under ``~publish_clock`` every late period is given
+up at once (back-to-back frames would be too fast for the task and the monitors).
 """
 from __future__ import annotations
 
-import dataclasses
-import heapq
-import importlib
 import logging
 import math
-import queue
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
 from typing import Any, Callable
 
 import pybullet
 import rospy
-import yaml
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float32, Float32MultiArray, String
 
 from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag, StepDone
-from smach_introspection.robot.interface import Pose, SensorFrame
-from smach_introspection.robot.sim import SimConfig, SimRobot, panda
-from smach_introspection.robot.sim.anomalies import ACCIDENTAL
+from smach_introspection.robot.interface import SensorFrame
+from smach_introspection.robot.sim import SimConfig, SimRobot, panda, setpoints
+from smach_introspection.robot.sim.anomalies import ACCIDENTAL, AnomalyInjector
+from smach_introspection.robot.sim.human import SimulatedHuman
+from smach_introspection.robot.sim.episodes import Episodes
+from smach_introspection.robot.sim.injections import check_request
+from smach_introspection.robot.sim.loop_calls import LoopCalls
+from smach_introspection.robot.sim.pacing import Pacer
+from smach_introspection.robot.sim.setpoints import AHEAD, SetpointSchedule, StaleHold
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.lockstep import LockstepGate
 from smach_introspection.ros.params import RosParams
@@ -117,22 +110,9 @@ from smach_introspection.srv import (
     ResetSim,
     ResetSimResponse,
 )
+from smach_introspection.tasks.kitting_sim import kitting_injector
 
-ANOMALIES_MODULE = "smach_introspection.robot.sim.anomalies"
-LATE = 0.02  # s of wall time behind schedule that makes a step late (2 periods at 1x)
-MAX_LAG = 0.1  # s of wall time behind schedule after which the loop stops catching up
-MAX_SCHEDULED = 1000  # pose set-points waiting for their stamp; more are counted and dropped
-MAX_AHEAD = 10.0  # s: a set-point stamped further ahead is refused as a bad command
-SERVICE_TIMEOUT = 30.0  # s of wall time a service call waits for the loop
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
-
-
-def _slot(stamp: float) -> int:
-    """A stamp in whole microseconds: the order of set-points. Stamps a client computes
-    (a frame's time + n periods) and the frames' own differ by float noise (9.01 vs
-    9.0099999999); compared as floats, an older continuation stamped a nanosecond later
-    would win over the set-point that replaces it."""
-    return round(stamp * 1e6)
 
 
 def _as_bool(value: object, name: str) -> bool:
@@ -220,7 +200,6 @@ class SimNodeSettings(RosParams):
         """The labels ``~anomaly_rate`` draws from."""
         return tuple(label.strip() for label in self.anomaly_labels.split(",") if label.strip())
 
-
     def sim_config(self) -> SimConfig:
         """The simulator's configuration: the file, with ``seed`` and ``gui`` on top (and
         no pacing of its own: the node paces)."""
@@ -260,40 +239,6 @@ class SimNodeStats:
         return self.bad_pose_commands + self.bad_gripper_commands
 
 
-@dataclass
-class _Injection:
-    """An accepted ~inject_anomaly request, waiting for its time and preconditions.
-    ``execution``: the skill execution (``AnomalyInjector.execution``) it must happen in;
-    None while no skill is running: it binds to the next one that starts."""
-
-    label: str
-    due: float  # on the robot's clock
-    params: dict[str, Any]
-    skill: str
-    execution: int | None
-
-
-class _Request:
-    """A service call handed to the loop thread."""
-
-    def __init__(self, handler: Callable[[Any], Any], request: Any, error: Callable[[str], Any]) -> None:
-        self.handler, self.request, self.error = handler, request, error
-        self.response: Any = None
-        self.done = threading.Event()
-
-
-def load_anomalies() -> tuple[ModuleType | None, str]:
-    """The anomaly injection module, or None and why not."""
-    try:
-        return importlib.import_module(ANOMALIES_MODULE), ""
-    except ModuleNotFoundError as error:
-        if error.name != ANOMALIES_MODULE:
-            return None, f"{ANOMALIES_MODULE} cannot be imported ({error})"
-        return None, f"{ANOMALIES_MODULE} does not exist yet"
-    except Exception as error:  # a broken module must not take the simulator down
-        return None, f"{ANOMALIES_MODULE} failed to import ({type(error).__name__}: {error})"
-
-
 class SimNode:
     """A ``SimRobot`` behind ROS topics and services under ``namespace`` ("~": the node's
     private names). rospy must be initialised. ``run()`` paces the loop until shutdown
@@ -301,41 +246,31 @@ class SimNode:
 
     def __init__(self, settings: SimNodeSettings | None = None, config: SimConfig | None = None,
                  namespace: str = "~") -> None:
-        self.settings = settings or SimNodeSettings()
-        self.config = config if config is not None else self.settings.sim_config()
+        self.settings = s = settings or SimNodeSettings()
         self.stats = SimNodeStats()
         if namespace and not namespace.endswith(("/", "~")):
             namespace += "/"
         self._ns = namespace
         self._lock = threading.Lock()  # guards the pending commands and the counters
-        self._pending_pose: Pose | None = None  # stamp 0: the next period's
-        self._scheduled: list[tuple[int, int, Pose]] = []  # heap of (slot, arrival, pose)
-        self._arrivals = 0
-        self._latest_stamp = 0.0  # the time the last period started at (for MAX_AHEAD)
-        self._pending_gripper: tuple[str, float | None] | None = None
-        self._pending_skills: list[tuple[int, str]] = []  # (arrival, tag): at the next period
-        self._scheduled_skills: list[tuple[int, int, str]] = []  # heap of (slot, arrival, tag)
-        self._requests: "queue.Queue[_Request]" = queue.Queue()
-        self._running = threading.Event()
+        self._commands = SetpointSchedule()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._closed = False
-        self._reschedule = False  # set by a reset: its pause is no pacing miss
-        self.robot = SimRobot(self.config)
+        self.episodes = Episodes(config if config is not None else s.sim_config(),
+                                 lambda robot, human, seed: kitting_injector(
+                                     robot, human, seed, s.labels(), s.anomaly_rate, s.lid))
+        rate = self.settings.rate_factor
+        self._pacer = Pacer(self.robot.control_period / rate if rate > 0 else 0.0,
+                            catch_up=not self.settings.publish_clock)
         self.joint_names = self._joint_names(self.robot)
-        self._time_offset = 0.0  # published time = offset + robot.now() (resets keep it going)
         self._published = -float("inf")  # stamp of the newest frame published
         self._gate = LockstepGate(self.settings.lockstep_timeout) if self.settings.lockstep else None
-        self._last_command_time: float | None = None  # simulated time of the last pose command
-        self._holding = True
+        # service calls, served by the loop (a lockstep wait is cut short for them)
+        self.calls = LoopCalls(wake=self._gate.wake if self._gate is not None else None)
+        self._hold = StaleHold(self.settings.command_timeout)
         self.skill = ""
-        self._anomalies, self._no_anomalies = load_anomalies()
-        self._injector: Any = None
-        self.human: Any = None  # the episode's SimulatedHuman
-        self._attach_injector()
         # publishers: (publisher, message builder)
-        q = 10
-        ns, s = self._ns, self.settings
+        q, ns = 10, self._ns
 
         def pub(name: str, cls: type, build: Callable[[SensorFrame, Any], Any]) -> tuple:
             return rospy.Publisher(ns + name, cls, queue_size=q), build
@@ -378,9 +313,21 @@ class SimNode:
                 for j in panda.ARM_JOINTS]
 
     @property
-    def injector(self) -> Any:
-        """The episode's ``AnomalyInjector`` (None without the anomaly module)."""
-        return self._injector
+    def robot(self) -> SimRobot:
+        return self.episodes.robot
+
+    @property
+    def config(self) -> SimConfig:
+        return self.episodes.config
+
+    @property
+    def human(self) -> SimulatedHuman:
+        return self.episodes.human
+
+    @property
+    def injector(self) -> AnomalyInjector:
+        """The episode's ``AnomalyInjector``."""
+        return self.episodes.injector
 
     def topic(self, name: str) -> str:
         """The resolved name of one of the node's topics or services (``"wrench"``)."""
@@ -388,7 +335,7 @@ class SimNode:
 
     def sim_time(self) -> float:
         """Simulated time (s) as published: continues across resets."""
-        return self._time_offset + self.robot.now()
+        return self.episodes.now()
 
     def _stamp_now(self) -> float:
         """The time the frames are stamped in: simulated with ~publish_clock, else ROS time."""
@@ -410,22 +357,17 @@ class SimNode:
                                    f"{self.stats.bad_pose_commands} so far")
             return
         stamp = msg.header.stamp.to_sec()
+        commands = self._commands
         with self._lock:
-            if stamp == 0.0:
-                self._pending_pose, self._scheduled = pose, []
-                return
-            if self._latest_stamp and stamp > self._latest_stamp + MAX_AHEAD:
+            refused = commands.add_pose(stamp, pose)
+            if refused == AHEAD:
                 self.stats.bad_pose_commands += 1
                 rospy.logwarn_throttle(_WARN_PERIOD, f"sim: skipped a pose command stamped "
-                                       f"{stamp - self._latest_stamp:.1f} s ahead (> {MAX_AHEAD:g} s)")
-                return
-            if len(self._scheduled) >= MAX_SCHEDULED:
+                                       f"{stamp - commands.latest:.1f} s ahead (> {commands.max_ahead:g} s)")
+            elif refused:
                 self.stats.dropped_pose_commands += 1
-                rospy.logwarn_throttle(_WARN_PERIOD, f"sim: {MAX_SCHEDULED} pose set-points are "
-                                       f"waiting for their stamps; dropped one")
-                return
-            self._arrivals += 1
-            heapq.heappush(self._scheduled, (_slot(stamp), self._arrivals, pose))
+                rospy.logwarn_throttle(_WARN_PERIOD, f"sim: {commands.max_scheduled} pose set-points "
+                                       f"are waiting for their stamps; dropped one")
 
     def _on_step_done(self, msg: StepDone) -> None:
         client = _caller(msg)
@@ -442,51 +384,28 @@ class SimNode:
                                    f"{self.stats.bad_gripper_commands} so far")
             return
         with self._lock:
-            self._pending_gripper = command
+            self._commands.grip(*command)
 
     def _on_skill(self, msg: String) -> None:
         with self._lock:
-            self._arrivals += 1
-            self._pending_skills.append((self._arrivals, msg.data))
+            self._commands.tag_now(msg.data)
 
     def _on_skill_tag(self, msg: SkillTag) -> None:
-        stamp = msg.header.stamp.to_sec()
         with self._lock:
-            if len(self._scheduled_skills) + len(self._pending_skills) >= MAX_SCHEDULED:
+            if not self._commands.add_tag(msg.header.stamp.to_sec(), msg.skill):
                 self.stats.dropped_pose_commands += 1  # (the same bound, the same counter)
-                return
-            self._arrivals += 1
-            if stamp == 0.0:
-                self._pending_skills.append((self._arrivals, msg.skill))
-            else:
-                heapq.heappush(self._scheduled_skills, (_slot(stamp), self._arrivals, msg.skill))
 
     def _handle_inject(self, request: Any) -> InjectAnomalyResponse:
-        return self._submit(self._inject, request,
-                            lambda m: InjectAnomalyResponse(ok=False, message=m, start_time=0.0))
+        return self.calls.submit(self._inject, request,
+                                 lambda m: InjectAnomalyResponse(ok=False, message=m, start_time=0.0))
 
     def _handle_reset(self, request: Any) -> ResetSimResponse:
-        return self._submit(self._reset_request, request, lambda m: ResetSimResponse(ok=False, message=m))
-
-    def _submit(self, handler: Callable[[Any], Any], request: Any, error: Callable[[str], Any]) -> Any:
-        if not self._running.is_set():
-            return error("the simulator loop is not running")
-        item = _Request(handler, request, error)
-        self._requests.put(item)
-        if self._gate is not None:
-            self._gate.wake()  # a lockstep wait serves it
-        deadline = time.monotonic() + SERVICE_TIMEOUT
-        while not item.done.wait(0.05):
-            if not self._running.is_set():
-                self._drop_requests()  # the loop ended after this was handed over
-            elif time.monotonic() > deadline:
-                return error(f"the simulator loop did not answer within {SERVICE_TIMEOUT} s")
-        return item.response if item.response is not None else error("the simulator stopped")
+        return self.calls.submit(self._reset_request, request, lambda m: ResetSimResponse(ok=False, message=m))
 
     # --- the loop (one thread) -------------------------------------------------------
     def step_once(self) -> SensorFrame:
         """One control period: serve requests, apply commands, step, publish."""
-        self._serve_requests()
+        self.calls.serve()
         self._apply_commands()
         self._start_injections()
         try:
@@ -502,74 +421,27 @@ class SimNode:
         self._report_injections()
         return frame
 
-    def _serve_requests(self) -> None:
-        while True:
-            try:
-                item = self._requests.get_nowait()
-            except queue.Empty:
-                return
-            try:
-                item.response = item.handler(item.request)
-            except Exception as error:  # a service must answer, not kill the loop
-                message = f"failed: {type(error).__name__}: {error}"
-                rospy.logerr(f"sim: a service request {message}")
-                item.response = item.error(message)
-            finally:
-                item.done.set()
-
     def _apply_commands(self) -> None:
         period_start = self._stamp_now()
-        due_by = _slot(period_start)  # a set-point stamped at a frame's time is due in the period after it
         with self._lock:
-            self._latest_stamp = period_start
-            pose, self._pending_pose = self._pending_pose, None
-            due = []
-            while self._scheduled and self._scheduled[0][0] <= due_by:
-                due.append(heapq.heappop(self._scheduled))
-            if due:
-                pose = max(due)[2]  # the latest stamp; of equal ones, the last to arrive
-                self.stats.superseded_pose_commands += len(due) - 1
-            gripper, self._pending_gripper = self._pending_gripper, None
-            tags, self._pending_skills = self._pending_skills, []
-            while self._scheduled_skills and self._scheduled_skills[0][0] <= due_by:
-                _, arrival, tag = heapq.heappop(self._scheduled_skills)
-                tags.append((arrival, tag))
-        robot = self.robot
-        # every change, in the order it came: an execution that ended and one that
-        # started in the same period are two to the injector
-        for _, skill in sorted(tags):
-            robot.set_active_skill(skill)
-            self.skill = skill
-        if gripper is not None:
-            command, force = gripper
-            if command == GripperCommand.OPEN:
-                robot.open_gripper()
-            elif force is None:
-                robot.close_gripper()
-            else:
-                robot.close_gripper(force)
-        now = self.sim_time()
-        if pose is not None:
-            try:
-                robot.command_pose(pose)
-            except ValueError as error:  # conversions checked it; the robot has the last word
-                self._count("bad_pose_commands")
-                rospy.logwarn_throttle(_WARN_PERIOD, f"sim: the robot refused a pose command ({error})")
-            else:
-                self._count("pose_commands")
-                self._last_command_time = now
-                self._holding = False
-        elif (not self._holding and self._last_command_time is not None
-              and now - self._last_command_time > self.settings.command_timeout):
-            robot.hold()
-            self._holding = True
+            due = self._commands.take_due(period_start)
+            self.stats.superseded_pose_commands += due.superseded
+        if due.tags:
+            self.skill = due.tags[-1]
+        applied = setpoints.apply(self.robot, due, self._hold, self.sim_time())
+        if applied.refused:
+            self._count("bad_pose_commands")
+            rospy.logwarn_throttle(_WARN_PERIOD, f"sim: the robot refused a pose command ({applied.refused})")
+        elif applied.commanded:
+            self._count("pose_commands")
+        elif applied.held_after is not None:
             self._count("stale_holds")
-            rospy.logwarn(f"sim: no pose command for {now - self._last_command_time:.2f} s "
+            rospy.logwarn(f"sim: no pose command for {applied.held_after:.2f} s "
                           f"(> {self.settings.command_timeout} s): holding")
 
     def _publish(self, frame: SensorFrame) -> None:
         self._count("frames")
-        t = self._time_offset + frame.time
+        t = self.episodes.time_offset + frame.time
         self._published = t
         if self._clock_pub is not None:
             stamp: Any = conv.to_time(t)
@@ -588,19 +460,18 @@ class SimNode:
         waited = 0.0
         while True:
             waited += self._gate.wait(self._published, 0.5 * self.robot.control_period,
-                                      lambda: stop() or not self._requests.empty())
-            if self._requests.empty() or stop():
+                                      lambda: stop() or self.calls.pending)
+            if not self.calls.pending or stop():
                 return waited
-            self._serve_requests()
+            self.calls.serve()
 
     def run(self) -> None:
         """Step and publish until rospy shuts down or ``stop()``; paced to
         ``rate_factor`` x real time."""
-        rate = self.settings.rate_factor
-        period = self.robot.control_period / rate if rate > 0 else 0.0
-        self._running.set()
+        pacer = self._pacer
+        self.calls.running.set()
         try:
-            deadline = time.monotonic()
+            pacer.start()
             stop = lambda: self._stop.is_set() or rospy.is_shutdown()  # noqa: E731
             while not stop():
                 if self._gate is not None:
@@ -609,38 +480,20 @@ class SimNode:
                         self.stats.lockstep_waits = self._gate.waits
                         self.stats.lockstep_releases = self._gate.released
                     if waited > 0:
-                        deadline = max(deadline, time.monotonic())  # waiting is no lateness
+                        pacer.waited()  # waiting is no lateness
                 self.step_once()
-                if period == 0.0:
-                    time.sleep(0)  # let rospy's threads in
-                    continue
-                deadline += period
-                if self._reschedule:
-                    self._reschedule = False
-                    deadline = time.monotonic() + period
-                ahead = deadline - time.monotonic()
-                if ahead > 0:
-                    time.sleep(ahead)
-                elif -ahead > max(LATE, period):
+                miss = pacer.tick()
+                if miss is not None:
                     self._count("late_steps")
-                    if -ahead > MAX_LAG or self._clock_pub is not None:
+                    if miss.resynced:
                         self._count("resyncs")
-                        deadline = time.monotonic()
                     rospy.logwarn_throttle(
-                        _WARN_PERIOD, f"sim: cannot keep up with {rate:g} x real time "
-                        f"({-ahead * 1e3:.0f} ms behind; {self.stats.late_steps} late steps, "
+                        _WARN_PERIOD, f"sim: cannot keep up with {self.settings.rate_factor:g} x real "
+                        f"time ({miss.behind * 1e3:.0f} ms behind; {self.stats.late_steps} late steps, "
                         f"{self.stats.resyncs} resyncs so far)")
         finally:
-            self._running.clear()
-            self._drop_requests()
-
-    def _drop_requests(self) -> None:
-        """Answer the waiting service calls with "stopped" (the loop is gone)."""
-        while True:
-            try:
-                self._requests.get_nowait().done.set()
-            except queue.Empty:
-                return
+            self.calls.running.clear()
+            self.calls.drop()
 
     def start(self) -> "SimNode":
         """Run the loop in a thread (``stop()`` ends it)."""
@@ -671,7 +524,7 @@ class SimNode:
         for service in self._services:
             service.shutdown("sim node closed")
         self.world_services.close()
-        self.robot.close()
+        self.episodes.close()
 
     # --- services, in the loop thread ------------------------------------------------
     def _reset_request(self, request: Any) -> ResetSimResponse:
@@ -684,81 +537,24 @@ class SimNode:
                                                  f"at t={self.sim_time():.2f} s")
 
     def _reset(self, seed: int | None) -> None:
-        old = self.robot
-        config = self.config if seed is None else dataclasses.replace(self.config, seed=seed)
-        end = self.sim_time()
-        if config.gui:
-            old.close()  # pybullet allows one GUI per process
-        robot = SimRobot(config)
-        if not config.gui:
-            old.close()
-        self.robot, self.config = robot, config
-        # the new episode's first frame comes one period after the old one's last
-        self._time_offset = end + robot.control_period - robot.now()
-        self._attach_injector()
-        self._holding, self._last_command_time = True, None
+        self.episodes.reset(seed)
+        self._hold.reset()
         self.skill = ""
         with self._lock:
-            self._pending_pose = self._pending_gripper = None
-            self._pending_skills = []
-            self._scheduled, self._scheduled_skills = [], []
-        self._reschedule = True
+            self._commands.clear()
+        self._pacer.restart()  # the pause of a reset is no pacing miss
         self._count("resets")
-        rospy.loginfo(f"sim: fresh episode (seed {config.seed}) at t={self.sim_time():.2f} s")
-
-    def _attach_injector(self) -> None:
-        """The episode's ``SimulatedHuman`` (it hands objects over, pushes, teaches) and
-        ``AnomalyInjector`` on the current robot, from the start: it follows the skill
-        tags from the first one, with the random anomalies and the lid of the settings
-        (``anomalies.kitting_injector``, as in the recovery experiment)."""
-        self._injector = self.human = None
-        self._reported = self._reported_events = self._reported_skips = 0
-        self._injections: list[_Injection] = []
-        if self._anomalies is None:
-            return
-        try:
-            from smach_introspection.robot.sim.human import SimulatedHuman
-            s = self.settings
-            self.human = SimulatedHuman(self.robot.cell)
-            from smach_introspection.tasks.kitting_sim import kitting_injector
-            self._injector = kitting_injector(
-                self.robot, self.human, self.config.seed, s.labels(), s.anomaly_rate, s.lid)
-        except Exception as error:  # a broken module must not take the simulator down
-            self._anomalies = None
-            self._no_anomalies = f"AnomalyInjector failed ({type(error).__name__}: {error})"
-            rospy.logerr(f"sim: anomaly injection disabled: {self._no_anomalies}")
+        rospy.loginfo(f"sim: fresh episode (seed {self.config.seed}) at t={self.sim_time():.2f} s")
 
     def _inject(self, request: Any) -> InjectAnomalyResponse:
-        def refuse(message: str) -> InjectAnomalyResponse:
-            self._count("rejected_injections")
-            rospy.logwarn(f"sim: anomaly injection refused: {message}")
-            return InjectAnomalyResponse(ok=False, message=message, start_time=0.0)
-
-        if self._anomalies is None or self._injector is None:
-            return refuse(f"anomaly injection not available: {self._no_anomalies}")
-        if not callable(getattr(self._injector, "inject", None)):
-            return refuse("anomaly injection not available: AnomalyInjector has no inject()")
-        labels = tuple(self._anomalies.LABELS)
-        if request.label not in labels:
-            return refuse(f"unknown anomaly label {request.label!r}; known: {', '.join(labels)}")
-        now = self.sim_time()
-        delay, at_time = float(request.delay), float(request.at_time)
-        if not (math.isfinite(delay) and delay >= 0):
-            return refuse(f"delay must be >= 0 s, got {request.delay!r}")
-        if not (math.isfinite(at_time) and at_time >= 0):
-            return refuse(f"at_time must be >= 0 s, got {request.at_time!r}")
-        if at_time > 0 and at_time < now - 1e-9:
-            return refuse(f"at_time {at_time:.3f} s is in the past (now {now:.3f} s)")
-        start = at_time if at_time > 0 else now + delay
         try:
-            params = yaml.safe_load(request.params) if request.params.strip() else {}
-        except yaml.YAMLError as error:
-            return refuse(f"params is not YAML/JSON: {error}")
-        try:
-            _check_params(request.label, params)
-            skill = self._schedule(request.label, start - self._time_offset, params)
+            start, params = check_request(request.label, self.sim_time(), request.delay,
+                                          request.at_time, request.params)
+            skill = self.episodes.injections.schedule(request.label, start - self.episodes.time_offset, params)
         except (ValueError, TypeError) as error:
-            return refuse(str(error))
+            self._count("rejected_injections")
+            rospy.logwarn(f"sim: anomaly injection refused: {error}")
+            return InjectAnomalyResponse(ok=False, message=str(error), start_time=0.0)
         self._count("injections")
         message = (f"{request.label} scheduled at t={start:.3f} s; it starts then, or as soon "
                    f"as its preconditions hold" + (f", unless {skill!r} ends first" if skill else "")
@@ -766,72 +562,30 @@ class SimNode:
         rospy.loginfo(f"sim: {message}")
         return InjectAnomalyResponse(ok=True, message=message, start_time=start)
 
-    def _schedule(self, label: str, world_time: float, params: dict[str, Any]) -> str:
-        """Queue one anomaly, due at ``world_time`` (the robot's clock), for the skill
-        execution going on (which it returns; "" for none: then for the next one, and
-        it waits as long as no skill runs)."""
-        injector = self._injector
-        skill = injector.current_skill
-        self._injections.append(_Injection(label, world_time, dict(params), skill,
-                                           injector.execution if skill else None))
-        return skill
-
     def _start_injections(self) -> None:
-        """Before a period's physics: start the due anomaly (``AnomalyInjector.inject``,
-        one at a time, in order of time); one whose preconditions do not hold yet (or
-        while another goes on) waits, until the skill execution it belongs to ends."""
-        if not self._injections:
-            return
-        injector = self._injector
-        now = self.robot.now()
-        skill, execution = injector.current_skill, injector.execution
-        waiting = []
-        attempted = False  # only the earliest due one, like the injector's own schedule
-        for item in sorted(self._injections, key=lambda i: i.due):
-            if item.execution is None and skill:  # requested while idle: this skill's
-                item.skill, item.execution = skill, execution
-            if item.execution is not None and (skill, execution) != (item.skill, item.execution):
-                self._count("skipped_injections")
-                rospy.logwarn(f"sim: {item.label} was not injected: its preconditions did not "
-                              f"come before {item.skill!r} ended")
-                continue
-            if attempted or item.due > now + 1e-9 or injector.busy:
-                waiting.append(item)
-                continue
-            attempted = True
-            try:
-                started = injector.inject(item.label, **item.params)
-            except Exception as error:  # bad parameters the request's checks let through
-                self._count("skipped_injections")
-                rospy.logerr(f"sim: {item.label} failed to start ({type(error).__name__}: "
-                             f"{error}); dropped")
-                continue
-            if not started:
-                waiting.append(item)
-        self._injections = waiting
+        """Before a period's physics: start the due requested anomaly, if it can."""
+        for dropped in self.episodes.injections.start_due(self.robot.now()):
+            self._count("skipped_injections")
+            label = dropped.request.label
+            if dropped.failed:
+                rospy.logerr(f"sim: {label} {dropped.reason}; dropped")
+            else:
+                rospy.logwarn(f"sim: {label} was not injected: {dropped.reason}")
 
     def _report_injections(self) -> None:
         """Publish what the injector logged since the last period (ground truth), and
         log the scene's changes (the lid raised) and the anomalies of its plan or
         schedule that never could start (counted in ``skipped_injections``)."""
-        injector = self._injector
-        if injector is None:
-            return
-        while self._reported_events < len(injector.events):
-            kind, when, _ = injector.events[self._reported_events]
-            self._reported_events += 1
-            rospy.loginfo(f"sim: {kind.replace('_', ' ')} at t={self._time_offset + when:.3f} s"
+        injector, news, offset = self.injector, self.episodes.feed.read(), self.episodes.time_offset
+        for kind, when, _ in news.events:
+            rospy.loginfo(f"sim: {kind.replace('_', ' ')} at t={offset + when:.3f} s"
                           + (f" in {injector.current_skill!r}" if injector.current_skill else ""))
-        while self._reported_skips < len(injector.skipped):
-            planned, reason = injector.skipped[self._reported_skips]
-            self._reported_skips += 1
+        for planned, reason in news.skipped:
             self._count("skipped_injections")
             rospy.logwarn(f"sim: {planned.label} planned in {planned.skill or 'no skill'!r} "
                           f"was not injected: {reason}")
-        while self._reported < len(injector.log):
-            entry = injector.log[self._reported]
-            self._reported += 1
-            stamp = self._time_offset + entry.time
+        for entry in news.happened:
+            stamp = offset + entry.time
             self._injected_pub.publish(conv.injected_anomaly_msg(
                 entry.label, stamp, entry.skill, entry.skill_index, entry.params))
             self._count("injected")
@@ -843,27 +597,6 @@ def _caller(msg: Any) -> str:
     """The node that published a received message."""
     header = getattr(msg, "_connection_header", None) or {}
     return str(header.get("callerid", ""))
-
-
-def _check_params(label: str, params: object) -> None:
-    """Parameters are a mapping of names to numbers, booleans, strings or lists of
-    numbers (all finite); a push's target is one the human can push."""
-    if not isinstance(params, dict) or not all(isinstance(k, str) for k in params):
-        raise ValueError(f"params must be a mapping of names to values, got {params!r}")
-    for name, value in params.items():
-        values = value if isinstance(value, list) else [value]
-        for v in values:
-            if isinstance(v, float) and not math.isfinite(v):
-                raise ValueError(f"params.{name} is not finite: {value!r}")
-            if not isinstance(v, (int, float, bool, str)) or (isinstance(v, str) and isinstance(value, list)):
-                raise ValueError(f"params.{name} must be a number, boolean, string or list of "
-                                 f"numbers, got {value!r}")
-    if "target" in params and label in ("human_collision", "human_collision_with_object"):
-        from smach_introspection.robot.sim.human import OBJECT, PUSH_LINKS
-        targets = (*PUSH_LINKS, OBJECT) if label == "human_collision_with_object" else PUSH_LINKS
-        if params["target"] not in targets:
-            raise ValueError(f"params.target {params['target']!r}: the human pushes one of "
-                             f"{', '.join(targets)}")
 
 
 def main() -> int:

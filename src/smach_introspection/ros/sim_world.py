@@ -68,7 +68,7 @@ class SimWorldServices:
         ns = namespace
 
         def service(name: str, cls: type, handler: Any, error: Any) -> rospy.Service:
-            return rospy.Service(ns + name, cls, lambda request: node._submit(handler, request, error))
+            return rospy.Service(ns + name, cls, lambda request: node.calls.submit(handler, request, error))
 
         self._services = [
             service("world/info", WorldInfo, self._info, lambda m: WorldInfoResponse()),
@@ -88,11 +88,9 @@ class SimWorldServices:
             self._request_sub = rospy.Subscriber(request_topic, DemonstrationRequest, self._on_request,
                                                  queue_size=10)
 
-    # --- the handlers run in the sim loop's thread (node._submit) -----------------------
+    # --- the handlers run in the sim loop's thread (node.calls) -------------------------
     @property
     def human(self) -> Any:
-        if self.node.human is None:
-            raise RuntimeError("the simulator has no simulated human (anomaly module missing)")
         return self.node.human
 
     def _info(self, request: Any) -> WorldInfoResponse:
@@ -155,14 +153,14 @@ class SimWorldServices:
     def _plan(self, request: DemonstrationRequest) -> tuple[float, list[Any]]:
         human = self.human
         start, goal = conv.pose_from_msg(request.start), conv.pose_from_msg(request.goal)
-        avoid = getattr(self.node.injector, "wall", None)
+        avoid = self.node.injector.wall
         return self.node.sim_time(), list(human.demonstrate(start, goal, avoid=avoid))
 
     def _teach(self, request: DemonstrationRequest) -> None:
         from smach_introspection.robot.sim.human import demo_arrays
         from smach_introspection.ros.demonstration import demo_messages
 
-        planned = self.node._submit(self._plan, request, lambda m: m)
+        planned = self.node.calls.submit(self._plan, request, lambda m: m)
         if isinstance(planned, str):
             LOG.error("simulated human: no demonstration %s (%s)", request.demo_id, planned)
             return
