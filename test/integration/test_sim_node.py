@@ -142,7 +142,7 @@ def test_stamped_set_points_wait_for_their_time(ros_node, sim):
     early, late = home.position + [0.0, 0.0, -0.004], home.position + [0.0, 0.0, -0.008]  # < 1 cm: one period
     poses.publish(stamped(early, due - 0.01))
     poses.publish(stamped(late, due))
-    wait_for(lambda: len(sim._scheduled) == 2, 5.0, "two set-points scheduled")
+    wait_for(lambda: sim._commands.scheduled[0] == 2, 5.0, "two set-points scheduled")
     while ros_node.get_time() < due - 0.05:
         sim.step_once()
         time.sleep(0.01)
@@ -153,15 +153,15 @@ def test_stamped_set_points_wait_for_their_time(ros_node, sim):
     np.testing.assert_allclose(sim.robot.setpoint.position, late)
 
     poses.publish(stamped(early, ros_node.get_time() + 5.0))
-    wait_for(lambda: len(sim._scheduled) == 1, 5.0, "one set-point scheduled")
+    wait_for(lambda: sim._commands.scheduled[0] == 1, 5.0, "one set-point scheduled")
     poses.publish(_pose_command(home.position, q))  # stamp 0: now, and the plan is dropped
     _step_until(sim, lambda _: sim.stats.pose_commands == 2, "the unstamped command applied")
-    assert sim._scheduled == []
+    assert sim._commands.scheduled[0] == 0
     np.testing.assert_allclose(sim.robot.setpoint.position, home.position)
 
     poses.publish(stamped(early, ros_node.get_time() + 60.0))
     wait_for(lambda: sim.stats.bad_pose_commands == 1, 5.0, "a stamp a minute ahead refused")
-    assert sim._scheduled == []
+    assert sim._commands.scheduled[0] == 0
 
 
 def test_of_set_points_for_one_period_the_last_to_arrive_wins(ros_node, sim):
@@ -179,7 +179,7 @@ def test_of_set_points_for_one_period_the_last_to_arrive_wins(ros_node, sim):
         msg = _pose_command(position, q)
         msg.header.stamp = ros_node.Time(5, nanoseconds)
         poses.publish(msg)
-        wait_for(lambda: len(sim._scheduled) == k, 5.0, f"set-point {k} scheduled")
+        wait_for(lambda: sim._commands.scheduled[0] == k, 5.0, f"set-point {k} scheduled")
     sim.step_once()
     assert sim.stats.pose_commands == 1 and sim.stats.superseded_pose_commands == 1
     np.testing.assert_allclose(sim.robot.setpoint.position, newer)
@@ -193,7 +193,7 @@ def test_a_stamped_skill_tag_waits_for_its_time(ros_node, sim):
     msg = SkillTag(skill="grasp")
     msg.header.stamp = ros_node.Time.from_sec(due)
     tags.publish(msg)
-    wait_for(lambda: len(sim._scheduled_skills) == 1, 5.0, "the tag scheduled")
+    wait_for(lambda: sim._commands.scheduled[1] == 1, 5.0, "the tag scheduled")
     frames = []
     while ros_node.get_time() < due - 0.05:
         frames.append(sim.step_once())
@@ -591,7 +591,8 @@ def test_the_simulated_human_teaches_over_the_kinesthetic_topic(ros_node, runnin
         home = sim.human.home_pose
         goal = Pose(home.position + np.array([0.1, 0.05, -0.1]), home.orientation)
         times, positions, quaternions = teacher.demonstrate("PRE_PLACE", "wall_collision", home, goal)
-        assert services.demonstrations == 1
+        # (counted once its last message is out: the teacher may have it already)
+        wait_for(lambda: services.demonstrations == 1, 5.0, "the demonstration counted")
         assert len(times) > 100 and times[0] == 0.0 and np.all(np.diff(times) > 0)
         assert np.linalg.norm(positions[0] - home.position) < 0.02
         assert np.linalg.norm(positions[-1] - goal.position) < 0.03   # a person stops near it

@@ -48,8 +48,9 @@ def test_the_latest_stamp_due_wins_and_the_rest_are_superseded():
     schedule.add_pose(2.01, _pose(0.1))
     schedule.add_pose(2.02, _pose(0.2))
     schedule.add_pose(2.05, _pose(0.5))
+    assert schedule.scheduled == (4, 0)
     due = schedule.take_due(2.04)
-    assert due.pose.position[0] == 0.3 and due.superseded == 2
+    assert due.pose.position[0] == 0.3 and due.superseded == 2 and schedule.scheduled == (1, 0)
     assert schedule.take_due(2.05).pose.position[0] == 0.5
 
 

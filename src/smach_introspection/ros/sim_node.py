@@ -78,13 +78,10 @@ up at once (back-to-back frames would be too fast for the task and the monitors)
 from __future__ import annotations
 
 import logging
-import math
 import threading
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Callable
 
-import pybullet
 import rospy
 from geometry_msgs.msg import PoseStamped, TwistStamped, WrenchStamped
 from rosgraph_msgs.msg import Clock
@@ -93,17 +90,17 @@ from std_msgs.msg import Float32, Float32MultiArray, String
 
 from smach_introspection.msg import GripperCommand, InjectedAnomaly, MultimodalSample, SkillTag, StepDone
 from smach_introspection.robot.interface import SensorFrame
-from smach_introspection.robot.sim import SimConfig, SimRobot, panda, setpoints
-from smach_introspection.robot.sim.anomalies import ACCIDENTAL, AnomalyInjector
-from smach_introspection.robot.sim.human import SimulatedHuman
+from smach_introspection.robot.sim import SimConfig, SimRobot, setpoints
+from smach_introspection.robot.sim.anomalies import AnomalyInjector
 from smach_introspection.robot.sim.episodes import Episodes
+from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.injections import check_request
 from smach_introspection.robot.sim.loop_calls import LoopCalls
 from smach_introspection.robot.sim.pacing import Pacer
 from smach_introspection.robot.sim.setpoints import AHEAD, SetpointSchedule, StaleHold
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.lockstep import LockstepGate
-from smach_introspection.ros.params import RosParams
+from smach_introspection.ros.sim_settings import SimNodeSettings
 from smach_introspection.srv import (
     InjectAnomaly,
     InjectAnomalyResponse,
@@ -113,102 +110,6 @@ from smach_introspection.srv import (
 from smach_introspection.tasks.kitting_sim import kitting_injector
 
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
-
-
-def _as_bool(value: object, name: str) -> bool:
-    if isinstance(value, bool):
-        return value
-    if isinstance(value, str) and value.strip().lower() in ("true", "false", "1", "0"):
-        return value.strip().lower() in ("true", "1")
-    if isinstance(value, int) and value in (0, 1):
-        return bool(value)
-    raise ValueError(f"~{name} must be true or false, got {value!r}")
-
-
-def _as_float(value: object, name: str, minimum: float, strict: bool = False) -> float:
-    try:
-        number = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        number = math.nan
-    if isinstance(value, bool) or not math.isfinite(number) or number < minimum \
-            or (strict and number == minimum):
-        bound = ">" if strict else ">="
-        raise ValueError(f"~{name} must be a number {bound} {minimum}, got {value!r}")
-    return number
-
-
-@dataclass(frozen=True)
-class SimNodeSettings(RosParams):
-    """The node's parameters, checked (``from_params`` reads them from the server)."""
-
-    rate_factor: float = 1.0  # simulated s per wall s; 0: as fast as possible
-    seed: int | None = None  # None: the config file's seed
-    config: str = ""  # path of a sim.yaml; "": config/sim.yaml of the checkout
-    gui: bool = False
-    publish_clock: bool = False
-    command_timeout: float = 0.5  # s of simulated time without a pose command -> hold
-    lockstep: bool = False  # wait for the clients' StepDone before each period
-    lockstep_timeout: float = 0.5  # wall s of a client's silence after which it holds nothing
-    frame_id: str = "world"
-    ft_frame_id: str = "ft_sensor"
-    objects: int | None = None  # objects the human hands over per episode; None: the config's
-    anomaly_rate: float = 0.0  # probability of an anomaly per skill execution
-    anomaly_labels: str = ",".join(ACCIDENTAL)  # comma-separated: what anomaly_rate draws from
-    lid: bool = False  # raise the box's lid as each episode's first pre_place starts (persistent)
-    simulated_teacher: bool = False  # the simulated human answers demonstration requests
-
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        set_(self, "rate_factor", _as_float(self.rate_factor, "rate_factor", 0.0))
-        set_(self, "command_timeout", _as_float(self.command_timeout, "command_timeout", 0.0, True))
-        set_(self, "gui", _as_bool(self.gui, "gui"))
-        set_(self, "publish_clock", _as_bool(self.publish_clock, "publish_clock"))
-        set_(self, "lockstep", _as_bool(self.lockstep, "lockstep"))
-        set_(self, "lockstep_timeout", _as_float(self.lockstep_timeout, "lockstep_timeout", 0.0, True))
-        if self.lockstep and not self.publish_clock:
-            raise ValueError("~lockstep needs ~publish_clock (and /use_sim_time): in lockstep "
-                             "simulated time is not the wall clock")
-        if self.seed in ("", None):
-            set_(self, "seed", None)
-        elif isinstance(self.seed, bool) or not isinstance(self.seed, (int, str)):
-            raise ValueError(f"~seed must be an integer, got {self.seed!r}")
-        else:
-            try:
-                set_(self, "seed", int(self.seed))
-            except ValueError:
-                raise ValueError(f"~seed must be an integer, got {self.seed!r}") from None
-        if not isinstance(self.config, str):
-            raise ValueError(f"~config must be a path, got {self.config!r}")
-        set_(self, "lid", _as_bool(self.lid, "lid"))
-        set_(self, "simulated_teacher", _as_bool(self.simulated_teacher, "simulated_teacher"))
-        rate = _as_float(self.anomaly_rate, "anomaly_rate", 0.0)
-        if rate > 1.0:
-            raise ValueError(f"~anomaly_rate must be a probability in [0, 1], got {self.anomaly_rate!r}")
-        set_(self, "anomaly_rate", rate)
-        if not isinstance(self.anomaly_labels, str):
-            raise ValueError(f"~anomaly_labels must be comma-separated labels, got {self.anomaly_labels!r}")
-        unknown = [label for label in self.labels() if label not in ACCIDENTAL]
-        if unknown:
-            raise ValueError(f"~anomaly_labels: {unknown} are not among {', '.join(ACCIDENTAL)} "
-                             f"(wall_collision is the persistent one: ~lid)")
-        if self.objects in ("", None):
-            set_(self, "objects", None)
-        elif isinstance(self.objects, bool) or not isinstance(self.objects, int) or self.objects < 1:
-            raise ValueError(f"~objects must be an integer >= 1, got {self.objects!r}")
-
-    def labels(self) -> tuple[str, ...]:
-        """The labels ``~anomaly_rate`` draws from."""
-        return tuple(label.strip() for label in self.anomaly_labels.split(",") if label.strip())
-
-    def sim_config(self) -> SimConfig:
-        """The simulator's configuration: the file, with ``seed`` and ``gui`` on top (and
-        no pacing of its own: the node paces)."""
-        overrides: dict[str, Any] = {"gui": self.gui, "realtime": False}
-        if self.seed is not None:
-            overrides["seed"] = self.seed
-        if self.objects is not None:
-            overrides["objects"] = self.objects
-        return SimConfig.from_yaml(Path(self.config) if self.config else None, **overrides)
 
 
 @dataclass
@@ -262,7 +163,7 @@ class SimNode:
         rate = self.settings.rate_factor
         self._pacer = Pacer(self.robot.control_period / rate if rate > 0 else 0.0,
                             catch_up=not self.settings.publish_clock)
-        self.joint_names = self._joint_names(self.robot)
+        self.joint_names = self.robot.joint_names
         self._published = -float("inf")  # stamp of the newest frame published
         self._gate = LockstepGate(self.settings.lockstep_timeout) if self.settings.lockstep else None
         # service calls, served by the loop (a lockstep wait is cut short for them)
@@ -307,11 +208,6 @@ class SimNode:
         self.world_services = SimWorldServices(self, ns, teach=s.simulated_teacher)
 
     # --- names and time --------------------------------------------------------------
-    @staticmethod
-    def _joint_names(robot: SimRobot) -> list[str]:
-        return [pybullet.getJointInfo(robot.body_id, j, physicsClientId=robot.world.client_id)[1].decode()
-                for j in panda.ARM_JOINTS]
-
     @property
     def robot(self) -> SimRobot:
         return self.episodes.robot

@@ -255,6 +255,13 @@ class SimRobot(Robot):
         return [self.step() for _ in range(max(1, int(round(seconds / self.control_period))))]
 
     @property
+    def joint_names(self) -> list[str]:
+        """The arm's joints, as the model names them (panda_joint1..7)."""
+        client = self.world.client_id
+        return [pybullet.getJointInfo(self.body_id, j, physicsClientId=client)[1].decode()
+                for j in panda.ARM_JOINTS]
+
+    @property
     def joint_positions(self) -> np.ndarray:
         """True (noise-free) arm joint positions."""
         return self._true_joint_positions()

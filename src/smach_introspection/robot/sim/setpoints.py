@@ -65,6 +65,11 @@ class SetpointSchedule:
         self._tags: list[tuple[int, int, str]] = []  # heap of (slot, arrival, tag)
         self._gripper: tuple[str, float | None] | None = None
 
+    @property
+    def scheduled(self) -> tuple[int, int]:
+        """How many (set-points, skill tags) wait for their stamps."""
+        return len(self._poses), len(self._tags)
+
     def add_pose(self, stamp: float, pose: Pose) -> str:
         """Schedule ``pose`` for ``stamp``; "" if taken, else why not (AHEAD, FULL)."""
         if stamp == 0.0:
