@@ -43,8 +43,9 @@ Services:
     ~inject_anomaly  smach_introspection/InjectAnomaly: an anomaly of robot/sim/anomalies.py
                      due at a time; it starts then or once its preconditions hold (e.g.
                      object_slip needs a carried object), and is dropped (logged) if the
-                     skill running at the request ends first
+                     skill running at the request ends first (robot/sim/injections.py)
     ~reset           smach_introspection/ResetSim: a fresh episode; time keeps going
+                     (robot/sim/episodes.py)
     ~world/...       the cell for the kitting task (info, next_object, locate,
                      release_pose) and ~human/choose_reentry: ros/sim_world.py
 

@@ -34,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import rospy
 
 from smach_introspection.msg import DemonstrationRequest, KinestheticDemo
+from smach_introspection.robot import SeenObject
 from smach_introspection.ros import conversions as conv
 from smach_introspection.srv import (
     ChooseReentry,
@@ -47,7 +48,6 @@ from smach_introspection.srv import (
     WorldInfo,
     WorldInfoResponse,
 )
-from smach_introspection.robot import SeenObject
 
 if TYPE_CHECKING:
     from smach_introspection.ros.sim_node import SimNode

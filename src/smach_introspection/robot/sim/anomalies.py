@@ -70,16 +70,15 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
     skill's tag is cleared.
     ``injector.undo_wall()`` takes the lid away.
 
-(``injector_task`` of ``tasks/kitting_sim.py``: the numbers of the kitting task the
-injector needs, a ``TaskProfile``.)
-
 Scheduling: ``Planned`` anomalies (a skill, a time into it in seconds or as a fraction
 of its duration, an execution index or any) and/or a ``RandomSchedule`` (a probability
-per skill execution, the labels allowed); ``inject`` starts one now (``injections.py``
-queues requests for a world time). Never two at once: an anomaly whose time has come waits while another is going on (and for
-``guard`` s after it, and while the robot touches the raised lid), and one whose
-preconditions do not hold (carrying or not, a moving hand for a tool, an object to take
-back) waits for them until its skill ends. What never started is in
+per skill execution, the labels allowed), timed by the task's numbers (a
+``TaskProfile``: the simulator knows no task; ``tasks/kitting_sim.injector_task`` gives
+kitting's); ``inject`` starts one now (``injections.py`` queues requests for a world
+time). Never two at once: an anomaly whose time has come waits while another is going
+on (and for ``guard`` s after it, and while the robot touches the raised lid), and one
+whose preconditions do not hold (carrying or not, a moving hand for a tool, an object
+to take back) waits for them until its skill ends. What never started is in
 ``injector.skipped`` with the reason.
 """
 from __future__ import annotations
@@ -843,7 +842,7 @@ class AnomalyInjector:
             self.events.append(("wall_removed", self.world.time, {}))
             self.wall = None
 
-    # --- injecting now ------------------------------------------------------------
+    # --- injecting now ------------------------------------------------------------------------
     def inject(self, label: str, **params: Any) -> bool:
         """Start ``label`` now, outside the schedule (``params`` as for ``Planned``);
         False if its preconditions do not hold now or another anomaly is going on."""
