@@ -114,7 +114,7 @@ class RecoverySummary:
 def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
-    from smach_introspection.robot.sim import anomalies
+    from smach_introspection.tasks.kitting_sim import kitting_injector
     from smach_introspection.robot.sim.config import SimConfig
     from smach_introspection.robot.sim.human import SimulatedHuman
     from smach_introspection.robot.sim.robot import SimRobot
@@ -136,8 +136,8 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
             human = SimulatedHuman(robot.cell)
             skills = learn_kitting_skills(robot, human)
             tempo = KittingConfig()
-            injector = anomalies.kitting_injector(robot, human, seed, random_labels,
-                                                  config.anomaly_rate, lid=PERSISTENT in config.anomalies)
+            injector = kitting_injector(robot, human, seed, random_labels,
+                                        config.anomaly_rate, lid=PERSISTENT in config.anomalies)
             tap = SampleTap(robot)
             task = build_kitting_task(tap, human, skills, tempo)
             episode = KittingEpisode(human, lambda: HandOvers(
