@@ -410,7 +410,7 @@ def test_the_node_refuses_bad_parameters(ros_master):
                           "_rate_factor:=-2"], env=ros_master.env, capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2, out.stdout + out.stderr
-    assert "~rate_factor must be a number >= 0.0, got -2" in out.stdout + out.stderr
+    assert "~rate_factor must be a number >= 0, got -2" in out.stdout + out.stderr
 
 
 @pytest.mark.parametrize("publish_clock", [False, True])

@@ -7,8 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from smach_introspection.ros.params import (NODE_SETTINGS, RosParams, markdown_table, param,
-                                            settings_class, spec_of)
+from smach_introspection.ros.params import (NODE_SETTINGS, RosParams, documented_nodes,
+                                            markdown_table, param, settings_class, spec_of,
+                                            update_tables)
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILES = sorted((ROOT / "launch").glob("*.launch")) + sorted((ROOT / "test" / "rostest").glob("*.test"))
@@ -107,3 +108,11 @@ def test_launch_files_start_only_nodes_with_declared_parameters():
                 unknown.append(f"{path.name}: {node_type} has no parameter ~{p.get('name')}")
     assert not unknown, "\n".join(unknown)
     assert sum(1 for _ in _launched_nodes()) >= len(NODE_SETTINGS)
+
+
+def test_docs_hold_every_nodes_parameter_table_as_declared():
+    text = (ROOT / "docs" / "ros.md").read_text()
+    assert sorted(documented_nodes(text)) == sorted(NODE_SETTINGS)
+    assert update_tables(text) == text, (
+        "docs/ros.md's parameter tables differ from the declarations: run "
+        "python -m smach_introspection.ros.params docs/ros.md")

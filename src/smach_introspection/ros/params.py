@@ -207,7 +207,7 @@ NODE_SETTINGS: dict[str, str] = {
     "introspection_node.py": "smach_introspection.ros.introspection_node:IntrospectionNodeSettings",
     "multimodal_node.py": "smach_introspection.ros.multimodal_node:MultimodalSettings",
     "redis_node.py": "smach_introspection.ros.redis_node:RedisNodeSettings",
-    "sim_node.py": "smach_introspection.ros.sim_node:SimNodeSettings",
+    "sim_node.py": "smach_introspection.ros.sim_settings:SimNodeSettings",
     "task_runner_node.py": "smach_introspection.ros.task_runner_node:TaskRunnerSettings",
     "viewer_node.py": "smach_introspection.ros.viewer_node:ViewerNodeSettings",
 }

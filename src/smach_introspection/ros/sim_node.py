@@ -49,15 +49,8 @@ Services:
     ~world/...       the cell for the kitting task (info, next_object, locate,
                      release_pose) and ~human/choose_reentry: ros/sim_world.py
 
-Parameters: ``~rate_factor`` (1.0 = real time, 2.0 twice as fast, 0 = as fast as
-possible), ``~seed`` (default: the config file's), ``~config`` (a sim.yaml; default
-config/sim.yaml), ``~gui`` (false), ``~publish_clock`` (false), ``~command_timeout`` (0.5),
-``~lockstep`` (false), ``~lockstep_timeout`` (0.5), ``~frame_id`` (world),
-``~ft_frame_id`` (ft_sensor), and the episode's: ``~objects`` (the config's), anomalies
-on a schedule (``~anomaly_rate``, 0: none; ``~anomaly_labels``, the accidental ones),
-``~lid`` (false: raise the box's lid as each episode's first pre_place starts) and
-``~simulated_teacher`` (false: the simulated human answers demonstration requests).
-Bad values: the node exits (2) with a fatal log naming the parameter.
+Parameters: ``SimNodeSettings`` (ros/sim_settings.py, ``docs/ros.md``). Bad values: the
+node exits (2) with a fatal log naming the parameter.
 
 Lockstep (``~lockstep``, with ``~publish_clock`` and ``/use_sim_time``): before each
 control period the loop waits until every client that is stepping has published a
@@ -101,6 +94,7 @@ from smach_introspection.robot.sim.pacing import Pacer
 from smach_introspection.robot.sim.setpoints import AHEAD, SetpointSchedule, StaleHold
 from smach_introspection.ros import conversions as conv
 from smach_introspection.ros.lockstep import LockstepGate
+from smach_introspection.ros.params import run_node
 from smach_introspection.ros.sim_settings import SimNodeSettings
 from smach_introspection.srv import (
     InjectAnomaly,
@@ -496,33 +490,25 @@ def _caller(msg: Any) -> str:
     return str(header.get("callerid", ""))
 
 
-def main() -> int:
-    from smach_introspection.ros.rosout import route_library_logs
-
-    rospy.init_node("sim")
-    route_library_logs(logging.INFO)
-    try:
-        settings = SimNodeSettings.from_params()
-        config = settings.sim_config()
-    except (ValueError, TypeError, OSError) as error:
-        rospy.logfatal(f"sim: bad parameters: {error}")
-        return 2
+def _started(node: SimNode, settings: SimNodeSettings) -> str:
     if settings.publish_clock and not rospy.get_param("/use_sim_time", False):
         rospy.logwarn("sim: publishing /clock, but /use_sim_time is not set: other nodes "
                       "will keep the wall clock")
-    node = SimNode(settings, config)
-    rospy.loginfo(f"sim: seed {config.seed}, {1 / node.robot.control_period:.0f} Hz frames, "
-                  f"rate_factor {settings.rate_factor:g}"
-                  + (", publishing /clock" if settings.publish_clock else "")
-                  + (f", lockstep (timeout {settings.lockstep_timeout:g} s)" if settings.lockstep else ""))
-    try:
-        node.run()
-    finally:
-        s = node.stats
-        rospy.loginfo(f"sim: {s.frames} frames; skipped {s.bad_pose_commands} pose and "
-                      f"{s.bad_gripper_commands} gripper commands; {s.stale_holds} stale holds; "
-                      f"{s.late_steps} late steps, {s.resyncs} resyncs"
-                      + (f"; lockstep: {s.lockstep_waits} periods waited, "
-                         f"{s.lockstep_releases} releases" if settings.lockstep else ""))
-        node.close()
-    return 0
+    return (f"seed {node.config.seed}, {1 / node.robot.control_period:.0f} Hz frames, "
+            f"rate_factor {settings.rate_factor:g}"
+            + (", publishing /clock" if settings.publish_clock else "")
+            + (f", lockstep (timeout {settings.lockstep_timeout:g} s)" if settings.lockstep else ""))
+
+
+def _stopped(node: SimNode) -> str:
+    s = node.stats
+    return (f"{s.frames} frames; skipped {s.bad_pose_commands} pose and "
+            f"{s.bad_gripper_commands} gripper commands; {s.stale_holds} stale holds; "
+            f"{s.late_steps} late steps, {s.resyncs} resyncs"
+            + (f"; lockstep: {s.lockstep_waits} periods waited, "
+               f"{s.lockstep_releases} releases" if node.settings.lockstep else ""))
+
+
+def main() -> int:
+    return run_node("sim", SimNodeSettings, lambda settings: SimNode(settings, settings.sim_config()),
+                    started=_started, stopped=_stopped, spin=SimNode.run, log_level=logging.INFO)
