@@ -53,8 +53,7 @@ class TrainConfig:
     model_config: Path | None = None
     rate_hz: float | None = None  # None: the datasets' rate
     #: +- s of the diagnoser's windows: contact events last tenths of a second, and a
-    #: window must fit inside one skill execution (+-1 s skipped 231 of 309 windows of
-    #: the simulated kitting set, whose skills last 1-3 s)
+    #: window must fit inside one skill execution (a skill may last only a second or two)
     window: float = 0.2
     channels: str = "all"
     skills: tuple[str, ...] | None = None
@@ -384,7 +383,7 @@ def parse_overrides(items: Sequence[str]) -> dict[str, Any]:
 
 
 def run_cli(args: Any) -> int:
-    """The ``train`` subcommand (arguments as cli.py declares them)."""
+    """The ``train`` subcommand (arguments as cli/models.py declares them)."""
     import sys
 
     from smach_introspection.features.scaling import FeatureFileError

@@ -59,7 +59,7 @@ window, from the force and torque of the wrist's wrench in physical units (N, N 
 
 Why: the book's 31 features describe each channel alone; a hand that runs into a box
 on the table and one that catches a raised lid reach similar forces, but at different
-points of the hand (measured: lever 0.01-0.04 m against 0.07-0.13 m in pre_place).
+points of the hand (a few cm from the F/T sensor against about ten in pre_place).
 """
 from __future__ import annotations
 

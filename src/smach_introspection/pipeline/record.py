@@ -8,8 +8,8 @@ otherwise, except that an execution without an anomaly that comes after one in t
 same run is not written (``after_anomaly`` in the run's trial counts) unless
 ``keep_after_anomaly``: once an anomaly happened, the cell is no longer the one the
 skills were taught in (a dropped object on the table, a raised lid, an empty hand for
-the rest of the cycle), so what follows is no evidence of nominal behaviour; measured,
-such "nominal" executions held drops as deep as collisions. Without ``keep_nominal``
+the rest of the cycle), so what follows is no evidence of nominal behaviour: such
+"nominal" executions can hold drops as deep as collisions. Without ``keep_nominal``
 only the anomalous executions are written (``nominal_not_kept``): a recording made for
 its anomalies alone, the diagnoser's windows. The CSV columns are the
 raw channels (``features.raw.RAW_CHANNELS``), so any feature set can be computed from a
@@ -71,10 +71,9 @@ class RecordConfig:
     #: Write the executions that follow an anomaly in a run as nominal (see above).
     keep_after_anomaly: bool = False
     #: Write the nominal executions at all. A run's nominal executions come before its
-    #: first anomaly, so mostly the first object's: many runs of them would skew the skill
-    #: models toward that object's paths (measured with 240 such runs: HOME's and
-    #: PRE_PICK's nominal executions were flagged about 3 times as often). Off for more
-    #: diagnosis windows alone.
+    #: first anomaly, so mostly the first object's: many runs of them skew the skill
+    #: models toward that object's paths (and then flag the other objects' HOME and
+    #: PRE_PICK). Off for more diagnosis windows alone.
     keep_nominal: bool = True
     #: Index of the first run (run i uses seed + i and is named run<first_run + i>): a
     #: recording split over processes names its runs as one recording would.

@@ -133,8 +133,7 @@ class CountPlaced(smach.State):
 REENTRY_RETRACT_ABOVE = 0.75
 
 #: N on each tactile pad above which the fingers hold something: a 40 N grasp presses both
-#: pads with 30-40 N each (measured on the nominal lifts); a tool or a hand that bumps
-#: into the fingers mostly presses one
+#: pads with 30-40 N each; a tool or a hand that bumps into the fingers mostly presses one
 CARRY_TACTILE = 2.0
 
 
