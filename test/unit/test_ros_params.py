@@ -1,6 +1,7 @@
 """Node parameters: one declaration, one set of parsing rules, launch files that agree."""
 from __future__ import annotations
 
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -8,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from smach_introspection.ros.params import (NODE_SETTINGS, RosParams, documented_nodes,
-                                            markdown_table, param, settings_class, spec_of,
-                                            update_tables)
+                                            markdown_table, param, parse_value, settings_class,
+                                            spec_of, update_tables)
 
 ROOT = Path(__file__).resolve().parents[2]
 LAUNCH_FILES = sorted((ROOT / "launch").glob("*.launch")) + sorted((ROOT / "test" / "rostest").glob("*.test"))
@@ -108,6 +109,43 @@ def test_launch_files_start_only_nodes_with_declared_parameters():
                 unknown.append(f"{path.name}: {node_type} has no parameter ~{p.get('name')}")
     assert not unknown, "\n".join(unknown)
     assert sum(1 for _ in _launched_nodes()) >= len(NODE_SETTINGS)
+
+
+def _as_roslaunch_types(text: str, kind: str | None):
+    """A <param value> as roslaunch hands it to the parameter server (its type rules)."""
+    if kind == "str":
+        return text
+    if kind == "int":
+        return int(text)
+    if kind == "double":
+        return float(text)
+    if kind == "bool" or text.strip().lower() in ("true", "false"):
+        return text.strip().lower() == "true"
+    for convert in (int, float):
+        try:
+            return convert(text)
+        except ValueError:
+            pass
+    return text
+
+
+def test_launch_argument_defaults_are_valid_parameter_values():
+    """Every <param value="$(arg A)"> whose argument has a plain default parses under the
+    parameter's declaration, as roslaunch would type it."""
+    bad = []
+    for path, node in _launched_nodes():
+        defaults = {a.get("name"): a.get("default") for a in ET.parse(path).getroot().iter("arg")}
+        declared = {f.name: f for f in fields(settings_class(node.get("type")))}
+        for p in node.iter("param"):
+            match = re.fullmatch(r"\$\(arg (\w+)\)", p.get("value") or "")
+            default = defaults.get(match.group(1)) if match else None
+            if default is None or "$(" in default or p.get("if") or p.get("unless"):
+                continue  # not a plain value, or only set when the argument is given
+            try:
+                parse_value(declared[p.get("name")], _as_roslaunch_types(default, p.get("type")))
+            except ValueError as error:
+                bad.append(f"{path.name}: {match.group(1)}:={default!r}: {error}")
+    assert not bad, "\n".join(bad)
 
 
 def test_docs_hold_every_nodes_parameter_table_as_declared():
