@@ -74,7 +74,7 @@ def robot():
 
 def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
     human = SimulatedHuman(robot.cell)
-    injector = kitting_injector(robot, human, seed=1, labels=("tool_collision",), rate=0.5, lid=True)
+    injector = kitting_injector(robot, human, seed=1, labels=("tool_collision",), anomaly_rate=0.5, lid=True)
     try:
         assert [p.label for p in injector._plans] == [WALL_COLLISION]
         assert injector.schedule is not None and injector.schedule.labels == ("tool_collision",)
@@ -87,14 +87,14 @@ def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
         quiet.remove()
 
 
-@pytest.mark.parametrize("labels, rate, message", [
+@pytest.mark.parametrize("labels, anomaly_rate, message", [
     (("wall_collision",), 0.2, "lid=True"),
     (("nonsense",), 0.2, "random anomalies must be"),
-    (("object_slip",), 1.5, "rate must be in"),
+    (("object_slip",), 1.5, "anomaly_rate must be in"),
 ])
-def test_the_injector_refuses_what_cannot_be(robot, labels, rate, message):
+def test_the_injector_refuses_what_cannot_be(robot, labels, anomaly_rate, message):
     with pytest.raises(ValueError, match=message):
-        kitting_injector(robot, SimulatedHuman(robot.cell), 1, labels, rate)
+        kitting_injector(robot, SimulatedHuman(robot.cell), 1, labels, anomaly_rate)
 
 
 def test_the_skills_come_back_from_their_folder(tmp_path):

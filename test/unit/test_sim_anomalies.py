@@ -394,7 +394,7 @@ def test_planned_validation():
     assert Planned("no_object", "pre_pick", fraction=0.25).delay(durations) == pytest.approx(0.5)
     assert Planned("no_object", "pre_pick").delay(durations) == pytest.approx(1.0)
     assert Planned("no_object", "pre_pick", at=0.3).delay(durations) == 0.3
-    with pytest.raises(ValueError, match="rate"):
+    with pytest.raises(ValueError, match="anomaly_rate"):
         random_schedule(0, 1.5)
     entry = InjectedAnomaly("object_slip", 12.5, "lift", 0, {"mass": 0.1})
     assert entry.as_label() == {"label": "object_slip", "time": 12.5}

@@ -14,16 +14,15 @@ from smach_introspection.dmp import CartesianDMP
 from smach_introspection.robot import Pose
 from smach_introspection.robot.sim import SimConfig, SimRobot, motion
 from smach_introspection.robot.sim.anomalies import AnomalyInjector
+from smach_introspection.robot.sim.demonstration import DemoPhase, demo_arrays
 from smach_introspection.robot.sim.human import (
     ANY,
     OBJECT,
     PUSH_LINKS,
     SAME,
-    DemoPhase,
     HumanConfig,
     ReentryPreference,
     SimulatedHuman,
-    demo_arrays,
 )
 from smach_introspection.tasks.kitting import KittingConfig, above, build_kitting_task, learn_kitting_skills
 from smach_introspection.tasks.kitting_sim import injector_task

@@ -157,7 +157,7 @@ class SimWorldServices:
         return self.node.sim_time(), list(human.demonstrate(start, goal, avoid=avoid))
 
     def _teach(self, request: DemonstrationRequest) -> None:
-        from smach_introspection.robot.sim.human import demo_arrays
+        from smach_introspection.robot.sim.demonstration import demo_arrays
         from smach_introspection.ros.demonstration import demo_messages
 
         planned = self.node.calls.submit(self._plan, request, lambda m: m)

@@ -30,10 +30,10 @@ def injector_task(config: KittingConfig | None = None) -> TaskProfile:
 
 
 def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[str] = (),
-                     rate: float = 0.0, lid: bool = False,
+                     anomaly_rate: float = 0.0, lid: bool = False,
                      config: KittingConfig | None = None) -> AnomalyInjector:
     """The injector of one kitting run in the cell of ``seed``: each skill execution
-    draws an anomaly of ``labels`` with probability ``rate`` (its own stream,
+    draws an anomaly of ``labels`` with probability ``anomaly_rate`` (its own stream,
     ``[seed, 1]``), and with ``lid`` the box's lid is raised as the run's first
     pre_place starts (the persistent anomaly, ``wall_collision``) and stays up. At the
     start, not later in the skill: a pre_place that is stopped early (a false alarm,
@@ -44,9 +44,9 @@ def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[st
     if unknown:
         raise ValueError(f"random anomalies must be of {[a for a in LABELS if a != WALL_COLLISION]}, "
                          f"got {unknown} (the lid is the persistent one: lid=True)")
-    if not 0.0 <= rate <= 1.0:
-        raise ValueError(f"rate must be in [0, 1], got {rate}")
+    if not 0.0 <= anomaly_rate <= 1.0:
+        raise ValueError(f"anomaly_rate must be in [0, 1], got {anomaly_rate}")
     plan = [Planned(WALL_COLLISION, "pre_place", at=0.0)] if lid else []
-    schedule = (random_schedule(np.random.default_rng([seed, 1]), rate, tuple(labels))
-                if labels and rate > 0 else None)
+    schedule = (random_schedule(np.random.default_rng([seed, 1]), anomaly_rate, tuple(labels))
+                if labels and anomaly_rate > 0 else None)
     return AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=injector_task(config))

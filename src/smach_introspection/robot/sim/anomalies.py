@@ -80,176 +80,44 @@ on (and for ``guard`` s after it, and while the robot touches the raised lid), a
 whose preconditions do not hold (carrying or not, a moving hand for a tool, an object
 to take back) waits for them until its skill ends. What never started is in
 ``injector.skipped`` with the reason.
+
+This module is the injector: its skill tracking, timing and log, with the parameter
+ranges (``AnomalyConfig``) and the task's numbers (``TaskProfile``). The labels are in
+``labels.py``, the plans and schedules in ``schedules.py``, what each anomaly does to
+the scene in ``effects.py``; their public names are importable from here too.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 import pybullet
 
 from . import panda
+from .effects import EFFECTS, EPS, Effect, RaisedLid, plain
+from .labels import (
+    ACCIDENTAL,
+    HUMAN_COLLISION,
+    HUMAN_COLLISION_WITH_OBJECT,
+    LABELS,
+    NO_OBJECT,
+    OBJECT_SLIP,
+    PERSISTENT,
+    TOOL_COLLISION,
+    WALL_COLLISION,
+)
 from .robot import SimRobot
+from .schedules import DEFAULT_SKILLS, DEFAULT_WINDOWS, InjectedAnomaly, Planned, RandomSchedule, random_schedule
 from .world import SimWorld
 
-HUMAN_COLLISION = "human_collision"
-HUMAN_COLLISION_WITH_OBJECT = "human_collision_with_object"
-TOOL_COLLISION = "tool_collision"
-OBJECT_SLIP = "object_slip"
-NO_OBJECT = "no_object"
-WALL_COLLISION = "wall_collision"
-LABELS: tuple[str, ...] = (HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, TOOL_COLLISION,
-                           OBJECT_SLIP, NO_OBJECT, WALL_COLLISION)
-#: The effects that pass by themselves (a person steps back, a tool is taken away, the
-#: object is let go of): what a random schedule draws and reverse execution recovers.
-ACCIDENTAL: tuple[str, ...] = tuple(label for label in LABELS if label != WALL_COLLISION)
-#: The effect that stays until the task changes (the lid over the box): what a human teaches.
-PERSISTENT = WALL_COLLISION
-
-#: The kitting skills each label may be injected in (``RandomSchedule`` default).
-DEFAULT_SKILLS: dict[str, tuple[str, ...]] = {
-    HUMAN_COLLISION: ("home", "pre_pick", "pick", "retract"),
-    HUMAN_COLLISION_WITH_OBJECT: ("lift", "pre_place"),
-    TOOL_COLLISION: ("home", "pre_pick", "pre_place"),
-    OBJECT_SLIP: ("lift", "pre_place"),
-    NO_OBJECT: ("pre_pick",),
-    # the lid is raised while the hand is away from the box; it shows in pre_place
-    WALL_COLLISION: ("pre_pick", "pick", "lift"),
-}
-#: Where in a skill (fractions of its duration) a random anomaly starts.
-DEFAULT_WINDOWS: dict[str, tuple[float, float]] = {
-    HUMAN_COLLISION: (0.1, 0.9),
-    HUMAN_COLLISION_WITH_OBJECT: (0.1, 0.9),
-    TOOL_COLLISION: (0.1, 0.4),  # while the way ahead is still outside the box
-    OBJECT_SLIP: (0.1, 0.8),
-    NO_OBJECT: (0.1, 0.8),
-    WALL_COLLISION: (0.0, 1.0),
-}
-#: Labels that need the hand to carry an object (True) or to be empty (False).
-_CARRYING: dict[str, bool] = {HUMAN_COLLISION: False, HUMAN_COLLISION_WITH_OBJECT: True,
-                              OBJECT_SLIP: True}
-_EPS = 1e-9
-
-
-def _check_label(label: str) -> None:
-    if label not in LABELS:
-        raise ValueError(f"unknown anomaly label {label!r}; known: {LABELS}")
-
-
-@dataclass(frozen=True)
-class InjectedAnomaly:
-    """One anomaly that happened: its label, the world time of its physical onset, the
-    skill running then ("" for none) and which execution of it (0: the first; -1: none),
-    and its parameters (plain Python values)."""
-
-    label: str
-    time: float
-    skill: str
-    skill_index: int
-    params: dict[str, Any] = field(default_factory=dict)
-
-    def as_label(self) -> dict[str, Any]:
-        """The entry of a dataset trial's JSON (``docs/dataset-format.md``): label and time."""
-        return {"label": self.label, "time": float(self.time)}
-
-
-@dataclass(frozen=True)
-class Planned:
-    """An anomaly to inject in ``skill``: ``at`` s after the skill starts, or at
-    ``fraction`` of its duration (default: half way); in its ``execution``-th execution
-    (0: the first) or, with None, in the first execution in which it can happen.
-    ``params`` fix parameters that are otherwise drawn (the names in ``params`` of the
-    ``InjectedAnomaly`` it gives, e.g. ``peak_force``, ``target``, ``static``, ``pull``,
-    ``penetration``)."""
-
-    label: str
-    skill: str
-    at: float | None = None
-    fraction: float | None = None
-    execution: int | None = None
-    params: Mapping[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        _check_label(self.label)
-        if self.at is not None and self.fraction is not None:
-            raise ValueError("give at most one of at (s) and fraction")
-        for name in ("at", "fraction"):
-            value = getattr(self, name)
-            if value is not None and not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"Planned.{name} must be >= 0, got {value}")
-        if self.execution is not None and self.execution < 0:
-            raise ValueError(f"Planned.execution must be >= 0, got {self.execution}")
-
-    def delay(self, durations: Mapping[str, float]) -> float:
-        """Seconds from the skill's start to the anomaly."""
-        if self.at is not None:
-            return float(self.at)
-        fraction = 0.5 if self.fraction is None else float(self.fraction)
-        if self.skill not in durations:
-            raise ValueError(f"no duration known for skill {self.skill!r}; give at= instead")
-        return fraction * float(durations[self.skill])
-
-
-@dataclass
-class RandomSchedule:
-    """Random anomalies: at the start of each skill execution, with probability
-    ``rate``, one anomaly of a label allowed in that skill (``skills``) and in the
-    robot's state (carrying or not), chosen by ``weights`` (equal by default), at a
-    uniform fraction of the skill within the label's ``windows``; at most
-    ``max_anomalies`` in all (None: no limit). While the lid is raised, pre_place gets
-    none (the lid is hit there). Each execution draws the same amount from ``rng``, so
-    the same seed and the same run give the same schedule."""
-
-    rng: np.random.Generator
-    rate: float
-    labels: tuple[str, ...] = LABELS
-    skills: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_SKILLS))
-    windows: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_WINDOWS))
-    weights: Mapping[str, float] | None = None
-    max_anomalies: int | None = None
-    drawn: int = 0
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.rate <= 1.0:
-            raise ValueError(f"rate is a probability per skill execution, got {self.rate}")
-        self.labels = tuple(self.labels)
-        for label in self.labels:
-            _check_label(label)
-            if label not in self.skills or label not in self.windows:
-                raise ValueError(f"no skills / window given for label {label!r}")
-        if self.weights is not None and any(w < 0 for w in self.weights.values()):
-            raise ValueError(f"weights must be >= 0, got {dict(self.weights)}")
-
-    def draw(self, skill: str, execution: int, carrying: bool, wall_raised: bool) -> Planned | None:
-        u, pick, where = self.rng.random(3)
-        if u >= self.rate or (self.max_anomalies is not None and self.drawn >= self.max_anomalies):
-            return None
-        if wall_raised and skill == "pre_place":
-            return None
-        options = [label for label in self.labels if skill in self.skills[label]
-                   and _CARRYING.get(label, carrying) == carrying
-                   and not (label == WALL_COLLISION and wall_raised)]
-        weights = np.array([1.0 if self.weights is None else float(self.weights.get(label, 0.0))
-                            for label in options])
-        if not options or weights.sum() <= 0:
-            return None
-        cumulative = np.cumsum(weights / weights.sum())
-        label = options[min(int(np.searchsorted(cumulative, pick, side="right")), len(options) - 1)]
-        low, high = self.windows[label]
-        self.drawn += 1
-        return Planned(label, skill, fraction=float(low + where * (high - low)), execution=execution)
-
-
-def random_schedule(rng: np.random.Generator | int, rate: float,
-                    labels: Sequence[str] = LABELS, **options: Any) -> RandomSchedule:
-    """A ``RandomSchedule`` drawing from ``rng`` (a Generator or a seed), with
-    probability ``rate`` of an anomaly per skill execution, of the ``labels`` allowed
-    (``options``: the other ``RandomSchedule`` fields)."""
-    if not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
-    return RandomSchedule(rng, rate, tuple(labels), **options)
+__all__ = [
+    "ACCIDENTAL", "DEFAULT_SKILLS", "DEFAULT_WINDOWS", "HUMAN_COLLISION", "HUMAN_COLLISION_WITH_OBJECT",
+    "LABELS", "NO_OBJECT", "OBJECT_SLIP", "PERSISTENT", "TOOL_COLLISION", "WALL_COLLISION",
+    "AnomalyConfig", "AnomalyInjector", "InjectedAnomaly", "Planned", "RaisedLid", "RandomSchedule",
+    "TaskProfile", "random_schedule",
+]
 
 
 @dataclass(frozen=True)
@@ -305,446 +173,6 @@ class TaskProfile:
     transfer_clearance: float | None = None
 
 
-# --- the raised lid (wall_collision) ---------------------------------------------------------
-
-@dataclass
-class RaisedLid:
-    """The box's lid standing open over the box's near wall (the one the transfer from
-    the collection area crosses), hinged at the wall's outer top edge and leaning out
-    over the robot's way, its rim (a horizontal cylinder along x) at ``rim_y``,
-    ``rim_z`` (its top). Static, with soft contact of ``stiffness`` N/m and ``damping``
-    N s/m (the cardboard gives). ``aabb`` is its bounding box, for
-    ``SimulatedHuman.demonstrate(avoid=...)``."""
-
-    world: SimWorld
-    body: int
-    rim_y: float
-    rim_z: float
-    stiffness: float
-    damping: float
-    raised_at: float
-
-    @classmethod
-    def build(cls, world: SimWorld, cell: Any, rim_y: float, rim_z: float, stiffness: float,
-              damping: float, config: AnomalyConfig, avoid: Sequence[int] = ()) -> "RaisedLid | None":
-        """Make the lid, unless it would overlap one of the bodies ``avoid`` (None then:
-        the scene is left as it was)."""
-        c = world.client
-        parts = {name: (centre, half) for name, centre, half in cell.box_geometry.parts()}
-        centre, half = parts["wall_right"]
-        outer = cell.box_geometry.inner_size[0] / 2 + cell.box_geometry.wall_thickness
-        hinge = np.array([centre[0], centre[1] - half[1], centre[2] + half[2]])
-        if rim_y >= hinge[1] - 0.01:
-            raise ValueError(f"the lid's rim must stand out of the box (y < {hinge[1] - 0.01:.3f}), got {rim_y}")
-        r = config.lid_rim_radius
-        rim = np.array([centre[0], rim_y, rim_z - r])
-        span = rim - hinge
-        length = float(np.linalg.norm(span))
-        tilt = float(np.arctan2(-span[1], span[2]))  # about x, from vertical
-        orientation = c.getQuaternionFromEuler([tilt, 0.0, 0.0])
-        along_x = c.getQuaternionFromEuler([0.0, np.pi / 2, 0.0])
-        kinds = [pybullet.GEOM_BOX, pybullet.GEOM_CYLINDER]
-        shapes = dict(halfExtents=[[outer, config.lid_thickness / 2, length / 2], [0, 0, 0]],
-                      radii=[0.0, r], lengths=[0.0, 2 * outer])
-        collision = c.createCollisionShapeArray(
-            kinds, collisionFramePositions=[[0, 0, 0], [0, 0, length / 2]],
-            collisionFrameOrientations=[[0, 0, 0, 1], along_x], **shapes)
-        visual = c.createVisualShapeArray(
-            kinds, visualFramePositions=[[0, 0, 0], [0, 0, length / 2]],
-            visualFrameOrientations=[[0, 0, 0, 1], along_x],
-            rgbaColors=[[0.7, 0.55, 0.35, 1.0]] * 2, **shapes)
-        position = ((hinge + rim) / 2).tolist()
-        if any(_shape_distance(c, collision, position, orientation, b, 0.0) < 0.0 for b in avoid):
-            return None
-        body = c.createMultiBody(0.0, collision, visual, position, orientation)
-        c.changeDynamics(body, -1, lateralFriction=config.lid_friction,
-                         contactStiffness=stiffness, contactDamping=damping)
-        c.setCollisionFilterPair(body, cell.box_id, -1, -1, 0)
-        return cls(world, body, float(rim_y), float(rim_z), float(stiffness), float(damping),
-                   world.time)
-
-    @property
-    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
-        low, high = self.world.client.getAABB(self.body)
-        return np.asarray(low), np.asarray(high)
-
-    def params(self) -> dict[str, Any]:
-        return {"rim_y": self.rim_y, "rim_z": self.rim_z, "stiffness": self.stiffness,
-                "damping": self.damping, "raised_at": self.raised_at}
-
-    def remove(self) -> None:
-        if self.body >= 0:
-            self.world.remove_body(self.body)
-            self.body = -1
-
-
-# --- effects in progress ------------------------------------------------------------------------
-
-class _Effect:
-    """An anomaly being injected. ``start`` returns False while its preconditions do
-    not hold (it is tried again next period); ``step`` is called once per control
-    period until it returns False."""
-
-    def __init__(self, injector: "AnomalyInjector", planned: Planned) -> None:
-        self.injector = injector
-        self.planned = planned
-        self.params: dict[str, Any] = {}
-
-    def start(self) -> bool:
-        raise NotImplementedError
-
-    def step(self) -> bool:
-        return False
-
-    def skill_ended(self) -> None:
-        """A skill has ended."""
-
-    entry: InjectedAnomaly | None = None
-
-    def note(self, name: str, value: Any) -> None:
-        """Add a parameter known only later (also to the logged entry, if any)."""
-        self.params[name] = value
-        if self.entry is not None:
-            self.entry.params[name] = _plain(value)
-
-    def option(self, name: str, draw: Callable[[], Any]) -> Any:
-        """``planned.params[name]`` if given, else ``draw()`` (once: kept in ``params``)."""
-        if name in self.params:
-            return self.params[name]
-        value = self.planned.params[name] if name in self.planned.params else draw()
-        self.params[name] = value
-        return value
-
-
-class _PushEffect(_Effect):
-    """human_collision / human_collision_with_object: the human pushes."""
-
-    def start(self) -> bool:
-        inj = self.injector
-        carried = inj.carried_object()
-        with_object = self.planned.label == HUMAN_COLLISION_WITH_OBJECT
-        if (carried is not None) != with_object:
-            return False
-        keys = ("target", "peak_force", "duration", "direction", "point")
-        overrides = {k: self.planned.params[k] for k in keys if k in self.planned.params}
-        self.push = inj.human.push(carried=carried, **overrides)
-        self.params.update(self.push.params())
-        if carried is not None:
-            self.params["object"] = inj.cell.objects[carried].name
-        inj.record(self, inj.world.time)
-        return True
-
-    def step(self) -> bool:
-        return self.injector.world.time < self.push.end - _EPS
-
-
-class _ToolEffect(_Effect):
-    """tool_collision: a tool on the table, in the way of the moving hand."""
-
-    body: int | None = None
-    contact: float | None = None
-
-    def _draw(self) -> None:
-        cfg, rng = self.injector.config, self.injector.rng
-        self.gap = self.option("gap", lambda: float(rng.uniform(*cfg.tool_gap)))
-        self.size = self.option("size", lambda: [float(v) for v in rng.uniform(*cfg.tool_size, 2)])
-        self.overlap = self.option("overlap", lambda: float(rng.uniform(*cfg.tool_overlap)))
-        static = self.option("static", lambda: bool(rng.random() < cfg.tool_static_probability))
-        self.mass = 0.0 if static else float(self.option("mass", lambda: float(rng.uniform(*cfg.tool_mass))))
-        self.friction = self.option("friction", lambda: float(rng.uniform(*cfg.tool_friction)))
-        self.linger = self.option("linger", lambda: float(rng.uniform(*cfg.tool_linger)))
-
-    def start(self) -> bool:
-        inj = self.injector
-        cfg = inj.config
-        c = inj.world.client
-        if not hasattr(self, "linger"):
-            self._draw()
-        state = c.getLinkState(inj.robot.body_id, panda.TCP_LINK, computeLinkVelocity=1,
-                               computeForwardKinematics=1)
-        tcp, velocity = np.asarray(state[4]), np.asarray(state[6])
-        horizontal = float(np.linalg.norm(velocity[:2]))
-        if horizontal < cfg.tool_min_speed:
-            return False  # the hand is not going anywhere: wait
-        ahead = velocity[:2] / horizontal
-        gap, size = float(self.gap), self.size
-        speed = float(np.linalg.norm(velocity))
-        # the TCP's height when it gets there, at its current velocity (to 5 mm)
-        arrive = tcp[2] + velocity[2] * (gap + 0.05) / max(speed, 1e-6)
-        top = math.ceil((max(tcp[2], arrive) + float(self.overlap)) / 0.005) * 0.005
-        if top > cfg.tool_max_height:
-            return False
-        half = [size[0] / 2, size[1] / 2, top / 2]
-        shape = inj.box_shape(half)
-        yaw = math.atan2(ahead[1], ahead[0])
-        orientation = c.getQuaternionFromEuler([0.0, 0.0, yaw])
-        carried = inj.carried_object()
-        hand = [inj.robot.body_id] + ([carried] if carried is not None else [])
-        # slide it along the way ahead until ``gap`` is left between it and the hand
-        # (a bare shape: the scene does not change until it is placed)
-        distance = gap + size[0] / 2 + 0.12
-        placed = False
-        centre = [0.0, 0.0, 0.0]
-        for _ in range(8):
-            centre = [float(tcp[0] + ahead[0] * distance), float(tcp[1] + ahead[1] * distance),
-                      top / 2 + 1e-4]
-            free = min(_shape_distance(c, shape, centre, orientation, b, gap + 0.2) for b in hand)
-            if abs(free - gap) < 0.002:
-                placed = True
-                break
-            distance += gap - free
-            if distance < size[0] / 2:
-                break
-        if not placed or any(_shape_distance(c, shape, centre, orientation, b, 0.0) < 0.0
-                             for b in inj.scene_bodies() if b not in hand):
-            return False  # no room here now: try again next period
-        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.3, 0.35, 1.0])
-        body = c.createMultiBody(self.mass, shape, visual, centre, orientation)
-        c.changeDynamics(body, -1, lateralFriction=float(self.friction))
-        self.body = body
-        self.params.update(position=centre, yaw=yaw, height=top, mass=self.mass)
-        self.spawned = inj.world.time
-        return True
-
-    def step(self) -> bool:
-        inj = self.injector
-        now = inj.world.time
-        if self.body is None:
-            return False
-        if self.contact is None:
-            if inj.touching(self.body):
-                self.contact = now - inj.world.control_period
-                inj.record(self, self.contact, previous_period=True)
-            elif now - self.spawned > inj.config.tool_timeout:
-                self._take_away()
-                inj.skip(self.planned, "the hand never reached the tool")
-                return False
-            return True
-        if now - self.contact >= self.linger:
-            self._take_away()
-            return False
-        return True
-
-    def skill_ended(self) -> None:
-        if self.contact is not None:
-            self._take_away()
-
-    def _take_away(self) -> None:
-        if self.body is not None:
-            self.injector.world.remove_body(self.body)
-            self.body = None
-            self.note("removed_at", self.injector.world.time)
-
-
-class _SlipEffect(_Effect):
-    """object_slip: the carried object's friction fails."""
-
-    def start(self) -> bool:
-        inj = self.injector
-        body = inj.carried_object()
-        if body is None:
-            return False
-        cfg = inj.config
-        rng = inj.rng
-        c = inj.world.client
-        spec = inj.cell.objects[body]
-        gravity = inj.world.config.gravity
-        grip = inj.grip_force(body)
-        finger = c.getDynamicsInfo(inj.robot.body_id, panda.LEFT_FINGER)[1]
-        holds = spec.mass * gravity / max(2.0 * grip * finger, 1e-6)  # Coulomb, two pads
-        relative = self.option("relative_friction", lambda: float(rng.uniform(*cfg.slip_friction)))
-        self.ramp = self.option("ramp", lambda: float(rng.uniform(*cfg.slip_ramp)))
-        pulls = self.option("pull", lambda: bool(rng.random() < cfg.slip_pull_probability))
-        pull = np.zeros(3)
-        if pulls:
-            factor = self.option("pull_factor", lambda: float(rng.uniform(*cfg.slip_pull)))
-            sideways = self.option("pull_sideways", lambda: bool(rng.random() < 0.5))
-            if sideways:  # in the finger plane: along the hand's x axis, either way
-                sign = self.option("pull_sign", lambda: 1.0 if rng.random() < 0.5 else -1.0)
-                direction = float(sign) * _tcp_rotation(inj)[:, 0]
-            else:
-                direction = np.array([0.0, 0.0, -1.0])
-            pull = direction * float(factor) * spec.mass * gravity
-        self.body = body
-        self.start_friction = float(c.getDynamicsInfo(body, -1)[1])
-        self.end_friction = float(relative) * holds
-        self.pull = pull
-        self.params.update(object=spec.name, mass=spec.mass, grip_force=grip,
-                           friction_before=self.start_friction, friction_after=self.end_friction,
-                           holding_friction=holds, pull_force=pull)
-        self.began = inj.world.time
-        self.left: float | None = None
-        self.restored = False
-        self.slipping = False
-        # The friction ramps from start_friction to end_friction over ``ramp``; nothing
-        # changes until it passes what holds the object (or a pull starts): then the
-        # pads' friction anchors (which keep a sticking contact at the friction it was
-        # made with) are let go, so the contacts take the object's falling friction, and
-        # it slides.
-        falls = self.start_friction - self.end_friction
-        fraction = 0.0 if falls <= 0 else (self.start_friction - holds) / falls
-        self.lets_go = self.began + (0.0 if np.any(pull) else max(0.0, fraction) * self.ramp)
-        self._set_friction()
-        return True
-
-    def _set_friction(self) -> None:
-        inj = self.injector
-        c = inj.world.client
-        now = inj.world.time
-        if not self.slipping:
-            if now < self.lets_go - _EPS:
-                # while it still holds, a lower friction changes nothing: the object
-                # keeps its friction until the ramp passes what holds it
-                return
-            self.slipping = True
-            for link in panda.FINGER_JOINTS:
-                c.changeDynamics(inj.robot.body_id, link, frictionAnchor=0)
-            inj.record(self, now)
-        u = min(1.0, (now + inj.world.control_period - self.began) / max(self.ramp, 1e-6))
-        friction = self.start_friction + (self.end_friction - self.start_friction) * u
-        c.changeDynamics(self.body, -1, lateralFriction=float(friction))
-        if self.slipping and np.any(self.pull) and self.left is None:
-            inj.world.apply_force(self.body, -1, self.pull, inj.world.control_period)
-
-    def step(self) -> bool:
-        inj = self.injector
-        now = inj.world.time
-        if self.body not in inj.cell.objects:
-            self._restore()
-            return False
-        if self.slipping and self.left is None and not inj.touches_fingers(self.body):
-            self.left = now
-            self.note("left_hand_at", now)
-        if self.left is not None and now - self.left >= 0.1:
-            self._restore()
-            return False
-        if now - self.began > inj.config.slip_timeout:
-            self._restore()
-            return False
-        self._set_friction()
-        return True
-
-    def _restore(self) -> None:
-        if self.restored:
-            return
-        c = self.injector.world.client
-        if self.body in self.injector.cell.objects:
-            c.changeDynamics(self.body, -1, lateralFriction=self.start_friction)
-        for link in panda.FINGER_JOINTS:
-            c.changeDynamics(self.injector.robot.body_id, link, frictionAnchor=1)
-        self.restored = True
-
-
-class _NoObjectEffect(_Effect):
-    """no_object: the human takes the waiting object back."""
-
-    def start(self) -> bool:
-        inj = self.injector
-        human = inj.human
-        name = human.object_in_area()
-        if name is None or inj.touching(human.placed[name]):
-            return False
-        c = inj.world.client
-        body = human.placed[name]
-        spec = inj.cell.objects[body]
-        # where it was, as a bare collision shape (no body: the scene is as without it),
-        # to tell when the closing fingers reach it
-        self.where = c.getBasePositionAndOrientation(body)
-        x, y, z = spec.size
-        self.shape = (c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[x / 2, y / 2, z / 2])
-                      if spec.shape == "box" else
-                      c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=x / 2, height=z))
-        human.take_back(name)
-        self.params.update(object=name, removed_at=inj.world.time, removed_in=inj.current_skill,
-                           object_position=list(self.where[0]))
-        self.execution = inj.execution
-        return True
-
-    def _reached(self) -> bool:
-        """Whether a finger is where the object's side was (after the last physics step)."""
-        c = self.injector.world.client
-        for link in panda.FINGER_JOINTS:
-            points = c.getClosestPoints(bodyA=-1, bodyB=self.injector.robot.body_id, distance=0.0,
-                                        linkIndexB=link, collisionShapeA=self.shape,
-                                        collisionShapePositionA=self.where[0],
-                                        collisionShapeOrientationA=self.where[1])
-            if points:
-                return True
-        return False
-
-    def step(self) -> bool:
-        inj = self.injector
-        if inj.current_skill == "pre_pick" and inj.execution != self.execution:
-            inj.skip(self.planned, "the robot never closed the gripper where the object was")
-            return False
-        if inj.current_skill in ("pick", "lift") and (self._reached() or inj.robot.gripper_width < 0.002):
-            # the fingers would have touched it in the last period's physics
-            self.params["width"] = inj.robot.gripper_width
-            inj.record(self, inj.world.time - inj.world.control_period, previous_period=True)
-            return False
-        return True
-
-
-class _WallEffect(_Effect):
-    """wall_collision: the lid is raised (and stays)."""
-
-    def start(self) -> bool:
-        inj = self.injector
-        if inj.wall is not None:
-            return False
-        cfg = inj.config
-        rng = inj.rng
-        bottom = inj.transfer_bottom()
-        depth = self.option("penetration", lambda: float(rng.uniform(*cfg.lid_penetration)))
-        rim_y = self.option("rim_y", lambda: float(rng.uniform(*cfg.lid_rim_y)))
-        stiffness = self.option("stiffness", lambda: float(rng.uniform(*cfg.lid_stiffness)))
-        rim_z = float(self.planned.params.get("rim_z", bottom + float(depth)))
-        # damping for a carried object of ~0.5 kg: 2 zeta sqrt(k m)
-        damping = float(self.planned.params.get(
-            "damping", 2 * cfg.lid_damping_ratio * math.sqrt(float(stiffness) * 0.5)))
-        lid = RaisedLid.build(inj.world, inj.cell, float(rim_y), rim_z, float(stiffness), damping, cfg,
-                              avoid=[b for b in inj.scene_bodies() if b != inj.cell.box_id])
-        if lid is None:
-            return False  # something is in the lid's way now
-        inj.wall = lid
-        self.params.update(lid.params(), transfer_bottom=bottom)
-        inj.events.append(("wall_raised", inj.world.time, _plain(self.params)))
-        return True
-
-
-_EFFECTS: dict[str, type[_Effect]] = {
-    HUMAN_COLLISION: _PushEffect, HUMAN_COLLISION_WITH_OBJECT: _PushEffect,
-    TOOL_COLLISION: _ToolEffect, OBJECT_SLIP: _SlipEffect, NO_OBJECT: _NoObjectEffect,
-    WALL_COLLISION: _WallEffect,
-}
-
-
-def _plain(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays made plain Python (for YAML / JSON)."""
-    if isinstance(value, Mapping):
-        return {str(k): _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_plain(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def _shape_distance(c: Any, shape: int, position: Sequence[float], orientation: Sequence[float],
-                    body: int, limit: float) -> float:
-    """Closest distance between a bare collision ``shape`` at a pose and ``body``, or
-    ``limit`` + 1 if further than ``limit``."""
-    points = c.getClosestPoints(bodyA=-1, bodyB=body, distance=limit, collisionShapeA=shape,
-                                collisionShapePositionA=list(position),
-                                collisionShapeOrientationA=list(orientation))
-    return min((p[8] for p in points), default=limit + 1.0)
-
-
-def _tcp_rotation(inj: "AnomalyInjector") -> np.ndarray:
-    state = inj.world.client.getLinkState(inj.robot.body_id, panda.TCP_LINK, computeForwardKinematics=1)
-    return np.asarray(inj.world.client.getMatrixFromQuaternion(state[5])).reshape(3, 3)
-
-
 # --- the injector ---------------------------------------------------------------------------------
 
 @dataclass
@@ -755,7 +183,7 @@ class _Pending:
     planned: Planned
     due: float
     random: bool
-    effect: "_Effect | None" = None  # made at the first attempt, kept for the next ones
+    effect: "Effect | None" = None  # made at the first attempt, kept for the next ones
 
 
 class AnomalyInjector:
@@ -804,7 +232,7 @@ class AnomalyInjector:
         self._period: tuple[str, int, int] = ("", -1, -1)  # skill at the last hook
         self._previous: tuple[str, int, int] = ("", -1, -1)  # ... and at the one before
         self._pending: list[_Pending] = []
-        self._effects: list[_Effect] = []
+        self._effects: list[Effect] = []
         self._free_from = -math.inf
         self._shapes: dict[tuple[float, ...], int] = {}
         self._original = robot.set_active_skill
@@ -850,7 +278,7 @@ class AnomalyInjector:
                           execution=self.skill_index if self.current_skill else None, params=params)
         if self.busy:
             return False
-        effect = _EFFECTS[label](self, planned)
+        effect = EFFECTS[label](self, planned)
         if not effect.start():
             return False
         if label != WALL_COLLISION:
@@ -920,12 +348,12 @@ class AnomalyInjector:
                 else:
                     self._free_from = now + self.config.guard
             self._effects = still
-        if not self._pending or self.busy or now < self._free_from - _EPS:
+        if not self._pending or self.busy or now < self._free_from - EPS:
             return
         first = min(self._pending, key=lambda p: p.due)
-        if now >= first.due - _EPS:
+        if now >= first.due - EPS:
             if first.effect is None:
-                first.effect = _EFFECTS[first.planned.label](self, first.planned)
+                first.effect = EFFECTS[first.planned.label](self, first.planned)
             if first.effect.start():  # else the earliest due one waits for its preconditions
                 self._pending.remove(first)
                 if first.planned.label != WALL_COLLISION:
@@ -944,25 +372,25 @@ class AnomalyInjector:
         if skill:
             new = key != self._wall_logged
         else:
-            continuing = self._wall_last >= now - self.world.control_period - _EPS
+            continuing = self._wall_last >= now - self.world.control_period - EPS
             new = not continuing and (key != self._wall_logged or self._wall_last < now - 0.5)
         if new:
             self._wall_logged = key
             self._wall_hits += 1
             self.log.append(InjectedAnomaly(WALL_COLLISION, now - self.world.control_period, skill,
                                             index if skill else -1,
-                                            _plain({**self.wall.params(), "hit": self._wall_hits})))
+                                            plain({**self.wall.params(), "hit": self._wall_hits})))
         self._wall_last = now
 
     # --- bookkeeping --------------------------------------------------------------------------
-    def record(self, effect: _Effect, time: float, previous_period: bool = False) -> InjectedAnomaly:
+    def record(self, effect: Effect, time: float, previous_period: bool = False) -> InjectedAnomaly:
         """Log ``effect``'s onset at ``time``, in the current skill, or in the one of the
         last period's physics (``previous_period``: for what the last step showed)."""
         skill, index = self.current_skill, self.skill_index
         if previous_period:
             skill, index, _ = self._previous
         entry = InjectedAnomaly(effect.planned.label, float(time), skill, index if skill else -1,
-                                _plain(effect.params))
+                                plain(effect.params))
         self.log.append(entry)
         effect.entry = entry
         return entry
@@ -973,7 +401,7 @@ class AnomalyInjector:
     @property
     def busy(self) -> bool:
         """Whether an anomaly is going on now (or the robot touches the raised lid)."""
-        return bool(self._effects) or self._wall_last >= self.world.time - _EPS
+        return bool(self._effects) or self._wall_last >= self.world.time - EPS
 
     # --- scene queries ------------------------------------------------------------------------
     def scene_bodies(self) -> list[int]:

@@ -9,7 +9,8 @@ import numpy as np
 
 from smach_introspection.robot.interface import Pose
 
-from .human import SimulatedHuman, demo_arrays
+from .demonstration import demo_arrays
+from .human import SimulatedHuman
 
 
 class SimulatedTeacher:
