@@ -23,7 +23,7 @@ from typing import Iterator, Literal
 
 import numpy as np
 
-from smach_introspection.storage import atomic_write
+from smach_introspection.storage import atomic_write, read_json_object
 
 LOG = logging.getLogger(__name__)
 
@@ -114,7 +114,7 @@ class Dataset:
         if not meta.is_file():
             raise DatasetError(f"{root} is not a dataset: no dataset.json "
                                "(see docs/dataset-format.md)")
-        data = _read_json(meta)
+        data = _read_json(meta, "dataset")
         try:
             info = DatasetInfo(
                 name=str(data["name"]), rate_hz=float(data["rate_hz"]),
@@ -198,18 +198,12 @@ class DatasetWriter:
         return csv_path
 
 
-def _read_json(path: Path) -> dict:
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise DatasetError(f"{path}: not readable JSON ({error})") from None
-    if not isinstance(data, dict):
-        raise DatasetError(f"{path}: expected a JSON object")
-    return data
+def _read_json(path: Path, what: str) -> dict:
+    return read_json_object(path, what, DatasetError)
 
 
 def _read_anomalies(path: Path) -> tuple[Anomaly, ...]:
-    data = _read_json(path)
+    data = _read_json(path, "label")
     try:
         anomalies = tuple(Anomaly(str(a["label"]), float(a["time"])) for a in data["anomalies"])
     except (KeyError, TypeError, ValueError) as error:

@@ -1,8 +1,15 @@
-"""Writing files so that a crash never leaves a half-written one: write a temporary
-file in the same directory, flush it to disk, then rename it over the target (atomic on
-POSIX). Recordings, models and learned recoveries all go through here."""
+"""Files the library writes and reads back.
+
+Writing: so that a crash never leaves a half-written file, write a temporary file in the
+same directory, flush it to disk, then rename it over the target (atomic on POSIX).
+Recordings, models and learned recoveries all go through here.
+
+Reading: a JSON file that must hold an object, with one set of errors for every file
+kind (missing, unreadable or corrupt, not an object), each naming the file.
+"""
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
@@ -28,3 +35,20 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
             pass
         raise
     return target
+
+
+def read_json_object(path: str | os.PathLike[str], what: str,
+                     error: type[Exception] = ValueError) -> dict:
+    """The JSON object in ``path`` (a ``what`` file, e.g. "scaler"); ``error`` saying
+    that there is no such file, that it is not readable (corrupt, truncated, not UTF-8)
+    or that it holds no object."""
+    target = Path(path)
+    try:
+        data = json.loads(target.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise error(f"{target}: no such {what} file") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as reason:
+        raise error(f"{target}: not a readable {what} file ({reason})") from None
+    if not isinstance(data, dict):
+        raise error(f"{target}: expected a JSON object in the {what} file")
+    return data

@@ -88,7 +88,7 @@ def test_bad_writes_and_labels_are_rejected(tmp_path):
         writer.write("../up", "nominal", "x", np.arange(3.0), np.ones((3, 2)))
     writer.write("pick", "anomalous", "y", np.arange(3.0), np.ones((3, 2)), [Anomaly("slip", 1.0)])
     (tmp_path / "ds/skills/pick/anomalous/y.json").write_text("{broken")
-    with pytest.raises(DatasetError, match="y.json: not readable JSON"):
+    with pytest.raises(DatasetError, match="y.json: not a readable label file"):
         Dataset.open(tmp_path / "ds").read_trial("pick", "anomalous", "y")
     with pytest.raises(DatasetError, match="no skill 'place'"):
         list(Dataset.open(tmp_path / "ds").trials("place"))

@@ -293,7 +293,7 @@ def test_json_that_is_not_json(saved, content):
                                      '"smach_introspection.model"', "{}"])
 def test_json_of_another_format(saved, content):
     saved.write_text(content)
-    with pytest.raises(ModelFileError, match=r"not a smach_introspection\.model file"):
+    with pytest.raises(ModelFileError, match=r"not a smach_introspection\.model file|expected a JSON object"):
         load_model(saved)
 
 

@@ -92,5 +92,5 @@ def test_the_subcommand_reports_a_bad_summary(tmp_path, capsys):
     assert cli.main(["results", "--summary", str(summary), "--out", str(tmp_path / "r.md"),
                      "--commit", "abc1234"]) == 2
     assert "expected a JSON object" in capsys.readouterr().err
-    with pytest.raises(ResultsPageError, match="does not exist"):
+    with pytest.raises(ResultsPageError, match="no such summary file"):
         write_results_page(tmp_path / "missing.json", tmp_path / "r.md", "abc1234", "make experiment")

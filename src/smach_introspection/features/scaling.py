@@ -34,7 +34,7 @@ from typing import ClassVar, Sequence
 
 import numpy as np
 
-from smach_introspection.storage import atomic_write
+from smach_introspection.storage import atomic_write, read_json_object
 
 LOG = logging.getLogger(__name__)
 
@@ -349,14 +349,7 @@ def save_scaler(scaler: Scaler, path: str | Path) -> Path:
 
 
 def read_json(path: str | Path, what: str) -> dict:
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise FeatureFileError(f"{path}: no such {what} file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise FeatureFileError(f"{path}: not a readable {what} file ({error})") from None
-    return data
+    return read_json_object(path, what, FeatureFileError)
 
 
 def load_scaler(path: str | Path) -> Scaler:

@@ -52,7 +52,7 @@ from smach_introspection import __version__
 from smach_introspection.features.feature_pipeline import FeaturePipeline
 from smach_introspection.features.scaling import FeatureFileError
 from smach_introspection.models.persistence import MODEL_CLASSES, ModelFileError, load_model, save_model
-from smach_introspection.storage import atomic_write
+from smach_introspection.storage import atomic_write, read_json_object
 
 from .bundle import BundleError, IntrospectionBundle, diagnoser_channels
 from .classifiers import FeatureDiagnoser, HMMDiagnoser
@@ -351,15 +351,7 @@ def _swap(staging: Path, target: Path) -> None:
 
 
 def _read_json(path: Path, what: str) -> dict:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise BundleError(f"{path}: no such {what} file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise BundleError(f"{path}: not a readable {what} file ({error})") from None
-    if not isinstance(data, dict):
-        raise BundleError(f"{path}: expected a JSON object")
-    return data
+    return read_json_object(path, what, BundleError)
 
 
 def _member(root: Path, relative: Any, what: str) -> Path:

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from smach_introspection import __version__
-from smach_introspection.storage import atomic_write
+from smach_introspection.storage import atomic_write, read_json_object
 
 from .base import HMMBase
 from .emissions import EmissionParams
@@ -76,13 +76,8 @@ def save_model(model: HMMBase, path: str | Path) -> Path:
 def load_model(path: str | Path) -> HMMBase:
     """Read a model written by :func:`save_model`; ModelFileError says what is wrong."""
     json_path, _ = _paths(path)
-    try:
-        meta = json.loads(json_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ModelFileError(f"{json_path}: no such model file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ModelFileError(f"{json_path}: not a readable model file ({error})") from None
-    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+    meta = read_json_object(json_path, "model", ModelFileError)
+    if meta.get("format") != FORMAT:
         raise ModelFileError(f"{json_path}: not a {FORMAT} file")
     version = meta.get("version")
     if isinstance(version, bool) or not isinstance(version, int) or not 1 <= version <= VERSION:

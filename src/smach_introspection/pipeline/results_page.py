@@ -8,12 +8,11 @@ produced it. The book's numbers and the targets are ``report.BOOK`` and
 """
 from __future__ import annotations
 
-import json
 import subprocess
 from pathlib import Path
 from typing import Any, Iterable, Sequence
 
-from smach_introspection.storage import atomic_write
+from smach_introspection.storage import atomic_write, read_json_object
 
 from .report import BOOK, TARGETS
 
@@ -180,14 +179,7 @@ def write_results_page(summary_path: str | Path, out: str | Path, commit: str,
                        command: str) -> Path:
     """Read ``summary_path`` and write its page to ``out`` atomically."""
     path = Path(summary_path)
-    try:
-        summary = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ResultsPageError(f"{path} does not exist") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise ResultsPageError(f"{path}: not readable JSON ({error})") from None
-    if not isinstance(summary, dict):
-        raise ResultsPageError(f"{path}: expected a JSON object")
+    summary = read_json_object(path, "summary", ResultsPageError)
     try:
         text = results_markdown(summary, commit, command)
     except (KeyError, TypeError) as error:
