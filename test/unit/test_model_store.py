@@ -258,7 +258,7 @@ def test_a_feature_diagnoser_is_saved_with_skops_and_loaded_with_trusted_types(b
         load_diagnoser(tmp_path / "h")
 
 
-def test_the_diagnoser_reads_unscaled_features_and_older_bundles_scaled_ones(bundle, tmp_path):
+def test_the_diagnoser_reads_unscaled_features(bundle, tmp_path):
     rng = np.random.default_rng(5)
     scaled = rng.standard_normal((7, 3))
     np.testing.assert_allclose(bundle.diagnosis_window(scaled),
@@ -267,15 +267,12 @@ def test_the_diagnoser_reads_unscaled_features_and_older_bundles_scaled_ones(bun
     manifest_path = tmp_path / "m" / "bundle.json"
     manifest = json.loads(manifest_path.read_text())
     assert manifest["diagnoser_input"] == "features"
-    assert load_bundle(tmp_path / "m").diagnoser_scaled is False
-    del manifest["diagnoser_input"]                          # a bundle from before the key
-    manifest_path.write_text(json.dumps(manifest))
-    old = load_bundle(tmp_path / "m")
-    assert old.diagnoser_scaled is True
-    np.testing.assert_array_equal(old.diagnosis_window(scaled), scaled)
-    manifest_path.write_text(json.dumps({**manifest, "diagnoser_input": "pixels"}))
-    with pytest.raises(BundleError, match="diagnoser_input"):
-        load_bundle(tmp_path / "m")
+    np.testing.assert_allclose(load_bundle(tmp_path / "m").diagnosis_window(scaled),
+                               bundle.pipeline.scaler.inverse_transform(scaled))
+    for other in ("model_input", None):
+        manifest_path.write_text(json.dumps({**manifest, "diagnoser_input": other}))
+        with pytest.raises(BundleError, match="diagnoser_input must be 'features'.*train it again"):
+            load_bundle(tmp_path / "m")
 
 
 def test_a_bundle_owns_its_diagnosis_window_and_diagnoses_model_input(bundle, tmp_path):

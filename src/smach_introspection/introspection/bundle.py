@@ -57,11 +57,9 @@ class IntrospectionBundle:
     """What ``train`` produces: the features, one introspector per skill, a diagnoser.
 
     ``window``: the +- seconds of the diagnoser's training windows (None without one);
-    ``metadata``: a JSON-able summary of the training (datasets, model family, counts);
-    ``diagnoser_scaled``: whether the diagnoser reads the pipeline's scaled model input
-    (bundles without ``diagnoser_input`` in their manifest) or, by default, the unscaled
-    features in physical units (its contact features need newtons): see
-    :meth:`diagnosis_window`.
+    ``metadata``: a JSON-able summary of the training (datasets, model family, counts).
+    The diagnoser reads unscaled features in physical units (its contact features need
+    newtons): see :meth:`diagnosis_window`.
     """
 
     pipeline: FeaturePipeline
@@ -69,7 +67,6 @@ class IntrospectionBundle:
     diagnoser: HMMDiagnoser | FeatureDiagnoser | None = None
     window: float | None = None
     metadata: dict[str, Any] = field(default_factory=dict)
-    diagnoser_scaled: bool = False
 
     def __post_init__(self) -> None:
         if not self.introspectors:
@@ -118,9 +115,9 @@ class IntrospectionBundle:
 
     def diagnosis_window(self, model_input) -> np.ndarray:
         """A window of the scaled model input (what the multimodal node streams) as the
-        diagnoser reads it: unscaled, unless the diagnoser was trained on scaled windows."""
+        diagnoser reads it: unscaled."""
         window = np.asarray(model_input, dtype=float)
-        if self.diagnoser_scaled or self.pipeline.scaler is None:
+        if self.pipeline.scaler is None:
             return window
         return self.pipeline.scaler.inverse_transform(window)
 

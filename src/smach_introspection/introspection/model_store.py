@@ -62,6 +62,8 @@ FORMAT = "smach_introspection.introspection_bundle"
 VERSION = 1
 MANIFEST = "bundle.json"
 FEATURES_FILE = "features.json"
+#: what the diagnoser reads: the unscaled features (the manifest says so)
+DIAGNOSER_INPUT = "features"
 SKILLS_DIR = "skills"
 DIAGNOSER_DIR = "diagnoser"
 DIAGNOSER_FORMAT = "smach_introspection.hmm_diagnoser"
@@ -318,7 +320,7 @@ def save_bundle(bundle: IntrospectionBundle, path: str | Path) -> Path:
             "rate_hz": bundle.pipeline.rate_hz, "window": bundle.window,
             "feature_names": list(bundle.pipeline.feature_names),
             "features": FEATURES_FILE, "skills": skills, "diagnoser": diagnoser,
-            "diagnoser_input": "model_input" if bundle.diagnoser_scaled else "features",
+            "diagnoser_input": DIAGNOSER_INPUT,
             "classes": bundle.classes,
             "metadata": _plain(bundle.metadata, "bundle metadata"),
             "files": files,
@@ -410,15 +412,14 @@ def load_bundle(path: str | Path) -> IntrospectionBundle:
         diagnoser = load_diagnoser(_member(root, meta["diagnoser"], "diagnoser"))
     window = meta.get("window")
     metadata = meta.get("metadata") or {}
-    diagnoser_input = meta.get("diagnoser_input", "model_input")  # absent in older bundles
-    if diagnoser_input not in ("model_input", "features"):
-        raise BundleError(f"{manifest_path}: diagnoser_input must be model_input or features, "
-                          f"got {diagnoser_input!r}")
+    if meta.get("diagnoser_input") != DIAGNOSER_INPUT:
+        raise BundleError(f"{manifest_path}: diagnoser_input must be {DIAGNOSER_INPUT!r}, got "
+                          f"{meta.get('diagnoser_input')!r} (a bundle of another version of "
+                          f"train: train it again)")
     try:
         return IntrospectionBundle(pipeline, introspectors, diagnoser,
                                    None if window is None else float(window),
-                                   _unplain(metadata) if isinstance(metadata, dict) else {},
-                                   diagnoser_scaled=diagnoser_input == "model_input")
+                                   _unplain(metadata) if isinstance(metadata, dict) else {})
     except (TypeError, ValueError) as error:
         raise BundleError(f"{manifest_path}: {error}") from None
 
