@@ -1,4 +1,4 @@
-"""`smach-introspection train`: datasets (FORMAT.md) -> a model bundle; the errors it
+"""`smach-introspection train`: datasets (docs/dataset-format.md) -> a model bundle; the errors it
 gives for input that cannot be trained."""
 from __future__ import annotations
 

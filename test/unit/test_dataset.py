@@ -1,4 +1,4 @@
-"""The FORMAT.md dataset layout: reading the real Baxter recordings, writing atomically,
+"""The dataset layout (docs/dataset-format.md): reading the real Baxter recordings, writing atomically,
 and clear errors on malformed files."""
 from __future__ import annotations
 
