@@ -301,10 +301,10 @@ def _evaluate(args):
     result = by_family[families[0]]
     report = {"kind": args.kind, "datasets": args.dataset, "model": families[0],
               "overrides": overrides, "folds": args.folds, "seed": args.seed,
-              "rate_hz": args.rate, "channels": names, "results": result}
+              "rate_hz": args.rate, "channels": names, "results": _result_json(result)}
     if len(families) > 1:
         report["models"] = families
-        report["results_by_model"] = by_family
+        report["results_by_model"] = {f: _result_json(r) for f, r in by_family.items()}
     if args.kind == "detection":
         report["tolerance"] = args.tolerance
         report["level"] = None if level is None else {
@@ -380,6 +380,13 @@ def _train(args):
     return run_cli(args)
 
 
+def _result_json(result):
+    """The JSON of an evaluation's result: scores by method, or a ``DiagnosisResult``."""
+    if isinstance(result, dict):
+        return {method: scores.to_dict() for method, scores in result.items()}
+    return result.to_dict()
+
+
 def _write_plots(args, result, traces):
     from pathlib import Path
 
@@ -387,9 +394,9 @@ def _write_plots(args, result, traces):
 
     out = Path(args.plots)
     if args.kind == "diagnosis":
-        return [plots.plot_confusion(result["confusion"], result["classes"],
+        return [plots.plot_confusion(result.confusion, result.classes,
                                      out / "diagnosis_confusion.png",
-                                     "%s: accuracy %.3f" % (result["method"], result["accuracy"]))]
+                                     "%s: accuracy %.3f" % (result.method, result.accuracy))]
     if args.kind != "detection" or not traces:
         return []
     written = []
@@ -454,37 +461,37 @@ def _print_comparison(kind, by_family):
         print("%-10s %-10s %9s %12s" % ("model", "method", "accuracy", "reaction %"))
         for family, result in by_family.items():
             for method, r in result.items():
-                print("%-10s %-10s %9.3f %12.2f" % (family, method, r["accuracy"],
-                                                   r["reaction_percent"]))
+                print("%-10s %-10s %9.3f %12.2f" % (family, method, r.accuracy,
+                                                   r.reaction_percent))
         return
     print("%-10s %-24s %9s %7s %6s %8s %9s" % ("model", "method", "precision", "recall", "f1",
                                                "accuracy", "nom.flag"))
     for family, result in by_family.items():
         for method, r in result.items():
             print("%-10s %-24s %9.3f %7.3f %6.3f %8.3f %9.3f" % (
-                family, method, r["precision"], r["recall"], r["f1"], r["accuracy"],
-                r["nominal_flagged_rate"]))
+                family, method, r.precision, r.recall, r.f1, r.accuracy,
+                r.nominal_flagged_rate))
 
 
 def _print_evaluation(kind, result):
     if kind == "diagnosis":
         print("%s: %d windows, accuracy %.3f, macro F1 %.3f (%d skipped; %.0f training "
               "windows per fold)" % (
-                  result["method"], result["windows"], result["accuracy"], result["macro_f1"],
-                  len(result["skipped"]), sum(result["trained_per_fold"])
-                  / max(1, len(result["trained_per_fold"]))))
-        width = max(len(c) for c in result["classes"])
-        for label, row in zip(result["classes"], result["confusion"]):
+                  result.method, result.windows, result.accuracy, result.macro_f1,
+                  len(result.skipped), sum(result.trained_per_fold)
+                  / max(1, len(result.trained_per_fold))))
+        width = max(len(c) for c in result.classes)
+        for label, row in zip(result.classes, result.confusion):
             print("  %-*s %s" % (width, label, " ".join("%3d" % v for v in row)))
         return
     if kind == "identification":
         print("%-10s %10s %9s %8s %12s" % ("method", "executions", "accuracy", "samples",
                                            "reaction %"))
         for method, r in result.items():
-            print("%-10s %10d %9.3f %8.3f %12.2f" % (method, r["executions"], r["accuracy"],
-                                                    r["sample_accuracy"], r["reaction_percent"]))
+            print("%-10s %10d %9.3f %8.3f %12.2f" % (method, r.executions, r.accuracy,
+                                                    r.sample_accuracy, r.reaction_percent))
         for method, r in result.items():
-            wrong = ["%s as %s %d" % (skill, found, n) for skill, row in r["confusion"].items()
+            wrong = ["%s as %s %d" % (skill, found, n) for skill, row in r.confusion.items()
                      for found, n in row.items() if found != skill]
             print("%s: misidentified: %s" % (method, ", ".join(wrong) or "none"))
         return
@@ -492,7 +499,7 @@ def _print_evaluation(kind, result):
         "method", "tp", "fp", "tn", "fn", "precision", "recall", "f1", "accuracy",
         "delay s", "nom.flag"))
     for method, r in result.items():
-        delay = r["mean_detection_delay"]
+        delay = r.mean_detection_delay
         print("%-24s %4d %4d %4d %4d %9.3f %7.3f %6.3f %8.3f %9s %9.3f" % (
-            method, r["tp"], r["fp"], r["tn"], r["fn"], r["precision"], r["recall"], r["f1"],
-            r["accuracy"], "-" if delay is None else "%.3f" % delay, r["nominal_flagged_rate"]))
+            method, r.tp, r.fp, r.tn, r.fn, r.precision, r.recall, r.f1,
+            r.accuracy, "-" if delay is None else "%.3f" % delay, r.nominal_flagged_rate))

@@ -12,8 +12,8 @@ seed (a cell, objects, noise, tempo) no model of its fold was trained on.
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass, field, fields
+from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 from joblib import Parallel, delayed
@@ -23,9 +23,10 @@ from sklearn.model_selection import KFold
 from smach_introspection.models.base import HMMBase
 from smach_introspection.dataset import recorded_run
 
-from .identification import SkillIdentifier, score_identification, summarise
+from .identification import (IdentificationResult, SkillIdentifier, score_identification,
+                             summarise)
 from .introspector import LEVEL, LevelWatch, SkillIntrospector
-from .scoring import score_execution, tally
+from .scoring import DetectionOutcome, score_execution, tally
 
 LOG = logging.getLogger(__name__)
 
@@ -76,6 +77,63 @@ def _split(executions: list["Execution"], fold_of_run: dict[str, int], k: int
                      dtype=int) for f in range(k)]
 
 
+@dataclass(frozen=True)
+class DetectionRates:
+    """One detection method's counts and rates over a set of held-out executions (the
+    protocol of :mod:`.scoring`)."""
+    tp: int
+    fp: int
+    tn: int
+    fn: int
+    precision: float
+    recall: float
+    f1: float
+    accuracy: float
+    mean_detection_delay: float | None   # s from an anomaly to the first flag in tolerance
+    nominal_executions: int
+    anomalous_executions: int
+    nominal_flagged_rate: float          # share of the nominal executions with any flag
+
+    @classmethod
+    def from_summary(cls, summary: Mapping[str, Any]) -> "DetectionRates":
+        """The rates of a :meth:`.scoring.DetectionTally.summary`."""
+        return cls(**{f.name: summary[f.name] for f in fields(DetectionRates)})
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(DetectionRates)}
+
+
+@dataclass(frozen=True)
+class LabelRecall:
+    """How many anomalous executions had a label, and the share of them detected."""
+    executions: int
+    recall: float
+
+
+@dataclass(frozen=True)
+class DetectionScores(DetectionRates):
+    """One detection method over every skill, with the rates per skill and the recall
+    per anomaly label; :meth:`to_dict` is its entry in the ``evaluate`` JSON."""
+    per_skill: dict[str, DetectionRates]
+    recall_per_label: dict[str, LabelRecall]
+
+    @classmethod
+    def of(cls, outcomes: Iterable[DetectionOutcome]) -> "DetectionScores":
+        """The scores of the outcomes of every held-out execution (by :func:`.scoring.tally`)."""
+        summary = tally(outcomes)
+        return cls(**DetectionRates.from_summary(summary).to_dict(),
+                   per_skill={s: DetectionRates.from_summary(r)
+                              for s, r in summary["per_skill"].items()},
+                   recall_per_label={label: LabelRecall(**r)
+                                     for label, r in summary["recall_per_label"].items()})
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**super().to_dict(),
+                "per_skill": {s: r.to_dict() for s, r in self.per_skill.items()},
+                "recall_per_label": {label: {"executions": r.executions, "recall": r.recall}
+                                     for label, r in self.recall_per_label.items()}}
+
+
 def detection_methods(level: bool) -> list[str]:
     """Every detector, and with a level watch ``level`` and each detector combined with
     it (``"gradient+level"``): what ``--method all`` measures."""
@@ -90,7 +148,7 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
                        tolerance: float = 1.0, calibration_folds: int = 3,
                        scaler_factory: Callable | None = None, n_jobs: int = 1,
                        keep_traces: list | None = None, level: LevelWatch | None = None,
-                       detector_params: dict | None = None) -> dict:
+                       detector_params: dict | None = None) -> dict[str, DetectionScores]:
     """Per skill, k-fold over its nominal and its anomalous executions; one result per
     detection method (all methods share the fitted models of a fold). A method
     ``"a+b"`` flags a sample when detector a or b does (each calibrated on its own).
@@ -141,9 +199,8 @@ def evaluate_detection(data: dict[str, SkillData], estimator: HMMBase,
         delayed(_detect_fold)(skill, train, held, anomalous, estimator, methods, tolerance,
                               calibration_folds, scaler, fold_seed, level, detector_params)
         for skill, train, held, anomalous, fold_seed, scaler in jobs)
-    out = {}
-    for method in methods:
-        out[method] = tally(o for fold, _ in results for o in fold[method])
+    out = {method: DetectionScores.of(o for fold, _ in results for o in fold[method])
+           for method in methods}
     if keep_traces is not None:
         keep_traces.extend(t for _, traces in results for t in traces)
     return out
@@ -208,10 +265,48 @@ def _detect_fold(skill, train, held, anomalous, estimator, methods, tolerance,
     return outcomes, traces
 
 
+@dataclass(frozen=True)
+class IdentificationRates:
+    """One identification method over a set of held-out executions: the share identified
+    right at their end and per sample, and the mean reaction time."""
+    executions: int
+    accuracy: float
+    sample_accuracy: float
+    reaction_percent: float   # % of an execution's duration before it is right for good
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(IdentificationRates)}
+
+
+@dataclass(frozen=True)
+class IdentificationScores(IdentificationRates):
+    """One identification method over every skill, with the rates per skill and the
+    confusion (true skill -> identified, ``"None"``: no model ready -> count);
+    :meth:`to_dict` is its entry in the ``evaluate`` JSON."""
+    per_skill: dict[str, IdentificationRates]
+    confusion: dict[str, dict[str, int]]
+
+    @classmethod
+    def of(cls, results: list[IdentificationResult]) -> "IdentificationScores":
+        """The scores of the held-out executions' results (by :func:`.identification.summarise`)."""
+        summary = summarise(results)
+        rates = [f.name for f in fields(IdentificationRates)]
+        return cls(**{k: summary[k] for k in rates},
+                   per_skill={s: IdentificationRates(**{k: r[k] for k in rates})
+                              for s, r in summary["per_skill"].items()},
+                   confusion=summary["confusion"])
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**super().to_dict(),
+                "per_skill": {s: r.to_dict() for s, r in self.per_skill.items()},
+                "confusion": {s: dict(row) for s, row in self.confusion.items()}}
+
+
 def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
                             methods: tuple[str, ...] = ("loglik", "gradient"), folds: int = 3,
                             seed: int = 0, scaler_factory: Callable | None = None,
-                            n_jobs: int = 1, smoothing: float = 0.0) -> dict:
+                            n_jobs: int = 1, smoothing: float = 0.0
+                            ) -> dict[str, IdentificationScores]:
     """k-fold over every skill's nominal executions: fit all skill models on the training
     folds (one scaler for all skills), identify each held-out execution."""
     skills = [s for s, item in data.items() if len(item.nominal) >= 2]
@@ -225,7 +320,8 @@ def evaluate_identification(data: dict[str, SkillData], estimator: HMMBase,
         delayed(_identify_fold)(data, skills, split, f, estimator, methods, scaler_factory,
                                 seed * 1000 + f, smoothing)
         for f in range(n_folds))
-    return {m: summarise([r for fold in results for r in fold[m]]) for m in methods}
+    return {m: IdentificationScores.of([r for fold in results for r in fold[m]])
+            for m in methods}
 
 
 def _identify_fold(data, skills, split, fold, estimator, methods, scaler_factory, seed,
@@ -328,13 +424,41 @@ def diagnosis_windows(data: dict[str, SkillData], window: float, length: int | N
     return X, np.asarray(y, dtype=str), np.asarray(groups, dtype=str), skipped
 
 
+@dataclass(frozen=True)
+class DiagnosisResult:
+    """A cross-validated diagnoser on the anomaly windows of a dataset; ``confusion[i][j]``
+    counts windows of ``classes[i]`` diagnosed as ``classes[j]``. :meth:`to_dict` is the
+    ``results`` of ``evaluate diagnosis``'s JSON."""
+    method: str
+    windows: int
+    #: the windows left out: (skill, execution, label, anomaly time, reason)
+    skipped: tuple[tuple[str, str, str, float, str], ...]
+    accuracy: float
+    macro_f1: float
+    log_loss: float
+    classes: tuple[str, ...]
+    confusion: tuple[tuple[int, ...], ...]
+    trained_per_fold: tuple[int, ...]   # real training windows of each fold
+    class_counts: dict[str, int]        # windows per class
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"method": self.method, "windows": self.windows,
+                "skipped": [list(s) for s in self.skipped],
+                "accuracy": self.accuracy, "macro_f1": self.macro_f1,
+                "log_loss": self.log_loss, "classes": list(self.classes),
+                "confusion": [list(row) for row in self.confusion],
+                "trained_per_fold": list(self.trained_per_fold),
+                "class_counts": dict(self.class_counts)}
+
+
 def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: float = 0.2,
                                folds: int = 5, seed: int = 0,
                                augment_min_count: int | None = None,
                                method_params: dict | None = None,
                                after: float | None = None,
                                channel_names: list[str] | None = None,
-                               partial: str = "skip", train_fraction: float = 1.0) -> dict:
+                               partial: str = "skip", train_fraction: float = 1.0
+                               ) -> DiagnosisResult:
     """Stratified k-fold over the anomaly windows (augmentation inside training folds).
     ``channel_names`` (the features' names) go to a window-feature diagnoser, which
     needs them for its contact features; ``train_fraction`` as in
@@ -350,9 +474,10 @@ def evaluate_diagnosis_windows(data: dict[str, SkillData], method: str, window: 
     report = cross_validate_diagnosis(X, y, method, folds, seed,
                                       augment_min_count=augment_min_count,
                                       method_params=method_params, train_fraction=train_fraction)
-    return {"method": method, "windows": len(X), "skipped": [list(s) for s in skipped],
-            "accuracy": report.accuracy, "macro_f1": report.macro_f1,
-            "log_loss": report.log_loss, "classes": report.classes.tolist(),
-            "confusion": report.confusion.tolist(),
-            "trained_per_fold": report.trained_per_fold,
-            "class_counts": {c: int((y == c).sum()) for c in report.classes}}
+    return DiagnosisResult(
+        method=method, windows=len(X), skipped=tuple(tuple(s) for s in skipped),
+        accuracy=report.accuracy, macro_f1=report.macro_f1, log_loss=report.log_loss,
+        classes=tuple(report.classes.tolist()),
+        confusion=tuple(tuple(row) for row in report.confusion.tolist()),
+        trained_per_fold=tuple(report.trained_per_fold),
+        class_counts={c: int((y == c).sum()) for c in report.classes})

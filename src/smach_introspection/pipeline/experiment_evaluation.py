@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import json
 import logging
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -14,6 +14,9 @@ from smach_introspection.storage import atomic_write
 from .experiment_config import ExperimentConfig
 from .kitting_experiment import datasets
 from .phases import PhaseContext
+
+if TYPE_CHECKING:
+    from smach_introspection.introspection.evaluation import DetectionRates
 
 LOG = logging.getLogger(__name__)
 #: the level watch's model family (as ``train``'s default)
@@ -52,8 +55,9 @@ def identification(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any
         result = evaluate_identification(data, _estimator(models, family, t.set),
                                          ("loglik", "gradient"), e.folds, e.seed,
                                          n_jobs=config.jobs)
-        out[family] = {m: {k: r[k] for k in ("executions", "accuracy", "sample_accuracy",
-                                             "reaction_percent", "confusion") if k in r}
+        out[family] = {m: {"executions": r.executions, "accuracy": r.accuracy,
+                           "sample_accuracy": r.sample_accuracy,
+                           "reaction_percent": r.reaction_percent, "confusion": r.confusion}
                        for m, r in result.items()}
     _save_json(ctx, "identification.json", out)
     return out
@@ -88,7 +92,8 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
                                     e.seed, e.tolerance, n_jobs=config.jobs, keep_traces=kept,
                                     level=level, detector_params=params)
         out[family] = result
-    _save_json(ctx, "detection.json", out)
+    _save_json(ctx, "detection.json",
+               {f: {m: r.to_dict() for m, r in result.items()} for f, result in out.items()})
     figures = []
     headline = e.detection_headline
     for skill in sorted({trace.skill for trace in traces}):
@@ -102,13 +107,16 @@ def detection(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     best = out[family][headline]
     return {"family": family, "headline": headline, "figures": figures,
             "results": {f: {m: _rates(r) for m, r in result.items()} for f, result in out.items()},
-            "per_skill": {s: _rates(r) for s, r in best.get("per_skill", {}).items()},
-            "recall_per_label": best.get("recall_per_label", {})}
+            "per_skill": {s: _rates(r) for s, r in best.per_skill.items()},
+            "recall_per_label": best.to_dict()["recall_per_label"]}
 
 
-def _rates(r: dict[str, Any]) -> dict[str, Any]:
-    return {k: r.get(k) for k in ("tp", "fp", "tn", "fn", "precision", "recall", "f1",
-                                  "accuracy", "mean_detection_delay", "nominal_flagged_rate")}
+def _rates(r: DetectionRates) -> dict[str, Any]:
+    """The rates the report shows (without the execution counts)."""
+    return {"tp": r.tp, "fp": r.fp, "tn": r.tn, "fn": r.fn, "precision": r.precision,
+            "recall": r.recall, "f1": r.f1, "accuracy": r.accuracy,
+            "mean_detection_delay": r.mean_detection_delay,
+            "nominal_flagged_rate": r.nominal_flagged_rate}
 
 
 def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
@@ -134,17 +142,18 @@ def diagnosis(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
                                                  e.diagnosis_folds, e.seed, None, params,
                                                  channel_names=names, train_fraction=f)
                       for f in e.diagnosis_learning_curve]
-            curve = [{"train_fraction": f, "trained_per_fold": float(np.mean(r["trained_per_fold"])),
-                      "accuracy": r["accuracy"], "macro_f1": r["macro_f1"]}
+            curve = [{"train_fraction": f, "trained_per_fold": float(np.mean(r.trained_per_fold)),
+                      "accuracy": r.accuracy, "macro_f1": r.macro_f1}
                      for f, r in zip((*e.diagnosis_learning_curve, 1.0), (*points, result))]
         figures.append(plots.plot_confusion(
-            result["confusion"], result["classes"], ctx.folder / f"confusion_{name}.png",
-            f"{name}: accuracy {result['accuracy']:.3f}").name)
-    _save_json(ctx, "diagnosis.json", out)
+            result.confusion, result.classes, ctx.folder / f"confusion_{name}.png",
+            f"{name}: accuracy {result.accuracy:.3f}").name)
+    saved = {m: r.to_dict() for m, r in out.items()}
+    _save_json(ctx, "diagnosis.json", saved)
     return {"methods": {m: {k: r[k] for k in ("method", "windows", "accuracy", "macro_f1",
                                               "classes", "confusion", "class_counts")}
-                        for m, r in out.items()},
-            "skipped": len(next(iter(out.values()))["skipped"]) if out else 0,
+                        for m, r in saved.items()},
+            "skipped": len(next(iter(out.values())).skipped) if out else 0,
             "headline": e.diagnosis_methods[0], "learning_curve": curve, "figures": figures}
 
 

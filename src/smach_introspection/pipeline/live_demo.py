@@ -135,46 +135,86 @@ def _stop(child: subprocess.Popen) -> None:
             continue
 
 
-def summarise_live(results: dict[str, Any]) -> dict[str, Any]:
+@dataclass(frozen=True)
+class LiveRunRow:
+    """One live task run as the demo's table shows it."""
+    run: int
+    outcome: str
+    completed: bool
+    placed: int | None
+    objects: int | None
+    injected: dict[str, int]       # label -> anomalies injected (a lid contact once per skill)
+    recoveries: int
+    actions: dict[str, int]        # recovery action -> count
+    human_requests: int            # asked or demonstrated
+    demonstrations: int
+    sim_time: float | None
+    wall_time: float | None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"run": self.run, "outcome": self.outcome, "completed": self.completed,
+                "placed": self.placed, "objects": self.objects, "injected": dict(self.injected),
+                "recoveries": self.recoveries, "actions": dict(self.actions),
+                "human_requests": self.human_requests, "demonstrations": self.demonstrations,
+                "sim_time": self.sim_time, "wall_time": self.wall_time}
+
+
+@dataclass(frozen=True)
+class LiveSummary:
+    """The live runs of one launch; :meth:`to_dict` is its ``summary.json``."""
+    runs: tuple[LiveRunRow, ...]
+    completed: int
+    completion_rate: float | None   # None without runs
+    demonstrations: int
+    taught: tuple[str, ...]         # the recoveries learned from demonstrations
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"runs": [r.to_dict() for r in self.runs], "completed": self.completed,
+                "completion_rate": self.completion_rate, "demonstrations": self.demonstrations,
+                "taught": list(self.taught)}
+
+
+def summarise_live(results: dict[str, Any]) -> LiveSummary:
     """Per run and overall: completed, objects placed, anomalies injected (contacts with
     the lid counted once per skill execution), recoveries by action, human requests."""
     rows = []
     for run in results.get("runs", []):
         injected = [a for a in run.get("injected", []) if a.get("skill")]
         actions = Counter(e["action"] for e in run.get("events", []))
-        rows.append({
-            "run": run["run"], "outcome": run["outcome"], "completed": bool(run.get("completed")),
-            "placed": run.get("placed"), "objects": run.get("objects"),
-            "injected": dict(Counter(a["label"] for a in injected)),
-            "recoveries": len(run.get("events", [])), "actions": dict(actions),
-            "human_requests": actions.get("asked", 0) + actions.get("demonstrated", 0),
-            "demonstrations": actions.get("demonstrated", 0),
-            "sim_time": run.get("sim_time"), "wall_time": run.get("wall_time"),
-        })
-    completed = [r["completed"] for r in rows]
-    return {"runs": rows, "completed": sum(completed), "completion_rate": sum(completed) / len(rows) if rows else None,
-            "demonstrations": sum(r["demonstrations"] for r in rows), "taught": results.get("taught", [])}
+        rows.append(LiveRunRow(
+            run=run["run"], outcome=run["outcome"], completed=bool(run.get("completed")),
+            placed=run.get("placed"), objects=run.get("objects"),
+            injected=dict(Counter(a["label"] for a in injected)),
+            recoveries=len(run.get("events", [])), actions=dict(actions),
+            human_requests=actions.get("asked", 0) + actions.get("demonstrated", 0),
+            demonstrations=actions.get("demonstrated", 0),
+            sim_time=run.get("sim_time"), wall_time=run.get("wall_time")))
+    completed = sum(r.completed for r in rows)
+    return LiveSummary(runs=tuple(rows), completed=completed,
+                       completion_rate=completed / len(rows) if rows else None,
+                       demonstrations=sum(r.demonstrations for r in rows),
+                       taught=tuple(results.get("taught", [])))
 
 
-def format_live(summary: dict[str, Any]) -> str:
+def format_live(summary: LiveSummary) -> str:
     lines = ["%-4s %-10s %-9s %-7s %-10s %-40s %s" % ("run", "outcome", "completed", "placed",
                                                      "recoveries", "actions", "injected")]
-    for r in summary["runs"]:
-        injected = ", ".join(f"{k} x{v}" for k, v in sorted(r["injected"].items())) or "-"
-        actions = ", ".join(f"{k} {v}" for k, v in sorted(r["actions"].items())) or "-"
+    for r in summary.runs:
+        injected = ", ".join(f"{k} x{v}" for k, v in sorted(r.injected.items())) or "-"
+        actions = ", ".join(f"{k} {v}" for k, v in sorted(r.actions.items())) or "-"
         lines.append("%-4d %-10s %-9s %-7s %-10d %-40s %s" % (
-            r["run"], r["outcome"], "yes" if r["completed"] else "no", f"{r['placed']}/{r['objects']}",
-            r["recoveries"], actions, injected))
-    rate = summary["completion_rate"]
-    lines.append(f"completed {summary['completed']}/{len(summary['runs'])} runs"
+            r.run, r.outcome, "yes" if r.completed else "no", f"{r.placed}/{r.objects}",
+            r.recoveries, actions, injected))
+    rate = summary.completion_rate
+    lines.append(f"completed {summary.completed}/{len(summary.runs)} runs"
                  + (f" ({rate:.0%})" if rate is not None else "")
-                 + f"; {summary['demonstrations']} demonstrations; taught: {', '.join(summary['taught']) or '-'}")
+                 + f"; {summary.demonstrations} demonstrations; taught: {', '.join(summary.taught) or '-'}")
     return "\n".join(lines)
 
 
-def save_live_summary(summary: dict[str, Any], folder: Path) -> Path:
-    return atomic_write(folder / "summary.json", json.dumps(summary, indent=1) + "\n")
+def save_live_summary(summary: LiveSummary, folder: Path) -> Path:
+    return atomic_write(folder / "summary.json", json.dumps(summary.to_dict(), indent=1) + "\n")
 
 
-__all__ = ["DemoError", "LiveDemoConfig", "check_ros", "format_live", "next_live_folder", "run_live",
-           "save_live_summary", "summarise_live"]
+__all__ = ["DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros", "format_live",
+           "next_live_folder", "run_live", "save_live_summary", "summarise_live"]
