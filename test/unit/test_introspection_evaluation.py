@@ -116,7 +116,8 @@ def test_scores_write_the_json_of_the_evaluate_command():
     assert scores.recall_per_label == {"bump": LabelRecall(1, 1.0)}
     with pytest.raises(FrozenInstanceError):
         scores.tp = 3
-    identified = [score_identification("a", ["b", "a", "a"]), score_identification("b", [None, "a"])]
+    identified = [score_identification("a", ["b", "a", "a"]),
+                  score_identification("b", [None, "a"])]
     scores = IdentificationScores.of(identified)
     assert scores.to_dict() == summarise(identified)
     assert list(scores.to_dict()) == list(summarise(identified))
@@ -128,7 +129,8 @@ def test_a_diagnosis_result_writes_lists_in_its_json():
                              0.5, 0.4, 0.7, ("slip", "wall"), ((1, 0), (1, 1)), (2, 2),
                              {"slip": 1, "wall": 2})
     assert result.to_dict() == {
-        "method": "ensemble", "windows": 3, "skipped": [["pick", "run0_pick1", "slip", 2.5, "too early"]],
+        "method": "ensemble", "windows": 3,
+        "skipped": [["pick", "run0_pick1", "slip", 2.5, "too early"]],
         "accuracy": 0.5, "macro_f1": 0.4, "log_loss": 0.7, "classes": ["slip", "wall"],
         "confusion": [[1, 0], [1, 1]], "trained_per_fold": [2, 2],
         "class_counts": {"slip": 1, "wall": 2}}
