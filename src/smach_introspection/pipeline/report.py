@@ -3,7 +3,7 @@ results) and ``report.html`` (the book's kind of tables, our number beside the b
 and the figures the phases drew), both in the experiment folder.
 
 Every number comes from the phases' results of this experiment folder; the book's
-numbers are the constants of ``BOOK`` (from shared/docs/METHODS.md), shown beside ours.
+numbers are the constants of ``BOOK`` (the book's tables, cited per entry), shown beside ours.
 """
 from __future__ import annotations
 
@@ -18,7 +18,7 @@ from smach_introspection.storage import atomic_write
 from .experiment_config import ExperimentConfig
 from .phases import PhaseContext
 
-#: the book's results we compare with (METHODS.md), as fractions
+#: the book's results we compare with, as fractions
 BOOK = {
     "identification_accuracy": (0.984, "Tables 4.2, 4.4: pick-and-place, forward gradient HMM"),
     "identification_reaction_percent": (1.84, "Table 4.4: % of the skill's duration"),
