@@ -23,7 +23,7 @@ from integration import redisutil
 from integration.collision_plans import collision_plan
 from integration.rosutil import REPO
 from integration.test_introspection_nodes import TRAIN_ARGS, _driver, record_run
-from integration.training import record_and_train
+from integration.training import record_and_train, write_recordings
 
 pytestmark = pytest.mark.integration
 
@@ -37,27 +37,18 @@ OFFSET = 10.0  # s: the executions are 2 s long, and Redis keeps 120 s of a stre
 
 def record_dataset(root: Path) -> dict:
     """Nominal executions of reach + back, and reach with human / tool collisions."""
-    from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter
+    from smach_introspection.dataset import DatasetInfo, DatasetWriter
     from smach_introspection.features.raw import RAW_CHANNELS
 
     driver = _driver()
     writer = DatasetWriter(root, DatasetInfo("diagnosis-paths-test", 100.0, RAW_CHANNELS,
                                              source="test_diagnosis_paths.py"))
-    for i in range(NOMINAL_RUNS):
-        segments, _ = record_run(driver, 100 + i)
-        for skill, (times, raw) in segments.items():
-            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
+    nominal = [record_run(driver, 100 + i)[0] for i in range(NOMINAL_RUNS)]
     rng = np.random.default_rng(0)
-    counts = {"human_collision": 0, "tool_collision": 0}
-    for label, base in (("human_collision", 200), ("tool_collision", 300)):
-        for i in range(RUNS_PER_CLASS):
-            segments, truth = record_run(driver, base + i, (collision_plan(label, rng),), ("reach",))
-            if truth:
-                times, raw = segments["reach"]
-                writer.write("reach", "anomalous", f"{label}{i}", times, raw,
-                             [Anomaly(truth[0][0], truth[0][1])])
-                counts[label] += 1
-    return counts
+    anomalous = [(label, i, *record_run(driver, base + i, (collision_plan(label, rng),), ("reach",)))
+                 for label, base in (("human_collision", 200), ("tool_collision", 300))
+                 for i in range(RUNS_PER_CLASS)]
+    return write_recordings(writer, nominal, anomalous)
 
 
 @pytest.fixture(scope="module")

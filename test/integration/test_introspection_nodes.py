@@ -33,7 +33,7 @@ import pytest
 
 from integration import redisutil
 from integration.collision_plans import collision_plan
-from integration.training import record_and_train
+from integration.training import record_and_train, write_recordings
 from integration.rosutil import REPO, wait_for
 
 pytestmark = pytest.mark.integration
@@ -99,7 +99,7 @@ def record_dataset(root: Path) -> dict:
     """Nominal executions of reach + back, and reach with human / tool collisions, on
     ``RECORD_JOBS`` processes (spawned: this process may hold rospy's threads)."""
     from smach_introspection.features.raw import RAW_CHANNELS
-    from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter
+    from smach_introspection.dataset import DatasetInfo, DatasetWriter
 
     writer = DatasetWriter(root, DatasetInfo("introspection-nodes-test", 100.0, RAW_CHANNELS,
                                              source="test_introspection_nodes.py"))
@@ -112,17 +112,8 @@ def record_dataset(root: Path) -> dict:
             labels.append((label, i))
     with ProcessPoolExecutor(RECORD_JOBS, mp_context=multiprocessing.get_context("spawn")) as pool:
         results = list(pool.map(_recorded, jobs))
-    for i, (segments, _) in enumerate(results[:NOMINAL_RUNS]):
-        for skill, (times, raw) in segments.items():
-            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
-    counts = {"human_collision": 0, "tool_collision": 0}
-    for (label, i), (segments, truth) in zip(labels, results[NOMINAL_RUNS:]):
-        if truth:
-            times, raw = segments["reach"]
-            writer.write("reach", "anomalous", f"{label}{i}", times, raw,
-                         [Anomaly(truth[0][0], truth[0][1])])
-            counts[label] += 1
-    return counts
+    anomalous = [(label, i, *result) for (label, i), result in zip(labels, results[NOMINAL_RUNS:])]
+    return write_recordings(writer, [segments for segments, _ in results[:NOMINAL_RUNS]], anomalous)
 
 
 @pytest.fixture(scope="module")

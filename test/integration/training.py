@@ -5,7 +5,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable, Iterable
 
 from integration.rosutil import REPO
 
@@ -33,3 +33,24 @@ def record_and_train(root: Path, record: Callable[[Path], dict], args: list[str]
     print(f"recorded {counts} in {recorded:.1f} s, trained in "
           f"{time.monotonic() - started - recorded:.1f} s:\n{report}")
     return report
+
+
+def write_recordings(writer: Any, nominal: Iterable[dict], anomalous: Iterable[tuple]) -> dict[str, int]:
+    """Write recorded runs into a dataset (``writer``: a ``DatasetWriter``): ``nominal``,
+    the segments of nominal runs (skill -> (times, raw)); ``anomalous``, (label, index,
+    segments, truth) of runs with a planned anomaly in ``reach``, written when it
+    happened. Returns the anomalies written per label (0 for a label that never happened)."""
+    from smach_introspection.dataset import Anomaly
+
+    for i, segments in enumerate(nominal):
+        for skill, (times, raw) in segments.items():
+            writer.write(skill, "nominal", f"run{i}_{skill}", times, raw)
+    counts: dict[str, int] = {}
+    for label, i, segments, truth in anomalous:
+        counts.setdefault(label, 0)
+        if truth:
+            times, raw = segments["reach"]
+            writer.write("reach", "anomalous", f"{label}{i}", times, raw,
+                         [Anomaly(truth[0][0], truth[0][1])])
+            counts[label] += 1
+    return counts
