@@ -228,7 +228,7 @@ def sample_msg_from_raw(raw: np.ndarray, stamp: float | genpy.Time, frame_id: st
     msg = MultimodalSample(skill=skill, tactile_left=_taxels(raw[raw_columns.TACTILE_LEFT]),
                            tactile_right=_taxels(raw[raw_columns.TACTILE_RIGHT]),
                            gripper_width=float(raw[raw_columns.GRIPPER][0]),
-                           feature_names=list(feature_names), features=list(features))
+                           feature_names=feature_names, features=features)
     msg.header.stamp, msg.header.frame_id = to_time(stamp), frame_id
     w, p, v = msg.wrench, msg.pose, msg.twist
     w.force.x, w.force.y, w.force.z = raw[raw_columns.FORCE].tolist()

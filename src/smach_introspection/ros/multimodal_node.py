@@ -77,7 +77,8 @@ _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
 _STAMPED = tuple((name, columns.stop - columns.start) for name, columns in (
     ("wrench", raw_columns.WRENCH), ("pose", raw_columns.POSE), ("twist", raw_columns.TWIST)))
 _STAMPED_COLUMNS = slice(raw_columns.WRENCH.start, raw_columns.TWIST.stop)
-assert _STAMPED_COLUMNS.stop - _STAMPED_COLUMNS.start == sum(n for _, n in _STAMPED)
+_N_STAMPED = _STAMPED_COLUMNS.stop - _STAMPED_COLUMNS.start
+assert _N_STAMPED == sum(n for _, n in _STAMPED)
 _EXTERNAL = raw_columns.EXTERNAL_TORQUE
 
 
@@ -369,10 +370,9 @@ class MultimodalNode:
 
     def _on_grid_sample(self, t: float, vector: np.ndarray) -> None:
         raw = self._raw
-        n_stamped = _STAMPED_COLUMNS.stop - _STAMPED_COLUMNS.start
-        raw[_STAMPED_COLUMNS] = vector[:n_stamped]
+        raw[_STAMPED_COLUMNS] = vector[:_N_STAMPED]
         if self.uses_external_torques:
-            raw[_EXTERNAL] = vector[n_stamped:]
+            raw[_EXTERNAL] = vector[_N_STAMPED:]
         limit = self.settings.stale_after
         for name, columns in (("tactile_left", raw_columns.TACTILE_LEFT),
                               ("tactile_right", raw_columns.TACTILE_RIGHT),
