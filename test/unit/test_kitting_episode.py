@@ -1,5 +1,5 @@
-"""One kitting run: its episode (tasks/kitting_episode.py, shared by the recovery
-experiment and the task runner node), its anomalies (``kitting_sim.kitting_injector``,
+"""One kitting run: its episode (tasks/kitting/episode.py, shared by the recovery
+experiment and the task runner node), its anomalies (``kitting/sim.kitting_injector``,
 shared by the recovery experiment and the sim node) and the kitting skills read back
 from their folder."""
 from __future__ import annotations
@@ -13,8 +13,8 @@ from smach_introspection.robot.sim.human import SimulatedHuman
 import smach_introspection.core as smach
 from smach_introspection.tasks.episode import PlainEpisode, TaskRun
 from smach_introspection.tasks.kitting import REENTRY_KEYS, REENTRY_TARGETS, SKILLS, load_kitting_skills
-from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode, KittingRun
-from smach_introspection.tasks.kitting_sim import kitting_injector
+from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode, KittingRun
+from smach_introspection.tasks.kitting.sim import kitting_injector
 from smach_introspection.tasks.reach_back import skill_dmp
 
 

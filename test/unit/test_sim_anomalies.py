@@ -21,7 +21,7 @@ from smach_introspection.robot.sim.anomalies import (
 )
 from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
-from smach_introspection.tasks.kitting_sim import injector_task, kitting_injector
+from smach_introspection.tasks.kitting.sim import injector_task, kitting_injector
 
 SEED = 0
 DT = 0.01

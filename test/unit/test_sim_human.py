@@ -25,7 +25,7 @@ from smach_introspection.robot.sim.human import (
     SimulatedHuman,
 )
 from smach_introspection.tasks.kitting import KittingConfig, above, build_kitting_task, learn_kitting_skills
-from smach_introspection.tasks.kitting_sim import injector_task
+from smach_introspection.tasks.kitting.sim import injector_task
 
 H = KittingConfig().approach_height
 

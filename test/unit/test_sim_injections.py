@@ -9,7 +9,7 @@ from smach_introspection.robot.sim import SimConfig
 from smach_introspection.robot.sim.anomalies import InjectedAnomaly, Planned
 from smach_introspection.robot.sim.episodes import Episodes
 from smach_introspection.robot.sim.injections import InjectionQueue, InjectorFeed, check_request
-from smach_introspection.tasks.kitting_sim import kitting_injector
+from smach_introspection.tasks.kitting.sim import kitting_injector
 
 
 class FakeInjector:

@@ -181,7 +181,7 @@ def _attach_anomalies(robot, human, config: RecordConfig, seed: int, tempo):
     if not config.anomalies:
         return None
     from smach_introspection.robot.sim import anomalies
-    from smach_introspection.tasks.kitting_sim import injector_task
+    from smach_introspection.tasks.kitting.sim import injector_task
 
     schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]), config.anomaly_rate,
                                          config.anomalies)

@@ -6,7 +6,7 @@ Each run is a fresh cell (seed + i) with the simulated human as the teacher. Ano
 are drawn per skill execution (``anomaly_rate``) from the given labels; a
 ``wall_collision`` in the labels is persistent: the box's lid is raised as every run's
 first pre_place starts, and stays up. Each run goes through the kitting task's episode
-(tasks/kitting_episode.py, as under the task runner node): it starts with nothing
+(tasks/kitting/episode.py, as under the task runner node): it starts with nothing
 placed, re-enters through the kitting re-entry hook, and completes when the task
 succeeds with every object the human left in the box (an object the robot dropped on
 the table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
@@ -114,7 +114,7 @@ class RecoverySummary:
 def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
-    from smach_introspection.tasks.kitting_sim import kitting_injector
+    from smach_introspection.tasks.kitting.sim import kitting_injector
     from smach_introspection.robot.sim.config import SimConfig
     from smach_introspection.robot.sim.human import SimulatedHuman
     from smach_introspection.robot.sim.robot import SimRobot
@@ -122,7 +122,7 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
     from smach_introspection.tasks.episode import install_recovery
     from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
-    from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode
+    from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode
 
     started = time.monotonic()
     results: list[RunResult] = []

@@ -85,12 +85,12 @@ def reach_back(robot: Any, settings: Any) -> LiveTask:
 
 
 def kitting(robot: Any, settings: Any) -> LiveTask:
-    """tasks/kitting.py with the skills' DMPs from ``~skills`` and the cell behind the
-    world services under ``~world_ns``; its episode (tasks/kitting_episode.py) asks the
+    """tasks/kitting/task.py with the skills' DMPs from ``~skills`` and the cell behind the
+    world services under ``~world_ns``; its episode (tasks/kitting/episode.py) asks the
     world services how the hand-overs went."""
     from smach_introspection.ros.kitting_world import RosKittingWorld
     from smach_introspection.tasks.kitting import build_kitting_task, load_kitting_skills
-    from smach_introspection.tasks.kitting_episode import HandOvers, KittingEpisode
+    from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode
 
     skills = load_kitting_skills(Path(settings.skills))
     world = RosKittingWorld(settings.world_ns)

@@ -102,7 +102,7 @@ from smach_introspection.srv import (
     ResetSim,
     ResetSimResponse,
 )
-from smach_introspection.tasks.kitting_sim import kitting_injector
+from smach_introspection.tasks.kitting.sim import kitting_injector
 
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
 

@@ -21,13 +21,13 @@ The running task's tree and live status go out on ``/introspection/<~server_name
 structure is sent again when recovery adds a node.
 
 Tasks (``~task``, ros/live_tasks.py): ``reach_back`` (tasks/reach_back.py), ``kitting``
-(tasks/kitting.py: the skills' DMPs from ``~skills``, the cell from the world services
+(tasks/kitting/task.py: the skills' DMPs from ``~skills``, the cell from the world services
 under ``~world_ns``, ros/kitting_world.py), or your own as ``package.module:factory``
 (a function of the robot and these settings returning a ``LiveTask``). With
 ``~reset_service`` (the sim node's ``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
 ``~seed`` >= 0. Each run goes through the task's episode (tasks/episode.py, the same
 as the in-process recovery runs): its start, its re-entry hook and its end, whose
-fields go into the run's outcome (``completed``; kitting, tasks/kitting_episode.py:
+fields go into the run's outcome (``completed``; kitting, tasks/kitting/episode.py:
 also what was placed and what the human took back or handed again).
 
 Parameters: ``TaskRunnerSettings`` (``docs/ros.md``). Bad values: exit 2 with a fatal

@@ -73,7 +73,7 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
 Scheduling: ``Planned`` anomalies (a skill, a time into it in seconds or as a fraction
 of its duration, an execution index or any) and/or a ``RandomSchedule`` (a probability
 per skill execution, the labels allowed), timed by the task's numbers (a
-``TaskProfile``: the simulator knows no task; ``tasks/kitting_sim.injector_task`` gives
+``TaskProfile``: the simulator knows no task; ``tasks/kitting/sim.injector_task`` gives
 kitting's); ``inject`` starts one now (``injections.py`` queues requests for a world
 time). Never two at once: an anomaly whose time has come waits while another is going
 on (and for ``guard`` s after it, and while the robot touches the raised lid), and one
@@ -162,7 +162,7 @@ class AnomalyConfig:
 @dataclass(frozen=True)
 class TaskProfile:
     """What the injector knows of the task it disturbs, as plain numbers (the task side
-    makes it from its own configuration: ``tasks/kitting_sim.injector_task``): each
+    makes it from its own configuration: ``tasks/kitting/sim.injector_task``): each
     skill's duration (s), for ``Planned.fraction`` and the random schedule's windows;
     the approach height above a release pose and the transfer's clearance over it (m),
     which place the raised lid's rim just below the carried object. None: not known

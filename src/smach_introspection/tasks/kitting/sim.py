@@ -18,7 +18,7 @@ from smach_introspection.robot.sim.anomalies import (
 )
 from smach_introspection.robot.sim.robot import SimRobot
 
-from .kitting import KittingConfig
+from .task import KittingConfig
 
 
 def injector_task(config: KittingConfig | None = None) -> TaskProfile:

@@ -27,7 +27,7 @@ from smach_introspection.dmp import CartesianDMP
 from smach_introspection.robot import Pose, Robot, SeenObject
 from smach_introspection.skills import SkillState
 
-from .demonstrations import Demonstration, record_demonstration, via_point_path
+from ..demonstrations import Demonstration, record_demonstration, via_point_path
 
 LOG = logging.getLogger(__name__)
 

@@ -16,8 +16,8 @@ from typing import Any
 import smach_introspection.core as smach
 from smach_introspection.robot import Robot
 
-from .episode import Reentry
-from .kitting import REENTRY_KEYS, REENTRY_TARGETS, KittingConfig, kitting_reentry
+from ..episode import Reentry
+from .task import REENTRY_KEYS, REENTRY_TARGETS, KittingConfig, kitting_reentry
 
 #: the state whose start begins an episode: each object is one
 EPISODE_START = ("NEXT_OBJECT",)

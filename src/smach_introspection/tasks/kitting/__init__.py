@@ -1,0 +1,34 @@
+"""The kitting task (book sections 4.6.3, 6.7.1), one example task among others:
+
+- ``task.py``      the state machine, its skills, goals and scripted demonstrations
+- ``episode.py``   what an episode is, the re-entry hook, when a run is complete
+- ``sim.py``       what the simulated cell's anomaly injector needs of the task
+
+The names of ``task.py`` are importable from here.
+"""
+from .task import (
+    CARRY_TACTILE,
+    GRIPPER,
+    REENTRY_KEYS,
+    REENTRY_RETRACT_ABOVE,
+    REENTRY_TARGETS,
+    SKILLS,
+    CountPlaced,
+    KittingConfig,
+    KittingWorld,
+    NextObject,
+    above,
+    build_kitting_task,
+    kitting_reentry,
+    learn_kitting_skills,
+    load_kitting_skills,
+    skill_demonstrations,
+    skill_goals,
+)
+
+__all__ = [
+    "CARRY_TACTILE", "GRIPPER", "REENTRY_KEYS", "REENTRY_RETRACT_ABOVE", "REENTRY_TARGETS", "SKILLS",
+    "CountPlaced", "KittingConfig", "KittingWorld", "NextObject", "above", "build_kitting_task",
+    "kitting_reentry", "learn_kitting_skills", "load_kitting_skills", "skill_demonstrations",
+    "skill_goals",
+]
