@@ -1,14 +1,18 @@
-"""The kitting task in the simulated cell: what the anomaly injector must know of the task
-(``injector_task``) and the injector of one kitting run (``kitting_injector``), as the
-recovery experiment and the sim node make it. The simulator knows no task; this module
-hands it kitting's numbers."""
+"""The kitting task in the simulated cell (``KittingSimulation``, the plug-in's
+``simulation()``): the cell and its simulated human, which anomalies can happen in which
+skill (``KITTING_ANOMALIES``), what the anomaly injector must know of the task
+(``injector_task``) and the injector of one kitting run (``kitting_injector``). The
+simulator knows no task; this module hands it kitting's numbers."""
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Sequence
 
 import numpy as np
 
 from smach_introspection.robot.sim.anomalies import (
+    DEFAULT_SKILLS,
+    DEFAULT_WINDOWS,
     LABELS,
     WALL_COLLISION,
     AnomalyInjector,
@@ -16,8 +20,12 @@ from smach_introspection.robot.sim.anomalies import (
     TaskProfile,
     random_schedule,
 )
+from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.robot import SimRobot
+from smach_introspection.robot.sim.teacher import SimulatedTeacher
 
+from ..plugin import AnomalyKinds
+from .episode import HandOvers, KittingEpisode
 from .task import KittingConfig
 
 
@@ -50,3 +58,44 @@ def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[st
     schedule = (random_schedule(np.random.default_rng([seed, 1]), anomaly_rate, tuple(labels))
                 if labels and anomaly_rate > 0 else None)
     return AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=injector_task(config))
+
+
+#: which anomalies the kitting cell has, in which skills, and where in them they start
+KITTING_ANOMALIES = AnomalyKinds(
+    accidental=tuple(label for label in LABELS if label != WALL_COLLISION),
+    skills={label: skills for label, skills in DEFAULT_SKILLS.items() if label != WALL_COLLISION},
+    windows={label: window for label, window in DEFAULT_WINDOWS.items() if label != WALL_COLLISION},
+    persistent=WALL_COLLISION,
+)
+
+
+class KittingSimulation:
+    """The kitting task in the simulated cell: the simulated human is its world (it hands
+    the objects over), the raised lid its persistent obstacle."""
+
+    anomalies = KITTING_ANOMALIES
+
+    def __init__(self, task: Any = None) -> None:
+        self.task = task
+
+    def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[SimRobot, SimulatedHuman]:
+        from smach_introspection.robot.sim.config import SimConfig
+
+        config = SimConfig(seed=seed, **({} if objects is None else {"objects": objects}), **sim)
+        robot = SimRobot(config)
+        return robot, SimulatedHuman(robot.cell)
+
+    def injector(self, robot: SimRobot, world: Any, seed: int, labels: Sequence[str] = (),
+                 anomaly_rate: float = 0.0, persistent: bool = False,
+                 durations: Mapping[str, float] | None = None) -> AnomalyInjector:
+        config = None if durations is None else KittingConfig(durations=dict(durations))
+        return kitting_injector(robot, world, seed, labels, anomaly_rate, lid=persistent, config=config)
+
+    def teacher(self, world: Any, injector: Any) -> SimulatedTeacher:
+        return SimulatedTeacher(world, injector)
+
+    def episode(self, world: SimulatedHuman, robot: Any,
+                durations: Mapping[str, float] | None = None) -> KittingEpisode:
+        config = None if durations is None else KittingConfig(durations=dict(durations))
+        return KittingEpisode(world, lambda: HandOvers(len(world.cell.specs), len(world.taken_back),
+                                                       len(world.returned)), robot, config)
