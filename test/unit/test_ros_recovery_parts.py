@@ -15,6 +15,7 @@ from smach_introspection.robot import Pose
 from smach_introspection.ros.demonstration import DemoAssembler, DemoError, demo_messages, detour_path
 from smach_introspection.ros.teacher import choose_reentry
 from smach_introspection.tasks.episode import Reentry
+from smach_introspection.tasks.plugin import TaskPlugin
 
 START = Pose([0.4, 0.0, 0.45], [1.0, 0.0, 0.0, 0.0])
 GOAL = Pose([0.52, 0.0, 0.33], [1.0, 0.0, 0.0, 0.0])
@@ -105,77 +106,148 @@ def test_task_runner_settings_are_checked():
     for kwargs, message in (({}, "~models"), ({"task": "juggle"}, "~task"),
                             ({"runs": 0}, "~runs"), ({"max_reverse_attempts": True}, "~max_reverse"),
                             ({"stale_after": 0}, "~stale_after"), ({"pause": -1}, "~pause"),
-                            ({"task": "kitting"}, "~skills"), ({"task": "my.module"}, "~task"),
+                            ({"task": "my.module"}, "~task"),
                             ({"task": "my.module:"}, "~task"), ({"seed": -2}, "~seed"),
                             ({"results": 3}, "~results")):
         with pytest.raises(ValueError, match=message):
             TaskRunnerSettings(**{"models": "m", **kwargs} if kwargs else {})
 
 
+def test_the_runner_names_the_known_tasks_and_checks_the_skills_folder(tmp_path):
+    from smach_introspection.ros.live_tasks import load_live_skills
+    from smach_introspection.ros.task_runner_node import TaskRunnerSettings
+    from smach_introspection.tasks.registry import load_task
+
+    with pytest.raises(ValueError, match="~task: unknown task 'juggle': give one of kitting, reach_back"):
+        TaskRunnerSettings(models="m", task="juggle")
+    with pytest.raises(ValueError, match="~skills: no skills directory ''"):
+        load_live_skills(load_task("kitting"), "")
+    with pytest.raises(ValueError, match="~skills: no DMP of skill 'home'"):
+        load_live_skills(load_task("kitting"), str(tmp_path))
+    # reach_back makes its DMPs in code: no folder needed
+    assert sorted(load_live_skills(load_task("reach_back"), "")) == ["back", "reach"]
+
+
 @dataclasses.dataclass(frozen=True)
 class CountedRun:
     completed: bool
     robot: str
-    runs: int
+    world: str
 
 
 class CountingEpisode:
     """An episode of one's own (``tasks.episode.Episode``): its end says which robot ran
-    and how many runs there are."""
+    in which world."""
 
     starts = ()
     reentry = Reentry()
 
-    def __init__(self, robot, runs):
-        self.robot, self.runs = robot, runs
+    def __init__(self, robot, world):
+        self.robot, self.world = robot, world
 
     def begin(self, machine):
         machine.userdata.begun = True
 
     def finish(self, machine, outcome):
-        return CountedRun(outcome == "done" and machine.userdata.begun, self.robot, self.runs)
+        return CountedRun(outcome == "done" and machine.userdata.begun, self.robot, self.world.namespace)
 
 
-def make_task(robot, settings):
-    """A factory as a user's module would have it (``~task: module:make_task``)."""
-    from smach_introspection.ros.live_tasks import LiveTask
+class UsersWorld:
+    """A world as a user's ROS client would give it: made under a namespace."""
 
-    machine = smach.StateMachine(outcomes=["done"])
-    with machine:
-        smach.StateMachine.add("NOTHING", smach.CBState(lambda ud: "done", outcomes=["done"]),
-                               transitions={"done": "done"})
-    return LiveTask(machine, CountingEpisode(robot, settings.runs))
+    def __init__(self, namespace, timeout):
+        self.namespace, self.timeout, self.closed = namespace, timeout, False
+        self.home_pose = START
 
-
-def not_a_task(robot, settings):
-    return "a task, believe me"
+    def close(self):
+        self.closed = True
 
 
-def test_an_unknown_task_names_the_known_ones():
-    from smach_introspection.ros.live_tasks import LIVE_TASKS, build_live_task
+class UsersTask(TaskPlugin):
+    """A task of one's own as a user's module has it (``~task: module:UsersTask``)."""
 
-    with pytest.raises(ValueError, match="~task must be one of reach_back, kitting or package.module:factory, "
-                                         "got 'juggle'"):
-        build_live_task("juggle", "arm", None)
-    assert sorted(LIVE_TASKS) == ["kitting", "reach_back"]
+    name = "users_task"
+    skills = ("nothing",)
+    durations = {"nothing": 1.0}
+    ros_world_factory = f"{__name__}:UsersWorld"
+
+    def build(self, robot, world, dmps, durations=None):
+        assert set(dmps) == {"nothing"} and world.namespace == "/cell"
+        machine = smach.StateMachine(outcomes=["done"])
+        with machine:
+            smach.StateMachine.add("NOTHING", smach.CBState(lambda ud: "done", outcomes=["done"]),
+                                   transitions={"done": "done"})
+        return machine
+
+    def demonstrations(self, world, durations=None):
+        return {}
+
+    def episode(self, world, robot=None, durations=None):
+        return CountingEpisode(robot, world)
 
 
-def test_a_task_of_ones_own_is_named_by_its_factory():
+class NoWorldTask(UsersTask):
+    ros_world_factory = None
+
+    def build(self, robot, world, dmps, durations=None):
+        assert world is None
+        return super().build(robot, UsersWorld("/cell", 1.0), dmps)
+
+
+def test_a_task_of_ones_own_is_named_by_module_and_attribute_and_gets_its_world():
+    from smach_introspection.dmp import CartesianDMP
     from smach_introspection.ros.live_tasks import build_live_task
     from smach_introspection.ros.task_runner_node import TaskRunnerSettings
+    from smach_introspection.tasks.registry import load_task
 
-    name = f"{__name__}:make_task"
-    settings = TaskRunnerSettings(models="m", task=name, runs=4)
-    task = build_live_task(name, "arm", settings)
+    name = f"{__name__}:UsersTask"
+    assert TaskRunnerSettings(models="m", task=name).task == name
+    task = build_live_task(load_task(name), "arm", {"nothing": CartesianDMP()}, "/cell", 7.0)
+    assert task.task.name == "users_task" and task.world.timeout == 7.0
+    assert task.home is START
     task.episode.begin(task.machine)
     assert task.machine.execute() == "done"
-    assert task.episode.finish(task.machine, "done") == CountedRun(True, "arm", 4)
-    with pytest.raises(ValueError, match="no attribute"):
-        build_live_task(f"{__name__}:no_such_factory", "arm", settings)
-    with pytest.raises(ValueError, match="No module"):
-        build_live_task("no_such_package.tasks:make", "arm", settings)
-    with pytest.raises(ValueError, match="not a LiveTask"):
-        build_live_task(f"{__name__}:not_a_task", "arm", settings)
+    assert task.episode.finish(task.machine, "done") == CountedRun(True, "arm", "/cell")
+    task.close()
+    assert task.world.closed
+    bare = build_live_task(NoWorldTask(), "arm", {"nothing": CartesianDMP()}, "/cell", 7.0)
+    assert bare.world is None and bare.home is None and bare.close is None
+
+
+def test_a_world_factory_that_cannot_be_loaded_is_a_clear_error():
+    from smach_introspection.ros.live_tasks import world_factory
+    from smach_introspection.tasks.plugin import TaskError
+
+    for reference, message in ((f"{__name__}:NoSuchWorld", "cannot load its ros_world_factory"),
+                               ("no_such_package_xyz.world:make", "cannot load"),
+                               (f"{__name__}:START", "is not callable"),
+                               ("nocolon", "must be module:attr")):
+        task = UsersTask()
+        task.ros_world_factory = reference
+        with pytest.raises(TaskError, match=message):
+            world_factory(task)
+
+
+def test_the_kitting_world_over_ros_is_what_the_kitting_plugin_names():
+    from smach_introspection.ros import kitting_world
+    from smach_introspection.ros.live_tasks import world_factory
+    from smach_introspection.tasks.registry import load_task
+
+    assert world_factory(load_task("kitting")) is kitting_world.connect
+    assert world_factory(load_task("reach_back")) is None
+
+
+def test_reach_back_is_a_plugin_that_needs_no_world():
+    from smach_introspection.tasks import reach_back
+    from smach_introspection.tasks.registry import load_task
+
+    task = load_task("reach_back")
+    assert isinstance(task, reach_back.ReachBackTask) and task.skills == ("reach", "back")
+    demos = task.demonstrations(UsersWorld("/cell", 1.0))
+    assert np.allclose(demos["reach"].positions[-1], START.position + reach_back.REACH_OFFSET)
+    assert np.allclose(demos["back"].positions[-1], START.position)
+    with pytest.raises(ValueError, match="home_pose"):
+        task.demonstrations(None)
 
 
 def test_reach_back_runs_in_the_simulator_and_starts_from_rest():
@@ -187,6 +259,11 @@ def test_reach_back_runs_in_the_simulator_and_starts_from_rest():
         home = reach_back.measure_home(robot)
         task = reach_back.build_task(robot, home)
         assert task.execute() == "succeeded"
+        # the plug-in builds the same machine, its home measured on the arm
+        plugin = reach_back.ReachBackTask()
+        again = plugin.build(robot, None, plugin.load_skills(""))
+        assert again.execute() == "succeeded"
+        assert np.linalg.norm(again.get_children()["BACK"].last_goal.position - home.position) < 0.01
         assert np.linalg.norm(robot.read().pose.position - home.position) < 0.01
         reach = task.get_children()["REACH"]
         assert np.allclose(reach.last_goal.position, home.position + reach_back.REACH_OFFSET)

@@ -5,13 +5,38 @@ import sys
 from .commands import PROG, arg, subcommand
 
 
+TASK_HELP = ("the task: a registered name (%s) or package.module:attr of a TaskPlugin "
+             "(default: %s)")
+
+
+def task_arg():
+    """The ``--task`` option every command that runs a task has."""
+    from smach_introspection.tasks.registry import DEFAULT_TASK, task_names
+
+    return arg("--task", default=DEFAULT_TASK, metavar="NAME",
+               help=TASK_HELP % (", ".join(task_names()), DEFAULT_TASK))
+
+
+def load_task_or_exit(name, prog):
+    """The task ``name``, or None after printing why it cannot be loaded."""
+    from smach_introspection.tasks.plugin import TaskError
+    from smach_introspection.tasks.registry import load_task
+
+    try:
+        return load_task(name)
+    except TaskError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return None
+
+
 @subcommand("record", "run a task in simulation and record every skill execution as a dataset",
-            arg("task", choices=["kitting"], help="the task to run"),
+            task_arg(),
             arg("--out", required=True, help="dataset folder to create or extend"),
             arg("--runs", type=int, default=1, help="number of runs, one seed each (default: 1)"),
             arg("--seed", type=int, default=0, help="seed of the first run; run i uses seed+i"),
             arg("--anomalies", default="none",
-                help="none, random, or a comma-separated list of labels (default: none)"),
+                help="none, random (every label of the task), accidental (its accidental "
+                     "labels), or a comma-separated list of its labels (default: none)"),
             arg("--anomaly-rate", type=float, default=0.15,
                 help="probability of an anomaly per skill execution (default: 0.15)"),
             arg("--objects", type=int, default=6, help="objects per run (default: 6)"),
@@ -24,18 +49,22 @@ from .commands import PROG, arg, subcommand
 def _record(args):
     from pathlib import Path
 
-    from smach_introspection.pipeline.record import RecordConfig, parse_anomalies, record_kitting
+    from smach_introspection.pipeline.record import RecordConfig, parse_anomalies, record_task
 
+    task = load_task_or_exit(args.task, "%s record" % PROG)
+    if task is None:
+        return 2
     try:
+        kinds = task.simulation().anomalies
         config = RecordConfig(out=Path(args.out), runs=args.runs, seed=args.seed,
-                              anomalies=parse_anomalies(args.anomalies), objects=args.objects,
+                              anomalies=parse_anomalies(args.anomalies, kinds), objects=args.objects,
                               anomaly_rate=args.anomaly_rate,
                               keep_after_anomaly=args.keep_after_anomaly,
                               keep_nominal=not args.no_nominal)
     except ValueError as error:
         print("%s record: %s" % (PROG, error), file=sys.stderr)
         return 2
-    summaries = record_kitting(config)
+    summaries = record_task(task, config)
     print("%4s %5s %10s %8s %9s %6s  %s" % ("run", "seed", "outcome", "nominal", "anomalous",
                                             "after", "anomalies"))
     for s in summaries:

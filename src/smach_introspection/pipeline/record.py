@@ -1,14 +1,16 @@
-"""Record kitting runs in simulation as a dataset (``docs/dataset-format.md`` layout).
+"""Record runs of a task in simulation as a dataset (``docs/dataset-format.md`` layout).
 
-Each run is one seed: a new cell (objects, noise), the skills learned from their scripted
-demonstrations, then the task with all sensors on and, if asked, anomalies injected.
+The task is a plug-in (``tasks/plugin.py``): its simulation makes the cell and the
+injector, the task learns its skills and builds its machine. Each run is one seed: a
+new cell (objects, noise), the skills learned from their scripted demonstrations, then
+the task with all sensors on and, if asked, anomalies injected.
 Every skill execution becomes one trial of that skill: ``anomalous`` when an anomaly's
 onset falls inside it (its label and time go to the trial's JSON), ``nominal``
 otherwise, except that an execution without an anomaly that comes after one in the
 same run is not written (``after_anomaly`` in the run's trial counts) unless
 ``keep_after_anomaly``: once an anomaly happened, the cell is no longer the one the
-skills were taught in (a dropped object on the table, a raised lid, an empty hand for
-the rest of the cycle), so what follows is no evidence of nominal behaviour: such
+skills were taught in (in kitting: a dropped object on the table, a raised lid, an
+empty hand for the rest of the cycle), so what follows is no evidence of nominal behaviour: such
 "nominal" executions can hold drops as deep as collisions. Without ``keep_nominal``
 only the anomalous executions are written (``nominal_not_kept``): a recording made for
 its anomalies alone, the diagnoser's windows. The CSV columns are the
@@ -26,34 +28,40 @@ from typing import Sequence
 
 import numpy as np
 
+from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter, Kind
 from smach_introspection.features.raw import RAW_CHANNELS
 from smach_introspection.storage import atomic_write
+from smach_introspection.tasks.plugin import AnomalyKinds, TaskPlugin
 
-from smach_introspection.dataset import Anomaly, DatasetInfo, DatasetWriter, Kind
 from .recorder import RecordingRobot, Segment
 
 LOG = logging.getLogger(__name__)
 
-#: the word users write (``--anomalies``, the experiment YAML's ``anomalies``) for
-#: anomalies of every label; in Python "random anomalies" is that tuple of labels
+#: the words users write (``--anomalies``, the experiment YAML's ``anomalies``): every
+#: label of the task (or what the command draws at random), its accidental labels, none
 RANDOM = "random"
+ACCIDENTAL = "accidental"
+NONE = "none"
 
 
-def parse_anomalies(text: str) -> tuple[str, ...]:
+def parse_anomalies(text: str, kinds: AnomalyKinds,
+                    random: Sequence[str] | None = None) -> tuple[str, ...]:
     """The labels anomalies are drawn from (per skill execution, at the anomaly rate):
-    ``none`` → (), ``random`` → every label of the simulator, else a comma list."""
-    from smach_introspection.robot.sim.anomalies import LABELS
-
+    ``none`` → (); ``random`` → ``random`` (default: every label of the task,
+    ``kinds.labels``, the persistent one drawn like the others); ``accidental`` → the
+    task's accidental labels; else a comma list of the task's labels."""
     text = text.strip()
-    if text == "none":
+    if text == NONE:
         return ()
     if text == RANDOM:
-        return LABELS
+        return tuple(kinds.labels if random is None else random)
+    if text == ACCIDENTAL:
+        return kinds.accidental
     labels = tuple(label.strip() for label in text.split(",") if label.strip())
-    unknown = [label for label in labels if label not in LABELS]
+    unknown = [label for label in labels if label not in kinds.labels]
     if unknown or not labels:
-        raise ValueError(f"unknown anomaly labels {unknown or [text]}; use none, {RANDOM} or "
-                         f"a comma-separated list of {', '.join(LABELS)}")
+        raise ValueError(f"unknown anomaly labels {unknown or [text]}; use {NONE}, {RANDOM}, "
+                         f"{ACCIDENTAL} or a comma-separated list of {', '.join(kinds.labels)}")
     return labels
 
 
@@ -115,35 +123,37 @@ def label_segments(
     return paired
 
 
-def record_kitting(config: RecordConfig) -> list[RunSummary]:
-    # Imported here: pybullet and the cell are heavy, and the CLI's --help must be fast.
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
-    from smach_introspection.tasks.kitting import build_kitting_task, learn_kitting_skills
+def dataset_info(task: TaskPlugin, rate_hz: float) -> DatasetInfo:
+    """What a recording of ``task`` in the simulated cell says about itself."""
+    return DatasetInfo(name=f"smach-introspection-sim-{task.name}", rate_hz=round(rate_hz, 6),
+                       features=RAW_CHANNELS,
+                       robot="simulated Franka Panda (pybullet), wrist F/T, 2x4x7 tactile",
+                       source=f"smach-introspection record --task {task.name}")
 
+
+def record_task(task: TaskPlugin, config: RecordConfig) -> list[RunSummary]:
+    """Record ``config.runs`` runs of ``task`` (one seed each) into ``config.out``."""
+    # simulation() imports pybullet and the cell: heavy, and the CLI's --help must be fast
+    sim = task.simulation()
     summaries: list[RunSummary] = []
     writer: DatasetWriter | None = None
     for i in range(config.runs):
         run, seed = config.first_run + i, config.seed + i
-        robot = SimRobot(SimConfig(seed=seed, objects=config.objects))
+        robot, world = sim.make(seed, objects=config.objects)
         try:
             if writer is None:
-                writer = DatasetWriter(config.out, DatasetInfo(
-                    name="smach-introspection-sim-kitting", rate_hz=round(1.0 / robot.control_period, 6),
-                    features=RAW_CHANNELS, robot="simulated Franka Panda (pybullet), wrist F/T, 2x4x7 tactile",
-                    source="smach-introspection record kitting"))
-            human = SimulatedHuman(robot.cell)
-            skills = learn_kitting_skills(robot, human)
-            tempo = _run_tempo(config, seed)
+                writer = DatasetWriter(config.out, dataset_info(task, 1.0 / robot.control_period))
+            skills = task.learn_skills(robot, world)
+            tempo = run_tempo(task, config, seed)
             recording = RecordingRobot(robot)
-            injected = _attach_anomalies(robot, human, config, seed, tempo)
+            injector = (sim.injector(robot, world, seed, config.anomalies, config.anomaly_rate,
+                                     durations=tempo) if config.anomalies else None)
             start = robot.now()
-            outcome = build_kitting_task(recording, human, skills, tempo).execute()
-            truth = injected() if injected else []
+            outcome = task.build(recording, world, skills, tempo).execute()
+            truth = [(a.label, a.time) for a in injector.log] if injector is not None else []
             summary = RunSummary(run, seed, outcome, robot.now() - start,
                                  anomalies=[{"label": label, "time": time} for label, time in truth],
-                                 durations=dict(tempo.durations))
+                                 durations=dict(tempo))
             first = min((time for _, time in truth), default=float("inf"))
             for segment, found in label_segments(recording.log.segments(), truth):
                 kind: Kind = "anomalous" if found else "nominal"
@@ -164,26 +174,9 @@ def record_kitting(config: RecordConfig) -> list[RunSummary]:
     return summaries
 
 
-def _run_tempo(config: RecordConfig, seed: int):
-    """This run's skill durations: the defaults, each scaled by its own random factor."""
-    from smach_introspection.tasks.kitting import KittingConfig
-
+def run_tempo(task: TaskPlugin, config: RecordConfig, seed: int) -> dict[str, float]:
+    """This run's skill durations: the task's nominal ones, each scaled by its own random
+    factor (stream ``[seed, 2]``, one draw per skill in the order of ``task.durations``)."""
     rng = np.random.default_rng([seed, 2])
-    base = KittingConfig()
     v = config.speed_variation
-    return KittingConfig(durations={skill: d * float(rng.uniform(1 - v, 1 + v))
-                                    for skill, d in base.durations.items()})
-
-
-def _attach_anomalies(robot, human, config: RecordConfig, seed: int, tempo):
-    """Set up random injection for one run; returns a function giving the ground truth
-    so far as (label, onset time) pairs (or None when anomalies are off)."""
-    if not config.anomalies:
-        return None
-    from smach_introspection.robot.sim import anomalies
-    from smach_introspection.tasks.kitting.sim import injector_task
-
-    schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]), config.anomaly_rate,
-                                         config.anomalies)
-    injector = anomalies.AnomalyInjector(robot, human, schedule=schedule, task=injector_task(tempo))
-    return lambda: [(a.label, a.time) for a in injector.log]
+    return {skill: d * float(rng.uniform(1 - v, 1 + v)) for skill, d in task.durations.items()}

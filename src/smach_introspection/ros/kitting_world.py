@@ -1,6 +1,7 @@
 """The kitting task's world (``tasks.kitting.KittingWorld``) when the cell is reached
 through ROS: the services of ros/sim_world.py under ``world_ns`` (``/sim/world``), or
-the same services of a real cell's perception node.
+the same services of a real cell's perception node. :func:`connect` is what the kitting
+plug-in's ``ros_world_factory`` names.
 
 :meth:`RosKittingWorld.next_object` keeps the arm going (``robot.step()``) between its
 questions, so the arm holds and its monitors keep their frames while the human brings
@@ -17,6 +18,7 @@ import rospy
 from smach_introspection.robot import Pose, Robot, SeenObject
 from smach_introspection.ros import conversions as conv
 from smach_introspection.srv import LocateObject, NextObject, ReleasePose, WorldInfo
+from smach_introspection.tasks.kitting.episode import HandOvers
 
 LOG = logging.getLogger(__name__)
 #: s of robot time between two ``next_object`` questions
@@ -125,9 +127,23 @@ class RosKittingWorld:
             raise WorldUnavailable(f"{self.world_ns}/locate: {answer.message}")
         return answer
 
+    def hand_overs(self) -> HandOvers:
+        """How the run's hand-overs went so far, as the cell answers now (the kitting
+        episode's end reads it)."""
+        info = self.refresh()
+        return HandOvers(int(info.objects_total), int(info.taken_back), int(info.returned))
+
     def close(self) -> None:
         for proxy in self._proxies.values():
             proxy.close()
 
 
-__all__ = ["POLL", "RosKittingWorld", "WorldUnavailable"]
+def connect(world_ns: str, timeout: float) -> RosKittingWorld:
+    """The kitting task's ``ros_world_factory``: the world under ``world_ns``, once its
+    services answer (within ``timeout`` s)."""
+    world = RosKittingWorld(world_ns)
+    world.wait_ready(timeout)
+    return world
+
+
+__all__ = ["POLL", "RosKittingWorld", "WorldUnavailable", "connect"]

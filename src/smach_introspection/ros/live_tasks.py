@@ -1,117 +1,80 @@
-"""The tasks the task runner (ros/task_runner_node.py) can run, and the contract for
-your own: ``~task`` is one of :data:`LIVE_TASKS` (``reach_back``, ``kitting``) or
-``package.module:factory``, a function ``factory(robot, settings) -> LiveTask``.
-``robot`` is the task's arm (the ``SampleTap`` around the ROS robot client: give it to
-every skill state, so the monitors see what the skills step); ``settings`` the runner's
-:class:`~smach_introspection.ros.task_runner_node.TaskRunnerSettings` (a task's own
-parameters it reads itself, e.g. ``rospy.get_param("~my_option")``).
+"""The task the task runner (ros/task_runner_node.py) runs: ``~task`` names a task
+plug-in (``tasks/plugin.py``) by a registered name (``tasks/registry.py``: ``kitting``,
+``reach_back``, or one a package registers) or as ``package.module:attr``.
 
-``LiveTask`` is the machine plus its episode (``tasks.episode.Episode``: how a run
-starts, the re-entry hook, what "completed" means; the in-process recovery runs use
-the same one) and what the runner needs besides (the home pose it logs, a ``close``).
+From the plug-in the runner gets the skills' DMPs (``task.load_skills(~skills)``), the
+world (``task.ros_world_factory``, a ``module:attr`` imported here and called as
+``factory(~world_ns, ~ready_timeout)``; None: the task needs no world), the machine on
+the runner's arm (``task.build``) and the episode (``task.episode(world, robot)``: how a
+run starts, the re-entry hook, what "completed" means; the in-process recovery runs use
+the same one). ``robot`` is the task's arm: the ``SampleTap`` around the ROS robot
+client, so the monitors see what the skills step.
 """
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import smach_introspection.core as smach
-from smach_introspection.tasks.episode import Episode, PlainEpisode
+from smach_introspection.dmp import CartesianDMP
+from smach_introspection.tasks.episode import Episode
+from smach_introspection.tasks.plugin import TaskError, TaskPlugin
 
 
 @dataclass
 class LiveTask:
-    """``machine``: the task; ``episode``: how the runner runs it (``PlainEpisode``:
-    completed when it succeeded); ``home``: the pose it starts from, for the log;
-    ``close()``: called when the runner shuts down."""
+    """What the runner runs: the ``task`` plug-in, its ``machine`` on the runner's arm,
+    its ``episode``, its ``world`` (None: it has none), the pose it starts from for the
+    log (``home``, the world's ``home_pose`` if it has one) and ``close()``, called when
+    the runner shuts down (the world's ``close``, if it has one)."""
 
+    task: TaskPlugin
     machine: smach.StateMachine
-    episode: Episode = PlainEpisode()
+    episode: Episode
+    world: Any = None
     home: Any = None
     close: Callable[[], None] | None = None
 
 
-@dataclass(frozen=True)
-class BuiltinTask:
-    """A task the runner knows by name: its factory and the settings it needs
-    (names of ``TaskRunnerSettings`` fields that must not be empty, each with why)."""
-
-    factory: Callable[[Any, Any], LiveTask]
-    needs: tuple[tuple[str, str], ...] = ()
-
-
-def check_task(name: object, settings: Any) -> None:
-    """A built-in task with the settings it needs, or ``module:function`` (imported only
-    when the runner starts)."""
-    if not isinstance(name, str) or not (name in LIVE_TASKS or _is_entry(name)):
-        raise ValueError(f"~task must be one of {', '.join(LIVE_TASKS)} or package.module:factory, "
-                         f"got {name!r}")
-    for field, why in LIVE_TASKS[name].needs if name in LIVE_TASKS else ():
-        if not getattr(settings, field):
-            raise ValueError(f"~{field} must name {why}")
-
-
-def _is_entry(name: str) -> bool:
-    module, sep, attribute = name.partition(":")
-    return bool(sep and module and attribute and all(p.isidentifier() for p in module.split("."))
-                and attribute.isidentifier())
-
-
-def build_live_task(name: str, robot: Any, settings: Any) -> LiveTask:
-    """The task ``name`` on ``robot``."""
-    check_task(name, settings)
-    if name in LIVE_TASKS:
-        return LIVE_TASKS[name].factory(robot, settings)
-    module_name, _, attribute = name.partition(":")
+def load_live_skills(task: TaskPlugin, folder: str) -> dict[str, CartesianDMP]:
+    """The task's skills from ``folder`` (``~skills``); an error names the parameter."""
     try:
-        factory = getattr(importlib.import_module(module_name), attribute)
+        return task.load_skills(folder)
+    except ValueError as error:
+        raise ValueError(f"~skills: {error}") from error
+
+
+def world_factory(task: TaskPlugin) -> Callable[[str, float], Any] | None:
+    """The callable ``task.ros_world_factory`` names (None: the task needs no world)."""
+    reference = task.ros_world_factory
+    if reference is None:
+        return None
+    module_name, sep, attribute = reference.partition(":")
+    if not (sep and module_name and attribute):
+        raise TaskError(f"task {task.name!r}: ros_world_factory must be module:attr, got {reference!r}")
+    try:
+        target: Any = importlib.import_module(module_name)
+        for part in attribute.split("."):
+            target = getattr(target, part)
     except (ImportError, AttributeError) as error:
-        raise ValueError(f"~task {name!r}: {error}") from error
-    task = factory(robot, settings)
-    if not isinstance(task, LiveTask):
-        raise ValueError(f"~task {name!r} returned a {type(task).__name__}, not a LiveTask")
-    return task
+        raise TaskError(f"task {task.name!r}: cannot load its ros_world_factory {reference} "
+                        f"({error})") from error
+    if not callable(target):
+        raise TaskError(f"task {task.name!r}: ros_world_factory {reference} is not callable")
+    return target
 
 
-def reach_back(robot: Any, settings: Any) -> LiveTask:
-    """tasks/reach_back.py: home measured once, at start."""
-    from smach_introspection.tasks import reach_back as task
-
-    home = task.measure_home(robot)
-    return LiveTask(task.build_task(robot, home), home=home)
-
-
-def kitting(robot: Any, settings: Any) -> LiveTask:
-    """tasks/kitting/task.py with the skills' DMPs from ``~skills`` and the cell behind the
-    world services under ``~world_ns``; its episode (tasks/kitting/episode.py) asks the
-    world services how the hand-overs went."""
-    from smach_introspection.ros.kitting_world import RosKittingWorld
-    from smach_introspection.tasks.kitting import build_kitting_task, load_kitting_skills
-    from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode
-
-    skills = load_kitting_skills(Path(settings.skills))
-    world = RosKittingWorld(settings.world_ns)
-    world.wait_ready(settings.ready_timeout)
-    machine = build_kitting_task(robot, world, skills)
-
-    def hand_overs() -> HandOvers:
-        info = world.refresh()
-        return HandOvers(int(info.objects_total), int(info.taken_back), int(info.returned))
-
-    return LiveTask(machine, KittingEpisode(world, hand_overs, robot, refresh=world.refresh),
-                    home=world.home_pose, close=world.close)
+def build_live_task(task: TaskPlugin, robot: Any, skills: Mapping[str, CartesianDMP],
+                    world_ns: str, timeout: float) -> LiveTask:
+    """``task`` on ``robot`` with ``skills``, its world made under ``world_ns`` (ready
+    within ``timeout`` s)."""
+    factory = world_factory(task)
+    world = None if factory is None else factory(world_ns, timeout)
+    machine = task.build(robot, world, skills)
+    return LiveTask(task, machine, task.episode(world, robot), world,
+                    home=getattr(world, "home_pose", None), close=getattr(world, "close", None))
 
 
-#: the tasks ``~task`` names
-LIVE_TASKS: dict[str, BuiltinTask] = {
-    "reach_back": BuiltinTask(reach_back),
-    "kitting": BuiltinTask(kitting, needs=(
-        ("skills", "the directory of the kitting skills' DMPs "
-                   "(smach-introspection experiment kitting writes DIR/skills)"),)),
-}
-
-__all__ = ["LIVE_TASKS", "BuiltinTask", "LiveTask", "build_live_task", "check_task", "kitting",
-           "reach_back"]
+__all__ = ["LiveTask", "build_live_task", "load_live_skills", "world_factory"]

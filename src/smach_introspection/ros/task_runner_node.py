@@ -20,15 +20,16 @@ The running task's tree and live status go out on ``/introspection/<~server_name
 ``structure`` and ``status`` (ros/introspection_server.py; the viewer shows them); the
 structure is sent again when recovery adds a node.
 
-Tasks (``~task``, ros/live_tasks.py): ``reach_back`` (tasks/reach_back.py), ``kitting``
-(tasks/kitting/task.py: the skills' DMPs from ``~skills``, the cell from the world services
-under ``~world_ns``, ros/kitting_world.py), or your own as ``package.module:factory``
-(a function of the robot and these settings returning a ``LiveTask``). With
-``~reset_service`` (the sim node's ``/sim/reset``) every run starts in a fresh cell, of seed ``~seed`` + run when
-``~seed`` >= 0. Each run goes through the task's episode (tasks/episode.py, the same
-as the in-process recovery runs): its start, its re-entry hook and its end, whose
-fields go into the run's outcome (``completed``; kitting, tasks/kitting/episode.py:
-also what was placed and what the human took back or handed again).
+The task (``~task``, ros/live_tasks.py) is a task plug-in (tasks/plugin.py) named as
+the CLI's ``--task`` names it: ``kitting`` (the skills' DMPs from ``~skills``, the cell
+from the world services under ``~world_ns``, ros/kitting_world.py), ``reach_back``
+(tasks/reach_back.py), a task a package registers, or your own as
+``package.module:attr``. With ``~reset_service`` (the sim node's ``/sim/reset``) every
+run starts in a fresh cell, of seed ``~seed`` + run when ``~seed`` >= 0. Each run goes
+through the task's episode (tasks/episode.py, the same as the in-process recovery
+runs): its start, its re-entry hook and its end, whose fields go into the run's outcome
+(``completed``; kitting, tasks/kitting/episode.py: also what was placed and what the
+human took back or handed again).
 
 Parameters: ``TaskRunnerSettings`` (``docs/ros.md``). Bad values: exit 2 with a fatal
 log naming the parameter.
@@ -58,8 +59,8 @@ class TaskRunnerSettings(RosParams):
 
     models: str = param("", "models directory the introspection nodes load",
                         required=True, expect="name a models directory (smach-introspection train)")
-    task: str = param("reach_back", "the task: a built-in one (ros/live_tasks.py) or "
-                                    "package.module:factory", required=True)
+    task: str = param("reach_back", "the task: a registered name (tasks/registry.py) or "
+                                    "package.module:attr of a TaskPlugin", required=True)
     runs: int = param(1, "how many times the task runs", low=1)
     store: str = param("", "directory of what recovery learned, kept across runs and restarts; "
                            "empty: nothing kept")
@@ -84,8 +85,10 @@ class TaskRunnerSettings(RosParams):
     server_name: str = param("task", "the task's tree and status go out on "
                                      "/introspection/NAME/{structure,status}; empty: not published",
                              plain=True, expect="be a name without '/'")
-    skills: str = param("", "kitting: directory of the skills' DMPs (experiment kitting's DIR/skills)")
-    world_ns: str = param("/sim/world", "kitting: namespace of the cell's world services")
+    skills: str = param("", "directory of the task's skills' DMPs (an experiment's DIR/skills); "
+                            "a task that makes them in code reads none")
+    world_ns: str = param("/sim/world", "namespace of the task's world services (a task with a "
+                                        "ros_world_factory, e.g. kitting)")
     reset_service: str = param("", "ResetSim service called before every run; empty: none")
     seed: int = param(-1, "with ~reset_service: run i starts in the cell of seed + i; -1: keep "
                           "the cell's seed", low=-1)
@@ -98,8 +101,11 @@ class TaskRunnerSettings(RosParams):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from smach_introspection.ros.live_tasks import check_task
-        check_task(self.task, self)
+        from smach_introspection.tasks.registry import check_task_name
+        try:
+            check_task_name(self.task)
+        except ValueError as error:
+            raise ValueError(f"~task: {error}") from None
 
     def detector_names(self) -> tuple[str, ...] | None:
         names = tuple(n.strip() for n in self.detectors.split(",") if n.strip())
@@ -118,7 +124,12 @@ class TaskRunner:
         from smach_introspection.ros.teacher import RosTeacher
         from smach_introspection.skills import IntrospectionSettings, SampleTap
 
+        from smach_introspection.ros.live_tasks import load_live_skills
+        from smach_introspection.tasks.registry import load_task
+
         self.settings = s = settings
+        self.plugin = load_task(s.task)
+        self.skills = load_live_skills(self.plugin, s.skills)
         path = Path(s.models)
         if not path.is_dir():
             raise ValueError(f"~models: no such models directory {s.models!r}")
@@ -134,7 +145,7 @@ class TaskRunner:
         self.done_pub = rospy.Publisher("~done", String, queue_size=1, latch=True)
         self._config = RecoveryConfig(max_reverse_attempts=s.max_reverse_attempts,
                                       min_counts=s.min_counts, pause=s.pause)
-        self.task: Any = None   # the LiveTask, built in prepare()
+        self.task: Any = None   # the LiveTask (machine, episode, world), built in prepare()
         self._reset = None
         if s.reset_service:
             from smach_introspection.srv import ResetSim
@@ -150,7 +161,7 @@ class TaskRunner:
         self.results: list[dict[str, Any]] = []
 
     def prepare(self) -> None:
-        """Wait for the arm and the introspection nodes; measure home; build the task."""
+        """Wait for the arm and the introspection nodes; make the task's world; build the task."""
         s = self.settings
         self.client.wait_ready(s.ready_timeout)
         self.live.wait_ready(s.ready_timeout)
@@ -164,15 +175,16 @@ class TaskRunner:
             self._reset.wait_for_service(timeout=s.ready_timeout)
         from smach_introspection.ros.live_tasks import build_live_task
         from smach_introspection.tasks.episode import install_recovery
-        self.task = task = build_live_task(s.task, self.robot, s)
+        self.task = task = build_live_task(self.plugin, self.robot, self.skills, s.world_ns,
+                                           s.ready_timeout)
         self.manager = install_recovery(task.machine, task.episode, self.live, self.teacher,
                                         self._config, store=s.store or None)
         if s.server_name:
             from smach_introspection.ros.introspection_server import IntrospectionServer
             self.server = IntrospectionServer(s.server_name, self.manager.machine,
-                                              s.task.rpartition(":")[2].upper()).start()
+                                              self.plugin.name.upper()).start()
         home = "" if task.home is None else f", home {task.home.position.round(3).tolist()}"
-        rospy.loginfo(f"task_runner: {s.task} ready{home}; "
+        rospy.loginfo(f"task_runner: {self.plugin.name} ready{home}; "
                       f"{len(self.manager.taught)} taught behaviours loaded")
 
     def run(self) -> list[dict[str, Any]]:

@@ -13,7 +13,10 @@ A task is a :class:`TaskPlugin`. Its part that works on any arm:
 - :meth:`TaskPlugin.episode`: how a run starts, the re-entry hook, when a run is
   complete (``tasks.episode.Episode``; default: a run is one execution of the machine);
 - ``ros_world_factory``: ``module:attr`` of what makes the world when it is reached
-  through ROS services (``factory(namespace, timeout)``; None: the task needs no world).
+  through ROS services (``factory(namespace, timeout)``: the world under ``namespace``,
+  ready within ``timeout`` s; None: the task needs no world). The task runner gives the
+  world's ``home_pose`` (if it has one) to its log and calls its ``close()`` (if it has
+  one) when it shuts down.
   A reference, not an import: the ROS shell imports it, a layer above the tasks.
 
 Its part in simulation is a :class:`SimulatedTask` (:meth:`TaskPlugin.simulation`):
@@ -145,10 +148,10 @@ class TaskPlugin(ABC):
     def load_skills(self, folder: str | Path) -> dict[str, CartesianDMP]:
         """The skills' DMPs saved as ``folder/<skill>.json`` (an experiment's
         ``DIR/skills``); a missing or unreadable one is an error naming the file."""
-        folder = Path(folder)
-        if not folder.is_dir():
+        if not str(folder) or not Path(folder).is_dir():
             raise ValueError(f"no skills directory {str(folder)!r} (smach-introspection experiment "
                              f"--task {self.name} writes DIR/skills)")
+        folder = Path(folder)
         skills = {}
         for name in self.skills:
             path = folder / f"{name}.json"

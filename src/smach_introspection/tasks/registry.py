@@ -7,14 +7,19 @@ A package registers its task in its ``pyproject.toml``::
 
     [project.entry-points."smach_introspection.tasks"]
     drawer = "my_package.drawer_task:DrawerTask"
+
+The names are known without importing a task (or the plug-in contract, which imports
+the robot side): the CLI names them in its help.
 """
 from __future__ import annotations
 
 import importlib
 import logging
 from importlib.metadata import entry_points
+from typing import TYPE_CHECKING
 
-from .plugin import TaskError, TaskPlugin
+if TYPE_CHECKING:
+    from .plugin import TaskPlugin
 
 LOG = logging.getLogger(__name__)
 
@@ -22,6 +27,7 @@ ENTRY_POINT_GROUP = "smach_introspection.tasks"
 #: the tasks of this package, by name
 BUILTIN: dict[str, str] = {
     "kitting": "smach_introspection.tasks.kitting.plugin:KittingTask",
+    "reach_back": "smach_introspection.tasks.reach_back:ReachBackTask",
 }
 DEFAULT_TASK = "kitting"
 
@@ -52,6 +58,8 @@ def is_reference(text: str) -> bool:
 def check_task_name(text: object) -> str:
     """``text`` if it is a known name or has the form ``module:attr`` (without importing
     it: for checking settings early)."""
+    from .plugin import TaskError
+
     if isinstance(text, str) and (text in BUILTIN or is_reference(text) or text in _registered()):
         return text
     raise TaskError(f"unknown task {text!r}: give one of {', '.join(task_names())} or package.module:attr")
@@ -59,6 +67,8 @@ def check_task_name(text: object) -> str:
 
 def load_task(text: str | TaskPlugin) -> TaskPlugin:
     """The task named ``text`` (a registered name or ``module:attr``)."""
+    from .plugin import TaskError, TaskPlugin
+
     if isinstance(text, TaskPlugin):
         return text
     reference = BUILTIN.get(text) or _registered().get(text) or check_task_name(text)

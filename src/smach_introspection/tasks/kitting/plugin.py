@@ -28,8 +28,8 @@ class KittingTask(TaskPlugin):
     name = "kitting"
     skills = SKILLS
     durations = KittingConfig().durations
-    #: the ROS client of the cell's world services (``ros/kitting_world.py``)
-    ros_world_factory = "smach_introspection.ros.kitting_world:RosKittingWorld"
+    #: the ROS client of the cell's world services, once they answer (``ros/kitting_world.py``)
+    ros_world_factory = "smach_introspection.ros.kitting_world:connect"
 
     def build(self, robot: Robot, world: Any, dmps: Mapping[str, CartesianDMP],
               durations: Mapping[str, float] | None = None) -> smach.StateMachine:
