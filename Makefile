@@ -22,8 +22,11 @@ MSG_SRC     := msg srv $(wildcard msg/*.msg srv/*.srv) package.xml tools/gen_msg
 ENV         := source tools/env.sh &&
 PYTEST_ARGS ?=
 DEMO_ARGS   ?=
-CONFIG      ?= config/kitting.yaml
-OUT         ?= runs/kitting
+# the task of make demo / make experiment: a registered name (smach-introspection record --help)
+TASK        ?= kitting
+# empty: the task's default (config/TASK.yaml, or config/kitting.yaml with its task replaced)
+CONFIG      ?=
+OUT         ?= runs/$(TASK)
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
@@ -67,14 +70,14 @@ test: setup ## run all tests: test/integration, then test/unit on UNIT_JOBS work
 	$(ENV) $(PY) -m pytest --durations=10 test/integration $(PYTEST_ARGS) || [ $$? -eq 5 ]
 	$(ENV) $(PY) -m pytest -n $(UNIT_JOBS) --dist loadfile --durations=10 test/unit $(PYTEST_ARGS) || [ $$? -eq 5 ]
 
-demo: setup ## the kitting experiment if its models are missing, live runs under roslaunch, a summary; QUICK=1 smaller; DEMO_ARGS='--runs 2 gui:=true'
-	$(ENV) OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection demo $(if $(filter-out 0 no false,$(QUICK)),--quick) $(DEMO_ARGS)
+demo: setup ## TASK's experiment (default kitting) if its models are missing, live runs under roslaunch, a summary; QUICK=1 smaller; DEMO_ARGS='--runs 2 gui:=true'
+	$(ENV) OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection demo --task $(TASK) $(if $(filter-out 0 no false,$(QUICK)),--quick) $(DEMO_ARGS)
 
 example: setup ## roslaunch smach_introspection example.launch (the example task); args: EXAMPLE_ARGS='steps:=20'
 	$(ENV) roslaunch smach_introspection example.launch $(EXAMPLE_ARGS)
 
-experiment: setup ## the kitting experiment end to end (resumable): CONFIG=config/kitting.yaml OUT=runs/kitting
-	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection experiment kitting --config $(CONFIG) --out $(OUT)
+experiment: setup ## TASK's experiment end to end (resumable): TASK=kitting CONFIG=config/TASK.yaml OUT=runs/TASK
+	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection experiment --task $(TASK) $(if $(CONFIG),--config $(CONFIG)) --out $(OUT)
 
 clean: ## remove .venv, generated messages, build output and caches
 	rm -rf $(VENV) build $(GEN_DIR)/msg $(GEN_DIR)/srv .pytest_cache src/*.egg-info

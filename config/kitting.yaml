@@ -1,8 +1,9 @@
-# The kitting experiment: `smach-introspection experiment kitting --config config/kitting.yaml
-# --out DIR` (pipeline/kitting_experiment.py). Every key is optional (the defaults are the
-# values below); an unknown key is an error. Changing a section redoes the phases that
+# The kitting experiment: `smach-introspection experiment --task kitting --config
+# config/kitting.yaml --out DIR` (pipeline/experiment.py). Every key is optional (the
+# defaults are the values below); an unknown key is an error. Changing a section redoes the phases that
 # read it, and those after them that depend on them; the others are kept.
 name: kitting
+task: kitting                # a registered task name or package.module:attr; --task overrides it
 jobs: 2                      # processes for recordings, folds and the two recovery runs
 
 skills:                      # one scripted kinesthetic demonstration per skill -> DMP
@@ -20,7 +21,8 @@ record:                      # executions of the task in simulation, a cell (see
     runs: 48
     seed: 4000
     anomaly_rate: 0.35       # probability of an anomaly per skill execution
-    anomalies: random        # every label, or a comma list of them (see `record --help`)
+    anomalies: random        # every label of the task, accidental, or a comma list of them
+                             # (see `record --help`)
   diagnosis:                 # more runs, kept for their anomalous executions only (the
     runs: 192                # diagnoser's windows): a run's nominal executions come before
     seed: 5000               # its first anomaly, so mostly the first object's, and 240

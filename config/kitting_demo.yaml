@@ -3,6 +3,7 @@
 # fit the demo's 10 minutes on 2 cores (about 2.5 of them). Its numbers are noisier than
 # the default config's, which are the ones to compare with the book.
 name: kitting-demo
+task: kitting
 jobs: 2
 record:
   objects: 3

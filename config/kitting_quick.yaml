@@ -3,6 +3,7 @@
 # about three minutes with the live run. Its numbers are noisy; the default config's
 # are the ones to compare with the book.
 name: kitting-quick
+task: kitting
 jobs: 2
 record:
   objects: 2

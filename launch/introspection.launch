@@ -18,7 +18,7 @@
   <arg name="classify_timeout" default="2.0" doc="s (wall) the classify service waits beyond the window's end" />
   <arg name="lockstep" default="false" doc="the introspection node reports each sample done on robot_ns/step_done, for a sim in lockstep (sim.launch lockstep:=true)" />
 
-  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of demo.launch's machines:=) to run the node(s) on; empty: this one" />
   <group ns="introspection">
     <node pkg="smach_introspection" type="redis_node.py" name="redis" machine="$(arg machine)" output="screen" required="true">
       <param name="redis_url" value="$(arg redis_url)" />

@@ -1,5 +1,5 @@
 <launch>
-  <!-- The simulated kitting cell (robot/sim) as the node /sim: sensor topics at 100 Hz of
+  <!-- The simulated cell (robot/sim) with the scene of task:= (default kitting) as the node /sim: sensor topics at 100 Hz of
        simulated time, pose/gripper/skill commands, ~inject_anomaly and ~reset services
        (see src/smach_introspection/ros/sim_node.py), the cell's world services under
        /sim/world/ and the simulated human's under /sim/human/ (ros/sim_world.py). Examples:
@@ -8,6 +8,7 @@
          roslaunch smach_introspection sim.launch seed:=3 gui:=true     (needs a display)
          roslaunch smach_introspection sim.launch use_sim_time:=true lockstep:=true rate_factor:=0
            (as fast as the task and the monitors allow; introspection.launch lockstep:=true) -->
+  <arg name="task" default="kitting" doc="the task whose scene the cell holds: a registered name or package.module:attr" />
   <arg name="rate_factor" default="1.0" doc="simulated s per wall s: 1 real time, 2 twice as fast, 0 as fast as possible" />
   <arg name="seed" default="" doc="seed of the run (sensor noise, objects); empty: the config file's" />
   <arg name="gui" default="false" doc="open pybullet's window (needs a display)" />
@@ -25,8 +26,9 @@
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />
 
-  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of demo.launch's machines:=) to run the node(s) on; empty: this one" />
   <node pkg="smach_introspection" type="sim_node.py" name="sim" machine="$(arg machine)" output="screen" required="true">
+    <param name="task" value="$(arg task)" type="str" />
     <param name="rate_factor" value="$(arg rate_factor)" />
     <param if="$(eval seed != '')" name="seed" value="$(arg seed)" />
     <param name="gui" value="$(arg gui)" />

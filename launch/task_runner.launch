@@ -9,9 +9,9 @@
   <arg name="models" doc="models directory written by smach-introspection train (required)" />
   <arg name="store" default="" doc="directory of what recovery learned (kept across runs and restarts); empty: nothing kept" />
   <arg name="runs" default="1" doc="how many times the task runs" />
-  <arg name="task" default="reach_back" doc="the task: reach_back or kitting" />
-  <arg name="skills" default="" doc="kitting: directory of the skills' DMPs (experiment kitting's DIR/skills)" />
-  <arg name="world_ns" default="/sim/world" doc="kitting: namespace of the cell's world services (info, next_object, locate, release_pose)" />
+  <arg name="task" default="reach_back" doc="the task: a registered name (kitting, reach_back, ...) or package.module:attr of a TaskPlugin" />
+  <arg name="skills" default="" doc="directory of the task's skills' DMPs (an experiment's DIR/skills); a task that makes them in code (reach_back) needs none" />
+  <arg name="world_ns" default="/sim/world" doc="namespace of the task's world services (kitting: info, next_object, locate, release_pose)" />
   <arg name="reset_service" default="" doc="ResetSim service called before every run (/sim/reset: a fresh cell each run); empty: none" />
   <arg name="seed" default="-1" doc="with reset_service: run i starts in the cell of seed+i; -1: keep the cell's seed" />
   <arg name="reentry_service" default="" doc="ChooseReentry service asked where to resume while the counts are few (/sim/human/choose_reentry); empty: re-run the behaviour" />
@@ -28,12 +28,12 @@
   <arg name="required" default="false" doc="roslaunch ends when the runner does" />
   <arg name="server_name" default="task" doc="the task's tree and status go out on /introspection/NAME/{structure,status} (the viewer reads them); empty: not published" />
 
-  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of demo.launch's machines:=) to run the node(s) on; empty: this one" />
   <node pkg="smach_introspection" type="task_runner_node.py" name="task_runner" machine="$(arg machine)" output="screen" required="$(arg required)">
     <param name="models" value="$(arg models)" />
     <param name="store" value="$(arg store)" />
     <param name="runs" value="$(arg runs)" type="int" />
-    <param name="task" value="$(arg task)" />
+    <param name="task" value="$(arg task)" type="str" />
     <param name="robot_ns" value="$(arg robot_ns)" />
     <param name="detectors" value="$(arg detectors)" type="str" />
     <param name="max_reverse_attempts" value="$(arg max_reverse_attempts)" type="int" />

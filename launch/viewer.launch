@@ -16,7 +16,7 @@
   <arg name="collapse" default="IntrospectiveSkill" doc="container kinds drawn as one node each (comma separated; an introspective skill's motion and monitor are one box); empty: every state" />
   <arg name="hide_outcomes" default="preempted" doc="outcomes whose edges to a container's outcome are left out (comma separated); empty: every edge" />
 
-  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of kitting_demo.launch's machines:=) to run the node(s) on; empty: this one" />
+  <arg name="machine" default="" doc="a machine declared with &lt;machine&gt; (e.g. in the file of demo.launch's machines:=) to run the node(s) on; empty: this one" />
   <node pkg="smach_introspection" type="viewer_node.py" name="viewer" machine="$(arg machine)" output="screen">
     <param name="server_name" value="$(arg server_name)" type="str" />
     <param name="host" value="$(arg host)" type="str" />

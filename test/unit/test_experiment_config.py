@@ -60,3 +60,27 @@ def test_mistakes_name_the_file_and_the_key(tmp_path, text, message):
 def test_a_missing_file_is_a_clear_error(tmp_path):
     with pytest.raises(ExperimentConfigError, match="does not exist"):
         load_experiment_config(tmp_path / "nope.yaml")
+
+
+def test_the_task_comes_from_the_file_and_the_command_overrides_it(tmp_path):
+    from smach_introspection.pipeline.experiment_config import task_config
+
+    assert load_experiment_config().task == "kitting"
+    path = tmp_path / "reach.yaml"
+    path.write_text("task: reach_back\n")
+    assert load_experiment_config(path).task == "reach_back"
+    assert load_experiment_config(path, task="kitting").task == "kitting"
+    assert load_experiment_config(path, task="my_package.tasks:Peg").task == "my_package.tasks:Peg"
+    with pytest.raises(ExperimentConfigError, match="task: unknown task 'juggle': give one of kitting"):
+        load_experiment_config(path, task="juggle")
+    path.write_text("task: 3\n")
+    with pytest.raises(ExperimentConfigError, match="task: expected a string"):
+        load_experiment_config(path)
+    # each task's default configs; another task without its own gets the default experiment config
+    assert task_config(None) == task_config("kitting") == DEFAULT_CONFIG
+    assert task_config("kitting", "demo").name == "kitting_demo.yaml"
+    assert task_config("kitting", "quick").name == "kitting_quick.yaml"
+    assert task_config("reach_back") == DEFAULT_CONFIG
+    with pytest.raises(ExperimentConfigError, match="task 'reach_back' has no demo config .*reach_back_demo.yaml: "
+                                                    "give one with --config"):
+        task_config("reach_back", "demo")

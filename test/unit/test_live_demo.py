@@ -89,3 +89,61 @@ def test_without_ros_the_demo_says_what_to_do(monkeypatch, tmp_path):
     monkeypatch.setenv("ROS_PACKAGE_PATH", str(tmp_path))
     with pytest.raises(DemoError, match="ROS_PACKAGE_PATH has no smach_introspection"):
         check_ros()
+
+
+def test_a_task_that_places_nothing_shows_no_placed_column_values():
+    results = {"taught": [], "runs": [{"run": 0, "outcome": "succeeded", "completed": True,
+                                       "injected": [], "events": []}]}
+    summary = summarise_live(results)
+    assert summary.runs[0].placed is None
+    row = format_live(summary).splitlines()[1].split()
+    assert row[:4] == ["0", "succeeded", "yes", "-"]
+
+
+def test_the_default_folder_names_a_task_other_than_the_default():
+    from pathlib import Path
+
+    from smach_introspection.pipeline.live_demo import default_demo_folder
+
+    assert default_demo_folder("kitting") == Path("runs/demo")
+    assert default_demo_folder("kitting", quick=True) == Path("runs/demo-quick")
+    assert default_demo_folder("peg") == Path("runs/peg-demo")
+    assert default_demo_folder("peg", quick=True) == Path("runs/peg-demo-quick")
+
+
+def test_the_live_part_launches_the_generic_demo_with_the_task(monkeypatch, tmp_path):
+    """A stand-in roslaunch on PATH: it is given demo.launch and task:=, and writes the
+    results file it is pointed at, as the task runner would."""
+    from pathlib import Path
+
+    from smach_introspection.pipeline.live_demo import run_live
+
+    repo = Path(__file__).resolve().parents[2]
+    assert (repo / "launch" / "demo.launch").is_file()
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    called = tmp_path / "args.txt"
+    (bin_dir / "roslaunch").write_text(
+        "#!/bin/sh\n"
+        f'echo "$@" > {called}\n'
+        'for a in "$@"; do case "$a" in results:=*) echo \'{"runs": [], "taught": []}\' > "${a#results:=}";; esac; done\n')
+    (bin_dir / "roslaunch").chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}:/usr/bin:/bin")
+    monkeypatch.setenv("ROS_PACKAGE_PATH", str(repo))
+    folder = tmp_path / "live"
+    folder.mkdir()
+    config = LiveDemoConfig(tmp_path / "exp", runs=1, task="my_tasks:Peg", launch_args=("gui:=true",))
+    assert run_live(config, folder, say=lambda text: None) == {"runs": [], "taught": []}
+    args = called.read_text().split()
+    assert args[:3] == ["smach_introspection", "demo.launch", "task:=my_tasks:Peg"]
+    assert "runs:=1" in args and args[-1] == "gui:=true"
+
+
+def test_the_demo_of_a_task_without_its_configs_says_which_file_is_missing(capsys):
+    from smach_introspection.cli import main
+
+    assert main(["demo", "--task", "reach_back", "--no-live"]) == 2
+    err = capsys.readouterr().err
+    assert "task 'reach_back' has no demo config" in err and "reach_back_demo.yaml" in err
+    assert main(["demo", "--task", "juggle", "--quick", "--no-live"]) == 2
+    assert "unknown task 'juggle': give one of kitting, reach_back" in capsys.readouterr().err

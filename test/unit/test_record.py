@@ -1,4 +1,4 @@
-"""`record kitting` writes every skill execution of a simulated run as a trial."""
+"""`record --task kitting` writes every skill execution of a simulated run as a trial."""
 from __future__ import annotations
 
 import json
@@ -15,7 +15,7 @@ from smach_introspection.pipeline.recorder import Segment
 
 def test_record_one_nominal_run(tmp_path, capsys):
     out = tmp_path / "rec"
-    assert main(["record", "kitting", "--runs", "1", "--objects", "1", "--seed", "5", "--out", str(out)]) == 0
+    assert main(["record", "--task", "kitting", "--runs", "1", "--objects", "1", "--seed", "5", "--out", str(out)]) == 0
     assert "succeeded" in capsys.readouterr().out
     data = Dataset.open(out)
     assert data.info.features == RAW_CHANNELS and data.info.rate_hz == 100
@@ -29,11 +29,14 @@ def test_record_one_nominal_run(tmp_path, capsys):
     assert np.mean(lift.values[-10:, RAW_CHANNELS.index("wrench.force.z")]) > 0.2  # carrying weight
     runs = json.loads((out / "runs.json").read_text())
     assert runs[0]["seed"] == 5 and runs[0]["outcome"] == "succeeded" and runs[0]["anomalies"] == []
+    # the dataset names its task
+    assert data.info.name == "smach-introspection-sim-kitting"
+    assert data.info.source == "smach-introspection record --task kitting"
 
 
 def test_record_with_injected_anomalies_labels_the_right_trials(tmp_path, capsys):
     out = tmp_path / "rec"
-    assert main(["record", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "object_slip",
+    assert main(["record", "--task", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "object_slip",
                  "--anomaly-rate", "1", "--out", str(out)]) == 0
     runs = json.loads((out / "runs.json").read_text())
     (slip,) = runs[0]["anomalies"]
@@ -56,7 +59,7 @@ def test_record_with_injected_anomalies_labels_the_right_trials(tmp_path, capsys
 
 def test_an_anomalies_only_recording_writes_no_nominal_execution(tmp_path, capsys):
     out = tmp_path / "rec"
-    assert main(["record", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "object_slip",
+    assert main(["record", "--task", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "object_slip",
                  "--anomaly-rate", "1", "--no-nominal", "--out", str(out)]) == 0
     (run,) = json.loads((out / "runs.json").read_text())
     data = Dataset.open(out)
@@ -65,21 +68,44 @@ def test_an_anomalies_only_recording_writes_no_nominal_execution(tmp_path, capsy
     assert trial.anomalies[0].label == "object_slip"
     # the executions before the slip were simulated and counted, not written
     assert run["trials"]["nominal_not_kept"] >= 3 and "nominal" not in run["trials"]
-    assert main(["record", "kitting", "--no-nominal", "--out", str(tmp_path / "x")]) == 2
+    assert main(["record", "--task", "kitting", "--no-nominal", "--out", str(tmp_path / "x")]) == 2
     assert "nothing to record" in capsys.readouterr().err
 
 
-def test_anomaly_argument_parsing():
-    from smach_introspection.robot.sim.anomalies import LABELS
+def test_anomaly_argument_parsing_takes_the_tasks_labels():
+    from smach_introspection.tasks.plugin import AnomalyKinds
 
-    assert parse_anomalies("none") == () and parse_anomalies("random") == LABELS
-    assert parse_anomalies("object_slip, no_object") == ("object_slip", "no_object")
-    with pytest.raises(ValueError, match="unknown anomaly labels"):
-        parse_anomalies("object_slip,meteor")
+    kinds = AnomalyKinds(accidental=("bump", "slip"), skills={"bump": ("a",), "slip": ("b",)},
+                         persistent="jam")
+    assert parse_anomalies("none", kinds) == ()
+    assert parse_anomalies("random", kinds) == ("bump", "slip", "jam")
+    assert parse_anomalies("random", kinds, random=kinds.accidental) == ("bump", "slip")
+    assert parse_anomalies("accidental", kinds) == ("bump", "slip")
+    assert parse_anomalies("slip, jam", kinds) == ("slip", "jam")
+    with pytest.raises(ValueError, match=r"unknown anomaly labels \['object_slip'\].*bump, slip, jam"):
+        parse_anomalies("slip,object_slip", kinds)
+
+
+def test_kittings_random_anomalies_are_every_label_of_its_cell():
+    from smach_introspection.robot.sim.anomalies import LABELS
+    from smach_introspection.tasks.registry import load_task
+
+    kinds = load_task("kitting").simulation().anomalies
+    assert parse_anomalies("random", kinds) == LABELS
+    assert parse_anomalies("object_slip, no_object", kinds) == ("object_slip", "no_object")
+
+
+def test_an_unknown_task_is_an_error_naming_the_known_ones(tmp_path, capsys):
+    assert main(["record", "--task", "juggle", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown task 'juggle'" in err and "kitting" in err and "reach_back" in err
+    # a task with no simulated scene cannot be recorded
+    assert main(["record", "--task", "reach_back", "--out", str(tmp_path)]) == 2
+    assert "has no simulated scene" in capsys.readouterr().err
 
 
 def test_bad_arguments_are_usage_errors(tmp_path, capsys):
-    assert main(["record", "kitting", "--runs", "0", "--out", str(tmp_path)]) == 2
+    assert main(["record", "--task", "kitting", "--runs", "0", "--out", str(tmp_path)]) == 2
     assert "at least 1" in capsys.readouterr().err
 
 
@@ -94,7 +120,7 @@ def test_a_grasp_on_nothing_closes_to_the_end_inside_pick(tmp_path):
     # the grasp waits for the fingers to stall: on air they close fully, in pick, so its
     # trial shows the anomaly instead of ending while the fingers still move
     out = tmp_path / "rec"
-    assert main(["record", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "no_object",
+    assert main(["record", "--task", "kitting", "--runs", "1", "--objects", "1", "--anomalies", "no_object",
                  "--anomaly-rate", "1", "--out", str(out)]) == 0
     data = Dataset.open(out)
     (trial,) = [t for skill in data.skills() for t in data.trials(skill, "anomalous")]

@@ -3,6 +3,7 @@
 subparsers, in registration order."""
 import argparse
 import logging
+import sys
 from dataclasses import dataclass
 from typing import Callable
 
@@ -35,3 +36,29 @@ def subcommand(name, help, *args, description=None):
         COMMANDS[name] = Command(name, help, run, args, description)
         return run
     return register
+
+
+TASK_HELP = ("the task: a registered name (%s) or package.module:attr of a TaskPlugin "
+             "(default: %s)")
+
+
+def task_arg(prefix="", default="", suffix=""):
+    """The ``--task`` option of every command that runs a task (``prefix``, ``suffix``:
+    of its help; ``default``: the registry's default task unless given, None for none)."""
+    from smach_introspection.tasks.registry import DEFAULT_TASK, task_names
+
+    default = DEFAULT_TASK if default == "" else default
+    return arg("--task", default=default, metavar="NAME",
+               help=prefix + TASK_HELP % (", ".join(task_names()), DEFAULT_TASK) + suffix)
+
+
+def load_task_or_exit(name, prog):
+    """The task ``name``, or None after printing why it cannot be loaded."""
+    from smach_introspection.tasks.plugin import TaskError
+    from smach_introspection.tasks.registry import load_task
+
+    try:
+        return load_task(name)
+    except TaskError as error:
+        print("%s: %s" % (prog, error), file=sys.stderr)
+        return None

@@ -1,19 +1,20 @@
-"""Subcommands that run the kitting experiment: ``experiment`` (the offline pipeline,
-end to end), ``demo`` (the live demonstration) and ``results`` (the results page of an
+"""Subcommands that run a task's experiment: ``experiment`` (the offline pipeline, end
+to end), ``demo`` (the live demonstration) and ``results`` (the results page of an
 experiment's summary)."""
 import sys
 
-from .commands import LOG, PROG, arg, subcommand
+from .commands import LOG, PROG, arg, subcommand, task_arg
 
 
 EXPERIMENT_HELP = """\
-Run the whole offline pipeline of the kitting task from nothing, seeded, into --out:
+Run the whole offline pipeline of a task (--task, or the config's task:; default
+kitting) from nothing, seeded, into --out:
 scripted kinesthetic demonstrations -> DMPs (skills), nominal and anomalous executions
 (nominal, anomalous), the introspection models (models: the bundle the live system
 loads, --out/models/bundle), identification, detection and diagnosis measured over
 folds of recorded runs, the online path's cost (timing), task runs with recovery and
-learning (recovery: accidental anomalies; a persistent one taught once), and the report
-(--out/report.html, --out/summary.json).
+learning (recovery: the task's accidental anomalies; its persistent one taught once),
+and the report (--out/report.html, --out/summary.json).
 
 Resumable: a finished phase is kept (--out/phases/<phase>.json) and not redone, unless
 its section of the config, or a phase it reads, changed; an interrupted phase runs again
@@ -21,12 +22,13 @@ from the start. --until stops after a phase; --redo runs phases again.
 """
 
 
-@subcommand("experiment", "run the kitting experiment end to end: data, models, "
+@subcommand("experiment", "run a task's experiment end to end: data, models, "
                           "evaluations, recovery runs, report (resumable)",
-            arg("task", choices=["kitting"], help="the experiment to run"),
+            task_arg(default=None, suffix="; overrides the config's task:"),
             arg("--out", required=True, metavar="DIR", help="experiment folder (created or resumed)"),
             arg("--config", metavar="YAML",
-                help="experiment config (default: config/kitting.yaml)"),
+                help="experiment config (default: config/<task>.yaml, or config/kitting.yaml "
+                     "with its task: replaced by --task when the task has none)"),
             arg("--until", metavar="PHASE",
                 help="stop after this phase (e.g. models: just what the live demo needs)"),
             arg("--redo", action="append", default=[], metavar="PHASE",
@@ -38,16 +40,17 @@ def _experiment(args):
     import time
     from pathlib import Path
 
+    from smach_introspection.pipeline.experiment import run_experiment
     from smach_introspection.pipeline.experiment_config import (
         ExperimentConfigError,
         load_experiment_config,
+        task_config,
     )
-    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
     from smach_introspection.pipeline.phases import PhaseError
 
     prog = "%s experiment" % PROG
     try:
-        config = load_experiment_config(args.config)
+        config = load_experiment_config(args.config or task_config(args.task), args.task)
         if args.jobs is not None:
             config = dataclasses.replace(config, jobs=args.jobs)
         out = Path(args.out)
@@ -62,7 +65,7 @@ def _experiment(args):
         print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
 
     try:
-        run_kitting_experiment(config, out, args.until, tuple(args.redo), say)
+        run_experiment(config, out, args.until, tuple(args.redo), say)
     except ValueError as error:
         print("%s: %s" % (prog, error), file=sys.stderr)
         return 2
@@ -74,33 +77,36 @@ def _experiment(args):
     summary_path = out / "summary.json"
     if summary_path.is_file() and (args.until in (None, "report")):
         import json
-        _print_headline(json.loads(summary_path.read_text()))
+        _print_headline(json.loads(summary_path.read_text()), config.task)
         print("report: %s" % (out / "report.html"))
     return 0
 
 
 DEMO_HELP = """\
-The project in one command (make demo): the kitting experiment into --out when it has no
-models yet (config/kitting_demo.yaml, or config/kitting_quick.yaml with --quick;
-resumable, so a second demo starts the live part at once), then the live system
-(roslaunch smach_introspection kitting_demo.launch: the simulated cell with anomalies on
-a schedule and a simulated human, the introspection nodes, redis, the task runner with
-recovery, the web viewer) for --runs task runs, then a table of what happened.
+The project in one command (make demo, make demo TASK=NAME): the task's experiment into
+--out when it has no models yet (config/<task>_demo.yaml, or config/<task>_quick.yaml
+with --quick; resumable, so a second demo starts the live part at once), then the live
+system (roslaunch smach_introspection demo.launch task:=<task>: the simulated cell with
+anomalies on a schedule and a simulated human, the introspection nodes, redis, the task
+runner with recovery, the web viewer) for --runs task runs, then a table of what
+happened.
 
 Each live launch keeps its outcomes, what recovery learned and roslaunch's log in a new
 --out/live/NNN. Extra roslaunch arguments go after the options, e.g.
   smach-introspection demo --out runs/demo gui:=true rate_factor:=1 anomaly_rate:=0.3
-(see launch/kitting_demo.launch for them all). Needs ROS: source tools/env.sh.
+(see launch/demo.launch for them all). Needs ROS: source tools/env.sh.
 """
 
 
-@subcommand("demo", "the kitting experiment if its models are missing, then the live "
+@subcommand("demo", "a task's experiment if its models are missing, then the live "
                     "system under roslaunch for a few task runs, then a summary",
+            task_arg(default=None, suffix="; overrides the config's task:"),
             arg("--out", metavar="DIR",
-                help="experiment folder (default: runs/demo, with --quick runs/demo-quick)"),
+                help="experiment folder (default: runs/demo, with --quick runs/demo-quick; "
+                     "another task's: runs/<task>-demo, runs/<task>-demo-quick)"),
             arg("--quick", action="store_true",
-                help="the small experiment (config/kitting_quick.yaml) and one live run"),
-            arg("--config", metavar="YAML", help="experiment config (default: config/kitting_demo.yaml)"),
+                help="the small experiment (config/<task>_quick.yaml) and one live run"),
+            arg("--config", metavar="YAML", help="experiment config (default: config/<task>_demo.yaml)"),
             arg("--runs", type=int, help="live task runs (default: 2; 1 with --quick)"),
             arg("--seed", type=int, default=100, help="run i is a fresh cell of seed+i (default: %(default)s)"),
             arg("--timeout", type=float, default=900.0,
@@ -109,32 +115,35 @@ Each live launch keeps its outcomes, what recovery learned and roslaunch's log i
                 help="stop the experiment after this phase (models: all the live part needs; "
                      "no evaluations and no report then)"),
             arg("--no-live", action="store_true", help="stop after the experiment"),
-            arg("launch_args", nargs="*", metavar="NAME:=VALUE", help="more kitting_demo.launch arguments"),
+            arg("launch_args", nargs="*", metavar="NAME:=VALUE", help="more demo.launch arguments"),
             description=DEMO_HELP)
 def _demo(args):
     import time
     from pathlib import Path
 
+    from smach_introspection.pipeline.experiment import run_experiment
     from smach_introspection.pipeline.experiment_config import (
-        DEFAULT_CONFIG,
         ExperimentConfigError,
         load_experiment_config,
+        task_config,
     )
-    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
     from smach_introspection.pipeline.live_demo import (
-        DemoError, LiveDemoConfig, format_live, next_live_folder, run_live, save_live_summary,
-        summarise_live)
+        DemoError, LiveDemoConfig, default_demo_folder, format_live, next_live_folder, run_live,
+        save_live_summary, summarise_live)
     from smach_introspection.pipeline.phases import PhaseError
+    from smach_introspection.tasks.registry import check_task_name, load_task
 
     prog = "%s demo" % PROG
-    out = Path(args.out or ("runs/demo-quick" if args.quick else "runs/demo"))
     started = time.monotonic()
     try:
-        name = "kitting_quick.yaml" if args.quick else "kitting_demo.yaml"
-        config = load_experiment_config(args.config or DEFAULT_CONFIG.with_name(name))
+        if args.task is not None:
+            check_task_name(args.task)
+        source = args.config or task_config(args.task, "quick" if args.quick else "demo")
+        config = load_experiment_config(source, args.task)
+        out = Path(args.out or default_demo_folder(load_task(config.task).name, args.quick))
         live = LiveDemoConfig(out, runs=args.runs or (1 if args.quick else 2),
                               objects=config.record.objects, seed=args.seed, timeout=args.timeout,
-                              launch_args=tuple(args.launch_args))
+                              launch_args=tuple(args.launch_args), task=config.task)
         if out.exists() and not out.is_dir():
             raise ExperimentConfigError("--out %s exists and is not a folder" % out)
     except (ExperimentConfigError, ValueError) as error:
@@ -145,13 +154,13 @@ def _demo(args):
         print("[%6.0f s] %-15s %s" % (time.monotonic() - started, phase, text), flush=True)
 
     try:
-        run_kitting_experiment(config, out, args.until, (), say)
+        run_experiment(config, out, args.until, (), say)
     except (ValueError, PhaseError) as error:
         print("%s: %s (the finished phases are kept; run again to resume)" % (prog, error), file=sys.stderr)
         return 1
     if (out / "summary.json").is_file():
         import json
-        _print_headline(json.loads((out / "summary.json").read_text()))
+        _print_headline(json.loads((out / "summary.json").read_text()), config.task)
         print("report: %s" % (out / "report.html"))
     if args.no_live:
         return 0
@@ -191,10 +200,10 @@ def _results(args):
     return 0
 
 
-def _print_headline(summary):
+def _print_headline(summary, task):
     from smach_introspection.pipeline.report import BOOK, TARGETS
 
-    print("%-34s %8s %8s %8s" % ("", "ours", "book", "target"))
+    print("%-34s %8s %8s %8s" % (summary.get("task", task), "ours", "book", "target"))
     for key in ("identification_accuracy", "detection_f1", "diagnosis_accuracy",
                 "accidental_recovery_rate", "persistent_recovery_rate"):
         ours = summary.get(key)

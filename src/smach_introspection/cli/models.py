@@ -2,31 +2,7 @@
 ``evaluate`` (identification, detection, diagnosis, recovery) and ``train``."""
 import sys
 
-from .commands import PROG, arg, subcommand
-
-
-TASK_HELP = ("the task: a registered name (%s) or package.module:attr of a TaskPlugin "
-             "(default: %s)")
-
-
-def task_arg():
-    """The ``--task`` option every command that runs a task has."""
-    from smach_introspection.tasks.registry import DEFAULT_TASK, task_names
-
-    return arg("--task", default=DEFAULT_TASK, metavar="NAME",
-               help=TASK_HELP % (", ".join(task_names()), DEFAULT_TASK))
-
-
-def load_task_or_exit(name, prog):
-    """The task ``name``, or None after printing why it cannot be loaded."""
-    from smach_introspection.tasks.plugin import TaskError
-    from smach_introspection.tasks.registry import load_task
-
-    try:
-        return load_task(name)
-    except TaskError as error:
-        print("%s: %s" % (prog, error), file=sys.stderr)
-        return None
+from .commands import PROG, arg, load_task_or_exit, subcommand, task_arg
 
 
 @subcommand("record", "run a task in simulation and record every skill execution as a dataset",
@@ -79,56 +55,57 @@ def _record(args):
 def _evaluate_recovery(args) -> int:
     from pathlib import Path
 
+    from smach_introspection.pipeline.record import parse_anomalies
     from smach_introspection.pipeline.recovery_runs import (
         RecoveryRunConfig,
         run_recovery,
         save_summary,
     )
-    from smach_introspection.robot.sim.anomalies import ACCIDENTAL, LABELS
 
+    prog = "%s evaluate recovery" % PROG
     if not args.models:
-        print("%s evaluate recovery: needs --models DIR (from train)" % PROG, file=sys.stderr)
+        print("%s: needs --models DIR (from train)" % prog, file=sys.stderr)
         return 2
-    labels = ACCIDENTAL if args.anomalies == "accidental" else tuple(
-        a.strip() for a in args.anomalies.split(",") if a.strip())
-    unknown = [a for a in labels if a not in LABELS]
-    if unknown or not labels:
-        print("%s evaluate recovery: unknown anomalies %s (known: accidental, %s)"
-              % (PROG, unknown or args.anomalies, ", ".join(LABELS)), file=sys.stderr)
+    task = load_task_or_exit(args.task, prog)
+    if task is None:
         return 2
     store = Path(args.store) if args.store else (
         Path(args.json).with_suffix(".store") if args.json else Path("recovery-store"))
     try:
+        kinds = task.simulation().anomalies
+        labels = parse_anomalies(args.anomalies, kinds, random=kinds.accidental)
         config = RecoveryRunConfig(Path(args.models), store, args.runs, args.seed, labels,
-                                   args.anomaly_rate, args.objects)
+                                   args.anomaly_rate, args.objects, task=args.task)
     except ValueError as error:
-        print("%s evaluate recovery: %s" % (PROG, error), file=sys.stderr)
+        print("%s: %s" % (prog, error), file=sys.stderr)
         return 2
 
     def progress(r):
-        print("run %3d seed %5d: %-9s placed %d, %2d recoveries, %d human requests" % (
-            r.run, r.seed, r.outcome, r.placed, len(r.recoveries), r.human_requests), flush=True)
+        placed = " placed %d," % r.end["placed"] if "placed" in r.end else ""
+        print("run %3d seed %5d: %-9s%s %2d recoveries, %d human requests" % (
+            r.run, r.seed, r.outcome, placed, len(r.recoveries), r.human_requests), flush=True)
 
     from smach_introspection.introspection.model_store import BundleError
     try:
         summary = run_recovery(config, progress)
     except (BundleError, ValueError) as error:
-        print("%s evaluate recovery: %s" % (PROG, error), file=sys.stderr)
+        print("%s: %s" % (prog, error), file=sys.stderr)
         return 2
     after = summary.unaided_rate_after_learning
     after_text = ("%.3f over %d runs" % (after, summary.runs_after_learning)
                   if after is not None else "no runs")
-    print("completion %.3f over %d runs (objects placed %.3f); %d human requests; after the "
-          "last one: %s" % (summary.completion_rate, summary.runs, summary.placed_rate,
-                            summary.human_requests, after_text))
+    placed = ("" if summary.placed_rate is None
+              else " (objects placed %.3f)" % summary.placed_rate)
+    print("completion %.3f over %d runs%s; %d human requests; after the last one: %s" % (
+        summary.completion_rate, summary.runs, placed, summary.human_requests, after_text))
     if summary.unaided_after_demonstration_rate is not None:
         print("runs after the first demonstration: %d; completed with nobody asked %.3f, "
               "completed without another demonstration %.3f" % (
                   summary.runs_after_demonstration, summary.unaided_after_demonstration_rate,
                   summary.no_demonstration_after_demonstration_rate))
     if summary.obstacle_unaided_after_demonstration_rate is not None:
-        print("  completed with no human request after a contact with the raised lid: %.3f"
-              % summary.obstacle_unaided_after_demonstration_rate)
+        print("  completed with no human request after a contact with the persistent obstacle "
+              "(%s): %.3f" % (kinds.persistent, summary.obstacle_unaided_after_demonstration_rate))
     for label, counts in summary.recoveries.items():
         print("  %-28s %3d attempted, %3d succeeded" % (label, counts["attempted"], counts["succeeded"]))
     for row in summary.reverse_distribution:
@@ -183,14 +160,16 @@ diagnosis: a window of features from --window s before to --after s after every
 
 @subcommand("evaluate", "measure skill identification, anomaly detection, diagnosis or recovery",
             arg("kind", choices=["identification", "detection", "diagnosis", "recovery"]),
+            task_arg("recovery: "),
             arg("--dataset", action="append", metavar="DIR",
                 help="dataset folder; repeat to pool folders of the same robot (all kinds "
                      "but recovery)"),
             arg("--models", metavar="DIR", help="recovery: the model bundle of train"),
             arg("--runs", type=int, default=50, help="recovery: task runs (default: 50)"),
             arg("--anomalies", default="accidental",
-                help="recovery: accidental (the five that pass by themselves), or a comma "
-                     "list of labels; wall_collision raises the lid in every run "
+                help="recovery: accidental or random (the task's labels that pass by "
+                     "themselves), or a comma list of its labels; its persistent one (kitting: "
+                     "wall_collision, the box's lid) puts its obstacle in every run "
                      "(default: accidental)"),
             arg("--anomaly-rate", type=float, default=0.3,
                 help="recovery: probability of an anomaly per skill execution (default: 0.3)"),

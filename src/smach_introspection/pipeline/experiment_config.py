@@ -1,6 +1,7 @@
-"""The configuration of ``smach-introspection experiment kitting``: one YAML file, read
-once and checked here, passed down as frozen dataclasses (``config/kitting.yaml`` is the
-default and documents every key).
+"""The configuration of ``smach-introspection experiment``: one YAML file, read once and
+checked here, passed down as frozen dataclasses (``config/kitting.yaml`` is the default
+and documents every key). ``task`` names the task (``tasks/registry.py``; the CLI's
+``--task`` overrides it).
 
 Unknown keys are errors naming the file and the key, so that a typo never silently runs
 the default. Each phase of the experiment reads one section; a phase is redone when its
@@ -18,11 +19,28 @@ from typing import Any
 
 import yaml
 
+from smach_introspection.tasks.registry import DEFAULT_TASK, check_task_name
+
 DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "kitting.yaml"
 
 
 class ExperimentConfigError(ValueError):
     """A config file that cannot describe an experiment."""
+
+
+def task_config(task: str | None, kind: str = "") -> Path:
+    """The config a command defaults to for ``task`` (None: the default task).
+    ``kind`` "": the experiment's, ``config/<task>.yaml``, or the default config (its
+    ``task:`` replaced by the command's) when the task has none; ``kind`` ``demo`` or
+    ``quick``: ``config/<task>_<kind>.yaml``, an error naming it and ``--config`` when it
+    is missing."""
+    name = task or DEFAULT_TASK
+    path = DEFAULT_CONFIG.with_name(f"{name}_{kind}.yaml" if kind else f"{name}.yaml")
+    if path.is_file():
+        return path
+    if not kind:
+        return DEFAULT_CONFIG
+    raise ExperimentConfigError(f"task {name!r} has no {kind} config {path}: give one with --config")
 
 
 @dataclass(frozen=True)
@@ -34,13 +52,14 @@ class SkillsSection:
 
 @dataclass(frozen=True)
 class RecordBatch:
-    """Executions of the kitting task in simulation, one cell (seed) per run."""
+    """Executions of the task in simulation, one cell (seed) per run."""
 
     runs: int
     seed: int
     anomaly_rate: float = 0.0   # per skill execution; 0: nominal runs
     #: the labels drawn from (with anomaly_rate > 0), as ``record --anomalies`` takes
-    #: them (``pipeline.record.parse_anomalies``): random (every label) or a comma list
+    #: them (``pipeline.record.parse_anomalies``): random (every label of the task),
+    #: accidental or a comma list
     anomalies: str = "random"
 
 
@@ -109,7 +128,8 @@ class RecoverySection:
 
     objects: int = 4
     accidental: RecoveryBatch = RecoveryBatch(50, 1000, 0.1)
-    #: the box's lid is raised in every run: the human teaches once, then it passes alone
+    #: the task's persistent obstacle in every run (kitting: the box's lid raised): the
+    #: human teaches once, then it passes alone; no runs for a task without one
     persistent: RecoveryBatch = RecoveryBatch(21, 2000)
 
 
@@ -125,7 +145,9 @@ class TimingSection:
 
 @dataclass(frozen=True)
 class ExperimentConfig:
-    name: str = "kitting"
+    name: str = DEFAULT_TASK
+    #: the task: a registered name or ``package.module:attr`` (``tasks/registry.py``)
+    task: str = DEFAULT_TASK
     jobs: int = 2
     skills: SkillsSection = SkillsSection()
     record: RecordSection = RecordSection()
@@ -136,6 +158,10 @@ class ExperimentConfig:
     source: str = ""  # the file it was read from (not part of any phase's fingerprint)
 
     def __post_init__(self) -> None:
+        try:
+            check_task_name(self.task)
+        except ValueError as error:
+            raise ExperimentConfigError(f"task: {error}") from None
         _check(self.jobs >= 1, "jobs must be >= 1")
         r = self.record
         _check(r.objects >= 1, "record.objects must be >= 1")
@@ -245,8 +271,9 @@ def _coerce(value: Any, default: Any, where: str) -> Any:
     return value
 
 
-def load_experiment_config(path: str | Path | None = None) -> ExperimentConfig:
-    """Read an experiment YAML (default: ``config/kitting.yaml``)."""
+def load_experiment_config(path: str | Path | None = None, task: str | None = None) -> ExperimentConfig:
+    """Read an experiment YAML (default: ``config/kitting.yaml``); ``task`` (the CLI's
+    ``--task``) replaces the file's ``task``."""
     source = Path(path) if path is not None else DEFAULT_CONFIG
     try:
         raw = yaml.safe_load(source.read_text(encoding="utf-8"))
@@ -255,7 +282,10 @@ def load_experiment_config(path: str | Path | None = None) -> ExperimentConfig:
     except yaml.YAMLError as error:
         raise ExperimentConfigError(f"{source}: invalid YAML ({error})") from None
     try:
-        config = _build(ExperimentConfig(), raw or {}, str(source))
+        raw = raw or {}
+        if task is not None and isinstance(raw, dict):
+            raw = {**raw, "task": task}
+        config = _build(ExperimentConfig(), raw, str(source))
     except ExperimentConfigError as error:
         if str(error).startswith(str(source)):
             raise

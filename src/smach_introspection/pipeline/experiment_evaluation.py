@@ -12,7 +12,7 @@ import numpy as np
 from smach_introspection.storage import atomic_write
 
 from .experiment_config import ExperimentConfig
-from .kitting_experiment import datasets
+from .experiment import datasets
 from .phases import PhaseContext
 
 if TYPE_CHECKING:

@@ -1,12 +1,13 @@
-"""``smach-introspection demo`` (``make demo``): the kitting experiment when its folder has
-no models yet, then the live system (``launch/kitting_demo.launch``) for a few task
-runs, then a table of what happened in them.
+"""``smach-introspection demo`` (``make demo TASK=NAME``): the task's experiment when its
+folder has no models yet, then the live system (``launch/demo.launch task:=NAME``) for a
+few task runs, then a table of what happened in them.
 
 The experiment is resumable, so a second demo reuses its models and report. Each live
 launch gets a folder of its own, ``DIR/live/NNN`` (never overwritten): the runs'
 outcomes (``results.json``, written by the task runner), what recovery learned
 (``store/``), the summary (``summary.json``) and roslaunch's log (``roslaunch.log``).
-Learning starts from nothing in each launch, so every demo shows the lid being taught.
+Learning starts from nothing in each launch, so every demo shows the persistent
+obstacle (kitting: the raised lid) being taught.
 
 This module runs roslaunch as a child process and reads its files; it imports nothing of
 ROS, so the CLI stays usable where ROS is not installed (it then says so).
@@ -26,10 +27,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from smach_introspection.storage import atomic_write
+from smach_introspection.tasks.registry import DEFAULT_TASK
 
 LOG = logging.getLogger(__name__)
 PACKAGE = "smach_introspection"
-LAUNCH = "kitting_demo.launch"
+LAUNCH = "demo.launch"
 
 
 class DemoError(RuntimeError):
@@ -44,6 +46,7 @@ class LiveDemoConfig:
     seed: int = 100
     timeout: float = 900.0  # wall s for the whole launch
     launch_args: tuple[str, ...] = field(default_factory=tuple)  # extra name:=value
+    task: str = DEFAULT_TASK  # a registered name or module:attr (the launch file's task:=)
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -53,6 +56,13 @@ class LiveDemoConfig:
         bad = [a for a in self.launch_args if ":=" not in a]
         if bad:
             raise ValueError(f"launch arguments are name:=value, got {bad}")
+
+
+def default_demo_folder(task: str, quick: bool = False) -> Path:
+    """Where the demo of the task named ``task`` goes by default: ``runs/demo`` (with
+    ``quick`` ``runs/demo-quick``) for the default task, ``runs/<task>-demo...`` for another."""
+    name = "demo-quick" if quick else "demo"
+    return Path("runs") / (name if task == DEFAULT_TASK else f"{task}-{name}")
 
 
 def next_live_folder(experiment: Path) -> Path:
@@ -79,7 +89,8 @@ def run_live(config: LiveDemoConfig, folder: Path, say: Callable[[str], None] = 
     """roslaunch the demo into ``folder``; the runs' results (``results.json``)."""
     check_ros()
     results = folder / "results.json"
-    command = ["roslaunch", PACKAGE, LAUNCH, f"experiment:={config.experiment.resolve()}",
+    command = ["roslaunch", PACKAGE, LAUNCH, f"task:={config.task}",
+               f"experiment:={config.experiment.resolve()}",
                f"runs:={config.runs}", f"objects:={config.objects}", f"seed:={config.seed}",
                f"store:={(folder / 'store').resolve()}", f"results:={results.resolve()}",
                "exit_when_done:=true", *config.launch_args]
@@ -107,7 +118,7 @@ def _follow(child: subprocess.Popen, log_path: Path, timeout: float, say: Callab
     """Wait for roslaunch, passing the task runner's run lines and the viewer's address on
     (reading only what the log gained since the last look: it grows for minutes)."""
     deadline = time.monotonic() + timeout
-    keep = ("task_runner: run ", "viewer: serving", "task_runner: kitting ready")
+    keep = ("task_runner: run ", "viewer: serving", "taught behaviours loaded")
     partial = ""
     with open(log_path, errors="replace") as log:
         while child.poll() is None:
@@ -143,7 +154,7 @@ class LiveRunRow:
     completed: bool
     placed: int | None
     objects: int | None
-    injected: dict[str, int]       # label -> anomalies injected (a lid contact once per skill)
+    injected: dict[str, int]       # label -> anomalies injected (an obstacle contact once per skill)
     recoveries: int
     actions: dict[str, int]        # recovery action -> count
     human_requests: int            # asked or demonstrated
@@ -175,8 +186,9 @@ class LiveSummary:
 
 
 def summarise_live(results: dict[str, Any]) -> LiveSummary:
-    """Per run and overall: completed, objects placed, anomalies injected (contacts with
-    the lid counted once per skill execution), recoveries by action, human requests."""
+    """Per run and overall: completed, objects placed (a task whose episode counts them),
+    anomalies injected (contacts with a persistent obstacle counted once per skill
+    execution), recoveries by action, human requests."""
     rows = []
     for run in results.get("runs", []):
         injected = [a for a in run.get("injected", []) if a.get("skill")]
@@ -203,7 +215,8 @@ def format_live(summary: LiveSummary) -> str:
         injected = ", ".join(f"{k} x{v}" for k, v in sorted(r.injected.items())) or "-"
         actions = ", ".join(f"{k} {v}" for k, v in sorted(r.actions.items())) or "-"
         lines.append("%-4d %-10s %-9s %-7s %-10d %-40s %s" % (
-            r.run, r.outcome, "yes" if r.completed else "no", f"{r.placed}/{r.objects}",
+            r.run, r.outcome, "yes" if r.completed else "no",
+            "-" if r.placed is None else f"{r.placed}/{r.objects}",
             r.recoveries, actions, injected))
     rate = summary.completion_rate
     lines.append(f"completed {summary.completed}/{len(summary.runs)} runs"
@@ -216,5 +229,6 @@ def save_live_summary(summary: LiveSummary, folder: Path) -> Path:
     return atomic_write(folder / "summary.json", json.dumps(summary.to_dict(), indent=1) + "\n")
 
 
-__all__ = ["DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros", "format_live",
+__all__ = ["DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros",
+           "default_demo_folder", "format_live",
            "next_live_folder", "run_live", "save_live_summary", "summarise_live"]

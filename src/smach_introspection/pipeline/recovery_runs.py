@@ -1,19 +1,19 @@
-"""``evaluate recovery``: run the kitting task N times in simulation with anomalies, the
+"""``evaluate recovery``: run a task N times in simulation with anomalies, the
 introspection container around every skill and the recovery manager in charge, the
 learning carried from run to run (one store), as a user's robot would.
 
-Each run is a fresh cell (seed + i) with the simulated human as the teacher. Anomalies
-are drawn per skill execution (``anomaly_rate``) from the given labels; a
-``wall_collision`` in the labels is persistent: the box's lid is raised as every run's
-first pre_place starts, and stays up. Each run goes through the kitting task's episode
-(tasks/kitting/episode.py, as under the task runner node): it starts with nothing
-placed, re-enters through the kitting re-entry hook, and completes when the task
-succeeds with every object the human left in the box (an object the robot dropped on
-the table the human picks up and hands again, as a co-worker would). The summary says how many runs did, how
-often the human was needed, how the runs after the last human request went, the
-recoveries attempted and succeeded per label, and the learned reverse distribution.
-The task graph is drawn into the store before the first run and after the last
-(``graph_before``/``graph_after`` .dot and .png).
+The task is a plug-in (``tasks/plugin.py``); its simulation makes each run's cell
+(seed + i), the injector and the simulated human as the teacher. Anomalies are drawn
+per skill execution (``anomaly_rate``) from the given labels; the task's persistent
+label among them (``anomalies.persistent``; kitting: ``wall_collision``, the box's lid
+raised as every run's first pre_place starts) puts its obstacle in place in every run,
+where it stays. Each run goes through the task's episode (as under the task runner
+node): its start, its re-entry hook and its end, whose record (``RunResult.end``; in
+kitting what was placed, taken back and handed again) says whether the run completed.
+The summary says how many runs did, how often the human was needed, how the runs after
+the last human request went, the recoveries attempted and succeeded per label, and the
+learned reverse distribution. The task graph is drawn into the store before the first
+run and after the last (``graph_before``/``graph_after`` .dot and .png).
 """
 from __future__ import annotations
 
@@ -27,8 +27,8 @@ from typing import Any
 
 import numpy as np
 
-from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
 from smach_introspection.storage import atomic_write
+from smach_introspection.tasks.registry import DEFAULT_TASK
 
 LOG = logging.getLogger(__name__)
 #: the detectors that flag in the live container: the best of ``evaluate detection``
@@ -45,10 +45,14 @@ class RecoveryRunConfig:
     store: Path
     runs: int = 50
     seed: int = 0
-    anomalies: tuple[str, ...] = ACCIDENTAL
+    #: the labels drawn (the task's persistent one: its obstacle in every run); None:
+    #: the task's accidental labels
+    anomalies: tuple[str, ...] | None = None
     anomaly_rate: float = 0.3
     objects: int = 4
     detectors: tuple[str, ...] = LIVE_DETECTORS
+    #: the task: a registered name or ``module:attr`` (``tasks/registry.py``)
+    task: str = DEFAULT_TASK
 
     def __post_init__(self) -> None:
         if self.runs < 1:
@@ -61,17 +65,19 @@ class RecoveryRunConfig:
 
 @dataclass
 class RunResult:
+    """One run: what happened and how it ended. ``end`` is the episode's end record
+    (``dataclasses.asdict`` of what ``Episode.finish`` returned: ``completed`` and the
+    task's own fields, e.g. kitting's ``placed``)."""
+
     run: int
     seed: int
     outcome: str
-    placed: int
     sim_time: float
     injected: list[dict[str, Any]] = field(default_factory=list)  # label, onset, skill
     recoveries: list[dict[str, Any]] = field(default_factory=list)
     human_requests: int = 0
-    taken_back: int = 0      # objects the human took away (no_object): nothing to place
-    returned: int = 0        # objects the robot dropped that the human handed again
-    completed: bool = False  # finished, with every object the human left in the box
+    completed: bool = False  # as the task's episode says
+    end: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -80,9 +86,10 @@ class RecoverySummary:
     experiment's report reads by these names)."""
 
     completion_rate: float
-    #: objects in the box over objects handed over: a run can finish with fewer (an
-    #: object that slipped out of reach, or that the human took away)
-    placed_rate: float
+    #: a task whose episode counts ``placed`` objects (kitting): objects in the box over
+    #: objects handed over (a run can finish with fewer: an object that slipped out of
+    #: reach, or that the human took away); None for other tasks
+    placed_rate: float | None
     human_requests: int
     #: the runs after the last one that asked the human
     unaided_rate_after_learning: float | None
@@ -114,61 +121,66 @@ class RecoverySummary:
 def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
-    from smach_introspection.tasks.kitting.sim import kitting_injector
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
-    from smach_introspection.robot.sim.teacher import SimulatedTeacher
     from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
     from smach_introspection.tasks.episode import install_recovery
-    from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
-    from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode
+    from smach_introspection.tasks.registry import load_task
 
+    task = load_task(config.task)
+    sim = task.simulation()
+    kinds = sim.anomalies
+    labels = kinds.accidental if config.anomalies is None else tuple(config.anomalies)
+    unknown = [label for label in labels if label not in kinds.labels]
+    if unknown:
+        raise ValueError(f"task {task.name!r} has no anomalies {unknown} (its labels: "
+                         f"{', '.join(kinds.labels)})")
+    persistent = kinds.persistent is not None and kinds.persistent in labels
+    random_labels = tuple(label for label in labels if label != kinds.persistent)
     started = time.monotonic()
     results: list[RunResult] = []
     manager = None
-    random_labels = tuple(a for a in config.anomalies if a != PERSISTENT)
     for i in range(config.runs):
         seed = config.seed + i
         bundle = load_bundle(config.models)     # fresh each run: taught models come from the store
-        robot = SimRobot(SimConfig(seed=seed, objects=config.objects))
+        robot, world = sim.make(seed, objects=config.objects)
         try:
-            human = SimulatedHuman(robot.cell)
-            skills = learn_kitting_skills(robot, human)
-            tempo = KittingConfig()
-            injector = kitting_injector(robot, human, seed, random_labels,
-                                        config.anomaly_rate, lid=PERSISTENT in config.anomalies)
+            skills = task.learn_skills(robot, world)
+            injector = sim.injector(robot, world, seed, random_labels, config.anomaly_rate,
+                                    persistent=persistent)
             tap = SampleTap(robot)
-            task = build_kitting_task(tap, human, skills, tempo)
-            episode = KittingEpisode(human, lambda: HandOvers(
-                len(human.cell.specs), len(human.taken_back), len(human.returned)), tap, tempo)
+            machine = task.build(tap, world, skills)
+            episode = sim.episode(world, tap)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
-            manager = install_recovery(task, episode, live, SimulatedTeacher(human, injector),
+            manager = install_recovery(machine, episode, live, sim.teacher(world, injector),
                                        store=config.store)
             if i == 0:
                 graphs = {"before": _draw(manager.graph, config.store, "graph_before")}
-            episode.begin(task)
+            episode.begin(machine)
             start = robot.now()
-            outcome = task.execute()
-            end = episode.finish(task, outcome)
+            outcome = machine.execute()
+            end = asdict(episode.finish(machine, outcome))
             events = [asdict(e) for e in manager.events]
-            result = RunResult(i, seed, outcome, end.placed, robot.now() - start,
+            result = RunResult(i, seed, outcome, robot.now() - start,
                                [{"label": a.label, "time": round(a.time, 3), "skill": a.skill}
                                 for a in injector.log], events,
                                sum(e["action"] in ("asked", "demonstrated") for e in events),
-                               end.taken_back, end.returned, end.completed)
+                               bool(end.get("completed")), end)
         finally:
             robot.close()
         results.append(result)
-        LOG.info("run %d (seed %d): %s, %d placed, %d recoveries, %d human requests", i, seed,
-                 result.outcome, result.placed, len(result.recoveries), result.human_requests)
+        LOG.info("run %d (seed %d): %s, %s, %d recoveries, %d human requests", i, seed,
+                 result.outcome, _end_text(result.end), len(result.recoveries), result.human_requests)
         if progress is not None:
             progress(result)
     if manager is not None:
         graphs["after"] = _draw(manager.graph, config.store, "graph_after")
-    summary = summarise(results, manager, config, time.monotonic() - started)
+    summary = summarise(results, manager, config, time.monotonic() - started, kinds.persistent)
     summary.graphs = graphs
     return summary
+
+
+def _end_text(end: dict[str, Any]) -> str:
+    """A run's end record in a log line: its fields but ``completed``."""
+    return ", ".join(f"{k} {v}" for k, v in end.items() if k != "completed") or "-"
 
 
 def _draw(graph, folder: Path, name: str) -> dict[str, str]:
@@ -185,7 +197,9 @@ def _draw(graph, folder: Path, name: str) -> dict[str, str]:
 
 
 def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
-              elapsed: float) -> RecoverySummary:
+              elapsed: float, persistent: str | None) -> RecoverySummary:
+    """The summary of ``results``; ``persistent``: the task's persistent label (None: it
+    has none), whose contacts are recoveries from the obstacle."""
     completed = [r.completed for r in results]
     requests = [r.human_requests for r in results]
     last = max((i for i, n in enumerate(requests) if n), default=-1)
@@ -202,8 +216,10 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
                 for r in later]
     # ... completed, with every recovery from a contact with the persistent obstacle
     # made without the human (the questions after other anomalies are not about it)
-    passed = [r.completed and not any(_asked(e) and _at_obstacle(e, r) for e in r.recoveries)
+    passed = [r.completed and not any(_asked(e) and _at_obstacle(e, r, persistent)
+                                      for e in r.recoveries)
               for r in later]
+    placed = [r.end["placed"] for r in results if "placed" in r.end]
     attempted, succeeded = Counter(), Counter()
     for r in results:
         for e in r.recoveries:
@@ -213,7 +229,7 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
             succeeded[e["label"]] += bool(e["succeeded"])
     return RecoverySummary(
         completion_rate=float(np.mean(completed)),
-        placed_rate=float(np.mean([r.placed for r in results])) / config.objects,
+        placed_rate=float(np.mean(placed)) / config.objects if placed else None,
         human_requests=int(sum(requests)),
         unaided_rate_after_learning=float(np.mean(after)) if after else None,
         runs_after_learning=len(after),
@@ -221,7 +237,8 @@ def summarise(results: list[RunResult], manager, config: RecoveryRunConfig,
         runs_after_demonstration=len(following),
         no_demonstration_after_demonstration_rate=float(np.mean(untaught)) if untaught else None,
         obstacle_unaided_after_demonstration_rate=(
-            float(np.mean(passed)) if passed and PERSISTENT in config.anomalies else None),
+            float(np.mean(passed)) if passed and persistent is not None
+            and persistent in (config.anomalies or ()) else None),
         runs=len(results),
         recoveries={label: {"attempted": attempted[label], "succeeded": succeeded[label]}
                     for label in sorted(attempted)},
@@ -237,10 +254,10 @@ def _asked(event: dict[str, Any]) -> bool:
     return event["action"] in ("asked", "demonstrated")
 
 
-def _at_obstacle(event: dict[str, Any], run: RunResult) -> bool:
-    """A recovery from a contact with the persistent obstacle: one came in the
-    ``CONTACT_WINDOW`` before the decision."""
-    return any(a["label"] == PERSISTENT and event["time"] - CONTACT_WINDOW <= a["time"] <= event["time"]
+def _at_obstacle(event: dict[str, Any], run: RunResult, persistent: str | None) -> bool:
+    """A recovery from a contact with the persistent obstacle (label ``persistent``):
+    one came in the ``CONTACT_WINDOW`` before the decision."""
+    return any(a["label"] == persistent and event["time"] - CONTACT_WINDOW <= a["time"] <= event["time"]
                for a in run.injected)
 
 

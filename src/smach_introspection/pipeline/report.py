@@ -15,6 +15,9 @@ from typing import Any, Iterable, Sequence
 
 from smach_introspection.storage import atomic_write
 
+from smach_introspection.tasks.plugin import TaskPlugin
+from smach_introspection.tasks.registry import DEFAULT_TASK
+
 from .experiment_config import ExperimentConfig
 from .phases import PhaseContext
 
@@ -71,17 +74,17 @@ def headline(results: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def write_report(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
-    """summary.json and report.html in the experiment folder (the report phase's own
-    folder keeps nothing: these two are rewritten atomically every time)."""
+def write_report(ctx: PhaseContext, config: ExperimentConfig, task: TaskPlugin) -> dict[str, Any]:
+    """summary.json and report.html of ``task``'s experiment in the experiment folder (the
+    report phase's own folder keeps nothing: these two are rewritten atomically every time)."""
     results = ctx.results
     seconds = _phase_seconds(ctx.out)
-    summary = {**headline(results),
+    summary = {"task": task.name, **headline(results),
                "elapsed_s": round(sum(seconds.values()), 1),
                "phase_seconds": seconds,
                "targets": TARGETS,
                "book": {k: v for k, (v, _) in BOOK.items()},
-               "config": {"source": config.source, **{k: config.section(k) for k in (
+               "config": {"source": config.source, "task": config.task, **{k: config.section(k) for k in (
                    "skills", "record", "train", "evaluate", "recovery", "timing")},
                    "jobs": config.jobs},
                "written": time.strftime("%Y-%m-%dT%H:%M:%S"),
@@ -163,7 +166,9 @@ def _figures(items: Iterable[tuple[str, str]]) -> str:
 
 def render_html(summary: dict[str, Any]) -> str:
     r = summary["results"]
-    parts = [f"<h1>Kitting experiment</h1><p class='note'>written {_e(summary['written'])} "
+    # a summary written before the task was a setting is the default task's
+    title = f"{str(summary.get('task', DEFAULT_TASK)).capitalize()} experiment"
+    parts = [f"<h1>{_e(title)}</h1><p class='note'>written {_e(summary['written'])} "
              f"from {_e(summary['config']['source'])}; the phases took "
              f"{summary['elapsed_s']:.0f} s in all (on {summary['config']['jobs']} processes). "
              "Every number below was measured in this experiment; the book's are beside ours.</p>"]
@@ -174,7 +179,7 @@ def render_html(summary: dict[str, Any]) -> str:
               _recovery_section(r.get("recovery")), _timing_section(r.get("timing")),
               _seconds_section(summary["phase_seconds"])]
     return ("<!doctype html><html><head><meta charset='utf-8'><title>smach_introspection: "
-            f"kitting experiment</title><style>{STYLE}</style></head><body>"
+            f"{_e(title.lower())}</title><style>{STYLE}</style></head><body>"
             + "\n".join(p for p in parts if p) + "</body></html>\n")
 
 
@@ -308,8 +313,9 @@ def _recovery_section(rec: dict | None) -> str:
                  c["succeeded"] / c["attempted"] if c["attempted"] else None]
                 for label, c in s["recoveries"].items()]
         out.append(f"<h3>{_e(kind)}: {s['runs']} runs</h3>")
+        placed = [] if s.get("placed_rate") is None else [["objects placed", s["placed_rate"]]]
         out.append(table(["", "value"], [
-            ["runs completed", s["completion_rate"]], ["objects placed", s["placed_rate"]],
+            ["runs completed", s["completion_rate"]], *placed,
             ["anomalies injected", s["anomalies_injected"]],
             ["... recovered from (run completed, no demonstration before the next one)",
              s["anomaly_recovery_rate"]],

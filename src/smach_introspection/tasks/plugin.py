@@ -81,9 +81,10 @@ class SimulatedTask(Protocol):
     def injector(self, robot: Any, world: Any, seed: int, labels: tuple[str, ...] = (),
                  anomaly_rate: float = 0.0, persistent: bool = False,
                  durations: Mapping[str, float] | None = None) -> Any:
-        """The ``AnomalyInjector`` of one run: each skill execution draws one of the
-        accidental ``labels`` with probability ``anomaly_rate``; with ``persistent`` the
-        task's obstacle is put in place and stays."""
+        """The ``AnomalyInjector`` of one run: each skill execution draws one of
+        ``labels`` with probability ``anomaly_rate`` (any of ``anomalies.labels``: a
+        recording draws the persistent one at random too, for its onsets); with
+        ``persistent`` the task's obstacle is put in place and stays."""
 
     def teacher(self, world: Any, injector: Any) -> Any:
         """The simulated human as the recovery manager's ``Teacher``."""

@@ -1,5 +1,6 @@
-"""``smach-introspection experiment kitting``: the whole offline pipeline of the kitting
-task, from nothing, seeded, as resumable phases (``pipeline/phases.py``):
+"""``smach-introspection experiment --task NAME``: the whole offline pipeline of a task,
+from nothing, seeded, as resumable phases (``pipeline/phases.py``). The task is a
+plug-in (``tasks/plugin.py``, ``task:`` in the config; kitting by default):
 
 1. ``skills``       scripted kinesthetic demonstrations -> one Cartesian DMP per skill
 2. ``nominal``      nominal executions of the task (one simulated cell per run)
@@ -8,12 +9,15 @@ task, from nothing, seeded, as resumable phases (``pipeline/phases.py``):
                     the diagnoser -> the bundle the live system loads
 5. ``identification``, ``detection``, ``diagnosis``: the book's offline measurements
 6. ``timing``       the online path's cost per sample, against a plain peer
-7. ``recovery``     task runs with the recovery manager: accidental anomalies, and a
-                    persistent one (the raised lid) that a human teaches once
+7. ``recovery``     task runs with the recovery manager: the task's accidental
+                    anomalies, and its persistent one (kitting: the raised lid) that a
+                    human teaches once
 8. ``report``       ``summary.json`` and ``report.html`` (redone every time; cheap)
 
 Recordings run on ``jobs`` processes, one run per job; the two recovery experiments
 run side by side (each carries its learning from run to run, so each is sequential).
+The phases that simulate the task have its name in their fingerprint, except the
+default task's (an experiment folder of it from before the task was a setting is kept).
 """
 from __future__ import annotations
 
@@ -27,6 +31,9 @@ import numpy as np
 
 from smach_introspection.storage import atomic_write
 
+from smach_introspection.tasks.plugin import TaskPlugin
+from smach_introspection.tasks.registry import DEFAULT_TASK
+
 from .experiment_config import ExperimentConfig
 from .phases import Phase, PhaseContext
 
@@ -35,20 +42,26 @@ EXPERIMENT_PHASES = ("skills", "nominal", "anomalous", "diagnosis_runs", "models
                      "identification", "detection", "diagnosis", "timing", "recovery", "report")
 
 
-def kitting_phases(config: ExperimentConfig) -> list[Phase]:
+def experiment_phases(config: ExperimentConfig, task: TaskPlugin) -> list[Phase]:
+    """The phases of ``task``'s experiment with ``config``."""
     from . import experiment_evaluation as evaluation
     from .report import write_report
 
     c = config
+
+    def of_task(settings: Any) -> Any:
+        """A simulating phase's settings, with the task's name unless it is the default."""
+        return settings if task.name == DEFAULT_TASK else {"task": task.name, "settings": settings}
+
     return [
-        Phase("skills", lambda ctx: learn_skills(ctx, c), lambda: [c.section("skills"),
-                                                                    c.record.objects]),
-        Phase("nominal", lambda ctx: record(ctx, c, "nominal"),
-              lambda: [c.record.objects, c.section("record")["nominal"]]),
-        Phase("anomalous", lambda ctx: record(ctx, c, "anomalous"),
-              lambda: [c.record.objects, c.section("record")["anomalous"]]),
-        Phase("diagnosis_runs", lambda ctx: record(ctx, c, "diagnosis"),
-              lambda: [c.record.objects, c.section("record")["diagnosis"]]),
+        Phase("skills", lambda ctx: learn_skills(ctx, c, task),
+              lambda: of_task([c.section("skills"), c.record.objects])),
+        Phase("nominal", lambda ctx: record(ctx, c, task, "nominal"),
+              lambda: of_task([c.record.objects, c.section("record")["nominal"]])),
+        Phase("anomalous", lambda ctx: record(ctx, c, task, "anomalous"),
+              lambda: of_task([c.record.objects, c.section("record")["anomalous"]])),
+        Phase("diagnosis_runs", lambda ctx: record(ctx, c, task, "diagnosis"),
+              lambda: of_task([c.record.objects, c.section("record")["diagnosis"]])),
         Phase("models", lambda ctx: train_models(ctx, c), lambda: c.section("train"),
               after=("nominal", "anomalous", "diagnosis_runs")),
         Phase("identification", lambda ctx: evaluation.identification(ctx, c),
@@ -60,31 +73,26 @@ def kitting_phases(config: ExperimentConfig) -> list[Phase]:
               after=("anomalous", "diagnosis_runs")),
         Phase("timing", lambda ctx: evaluation.timing(ctx, c), lambda: c.section("timing"),
               after=("nominal", "models")),
-        Phase("recovery", lambda ctx: recovery(ctx, c), lambda: c.section("recovery"),
+        Phase("recovery", lambda ctx: recovery(ctx, c, task), lambda: of_task(c.section("recovery")),
               after=("models",)),
-        Phase("report", lambda ctx: write_report(ctx, c), always=True,
+        Phase("report", lambda ctx: write_report(ctx, c, task), always=True,
               after=EXPERIMENT_PHASES[:-1]),
     ]
 
 
 # --- 1. skills ---------------------------------------------------------------------------
 
-def learn_skills(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
+def learn_skills(ctx: PhaseContext, config: ExperimentConfig, task: TaskPlugin) -> dict[str, Any]:
     """Demonstrate each skill once in a cell of ``skills.seed`` (the scripted paths,
     recorded as the arm followed them), fit its DMP, save it, and measure how well the
     DMP reproduces its demonstration."""
     from smach_introspection.dmp import CartesianDMP
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
     from smach_introspection.tasks.demonstrations import record_demonstration
-    from smach_introspection.tasks.kitting import skill_demonstrations
 
-    robot = SimRobot(SimConfig(seed=config.skills.seed, objects=config.record.objects))
+    robot, world = task.simulation().make(config.skills.seed, objects=config.record.objects)
     rows = {}
     try:
-        human = SimulatedHuman(robot.cell)
-        for name, demo in skill_demonstrations(human).items():
+        for name, demo in task.demonstrations(world).items():
             shown = record_demonstration(robot, demo)
             dmp = CartesianDMP().fit(shown.times, shown.positions, shown.quaternions)
             dmp.save(ctx.folder / f"{name}.json")
@@ -103,21 +111,24 @@ def learn_skills(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
 
 # --- 2-3. recordings ---------------------------------------------------------------------
 
-def _record_one(job: tuple[Path, int, int, int, str, float, bool]) -> dict[str, Any]:
-    """One recorded run into its own folder (a worker process)."""
+def _record_one(job: tuple[str, Path, int, int, int, str, float, bool]) -> dict[str, Any]:
+    """One recorded run of the task named first into its own folder (a worker process)."""
     from dataclasses import asdict
 
-    from .record import RecordConfig, parse_anomalies, record_kitting
+    from smach_introspection.tasks.registry import load_task
 
-    out, run, seed, objects, anomalies, anomaly_rate, keep_nominal = job
-    labels = () if anomaly_rate == 0 else parse_anomalies(anomalies)
-    summary, = record_kitting(RecordConfig(out=out, runs=1, seed=seed, first_run=run,
-                                           anomalies=labels, objects=objects,
-                                           anomaly_rate=anomaly_rate, keep_nominal=keep_nominal))
+    from .record import RecordConfig, parse_anomalies, record_task
+
+    name, out, run, seed, objects, anomalies, anomaly_rate, keep_nominal = job
+    task = load_task(name)
+    labels = () if anomaly_rate == 0 else parse_anomalies(anomalies, task.simulation().anomalies)
+    summary, = record_task(task, RecordConfig(out=out, runs=1, seed=seed, first_run=run,
+                                              anomalies=labels, objects=objects,
+                                              anomaly_rate=anomaly_rate, keep_nominal=keep_nominal))
     return asdict(summary)
 
 
-def record(ctx: PhaseContext, config: ExperimentConfig, kind: str) -> dict[str, Any]:
+def record(ctx: PhaseContext, config: ExperimentConfig, task: TaskPlugin, kind: str) -> dict[str, Any]:
     """``kind`` runs (nominal, anomalous, or diagnosis: their anomalous executions only),
     one per job, merged into one dataset."""
     from .parallel import parallel_map
@@ -126,12 +137,12 @@ def record(ctx: PhaseContext, config: ExperimentConfig, kind: str) -> dict[str, 
     if batch.runs == 0:
         return {"runs": 0, "succeeded": 0, "trials": {}, "anomalies": {}, "sim_time_s": 0.0}
     staging = ctx.folder / "runs"
-    jobs = [(staging / f"run{i:03d}", i, batch.seed + i, config.record.objects,
+    jobs = [(config.task, staging / f"run{i:03d}", i, batch.seed + i, config.record.objects,
              batch.anomalies, batch.anomaly_rate, kind != "diagnosis")
             for i in range(batch.runs)]
     summaries = parallel_map(_record_one, jobs, config.jobs, f"record {kind}", unit="run")
     dataset = ctx.folder / "dataset"
-    merge_datasets([job[0] for job in jobs], dataset)
+    merge_datasets([job[1] for job in jobs], dataset)
     atomic_write(dataset / "runs.json", json.dumps(summaries, indent=1) + "\n")
     shutil.rmtree(staging)
     trials: dict[str, int] = {}
@@ -214,17 +225,19 @@ def _recovery_one(job: tuple[str, dict[str, Any], Any]) -> dict[str, Any]:
     return summary.to_dict()
 
 
-def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
-    """The accidental and the persistent experiment, each with its own store: side by
-    side on two processes, or one after the other with ``jobs`` 1."""
-    from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
-
+def recovery(ctx: PhaseContext, config: ExperimentConfig, task: TaskPlugin) -> dict[str, Any]:
+    """The accidental and the persistent experiment (the task's accidental labels; its
+    persistent one, if it has one), each with its own store: side by side on two
+    processes, or one after the other with ``jobs`` 1."""
     r = config.recovery
+    kinds = task.simulation().anomalies
     bundle = ctx.input("models") / "bundle"
-    plans = {"accidental": (r.accidental, ACCIDENTAL), "persistent": (r.persistent, (PERSISTENT,))}
+    plans = {"accidental": (r.accidental, kinds.accidental)}
+    if kinds.persistent is not None:
+        plans["persistent"] = (r.persistent, (kinds.persistent,))
     jobs = {kind: {"models": bundle, "store": ctx.folder / kind, "runs": batch.runs,
                    "seed": batch.seed, "anomalies": labels,
-                   "anomaly_rate": batch.anomaly_rate, "objects": r.objects}
+                   "anomaly_rate": batch.anomaly_rate, "objects": r.objects, "task": config.task}
             for kind, (batch, labels) in plans.items() if batch.runs > 0}
     if not jobs:
         return {}
@@ -320,9 +333,13 @@ def anomaly_outcomes(per_run: list[dict[str, Any]]) -> dict[str, Any]:
             "unattributed_demonstrations": unattributed}
 
 
-def run_kitting_experiment(config: ExperimentConfig, out: Path, until: str | None = None,
-                           redo: tuple[str, ...] = (),
-                           say: Callable[[str, str], None] | None = None):
+def run_experiment(config: ExperimentConfig, out: Path, until: str | None = None,
+                   redo: tuple[str, ...] = (),
+                   say: Callable[[str, str], None] | None = None):
+    """Run (or resume) the experiment of ``config.task`` into ``out``."""
+    from smach_introspection.tasks.registry import load_task
+
     from .phases import PhaseRunner
 
-    return PhaseRunner(out, kitting_phases(config)).run(until=until, redo=redo, report=say)
+    task = load_task(config.task)
+    return PhaseRunner(out, experiment_phases(config, task)).run(until=until, redo=redo, report=say)

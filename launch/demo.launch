@@ -1,15 +1,16 @@
 <launch>
-  <!-- The kitting task live, every part a node on one master: the simulated cell with its
-       human and anomalies on a schedule (sim), the introspection side (redis, multimodal,
-       introspection, diagnosis), the task runner with the recovery manager and the task's
-       introspection server, and the web viewer (http://127.0.0.1:8765/). The models and
-       the skills' DMPs come from `smach-introspection experiment kitting` (its option out DIR):
+  <!-- A task live (task:=NAME, a registered name or package.module:attr; default kitting),
+       every part a node on one master: the simulated cell with its human and anomalies on
+       a schedule (sim), the introspection side (redis, multimodal, introspection,
+       diagnosis), the task runner with the recovery manager and the task's introspection
+       server, and the web viewer (http://127.0.0.1:8765/). The models and the skills' DMPs
+       come from the task's `smach-introspection experiment` (its options task NAME, out DIR):
 
-         roslaunch smach_introspection kitting_demo.launch experiment:=$PWD/runs/kitting
-         roslaunch smach_introspection kitting_demo.launch experiment:=$PWD/runs/kitting gui:=true rate_factor:=1
-         roslaunch smach_introspection kitting_demo.launch experiment:=DIR lid:=false anomaly_rate:=0.5
+         roslaunch smach_introspection demo.launch experiment:=$PWD/runs/kitting
+         roslaunch smach_introspection demo.launch experiment:=$PWD/runs/kitting gui:=true rate_factor:=1
+         roslaunch smach_introspection demo.launch experiment:=DIR lid:=false anomaly_rate:=0.5
 
-       `smach-introspection demo` (make demo) runs the experiment when DIR has no models,
+       `smach-introspection demo` (make demo TASK=NAME) runs the experiment when DIR has no models,
        this launch file for a few runs, and prints what happened.
 
        A real arm instead of the simulator: sim:=false robot_ns:=/my_arm world_ns:=/my_cell
@@ -31,7 +32,8 @@
        package there and runs its arguments; ROS_MASTER_URI must reach this master from
        there). The four introspection nodes run together: they share the redis one of
        them starts (or redis_url:=redis://HOST:6379/0 of a Redis they all reach). -->
-  <arg name="experiment" default="$(optenv SMACH_INTROSPECTION_EXPERIMENT)" doc="output directory of smach-introspection experiment kitting (its models/bundle and skills)" />
+  <arg name="task" default="kitting" doc="the task: a registered name or package.module:attr of a TaskPlugin" />
+  <arg name="experiment" default="$(optenv SMACH_INTROSPECTION_EXPERIMENT)" doc="output directory of the task's smach-introspection experiment (its models/bundle and skills)" />
   <arg name="models" default="$(arg experiment)/models/bundle" doc="models directory (default: the experiment's)" />
   <arg name="skills" default="$(arg experiment)/skills" doc="the skills' DMPs (default: the experiment's)" />
   <arg name="runs" default="3" doc="how many times the task runs" />
@@ -73,6 +75,7 @@
   <include if="$(eval arg('machines') != '')" file="$(arg machines)" />
 
   <include if="$(arg sim)" file="$(find smach_introspection)/launch/sim.launch">
+    <arg name="task" value="$(arg task)" />
     <arg name="rate_factor" value="$(arg rate_factor)" />
     <arg name="seed" value="$(arg seed)" />
     <arg name="gui" value="$(arg gui)" />
@@ -97,7 +100,7 @@
   </include>
 
   <include file="$(find smach_introspection)/launch/task_runner.launch">
-    <arg name="task" value="kitting" />
+    <arg name="task" value="$(arg task)" />
     <arg name="models" value="$(arg models)" />
     <arg name="skills" value="$(arg skills)" />
     <arg name="store" value="$(arg store)" />

@@ -1,4 +1,4 @@
-"""``smach-introspection experiment kitting`` end to end on a tiny config: every phase
+"""``smach-introspection experiment`` (the default task, kitting) end to end on a tiny config: every phase
 runs, summary.json and report.html hold what the phases measured, and a second run
 redoes only what its config changed."""
 from __future__ import annotations
@@ -9,7 +9,7 @@ import re
 import pytest
 
 from smach_introspection.cli import main
-from smach_introspection.pipeline.kitting_experiment import EXPERIMENT_PHASES
+from smach_introspection.pipeline.experiment import EXPERIMENT_PHASES
 
 # jobs 1: everything in this process (a unit test worker); the recordings on worker
 # processes are tested below
@@ -38,7 +38,7 @@ def experiment(tmp_path_factory):
     config = root / "tiny.yaml"
     config.write_text(TINY)
     out = root / "out"
-    assert main(["experiment", "kitting", "--config", str(config), "--out", str(out)]) == 0
+    assert main(["experiment", "--config", str(config), "--out", str(out)]) == 0
     return config, out
 
 
@@ -51,6 +51,7 @@ def test_every_phase_ran_and_the_summary_holds_its_numbers(experiment):
     summary = json.loads((out / "summary.json").read_text())
     for key in HEADLINE:
         assert 0.0 <= summary[key] <= 1.0, key
+    assert summary["task"] == "kitting" and summary["config"]["task"] == "kitting"
     assert summary["elapsed_s"] == pytest.approx(sum(summary["phase_seconds"].values()), abs=0.2)
     assert set(summary["phase_seconds"]) == set(EXPERIMENT_PHASES) - {"report"}
     assert summary["online_us_per_sample"] > 0 and summary["online_peer_ratio"] > 0
@@ -94,18 +95,19 @@ def test_the_report_shows_every_table_and_its_figures_exist(experiment):
     for image in images:
         assert (out / image).is_file(), image
     assert "0.971" in page     # the book's diagnosis number beside ours
+    assert "<h1>Kitting experiment</h1>" in page
     assert "<h3>Learning curve: features" in page
 
 
 def test_a_second_run_keeps_the_phases_and_a_change_redoes_its_own(experiment, capsys):
     config, out = experiment
     before = (out / "phases" / "models.json").read_text()
-    assert main(["experiment", "kitting", "--config", str(config), "--out", str(out)]) == 0
+    assert main(["experiment", "--config", str(config), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
     assert printed.count("finished earlier") == len(EXPERIMENT_PHASES) - 1   # the report is redone
     assert (out / "phases" / "models.json").read_text() == before
     config.write_text(TINY.replace("timing: {executions: 2,", "timing: {executions: 3,"))
-    assert main(["experiment", "kitting", "--config", str(config), "--out", str(out),
+    assert main(["experiment", "--config", str(config), "--out", str(out),
                  "--until", "timing"]) == 0
     printed = capsys.readouterr().out
     assert re.search(r"timing\s+running", printed)
@@ -116,16 +118,22 @@ def test_a_second_run_keeps_the_phases_and_a_change_redoes_its_own(experiment, c
 def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys):
     bad = tmp_path / "bad.yaml"
     bad.write_text("record: {nominal: {runs: 0}}")
-    assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert main(["experiment", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "record.nominal.runs must be >= 1" in capsys.readouterr().err
     bad.write_text("evaluate: {diagnosis_learning_curve: [0.5, 1.5]}")
-    assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert main(["experiment", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "diagnosis_learning_curve must be shares in (0, 1)" in capsys.readouterr().err
     bad.write_text("record: {diagnosis: {runs: 10, seed: 4040}}")
-    assert main(["experiment", "kitting", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert main(["experiment", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert "record.anomalous and record.diagnosis share seeds" in capsys.readouterr().err
-    assert main(["experiment", "kitting", "--out", str(tmp_path / "o"), "--until", "nope"]) == 2
+    assert main(["experiment", "--task", "kitting", "--out", str(tmp_path / "o"), "--until", "nope"]) == 2
     assert "unknown phase 'nope'" in capsys.readouterr().err
+    assert main(["experiment", "--task", "juggle", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "task: unknown task 'juggle'" in err and "kitting, reach_back" in err
+    bad.write_text("task: juggle")
+    assert main(["experiment", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
+    assert f"{bad}: task: unknown task 'juggle'" in capsys.readouterr().err
 
 
 def test_the_timing_refuses_unknown_skills_and_a_short_long_run(experiment):
@@ -156,11 +164,11 @@ def test_recordings_on_two_processes_merge_into_one_dataset(tmp_path):
         RecordSection,
         load_experiment_config,
     )
-    from smach_introspection.pipeline.kitting_experiment import run_kitting_experiment
+    from smach_introspection.pipeline.experiment import run_experiment
 
     config = dataclasses.replace(load_experiment_config(), jobs=2, record=RecordSection(
         objects=1, nominal=RecordBatch(3, 3000), anomalous=RecordBatch(1, 4000, 0.5)))
-    outcomes = run_kitting_experiment(config, tmp_path, until="nominal")
+    outcomes = run_experiment(config, tmp_path, until="nominal")
     assert [o.name for o in outcomes] == ["skills", "nominal"]
     dataset = Dataset.open(tmp_path / "nominal" / "dataset")
     runs = {name.split("_")[0] + "_" + name.split("_")[1]
@@ -177,7 +185,7 @@ def _run(injected, recoveries, completed=True):
 
 
 def test_a_demonstration_counts_against_the_anomaly_it_followed_only():
-    from smach_introspection.pipeline.kitting_experiment import anomaly_outcomes
+    from smach_introspection.pipeline.experiment import anomaly_outcomes
 
     runs = [
         # recovered at 10, the anomaly at 20 ended in a demonstration, the one at 30 was fine
