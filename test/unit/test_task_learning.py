@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from smach_introspection.cli import main
+from smach_introspection.tasks.kitting.plugin import PER_OBJECT
+from smach_introspection.tasks.registry import load_task
 from smach_introspection.tasks.task_learning import (
-    PER_OBJECT,
     DemoConfig,
     LearnedTaskGraph,
     Segment,
@@ -19,11 +20,10 @@ from smach_introspection.tasks.task_learning import (
     WholeTaskDemo,
     boundaries,
     build_graph,
-    compare_with_kitting,
+    compare_with_task,
     dmp_rmse,
     edit_distance,
     fit_primitive_dmp,
-    kitting_transitions,
     learn_task_graph,
     load_demos,
     majority_mapping,
@@ -32,9 +32,12 @@ from smach_introspection.tasks.task_learning import (
     prf,
     save_demos,
     segment_demos,
+    task_transitions,
     transition_counts,
     true_segments,
 )
+
+KITTING = load_task("kitting")
 
 DOWN = np.array([1.0, 0.0, 0.0, 0.0])  # pointing down (x, y, z, w)
 
@@ -96,7 +99,7 @@ def loops():
 def test_segmentation_finds_known_primitive_boundaries_and_counts_their_transitions(loops):
     demos, paths, _ = loops
     learned = learn_task_graph(demos, paths, min_duration=0.5)
-    result = compare_with_kitting(demos, learned, tolerance=0.25)
+    result = compare_with_task(demos, learned, KITTING, tolerance=0.25)
     assert result["boundaries"]["true"] == 15          # 5 changes in each of 3 demos
     assert result["boundaries"]["f1"] >= 0.9
     assert result["frame_accuracy"] >= 0.9
@@ -223,7 +226,7 @@ def test_comparison_with_the_hand_written_task_by_hand():
                          np.zeros((400, 3)), np.zeros(400), labels)
     renamed = {s: f"P{i}" for i, s in enumerate(["home", *PER_OBJECT])}
     perfect = _learned_from([demo], [[renamed[s] for s in labels]])
-    result = compare_with_kitting([demo], perfect, tolerance=0.25)
+    result = compare_with_task([demo], perfect, KITTING, tolerance=0.25)
     assert result["n_primitives"] == 7 and result["n_skills"] == 7
     assert result["boundaries"]["f1"] == 1.0 and result["frame_accuracy"] == 1.0
     assert result["sequences_equal"] == 1 and result["mean_edit_distance"] == 0.0
@@ -235,17 +238,31 @@ def test_comparison_with_the_hand_written_task_by_hand():
     shifted = [renamed[s] for s in labels]
     shifted[150:190] = ["P2"] * 40
     shifted[225:250] = ["P9"] * 25
-    worse = compare_with_kitting([demo], _learned_from([demo], [shifted]), tolerance=0.25)
+    worse = compare_with_task([demo], _learned_from([demo], [shifted]), KITTING, tolerance=0.25)
     b = worse["boundaries"]
     assert (b["true"], b["found"], b["hits"]) == (7, 8, 6)
     assert worse["frame_accuracy"] == pytest.approx((400 - 40) / 400)   # 40 lift frames under pick
     assert worse["mapping"]["P9"] == "pre_place" and worse["n_primitives"] == 8
 
 
-def test_the_hand_written_transitions_are_read_off_the_kitting_state_machine():
+def test_the_hand_written_transitions_are_read_off_the_tasks_state_machine():
     chain = ["pre_pick", "pick", "lift", "pre_place", "place", "retract"]
-    assert kitting_transitions() == {("home", "pre_pick"), *zip(chain, chain[1:]),
-                                     ("retract", "pre_pick"), ("retract", "home")}
+    assert task_transitions(KITTING) == {("home", "pre_pick"), *zip(chain, chain[1:]),
+                                         ("retract", "pre_pick"), ("retract", "home")}
+
+
+def test_a_task_that_cannot_be_learned_from_whole_demonstrations_says_why(tmp_path, capsys):
+    from smach_introspection.tasks.plugin import TaskError
+
+    # reach_back's machine reads its robot (it measures home) and it has no simulated scene
+    with pytest.raises(TaskError, match="cannot be built without a robot"):
+        task_transitions(load_task("reach_back"))
+    assert main(["learn-graph", "--task", "reach_back", "--out", str(tmp_path / "out")]) == 2
+    assert "has no simulated scene" in capsys.readouterr().err
+    assert main(["learn-graph", "--task", "juggle", "--out", str(tmp_path / "out")]) == 2
+    assert "unknown task 'juggle'" in capsys.readouterr().err
+    with pytest.raises(TaskError, match="has no nominal run"):
+        next(iter(load_task("reach_back").nominal_run(None, None, None, float, 1)))
 
 
 # --- files and the CLI ------------------------------------------------------------------
@@ -310,7 +327,7 @@ def test_learn_graph_on_saved_demonstrations_writes_graph_and_comparison(tmp_pat
 def test_a_whole_task_demonstration_in_the_cell_is_one_continuous_path():
     from smach_introspection.tasks.task_learning import record_whole_task_demos
 
-    demo, = record_whole_task_demos(DemoConfig(n_demos=1, n_objects=1, seed=3))
+    demo, = record_whole_task_demos(KITTING, DemoConfig(n_demos=1, n_objects=1, seed=3))
     order = [s for s, _, _ in true_segments(demo.skills)]
     assert order == ["home", *PER_OBJECT, "home"]
     steps = np.linalg.norm(np.diff(demo.positions, axis=0), axis=1)

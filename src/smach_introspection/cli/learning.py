@@ -1,15 +1,16 @@
 """The ``learn-graph`` subcommand: a task graph learned from whole demonstrations."""
 import sys
 
-from .commands import PROG, arg, subcommand
+from .commands import PROG, arg, load_task_or_exit, subcommand, task_arg
 
 
 LEARN_GRAPH_HELP = """\
-Learn the kitting task's graph from whole, untagged demonstrations (book 3.3.1, 6.4,
-Figs. 6.7-6.8) and compare it with the hand-written task.
+Learn a task's graph (--task; default kitting) from whole, untagged demonstrations (book
+3.3.1, 6.4, Figs. 6.7-6.8) and compare it with the hand-written task.
 
-Records --demos continuous demonstrations of the whole task in the simulated cell (home,
-then pre_pick .. retract per object, then home; demonstration i uses seed --seed+i),
+Records --demos continuous demonstrations of the whole task in the simulated cell (its
+nominal run; kitting: home, then pre_pick .. retract per object, then home;
+demonstration i uses seed --seed+i),
 segments them jointly with the sticky HDP-VAR-HMM on TCP position, velocity and gripper
 width, makes one primitive per hidden state used, counts the transitions between
 primitives and fits one Cartesian DMP per primitive. Compares with the true skills:
@@ -18,14 +19,15 @@ mapping primitive -> skill and its frame accuracy, and whether the mapped transi
 are those of the hand-written task.
 
 Writes to --out: learned_graph.json (primitives with DMPs, sequences, transition
-counts, the TaskGraph), learned_graph.dot/.png, kitting_graph.dot/.png (the
-hand-written task drawn the same way, from the true labels), comparison.json and the
-demonstrations (demos.npz, for --load-demos).
+counts, the TaskGraph), learned_graph.dot/.png, <task>_graph.dot/.png (the hand-written
+task drawn the same way, from the true labels; kitting_graph.dot for kitting),
+comparison.json and the demonstrations (demos.npz, for --load-demos).
 """
 
 
 @subcommand("learn-graph", "learn a task graph (primitives, transitions, DMPs) from whole "
-                           "demonstrations and compare it with the kitting task",
+                           "demonstrations and compare it with the hand-written task",
+            task_arg(),
             arg("--out", required=True, metavar="DIR", help="folder for the graph and comparison"),
             arg("--demos", type=int, default=6, help="whole-task demonstrations (default: 6)"),
             arg("--objects", type=int, default=2, help="objects per demonstration, 1-6 (default: 2)"),
@@ -60,6 +62,7 @@ def _learn_graph(args):
 
     from smach_introspection.recovery.graph import TaskGraphError, render_png
     from smach_introspection.storage import atomic_write
+    from smach_introspection.tasks.plugin import TaskError
     from smach_introspection.tasks.task_learning import (
         DemoConfig,
         SegmentationConfig,
@@ -68,6 +71,9 @@ def _learn_graph(args):
         save_demos,
     )
 
+    task = load_task_or_exit(args.task, "%s learn-graph" % PROG)
+    if task is None:
+        return 2
     try:
         if args.tolerance <= 0:
             raise ValueError("--tolerance must be positive, got %g" % args.tolerance)
@@ -88,8 +94,12 @@ def _learn_graph(args):
         return 2
     out = Path(args.out)
     started = time.perf_counter()
-    result = learn_from_demonstrations(demo_config, segmentation, args.tolerance, demos=demos,
-                                       progress=lambda text: print(text, flush=True))
+    try:
+        result = learn_from_demonstrations(task, demo_config, segmentation, args.tolerance,
+                                           demos=demos, progress=lambda text: print(text, flush=True))
+    except TaskError as error:
+        print("%s learn-graph: %s" % (PROG, error), file=sys.stderr)
+        return 2
     learned, comparison = result.learned, result.comparison
     comparison["seconds"] = {**{k: round(v, 2) for k, v in result.seconds.items()},
                              "total": round(time.perf_counter() - started, 2)}
@@ -99,7 +109,7 @@ def _learn_graph(args):
     if not args.load_demos:
         save_demos(result.demos, out / "demos.npz")
         written.append("demos.npz")
-    for name, graph in (("learned_graph", learned.graph), ("kitting_graph", result.kitting_graph)):
+    for name, graph in (("learned_graph", learned.graph), (task.name + "_graph", result.task_graph)):
         dot = graph.to_dot(name)
         atomic_write(out / (name + ".dot"), dot)
         written.append(name + ".dot")

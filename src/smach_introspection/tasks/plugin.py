@@ -12,6 +12,8 @@ A task is a :class:`TaskPlugin`. Its part that works on any arm:
   world's typical poses, to teach the skills (kinesthetically in simulation);
 - :meth:`TaskPlugin.episode`: how a run starts, the re-entry hook, when a run is
   complete (``tasks.episode.Episode``; default: a run is one execution of the machine);
+- :meth:`TaskPlugin.nominal_run` (optional, for ``learn-graph``): one nominal run of
+  the whole task as a sequence of skills with their paths and gripper actions;
 - ``ros_world_factory``: ``module:attr`` of what makes the world when it is reached
   through ROS services (``factory(namespace, timeout)``: the world under ``namespace``,
   ready within ``timeout`` s; None: the task needs no world). The task runner gives the
@@ -28,10 +30,10 @@ Commands name a task by a registered name or ``module:attr`` (``tasks/registry.p
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
@@ -65,6 +67,17 @@ class AnomalyKinds:
     def labels(self) -> tuple[str, ...]:
         """Every label, the persistent one last."""
         return self.accidental + ((self.persistent,) if self.persistent else ())
+
+
+@dataclass(frozen=True)
+class SkillStep:
+    """One skill of a nominal run (:meth:`TaskPlugin.nominal_run`): the ``skill``, the
+    ``path`` the arm follows in it (starting where the previous step ended) and what the
+    gripper does at its end (``"close"``, ``"open"`` or None), as a ``SkillState`` does."""
+
+    skill: str
+    path: Demonstration
+    gripper: Literal["close", "open"] | None = None
 
 
 class SimulatedTask(Protocol):
@@ -120,6 +133,18 @@ class TaskPlugin(ABC):
         completed when it succeeded)."""
         return PlainEpisode()
 
+    def nominal_run(self, robot: Robot, world: Any, start: Any, duration: Callable[[str], float],
+                    objects: int, timeout: float = 20.0) -> Iterator[SkillStep]:
+        """One nominal run of the whole task from the pose ``start``, skill after skill
+        (``learn-graph`` chains them into one untagged demonstration): a generator, so
+        that between two steps the task may ask ``world`` (an object handed over) while
+        the arm waits (its ``robot``; ``timeout`` s at most). ``duration(skill)`` is the
+        skill's duration in this run, to be called once per step in order (it draws the
+        run's tempo); ``objects``: how many objects the run handles, for a task that has
+        them."""
+        raise TaskError(f"task {self.name!r} has no nominal run of the whole task: learn-graph "
+                        f"needs TaskPlugin.nominal_run")
+
     def simulation(self) -> SimulatedTask:
         """The task's part in the simulated cell."""
         raise TaskError(f"task {self.name!r} has no simulated scene: it runs on a real arm only")
@@ -172,4 +197,4 @@ class TaskError(ValueError):
     """A task that cannot be found or cannot do what a command asks of it."""
 
 
-__all__ = ["AnomalyKinds", "SimulatedTask", "TaskError", "TaskPlugin"]
+__all__ = ["AnomalyKinds", "SimulatedTask", "SkillStep", "TaskError", "TaskPlugin"]

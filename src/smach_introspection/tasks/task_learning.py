@@ -1,15 +1,16 @@
 """A task graph from unstructured demonstrations (book 3.3.1, 6.4.1, Figs. 6.7-6.8).
 
-The hand-written kitting task (``kitting.py``) names its seven skills and wires them
-by hand. Here the task is shown instead, as whole, untagged kinesthetic
-demonstrations, and its structure is learned from them:
+A hand-written task (a plug-in, ``tasks/plugin.py``; kitting by default) names its
+skills and wires them by hand. Here the task is shown instead, as whole, untagged
+kinesthetic demonstrations, and its structure is learned from them:
 
 1. **Demonstrations** (:func:`record_whole_task_demos`): in the simulated cell, the
-   scripted per-skill paths of ``kitting.skill_demonstrations`` chained into one
-   continuous trajectory per demonstration (home, then pre-pick ... retract per object,
-   then home), on the objects the simulated human really puts down (their place and yaw
-   vary with the seed), with each skill's duration varied by ``duration_jitter``. The
-   true skill of every frame is kept, for the evaluation only.
+   task's nominal run (``TaskPlugin.nominal_run``: its scripted per-skill paths;
+   kitting: home, then pre-pick ... retract per object, then home, on the objects the
+   simulated human really puts down, their place and yaw varying with the seed) chained
+   into one continuous trajectory per demonstration, with each skill's duration varied
+   by ``duration_jitter``. The true skill of every frame is kept, for the evaluation
+   only.
 2. **Segmentation** (:func:`segment_demos`): the sticky HDP-VAR(1)-HMM (family
    ``shdp-var`` of ``config/models.yaml``) fitted jointly on all demonstrations, on a few
    kinematic signals (TCP position, linear velocity, gripper width), standardised over
@@ -24,7 +25,7 @@ demonstrations, and its structure is learned from them:
    P<j>" with count n (the book's T_ij, as frequencies rather than the 0/1 of 3.3.1),
    and consecutive behaviours are counted as transitions. One ``CartesianDMP`` per
    primitive is fitted on its exemplar: the instance of median duration.
-4. **Comparison** (:func:`compare_with_kitting`) with the hand-written graph, see there.
+4. **Comparison** (:func:`compare_with_task`) with the hand-written graph, see there.
 
 Each step has its module in ``tasks.learning`` (``recording``, ``segmentation``,
 ``graph``, ``metrics``); this module runs them in order and keeps their public names.
@@ -46,6 +47,8 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
+from .plugin import TaskPlugin
+
 from .learning.graph import (
     LearnedTaskGraph,
     Primitive,
@@ -58,15 +61,14 @@ from .learning.graph import (
 )
 from .learning.metrics import (
     boundaries,
-    compare_with_kitting,
+    compare_with_task,
     edit_distance,
-    kitting_transitions,
     majority_mapping,
     match_boundaries,
     prf,
+    task_transitions,
 )
 from .learning.recording import (
-    PER_OBJECT,
     SIGNALS,
     DemoConfig,
     WholeTaskDemo,
@@ -86,13 +88,14 @@ from .learning.segmentation import (
 )
 
 __all__ = [
-    "PER_OBJECT", "SIGNALS", "DemoConfig", "LearnedTaskGraph", "Primitive", "Segment",
+    "SIGNALS", "DemoConfig", "LearnedTaskGraph", "Primitive", "Segment",
     "SegmentationConfig", "TaskLearningResult", "WholeTaskDemo", "boundaries", "build_graph",
-    "compare_with_kitting", "dmp_rmse", "edit_distance", "fit_primitive_dmp",
-    "kitting_transitions", "learn_from_demonstrations", "learn_task_graph", "load_demos",
+    "compare_with_task", "dmp_rmse", "edit_distance", "fit_primitive_dmp",
+    "learn_from_demonstrations", "learn_task_graph", "load_demos",
     "majority_mapping", "match_boundaries", "merge_short_runs", "prf", "primitive_names",
     "record_whole_task_demo", "record_whole_task_demos", "save_demos", "segment_demos",
-    "segments_from_labels", "standardise", "transition_counts", "true_segments",
+    "segments_from_labels", "standardise", "task_transitions", "transition_counts",
+    "true_segments",
 ]
 
 
@@ -100,26 +103,27 @@ __all__ = [
 class TaskLearningResult:
     demos: list[WholeTaskDemo]
     learned: LearnedTaskGraph
-    kitting_graph: Any
+    task_graph: Any
     comparison: dict[str, Any]
     seconds: dict[str, float]
 
 
-def learn_from_demonstrations(demo_config: DemoConfig | None = None,
+def learn_from_demonstrations(task: TaskPlugin, demo_config: DemoConfig | None = None,
                               segmentation: SegmentationConfig | None = None,
                               tolerance: float = 0.25,
                               demos: Sequence[WholeTaskDemo] | None = None,
                               progress: Callable[[str], None] | None = None) -> TaskLearningResult:
-    """Record (unless ``demos`` are given), segment, build the graph and the DMPs, and
-    compare with the hand-written task. ``kitting_graph`` is the hand-written task's
-    graph drawn the same way, from the demonstrated skill sequences (true labels)."""
+    """Record ``task``'s whole demonstrations (unless ``demos`` are given), segment,
+    build the graph and the DMPs, and compare with the hand-written task. ``task_graph``
+    is the hand-written task's graph drawn the same way, from the demonstrated skill
+    sequences (true labels)."""
     segmentation = segmentation or SegmentationConfig()
     say = progress or (lambda text: None)
     seconds: dict[str, float] = {}
     started = time.perf_counter()
     if demos is None:
         demo_config = demo_config or DemoConfig()
-        demos = record_whole_task_demos(demo_config, lambda i, d: say(
+        demos = record_whole_task_demos(task, demo_config, lambda i, d: say(
             f"demonstration {i + 1}/{demo_config.n_demos} (seed {d.seed}): {d.times[-1]:.1f} s"))
     demos = list(demos)
     seconds["record"] = time.perf_counter() - started
@@ -129,7 +133,7 @@ def learn_from_demonstrations(demo_config: DemoConfig | None = None,
     started = time.perf_counter()
     learned = learn_task_graph(demos, paths, segmentation.min_duration)
     seconds["graph_and_dmps"] = time.perf_counter() - started
-    comparison = compare_with_kitting(demos, learned, tolerance)
+    comparison = compare_with_task(demos, learned, task, tolerance)
     mapping = comparison["mapping"]
     learned.graph = build_graph(learned.sequences, {p: f"~{mapping[p]}" for p in mapping})
     learned.info = {"n_demos": len(demos), "signals": list(segmentation.signals),

@@ -2,18 +2,25 @@
 is given ``--task kitting``."""
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
+
+import numpy as np
 
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
-from smach_introspection.robot import Robot
+from smach_introspection.robot import Pose, Robot
 
-from ..demonstrations import Demonstration
+from ..demonstrations import Demonstration, via_point_path
 from ..episode import Episode
-from ..plugin import SimulatedTask, TaskPlugin
+from ..plugin import SimulatedTask, SkillStep, TaskPlugin
 from .episode import HandOvers, KittingEpisode
-from .task import SKILLS, KittingConfig, build_kitting_task, skill_demonstrations
+from .task import SKILLS, KittingConfig, above, build_kitting_task, skill_demonstrations
+
+#: the skill order of the task per object (``build_kitting_task``), between two homes
+PER_OBJECT: tuple[str, ...] = ("pre_pick", "pick", "lift", "pre_place", "place", "retract")
+#: what the gripper does at the end of a skill of ``PER_OBJECT``
+GRIPPER_ACTIONS: dict[str, str] = {"pick": "close", "place": "open"}
 
 
 def kitting_config(durations: Mapping[str, float] | None) -> KittingConfig:
@@ -49,10 +56,50 @@ class KittingTask(TaskPlugin):
         return KittingEpisode(world, hand_overs, robot, kitting_config(durations),
                               refresh=getattr(world, "refresh", None))
 
+    def nominal_run(self, robot: Robot, world: Any, start: Pose, duration: Callable[[str], float],
+                    objects: int, timeout: float = 20.0) -> Iterator[SkillStep]:
+        """Home from ``start``, then pre_pick .. retract for each of ``objects`` objects
+        where the world says it is (``world.next_object``, the arm waiting meanwhile) into
+        the next slot, then home: the scripted paths of ``skill_demonstrations`` (straight,
+        and an arc over the box wall for pre_place)."""
+        config = KittingConfig()
+        h = config.approach_height
+        home = world.home_pose
+        yield SkillStep("home", skill_path("home", start, home, duration("home"), 0.0))
+        here = home
+        for k in range(objects):
+            obj = world.next_object(robot, timeout)
+            if obj is None:
+                raise RuntimeError(f"object {k + 1} did not come within {timeout} s")
+            grasp, release = obj.grasp_pose, world.release_pose(obj, k)
+            pre_grasp, pre_release = above(grasp, h), above(release, h)
+            top = max(pre_grasp.position[2], pre_release.position[2]) + config.transfer_clearance
+            goals = {"pre_pick": pre_grasp, "pick": grasp, "lift": pre_grasp,
+                     "pre_place": pre_release, "place": release, "retract": pre_release}
+            for name in PER_OBJECT:
+                yield SkillStep(name, skill_path(name, here, goals[name], duration(name), top),
+                                GRIPPER_ACTIONS.get(name))  # type: ignore[arg-type]
+                here = goals[name]
+        yield SkillStep("home", skill_path("home", here, home, duration("home"), 0.0))
+
     def simulation(self) -> SimulatedTask:
         from .sim import KittingSimulation
 
         return KittingSimulation(self)
 
 
-__all__ = ["HandOvers", "KittingTask", "kitting_config"]
+def skill_path(name: str, start: Pose, goal: Pose, duration: float, top: float) -> Demonstration:
+    """The scripted path of skill ``name`` from ``start`` to ``goal`` (as
+    ``skill_demonstrations``: straight, and an arc at height ``top`` over the box wall for
+    pre_place)."""
+    a, b = start.position, goal.position
+    if name == "pre_place":
+        points = [a, np.array([*(a[:2] + 0.25 * (b[:2] - a[:2])), top]),
+                  np.array([*(a[:2] + 0.75 * (b[:2] - a[:2])), top]), b]
+        quats = [start.orientation, start.orientation, goal.orientation, goal.orientation]
+    else:
+        points, quats = [a, b], [start.orientation, goal.orientation]
+    return via_point_path(points, quats, duration)
+
+
+__all__ = ["GRIPPER_ACTIONS", "HandOvers", "KittingTask", "PER_OBJECT", "kitting_config", "skill_path"]

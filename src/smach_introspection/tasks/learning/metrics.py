@@ -1,4 +1,4 @@
-"""How a learned task compares with the hand-written kitting task (step 4 of
+"""How a learned task compares with the task's hand-written state machine (step 4 of
 ``tasks.task_learning``): boundary precision and recall, the majority mapping of
 primitives to skills, sequence edit distances and the graphs' transitions."""
 from __future__ import annotations
@@ -10,23 +10,25 @@ import numpy as np
 
 from smach_introspection.dmp import CartesianDMP
 
-from ..kitting import SKILLS
+from ..plugin import TaskError, TaskPlugin
 from .graph import LearnedTaskGraph
 from .recording import WholeTaskDemo, true_segments
 
 
-def kitting_transitions() -> set[tuple[str, str]]:
-    """The skill-to-skill transitions of the hand-written task, read off
-    ``build_kitting_task``'s state machine: from each skill state's ``succeeded``, through
-    the states that move no arm (NEXT_OBJECT, COUNT), to the next skill states. (Built
-    with placeholder robot, world and DMPs: only its wiring is read.) Home -> Home (a
-    task with no objects) is left out: a skill repeated back to back is one segment, so
-    no segmentation can show a transition from a skill to itself."""
+def task_transitions(plugin: TaskPlugin) -> set[tuple[str, str]]:
+    """The skill-to-skill transitions of the task's hand-written state machine
+    (``plugin.build``): from each skill state's ``succeeded``, through the states that
+    move no arm (kitting: NEXT_OBJECT, COUNT), to the next skill states. (Built with no
+    robot, no world and placeholder DMPs: only its wiring is read.) A skill to itself
+    (kitting: Home -> Home, a run with no objects) is left out: a skill repeated back
+    to back is one segment, so no segmentation can show it."""
     from smach_introspection.skills import SkillState
 
-    from ..kitting import build_kitting_task
-
-    task = build_kitting_task(None, None, {s: CartesianDMP() for s in SKILLS})  # type: ignore[arg-type]
+    try:
+        task = plugin.build(None, None, {s: CartesianDMP() for s in plugin.skills})  # type: ignore[arg-type]
+    except Exception as error:  # a task whose build reads its robot or world
+        raise TaskError(f"task {plugin.name!r}: its state machine cannot be built without a robot "
+                        f"and a world, so its transitions cannot be read ({error})") from error
     children = task.get_children()
 
     def reached(label: str | None, seen: set[str]) -> set[str]:
@@ -104,12 +106,12 @@ def edit_distance(a: Sequence[str], b: Sequence[str]) -> int:
     return row[-1]
 
 
-def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGraph,
-                         tolerance: float = 0.25) -> dict[str, Any]:
-    """The learned graph against the hand-written kitting task.
+def compare_with_task(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGraph,
+                      plugin: TaskPlugin, tolerance: float = 0.25) -> dict[str, Any]:
+    """The learned graph against the task's hand-written state machine.
 
-    - ``primitives`` vs ``skills``: how many of each (7 skills: Home is one skill used
-      twice).
+    - ``primitives`` vs ``skills``: how many of each (kitting's 7 skills: Home is one
+      skill used twice).
     - boundaries: a true boundary is a frame where the demonstrated skill changes, a
       found one where the primitive changes (after merging short runs); a found boundary
       within ``tolerance`` s of a true one is a hit (one-to-one, closest first), pooled
@@ -118,10 +120,10 @@ def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGra
     - structure: each demonstration's primitive sequence mapped to skills (repeats
       collapsed) against its true skill sequence (``sequences_equal``, mean normalised
       edit distance), and the set of learned skill transitions against the hand-written
-      ones (``kitting_transitions``): precision/recall, missing, extra, and
+      ones (``task_transitions``): precision/recall, missing, extra, and
       ``structure_matches`` when the two sets are equal. ``not_demonstrated``: the
-      hand-written transitions the demonstrations never show (retract -> pre_pick with
-      one object), which no learning could find.
+      hand-written transitions the demonstrations never show (kitting: retract ->
+      pre_pick with one object), which no learning could find.
     """
     dt = learned.dt
     found_frames = []
@@ -146,9 +148,9 @@ def compare_with_kitting(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGra
     truth = [[s for s, _, _ in true_segments(t)] for t in true_frames]
     learned_edges = {(a, b) for seq in mapped for a, b in zip(seq, seq[1:])}
     shown = {(a, b) for seq in truth for a, b in zip(seq, seq[1:])}
-    written = kitting_transitions()
+    written = task_transitions(plugin)
     edge_hits = len(learned_edges & written)
-    skills_used = sorted(set(SKILLS) & {s for t in true_frames for s in t})
+    skills_used = sorted(set(plugin.skills) & {s for t in true_frames for s in t})
     return {
         "tolerance_s": tolerance,
         "n_primitives": len({p for seq in learned.sequences for p in seq}),

@@ -1,7 +1,8 @@
-"""Whole-task demonstrations (step 1 of ``tasks.task_learning``): the scripted per-skill
-paths of the kitting task chained into one continuous trajectory per demonstration,
-streamed to the simulated arm and recorded with the true skill of every frame (kept
-for the evaluation only), and their ``.npz`` files."""
+"""Whole-task demonstrations (step 1 of ``tasks.task_learning``): a task's nominal run
+(``TaskPlugin.nominal_run``: its scripted per-skill paths with the gripper's actions)
+chained into one continuous trajectory per demonstration, streamed to the simulated arm
+and recorded with the true skill of every frame (kept for the evaluation only), and
+their ``.npz`` files."""
 from __future__ import annotations
 
 import math
@@ -13,12 +14,9 @@ import numpy as np
 from smach_introspection.dmp.quaternion import quat_make_continuous
 from smach_introspection.robot import Pose, Robot
 
-from ..demonstrations import Demonstration, move_to, via_point_path
-from ..kitting import KittingConfig, above
+from ..demonstrations import Demonstration, move_to
+from ..plugin import TaskPlugin
 
-
-#: the skill order of the hand-written task, per object (``build_kitting_task``)
-PER_OBJECT: tuple[str, ...] = ("pre_pick", "pick", "lift", "pre_place", "place", "retract")
 SIGNALS: dict[str, int] = {"position": 3, "velocity": 3, "gripper": 1, "orientation": 4}
 
 
@@ -29,13 +27,13 @@ class DemoConfig:
     n_demos: int = 6
     n_objects: int = 2
     seed: int = 0
-    #: each skill's duration is its ``KittingConfig`` duration times U(1 - j, 1 + j)
+    #: each skill's duration is the task's nominal one times U(1 - j, 1 + j)
     duration_jitter: float = 0.15
     #: the first Home starts this far (uniform direction in the horizontal plane) from home
     start_offset: float = 0.12
     grasp_time: float = 0.6     # s the hand stays still while the fingers close (as SkillState)
     release_time: float = 0.4   # s while they open
-    object_timeout: float = 20.0
+    object_timeout: float = 20.0  # s the arm waits for the world between two skills at most
 
     def __post_init__(self) -> None:
         if self.n_demos < 1:
@@ -92,36 +90,21 @@ def true_segments(labels: Sequence[Any]) -> list[tuple[Any, int, int]]:
     return runs
 
 
-def _skill_path(name: str, start: Pose, goal: Pose, duration: float, top: float) -> Demonstration:
-    """The scripted path of skill ``name`` (as ``kitting.skill_demonstrations``: straight,
-    and an arc at height ``top`` over the box wall for pre_place)."""
-    a, b = start.position, goal.position
-    if name == "pre_place":
-        points = [a, np.array([*(a[:2] + 0.25 * (b[:2] - a[:2])), top]),
-                  np.array([*(a[:2] + 0.75 * (b[:2] - a[:2])), top]), b]
-        quats = [start.orientation, start.orientation, goal.orientation, goal.orientation]
-    else:
-        points, quats = [a, b], [start.orientation, goal.orientation]
-    return via_point_path(points, quats, duration)
-
-
-def record_whole_task_demo(robot: Robot, world: Any, config: DemoConfig | None = None,
-                           kitting: KittingConfig | None = None,
+def record_whole_task_demo(robot: Robot, world: Any, task: TaskPlugin,
+                           config: DemoConfig | None = None,
                            rng: np.random.Generator | None = None, n_objects: int | None = None,
                            seed: int = 0) -> WholeTaskDemo:
-    """Guide ``robot`` through the whole kitting task once, as one continuous
-    trajectory, and return what it did. ``world`` is a ``KittingWorld`` (the simulated
-    human); each object is taken where the world says it is."""
+    """Guide ``robot`` through ``task``'s nominal run once (``task.nominal_run``), as one
+    continuous trajectory, and return what it did. It starts ``start_offset`` away from
+    ``world.home_pose``; the arm's waits for the world between skills are not recorded."""
     config = config or DemoConfig()
-    kitting = kitting or KittingConfig()
     rng = rng if rng is not None else np.random.default_rng(seed)
     n_objects = config.n_objects if n_objects is None else n_objects
-    h = kitting.approach_height
     frames: list[tuple[Any, str]] = []
 
     def duration(name: str) -> float:
         j = config.duration_jitter
-        return kitting.durations[name] * float(rng.uniform(1 - j, 1 + j))
+        return task.durations[name] * float(rng.uniform(1 - j, 1 + j))
 
     def stream(path: Demonstration, skill: str) -> None:
         for p, q in zip(path.positions[1:], path.quaternions[1:]):
@@ -139,27 +122,14 @@ def record_whole_task_demo(robot: Robot, world: Any, config: DemoConfig | None =
     robot.open_gripper()
     if not move_to(robot, start):
         raise RuntimeError(f"the arm did not reach the demonstration's start {start.position}")
-    stream(_skill_path("home", start, home, duration("home"), 0.0), "home")
-    here = home
-    for k in range(n_objects):
-        obj = world.next_object(robot, config.object_timeout)   # not recorded: the arm waits
-        if obj is None:
-            raise RuntimeError(f"object {k + 1} did not come within {config.object_timeout} s")
-        grasp, release = obj.grasp_pose, world.release_pose(obj, k)
-        pre_grasp, pre_release = above(grasp, h), above(release, h)
-        top = max(pre_grasp.position[2], pre_release.position[2]) + kitting.transfer_clearance
-        goals = {"pre_pick": pre_grasp, "pick": grasp, "lift": pre_grasp,
-                 "pre_place": pre_release, "place": release, "retract": pre_release}
-        for name in PER_OBJECT:
-            stream(_skill_path(name, here, goals[name], duration(name), top), name)
-            here = goals[name]
-            if name == "pick":          # the gripper acts at the skill's end, as in SkillState
-                robot.close_gripper()
-                still(config.grasp_time, name)
-            elif name == "place":
-                robot.open_gripper()
-                still(config.release_time, name)
-    stream(_skill_path("home", here, home, duration("home"), 0.0), "home")
+    for step in task.nominal_run(robot, world, start, duration, n_objects, config.object_timeout):
+        stream(step.path, step.skill)
+        if step.gripper == "close":      # the gripper acts at the skill's end, as in SkillState
+            robot.close_gripper()
+            still(config.grasp_time, step.skill)
+        elif step.gripper == "open":
+            robot.open_gripper()
+            still(config.release_time, step.skill)
     dt = robot.control_period
     return WholeTaskDemo(
         times=np.arange(len(frames)) * dt,   # the waits cut out: one continuous clock
@@ -171,24 +141,20 @@ def record_whole_task_demo(robot: Robot, world: Any, config: DemoConfig | None =
         seed=seed)
 
 
-def record_whole_task_demos(config: DemoConfig | None = None,
+def record_whole_task_demos(task: TaskPlugin, config: DemoConfig | None = None,
                             progress: Callable[[int, WholeTaskDemo], None] | None = None
                             ) -> list[WholeTaskDemo]:
-    """``config.n_demos`` demonstrations in fresh simulated cells, demonstration i with
-    seed ``config.seed + i`` (where the human puts the objects, the durations, the
-    start pose and the sensor noise all follow it)."""
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
-
+    """``config.n_demos`` demonstrations of ``task`` in fresh simulated cells
+    (``task.simulation().make``), demonstration i with seed ``config.seed + i`` (where
+    the objects are, the durations, the start pose and the sensor noise all follow it)."""
     config = config or DemoConfig()
+    sim = task.simulation()
     demos = []
     for i in range(config.n_demos):
         seed = config.seed + i
-        robot = SimRobot(SimConfig(seed=seed, objects=max(config.n_objects, 1)))
+        robot, world = sim.make(seed, objects=max(config.n_objects, 1))
         try:
-            human = SimulatedHuman(robot.cell, n_objects=config.n_objects)
-            demo = record_whole_task_demo(robot, human, config,
+            demo = record_whole_task_demo(robot, world, task, config,
                                           rng=np.random.default_rng([seed, 7]), seed=seed)
         finally:
             robot.close()
