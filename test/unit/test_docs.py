@@ -5,7 +5,7 @@ Commands are read from code: fenced blocks (not python ones) and inline code spa
 each, a ``smach-introspection SUBCOMMAND`` must be a subcommand of the CLI's parser and
 its ``--flags`` that subcommand's; a span that is only flags must name flags of some
 subcommand; ``make TARGET`` must be a target of the Makefile; ``name:=value`` must be an
-``<arg>`` of the launch file named in the same command (of ``kitting_demo.launch`` for
+``<arg>`` of the launch file named in the same command (of ``demo.launch`` for
 ``smach-introspection demo``, of any launch file otherwise). A Markdown table whose first
 header cell is "argument" lists the args of the launch file named in the heading above it.
 """
@@ -96,7 +96,7 @@ def problems_in(command: str) -> list[str]:
             if Path(token).name == PROG:
                 out += _check_cli(tokens[i + 1:])
                 if tokens[i + 1:i + 2] == ["demo"]:
-                    launch = launch or "kitting_demo.launch"
+                    launch = launch or "demo.launch"
                 break
         else:
             if tokens[0].startswith("--"):
@@ -210,11 +210,11 @@ def test_the_docs_folder_is_there():
 
 @pytest.mark.parametrize("command, problem", [
     ("smach-introspection nosuch --out x", "subcommand smach-introspection nosuch"),
-    ("smach-introspection record kitting --nosuch 3", "flag smach-introspection record --nosuch"),
+    ("smach-introspection record --task kitting --nosuch 3", "flag smach-introspection record --nosuch"),
     ("make nosuch QUICK=1", "make target nosuch"),
     ("roslaunch smach_introspection sim.launch nosuch:=1", "launch argument nosuch:= (of sim.launch)"),
     ("roslaunch smach_introspection viewer.launch gui:=true", "launch argument gui:= (of viewer.launch)"),
-    ("smach-introspection demo nosuch:=1", "launch argument nosuch:= (of kitting_demo.launch)"),
+    ("smach-introspection demo nosuch:=1", "launch argument nosuch:= (of demo.launch)"),
     ("--nosuch-flag 3", "flag --nosuch-flag"),
     ("make demo DEMO_ARGS='--nosuch 2'", "flag smach-introspection demo --nosuch"),
     ("make example EXAMPLE_ARGS='nosuch:=2'", "launch argument nosuch:= (of example.launch)"),
@@ -224,9 +224,9 @@ def test_the_checker_finds_what_does_not_exist(command, problem):
 
 
 @pytest.mark.parametrize("command", [
-    "smach-introspection experiment kitting --config config/kitting.yaml --out runs/kitting",
+    "smach-introspection experiment --task kitting --config config/kitting.yaml --out runs/kitting",
     "make demo QUICK=1 DEMO_ARGS='--runs 4 gui:=true'",
-    "roslaunch smach_introspection kitting_demo.launch experiment:=$PWD/runs/demo reset_service:=",
+    "roslaunch smach_introspection demo.launch experiment:=$PWD/runs/demo reset_service:=",
     "smach-introspection demo --runs 4 gui:=true",
     ". tools/env.sh && roslaunch smach_introspection example.launch steps:=20 &",
     "--until models",
