@@ -1,5 +1,5 @@
 """``smach-introspection demo`` end to end, as ``make demo`` runs it: a small kitting
-experiment from nothing, then ``launch/kitting_demo.launch`` on a master of its own (the
+experiment from nothing, then ``launch/demo.launch`` (task kitting) on a master of its own (the
 sim node with its simulated human and anomalies on a schedule, redis, the multimodal,
 introspection and diagnosis nodes, the task runner with recovery, the viewer) for one
 task run with the box's lid raised, and the summary. The lid must be flagged in
@@ -44,7 +44,7 @@ def test_make_demo_runs_the_kitting_task_live(tmp_path, ros_env, record_property
     wall = time.monotonic() - started
     print(done.stdout[-3000:])
     assert done.returncode == 0, done.stdout[-5000:] + done.stderr[-5000:]
-    # the experiment up to its models (tests/unit/test_experiment_kitting.py runs the rest)
+    # the experiment up to its models (tests/unit/test_experiment.py runs the rest)
     assert (out / "models" / "bundle").is_dir() and (out / "skills" / "home.json").is_file()
     assert not (out / "report.html").exists()
     # the live run
@@ -80,7 +80,7 @@ MACHINES = """<launch>
 _NODE_MACHINES = """
 import json, sys
 import roslaunch.config, roslaunch.rlutil
-files = roslaunch.rlutil.resolve_launch_arguments(["smach_introspection", "kitting_demo.launch"])
+files = roslaunch.rlutil.resolve_launch_arguments(["smach_introspection", "demo.launch"])
 config = roslaunch.config.load_config_default([(files[0], sys.argv[1:])], 11311)
 print(json.dumps({n.namespace + n.name: (n.machine.name, n.machine.address) for n in config.nodes}))
 """

@@ -169,7 +169,9 @@ def test_diagnosis_windows_can_be_padded_and_without_contact_features(birl, tmp_
 
 @pytest.mark.parametrize("argv, message", [
     (["evaluate", "recovery"], "needs --models DIR"),
-    (["evaluate", "recovery", "--models", "m", "--anomalies", "meteor"], "unknown anomalies"),
+    (["evaluate", "recovery", "--models", "m", "--anomalies", "meteor"], "unknown anomaly labels ['meteor']"),
+    (["evaluate", "recovery", "--models", "m", "--task", "juggle"], "unknown task 'juggle'"),
+    (["evaluate", "recovery", "--models", "m", "--task", "reach_back"], "has no simulated scene"),
     (["evaluate", "recovery", "--models", "m", "--runs", "0"], "runs must be >= 1"),
     (["evaluate", "detection"], "detection needs --dataset DIR"),
 ])

@@ -1,4 +1,4 @@
-"""The measuring phases of the kitting experiment: identification, detection and
+"""The measuring phases of a task's experiment: identification, detection and
 diagnosis (the protocols of ``smach-introspection evaluate``, folds over recorded runs)
 and the online path's timing. Each writes its JSON and figures into its phase folder."""
 from __future__ import annotations

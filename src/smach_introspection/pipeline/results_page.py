@@ -24,7 +24,7 @@ HEADLINE = (
     ("diagnosis_accuracy", "diagnosis accuracy"),
     ("accidental_recovery_rate", "accidental anomalies recovered from, per anomaly"),
     ("accidental_recovery_rate_strict", "... counting every anomaly of a run with a demonstration as not recovered"),
-    ("persistent_recovery_rate", "raised lid passed with nobody asked, after one demonstration"),
+    ("persistent_recovery_rate", "persistent obstacle passed with nobody asked, after one demonstration"),
 )
 
 
@@ -123,7 +123,7 @@ def _recovery(rec: dict[str, Any] | None) -> str:
             ("anomaly_recovery_rate_strict", "... in runs with no demonstration"),
             ("human_requests", "human requests"),
             ("obstacle_unaided_after_demonstration_rate",
-             "lid passed with nobody asked, after the first demonstration"))
+             "persistent obstacle passed with nobody asked, after the first demonstration"))
     kinds = list(rec)
     rows = [[label, *[rec[k].get(key) for k in kinds]] for key, label in keys]
     rows.append(["taught behaviours", *[", ".join(rec[k].get("taught", [])) or "-" for k in kinds]])

@@ -120,11 +120,10 @@ class TaskRunner:
         from smach_introspection.introspection.model_store import load_bundle
         from smach_introspection.recovery.manager import RecoveryConfig
         from smach_introspection.ros.live import RosIntrospection
+        from smach_introspection.ros.live_tasks import load_live_skills
         from smach_introspection.ros.robot_client import RosRobot
         from smach_introspection.ros.teacher import RosTeacher
         from smach_introspection.skills import IntrospectionSettings, SampleTap
-
-        from smach_introspection.ros.live_tasks import load_live_skills
         from smach_introspection.tasks.registry import load_task
 
         self.settings = s = settings
