@@ -12,7 +12,8 @@ from smach_introspection.robot.sim.anomalies import WALL_COLLISION
 from smach_introspection.robot.sim.human import SimulatedHuman
 import smach_introspection.core as smach
 from smach_introspection.tasks.episode import PlainEpisode, TaskRun
-from smach_introspection.tasks.kitting import REENTRY_KEYS, REENTRY_TARGETS, SKILLS, load_kitting_skills
+from smach_introspection.tasks.kitting import REENTRY_KEYS, REENTRY_TARGETS, SKILLS
+from smach_introspection.tasks.kitting.plugin import KittingTask
 from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode, KittingRun
 from smach_introspection.tasks.kitting.sim import kitting_injector
 from smach_introspection.tasks.reach_back import skill_dmp
@@ -100,7 +101,7 @@ def test_the_injector_refuses_what_cannot_be(robot, labels, anomaly_rate, messag
 def test_the_skills_come_back_from_their_folder(tmp_path):
     for i, name in enumerate(SKILLS):
         skill_dmp((0.01 * (i + 1), 0.0, 0.0), duration=0.5).save(tmp_path / f"{name}.json")
-    skills = load_kitting_skills(tmp_path)
+    skills = KittingTask().load_skills(tmp_path)
     assert sorted(skills) == sorted(SKILLS)
     _, positions, *_ = skills["pick"].rollout(t_end=0.5, dt=0.01)
     assert np.linalg.norm(positions[-1] - positions[0]) == pytest.approx(0.01 * (SKILLS.index("pick") + 1), abs=2e-3)
@@ -108,11 +109,11 @@ def test_the_skills_come_back_from_their_folder(tmp_path):
 
 def test_a_missing_or_broken_skill_is_named(tmp_path):
     with pytest.raises(ValueError, match="no skills directory"):
-        load_kitting_skills(tmp_path / "nowhere")
+        KittingTask().load_skills(tmp_path / "nowhere")
     for name in SKILLS[:-1]:
         skill_dmp((0.02, 0.0, 0.0), duration=0.5).save(tmp_path / f"{name}.json")
     with pytest.raises(ValueError, match=f"no DMP of skill '{SKILLS[-1]}'"):
-        load_kitting_skills(tmp_path)
+        KittingTask().load_skills(tmp_path)
     (tmp_path / f"{SKILLS[-1]}.json").write_text('{"format": "something else"}')
     with pytest.raises(ValueError, match=f"{SKILLS[-1]}.json: not a DMP"):
-        load_kitting_skills(tmp_path)
+        KittingTask().load_skills(tmp_path)

@@ -21,7 +21,6 @@ from .task import (
     build_kitting_task,
     kitting_reentry,
     learn_kitting_skills,
-    load_kitting_skills,
     skill_demonstrations,
     skill_goals,
 )
@@ -29,6 +28,6 @@ from .task import (
 __all__ = [
     "CARRY_TACTILE", "GRIPPER", "REENTRY_KEYS", "REENTRY_RETRACT_ABOVE", "REENTRY_TARGETS", "SKILLS",
     "CountPlaced", "KittingConfig", "KittingWorld", "NextObject", "above", "build_kitting_task",
-    "kitting_reentry", "learn_kitting_skills", "load_kitting_skills", "skill_demonstrations",
+    "kitting_reentry", "learn_kitting_skills", "skill_demonstrations",
     "skill_goals",
 ]

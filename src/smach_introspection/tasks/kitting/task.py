@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Mapping, Protocol
 
 import numpy as np
@@ -289,24 +288,6 @@ def skill_demonstrations(world: KittingWorld, config: KittingConfig | None = Non
         "place": path([pre_release, release], "place"),
         "retract": path([release, pre_release], "retract"),
     }
-
-
-def load_kitting_skills(folder: Path) -> dict[str, CartesianDMP]:
-    """The skills' DMPs saved as ``folder/<skill>.json`` (``experiment kitting``'s
-    ``DIR/skills``). A missing or unreadable one is an error naming the file."""
-    if not folder.is_dir():
-        raise ValueError(f"no skills directory {str(folder)!r} (smach-introspection experiment "
-                         f"kitting writes DIR/skills)")
-    skills = {}
-    for name in SKILLS:
-        path = folder / f"{name}.json"
-        if not path.is_file():
-            raise ValueError(f"no DMP of skill {name!r}: {path} is missing")
-        try:
-            skills[name] = CartesianDMP.load(path)
-        except (OSError, ValueError, KeyError, TypeError) as error:
-            raise ValueError(f"{path}: not a DMP ({error})") from error
-    return skills
 
 
 def learn_kitting_skills(
