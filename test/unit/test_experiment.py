@@ -131,6 +131,9 @@ def test_bad_arguments_exit_2_with_a_message(tmp_path, capsys):
     assert main(["experiment", "--task", "juggle", "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "task: unknown task 'juggle'" in err and "kitting, reach_back" in err
+    assert main(["experiment", "--task", "reach_back", "--out", str(tmp_path / "r")]) == 2
+    assert "task 'reach_back' has no simulated scene" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
     bad.write_text("task: juggle")
     assert main(["experiment", "--config", str(bad), "--out", str(tmp_path / "o")]) == 2
     assert f"{bad}: task: unknown task 'juggle'" in capsys.readouterr().err

@@ -336,10 +336,12 @@ def anomaly_outcomes(per_run: list[dict[str, Any]]) -> dict[str, Any]:
 def run_experiment(config: ExperimentConfig, out: Path, until: str | None = None,
                    redo: tuple[str, ...] = (),
                    say: Callable[[str, str], None] | None = None):
-    """Run (or resume) the experiment of ``config.task`` into ``out``."""
+    """Run (or resume) the experiment of ``config.task`` into ``out`` (a ``TaskError``,
+    a ValueError, for a task that cannot be loaded or simulated)."""
     from smach_introspection.tasks.registry import load_task
 
     from .phases import PhaseRunner
 
     task = load_task(config.task)
+    task.simulation()   # a task that cannot be simulated is refused before any phase runs
     return PhaseRunner(out, experiment_phases(config, task)).run(until=until, redo=redo, report=say)
