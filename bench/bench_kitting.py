@@ -22,26 +22,23 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from smach_introspection.robot.sim.config import SimConfig  # noqa: E402
-from smach_introspection.robot.sim.human import SimulatedHuman  # noqa: E402
-from smach_introspection.robot.sim.robot import SimRobot  # noqa: E402
 from smach_introspection.tasks.kitting import build_kitting_task, learn_kitting_skills  # noqa: E402
+from smach_introspection.tasks.kitting.sim import KittingSimulation  # noqa: E402
 
 
 def run_seed(seed: int) -> dict:
     import logging
 
     logging.getLogger("smach_introspection").setLevel(logging.ERROR)
-    robot = SimRobot(SimConfig(seed=seed))
+    robot, human = KittingSimulation().make(seed)
     try:
-        human = SimulatedHuman(robot.cell)
         skills = learn_kitting_skills(robot, human)
         task = build_kitting_task(robot, human, skills)
         sim0, wall0 = robot.now(), time.perf_counter()
         outcome = task.execute()
         wall = time.perf_counter() - wall0
         sim = robot.now() - sim0
-        slots = robot.cell.slot_poses
+        slots = robot.cell.scene.slot_poses
         errors = []
         for index, body in enumerate(human.placed.values()):
             p = robot.cell.object_pose(body).position
@@ -56,7 +53,7 @@ def run_seed(seed: int) -> dict:
         peer = time.perf_counter() - peer0
     finally:
         robot.close()
-    return {"seed": seed, "outcome": outcome, "packed": packed, "objects": len(robot.cell.specs),
+    return {"seed": seed, "outcome": outcome, "packed": packed, "objects": len(human.specs),
             "max_error_mm": 1000 * max(errors) if errors else float("nan"),
             "sim": sim, "wall": wall, "peer_wall": peer}
 

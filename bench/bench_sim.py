@@ -29,8 +29,9 @@ import pybullet
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
-from smach_introspection.robot.sim import KittingCell, SimConfig, SimRobot, SimWorld  # noqa: E402
+from smach_introspection.robot.sim import SimCell, SimConfig, SimRobot, SimWorld  # noqa: E402
 from smach_introspection.robot.sim import motion, panda  # noqa: E402
+from smach_introspection.tasks.kitting.scene import KittingScene  # noqa: E402
 
 
 class _Recorder:
@@ -64,14 +65,14 @@ class _Recorder:
 
 
 def _run_full(config: SimConfig, record: _Recorder | None, profile: bool) -> tuple[float, float, int]:
-    robot = SimRobot(config)
-    cell = robot.cell
-    spec = cell.specs[0]
-    body = cell.spawn_object(spec)
+    robot = SimRobot(config, scene=KittingScene())
+    cell, scene = robot.cell, robot.cell.scene
+    spec = scene.specs[0]
+    body = cell.spawn_object(spec, scene.collection_pose)
     if record is not None:
         record.attach(robot)
-    grasp = cell.grasp_pose(cell.collection_pose, spec)
-    place = cell.place_pose(0, spec)
+    grasp = cell.grasp_pose(scene.collection_pose, spec)
+    place = scene.place_pose(0, spec)
     profiler = cProfile.Profile() if profile else None
     sim0, wall0 = robot.now(), time.perf_counter()
     if profiler:
@@ -94,8 +95,8 @@ def _run_full(config: SimConfig, record: _Recorder | None, profile: bool) -> tup
 def _run_bare(config: SimConfig, record: _Recorder) -> tuple[float, float]:
     """The same physics with the recorded servo targets and nothing else."""
     world = SimWorld(config)
-    cell = KittingCell(world)
-    cell.spawn_object(cell.specs[0])
+    cell = SimCell(world, KittingScene())
+    cell.spawn_object(cell.specs[0], cell.scene.collection_pose)
     cid, robot = world.client_id, cell.robot_id
     set_motors = pybullet.setJointMotorControlArray
     step = world._step_simulation

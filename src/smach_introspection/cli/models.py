@@ -55,7 +55,9 @@ def _evaluate_recovery(args) -> int:
         run_recovery,
         save_summary,
     )
-    from smach_introspection.robot.sim.anomalies import ACCIDENTAL, LABELS
+    from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
+
+    ACCIDENTAL, LABELS = KITTING_ANOMALIES.accidental, KITTING_ANOMALIES.labels
 
     if not args.models:
         print("%s evaluate recovery: needs --models DIR (from train)" % PROG, file=sys.stderr)

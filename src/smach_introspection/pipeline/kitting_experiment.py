@@ -74,16 +74,13 @@ def learn_skills(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     recorded as the arm followed them), fit its DMP, save it, and measure how well the
     DMP reproduces its demonstration."""
     from smach_introspection.dmp import CartesianDMP
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
     from smach_introspection.tasks.demonstrations import record_demonstration
     from smach_introspection.tasks.kitting import skill_demonstrations
+    from smach_introspection.tasks.kitting.sim import KittingSimulation
 
-    robot = SimRobot(SimConfig(seed=config.skills.seed, objects=config.record.objects))
+    robot, human = KittingSimulation().make(config.skills.seed, config.record.objects)
     rows = {}
     try:
-        human = SimulatedHuman(robot.cell)
         for name, demo in skill_demonstrations(human).items():
             shown = record_demonstration(robot, demo)
             dmp = CartesianDMP().fit(shown.times, shown.positions, shown.quaternions)
@@ -217,8 +214,9 @@ def _recovery_one(job: tuple[str, dict[str, Any], Any]) -> dict[str, Any]:
 def recovery(ctx: PhaseContext, config: ExperimentConfig) -> dict[str, Any]:
     """The accidental and the persistent experiment, each with its own store: side by
     side on two processes, or one after the other with ``jobs`` 1."""
-    from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
+    from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
 
+    ACCIDENTAL, PERSISTENT = KITTING_ANOMALIES.accidental, KITTING_ANOMALIES.persistent
     r = config.recovery
     bundle = ctx.input("models") / "bundle"
     plans = {"accidental": (r.accidental, ACCIDENTAL), "persistent": (r.persistent, (PERSISTENT,))}

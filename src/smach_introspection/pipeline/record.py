@@ -42,8 +42,9 @@ RANDOM = "random"
 def parse_anomalies(text: str) -> tuple[str, ...]:
     """The labels anomalies are drawn from (per skill execution, at the anomaly rate):
     ``none`` → (), ``random`` → every label of the simulator, else a comma list."""
-    from smach_introspection.robot.sim.anomalies import LABELS
+    from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
 
+    LABELS = KITTING_ANOMALIES.labels
     text = text.strip()
     if text == "none":
         return ()
@@ -117,23 +118,20 @@ def label_segments(
 
 def record_kitting(config: RecordConfig) -> list[RunSummary]:
     # Imported here: pybullet and the cell are heavy, and the CLI's --help must be fast.
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
     from smach_introspection.tasks.kitting import build_kitting_task, learn_kitting_skills
+    from smach_introspection.tasks.kitting.sim import KittingSimulation
 
     summaries: list[RunSummary] = []
     writer: DatasetWriter | None = None
     for i in range(config.runs):
         run, seed = config.first_run + i, config.seed + i
-        robot = SimRobot(SimConfig(seed=seed, objects=config.objects))
+        robot, human = KittingSimulation().make(seed, config.objects)
         try:
             if writer is None:
                 writer = DatasetWriter(config.out, DatasetInfo(
                     name="smach-introspection-sim-kitting", rate_hz=round(1.0 / robot.control_period, 6),
                     features=RAW_CHANNELS, robot="simulated Franka Panda (pybullet), wrist F/T, 2x4x7 tactile",
                     source="smach-introspection record kitting"))
-            human = SimulatedHuman(robot.cell)
             skills = learn_kitting_skills(robot, human)
             tempo = _run_tempo(config, seed)
             recording = RecordingRobot(robot)
@@ -180,10 +178,9 @@ def _attach_anomalies(robot, human, config: RecordConfig, seed: int, tempo):
     so far as (label, onset time) pairs (or None when anomalies are off)."""
     if not config.anomalies:
         return None
-    from smach_introspection.robot.sim import anomalies
-    from smach_introspection.tasks.kitting.sim import injector_task
+    from smach_introspection.robot.sim.anomalies import AnomalyInjector
+    from smach_introspection.tasks.kitting.sim import kitting_profile, kitting_schedule
 
-    schedule = anomalies.random_schedule(np.random.default_rng([seed, 1]), config.anomaly_rate,
-                                         config.anomalies)
-    injector = anomalies.AnomalyInjector(robot, human, schedule=schedule, task=injector_task(tempo))
+    schedule = kitting_schedule(seed, config.anomaly_rate, config.anomalies, tempo)
+    injector = AnomalyInjector(robot, human.human, schedule=schedule, task=kitting_profile(tempo))
     return lambda: [(a.label, a.time) for a in injector.log]

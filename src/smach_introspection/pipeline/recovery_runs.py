@@ -27,8 +27,10 @@ from typing import Any
 
 import numpy as np
 
-from smach_introspection.robot.sim.anomalies import ACCIDENTAL, PERSISTENT
 from smach_introspection.storage import atomic_write
+from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
+
+ACCIDENTAL, PERSISTENT = KITTING_ANOMALIES.accidental, KITTING_ANOMALIES.persistent
 
 LOG = logging.getLogger(__name__)
 #: the detectors that flag in the live container: the best of ``evaluate detection``
@@ -114,15 +116,12 @@ class RecoverySummary:
 def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     """Run the experiment; returns (and the caller may save) its summary."""
     from smach_introspection.introspection.model_store import load_bundle
-    from smach_introspection.tasks.kitting.sim import kitting_injector
-    from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
-    from smach_introspection.robot.sim.robot import SimRobot
+    from smach_introspection.tasks.kitting.sim import KittingSimulation, kitting_injector
     from smach_introspection.robot.sim.teacher import SimulatedTeacher
     from smach_introspection.skills import IntrospectionSettings, LiveIntrospection, SampleTap
     from smach_introspection.tasks.episode import install_recovery
     from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
-    from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode
+    from smach_introspection.tasks.kitting.episode import KittingEpisode
 
     started = time.monotonic()
     results: list[RunResult] = []
@@ -131,19 +130,17 @@ def run_recovery(config: RecoveryRunConfig, progress=None) -> RecoverySummary:
     for i in range(config.runs):
         seed = config.seed + i
         bundle = load_bundle(config.models)     # fresh each run: taught models come from the store
-        robot = SimRobot(SimConfig(seed=seed, objects=config.objects))
+        robot, human = KittingSimulation().make(seed, config.objects)
         try:
-            human = SimulatedHuman(robot.cell)
             skills = learn_kitting_skills(robot, human)
             tempo = KittingConfig()
             injector = kitting_injector(robot, human, seed, random_labels,
                                         config.anomaly_rate, lid=PERSISTENT in config.anomalies)
             tap = SampleTap(robot)
             task = build_kitting_task(tap, human, skills, tempo)
-            episode = KittingEpisode(human, lambda: HandOvers(
-                len(human.cell.specs), len(human.taken_back), len(human.returned)), tap, tempo)
+            episode = KittingEpisode(human, human.hand_overs, tap, tempo)
             live = LiveIntrospection(bundle, tap, IntrospectionSettings(detectors=config.detectors))
-            manager = install_recovery(task, episode, live, SimulatedTeacher(human, injector),
+            manager = install_recovery(task, episode, live, SimulatedTeacher(human.human, injector),
                                        store=config.store)
             if i == 0:
                 graphs = {"before": _draw(manager.graph, config.store, "graph_before")}

@@ -87,7 +87,6 @@ from smach_introspection.robot.interface import SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, setpoints
 from smach_introspection.robot.sim.anomalies import AnomalyInjector
 from smach_introspection.robot.sim.episodes import Episodes
-from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.injections import check_request
 from smach_introspection.robot.sim.loop_calls import LoopCalls
 from smach_introspection.robot.sim.pacing import Pacer
@@ -102,7 +101,6 @@ from smach_introspection.srv import (
     ResetSim,
     ResetSimResponse,
 )
-from smach_introspection.tasks.kitting.sim import kitting_injector
 
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
 
@@ -152,9 +150,11 @@ class SimNode:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._closed = False
-        self.episodes = Episodes(config if config is not None else s.sim_config(),
-                                 lambda robot, human, seed: kitting_injector(
-                                     robot, human, seed, s.labels(), s.anomaly_rate, s.lid))
+        self.simulation = simulation = s.simulation()
+        self.episodes = Episodes(config if config is not None else s.sim_config(), simulation.scene,
+                                 simulation.world,
+                                 lambda robot, world, seed: simulation.injector(
+                                     robot, world, seed, s.labels(), s.anomaly_rate, s.lid))
         rate = self.settings.rate_factor
         self._pacer = Pacer(self.robot.control_period / rate if rate > 0 else 0.0,
                             catch_up=not self.settings.publish_clock)
@@ -212,8 +212,9 @@ class SimNode:
         return self.episodes.config
 
     @property
-    def human(self) -> SimulatedHuman:
-        return self.episodes.human
+    def world(self) -> Any:
+        """The episode's task world (kitting: its simulated human's hand-overs)."""
+        return self.episodes.world
 
     @property
     def injector(self) -> AnomalyInjector:
@@ -440,7 +441,7 @@ class SimNode:
     def _inject(self, request: Any) -> InjectAnomalyResponse:
         try:
             start, params = check_request(request.label, self.sim_time(), request.delay,
-                                          request.at_time, request.params)
+                                          request.at_time, request.params, self.injector.effects)
             skill = self.episodes.injections.schedule(request.label, start - self.episodes.time_offset, params)
         except (ValueError, TypeError) as error:
             self._count("rejected_injections")

@@ -7,14 +7,18 @@ from pathlib import Path
 from typing import Any
 
 from smach_introspection.robot.sim import SimConfig
-from smach_introspection.robot.sim.anomalies import ACCIDENTAL
 from smach_introspection.ros.params import RosParams, param
+from smach_introspection.tasks.plugin import SimulatedTask
+from smach_introspection.tasks.registry import DEFAULT_TASK, check_task_name, load_task
+from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
 
 
 @dataclass(frozen=True)
 class SimNodeSettings(RosParams):
     """The node's parameters (see ``ros/params.py`` for how they are checked)."""
 
+    task: str = param(DEFAULT_TASK, "the task whose scene the cell builds and whose world it serves (a "
+                                    "registered name or package.module:attr)", required=True)
     rate_factor: float = param(1.0, "simulated s per wall s: 1 real time, 2 twice as fast, 0 as "
                                     "fast as possible", low=0.0)
     seed: int | None = param(None, "seed of the run (sensor noise, objects); empty: the config "
@@ -34,10 +38,10 @@ class SimNodeSettings(RosParams):
                                       "empty: the config file's", low=1)
     anomaly_rate: float = param(0.0, "probability of an anomaly per skill execution, drawn from "
                                      "~anomaly_labels", low=0.0, high=1.0)
-    anomaly_labels: str = param(",".join(ACCIDENTAL), "comma-separated accidental anomalies "
-                                                      "~anomaly_rate draws from")
-    lid: bool = param(False, "raise the box's lid as each episode's first pre_place starts (the "
-                             "persistent anomaly, wall_collision)")
+    anomaly_labels: str = param(",".join(KITTING_ANOMALIES.accidental), "comma-separated accidental "
+                                "anomalies of the task ~anomaly_rate draws from")
+    lid: bool = param(False, "put the task's persistent obstacle in place in each episode (kitting: "
+                             "the box's lid, raised as the first pre_place starts: wall_collision)")
     simulated_teacher: bool = param(False, "the simulated human answers demonstration requests")
 
     def __post_init__(self) -> None:
@@ -45,10 +49,16 @@ class SimNodeSettings(RosParams):
         if self.lockstep and not self.publish_clock:
             raise ValueError("~lockstep needs ~publish_clock (and /use_sim_time): in lockstep "
                              "simulated time is not the wall clock")
-        unknown = [label for label in self.labels() if label not in ACCIDENTAL]
+        check_task_name(self.task)
+        kinds = self.simulation().anomalies
+        unknown = [label for label in self.labels() if label not in kinds.accidental]
         if unknown:
-            raise ValueError(f"~anomaly_labels: {unknown} are not among {', '.join(ACCIDENTAL)} "
-                             f"(wall_collision is the persistent one: ~lid)")
+            raise ValueError(f"~anomaly_labels: {unknown} are not among {', '.join(kinds.accidental)} "
+                             f"({kinds.persistent or 'no label'} is the persistent one: ~lid)")
+
+    def simulation(self) -> SimulatedTask:
+        """The task's part in the simulated cell."""
+        return load_task(self.task).simulation()
 
     def labels(self) -> tuple[str, ...]:
         """The labels ``~anomaly_rate`` draws from."""

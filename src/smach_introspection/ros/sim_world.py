@@ -8,7 +8,7 @@ real cell's perception node would offer the kitting task
     ~world/info           smach_introspection/WorldInfo: home pose, slots, objects
     ~world/next_object    smach_introspection/NextObject: never blocks; the first call
                           once the collection area is clear sends the human for the
-                          next object (``SimulatedHuman.hand_over``)
+                          next object (``SimKittingWorld.hand_over``)
     ~world/locate         smach_introspection/LocateObject: where an object is now
     ~world/release_pose   smach_introspection/ReleasePose: where an object goes in a slot
     ~human/choose_reentry smach_introspection/ChooseReentry: the human's re-entry choice
@@ -16,7 +16,7 @@ real cell's perception node would offer the kitting task
 
 With ``~simulated_teacher`` the human also answers demonstration requests
 (``/introspection/demonstration_request``): it guides the arm from the request's start
-to its goal (over the raised lid, if any, as ``SimulatedHuman.demonstrate`` does) and
+to its goal (over the task's obstacle, if any, as ``SimulatedHuman.demonstrate`` does) and
 sends the demonstration on ``/introspection/kinesthetic_demo``, one message per sample
 at the sample's simulated time, as a person's kinesthetic teaching arrives.
 
@@ -91,14 +91,15 @@ class SimWorldServices:
     # --- the handlers run in the sim loop's thread (node.calls) -------------------------
     @property
     def human(self) -> Any:
-        return self.node.human
+        """The episode's kitting world (the simulated human's hand-overs)."""
+        return self.node.world
 
     def _info(self, request: Any) -> WorldInfoResponse:
         human = self.human
         grasp, release = human.demonstration_poses()
         return WorldInfoResponse(
             home=conv.pose_to_msg(human.home_pose), n_slots=human.n_slots,
-            objects_left=human.objects_left(), objects_total=len(human.cell.specs),
+            objects_left=human.objects_left(), objects_total=len(human.specs),
             taken_back=len(human.taken_back), returned=len(human.returned),
             demo_grasp=conv.pose_to_msg(grasp), demo_release=conv.pose_to_msg(release))
 
@@ -111,7 +112,7 @@ class SimWorldServices:
         return response
 
     def _known(self, name: str) -> bool:
-        return name in {spec.name for spec in self.human.cell.specs}
+        return name in {spec.name for spec in self.human.specs}
 
     def _locate(self, request: Any) -> LocateObjectResponse:
         if not self._known(request.name):
@@ -138,8 +139,8 @@ class SimWorldServices:
         candidates = [str(c) for c in request.candidates]
         if not candidates:
             return ChooseReentryResponse(target="")
-        return ChooseReentryResponse(target=self.human.choose_reentry(request.label, request.behaviour,
-                                                                      candidates))
+        return ChooseReentryResponse(target=self.human.human.choose_reentry(request.label, request.behaviour,
+                                                                            candidates))
 
     # --- kinesthetic demonstrations -------------------------------------------------------
     def _on_request(self, request: DemonstrationRequest) -> None:
@@ -153,8 +154,8 @@ class SimWorldServices:
     def _plan(self, request: DemonstrationRequest) -> tuple[float, list[Any]]:
         human = self.human
         start, goal = conv.pose_from_msg(request.start), conv.pose_from_msg(request.goal)
-        avoid = self.node.injector.wall
-        return self.node.sim_time(), list(human.demonstrate(start, goal, avoid=avoid))
+        avoid = self.node.injector.obstacle
+        return self.node.sim_time(), list(human.human.demonstrate(start, goal, avoid=avoid))
 
     def _teach(self, request: DemonstrationRequest) -> None:
         from smach_introspection.robot.sim.demonstration import demo_arrays

@@ -44,7 +44,8 @@ class AnomalyKinds:
     per skill execution, recovered by reverse execution), each with the ``skills`` it may
     start in and its ``windows`` (fractions of the skill's duration it starts within);
     ``persistent``: the label of the obstacle that stays until a taught recovery gets
-    past it (None: the task has none)."""
+    past it (None: the task has none; ``skills`` and ``windows`` may name it too, for a
+    schedule that places it at random)."""
 
     accidental: tuple[str, ...]
     skills: Mapping[str, tuple[str, ...]]
@@ -70,10 +71,17 @@ class SimulatedTask(Protocol):
 
     anomalies: AnomalyKinds
 
+    def scene(self) -> Any:
+        """A fresh ``robot.sim.SimScene`` of the task, for ``SimRobot(config, scene=...)``
+        (one per robot: the cell builds it)."""
+
+    def world(self, robot: Any) -> Any:
+        """The task's ``world`` on ``robot``, whose cell holds the task's scene."""
+
     def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[Any, Any]:
         """A ``SimRobot`` of ``seed`` in a cell with the task's scene built, and the
-        task's ``world`` in it (``objects``: how many the scene holds, None: its default;
-        ``sim``: further ``SimConfig`` fields)."""
+        task's ``world`` in it (``objects``: ``SimConfig.objects``, how many the scene
+        makes, None: its default; ``sim``: further ``SimConfig`` fields)."""
 
     def injector(self, robot: Any, world: Any, seed: int, labels: tuple[str, ...] = (),
                  anomaly_rate: float = 0.0, persistent: bool = False,

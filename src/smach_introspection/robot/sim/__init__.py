@@ -76,22 +76,22 @@ Known limitations
     standing on the table the wrench holds a few N of locked-in friction that differs
     with any change (see Rates). No sensor latency is modelled.
 """
-from .cell import BoxGeometry, CellLayout, KittingCell
+from .cell import CellLayout, SimCell, SimScene
 from .config import NoiseConfig, SimConfig
 from .objects import ObjectSpec, generate_specs
 from .robot import CommandStats, SimRobot
 from .world import ExternalForce, SimWorld
 
 __all__ = [
-    "BoxGeometry",
     "CellLayout",
     "CommandStats",
     "ExternalForce",
-    "KittingCell",
     "NoiseConfig",
     "ObjectSpec",
     "SimConfig",
+    "SimCell",
     "SimRobot",
+    "SimScene",
     "SimWorld",
     "generate_specs",
 ]

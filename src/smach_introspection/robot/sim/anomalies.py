@@ -1,4 +1,4 @@
-"""Anomalies injected into the simulated kitting cell, with exact ground truth.
+"""Anomalies injected into the simulated cell, with exact ground truth.
 
 An ``AnomalyInjector`` is a step hook of the cell's world that knows which skill the
 robot is running (it wraps ``SimRobot.set_active_skill``: each call with a skill's name
@@ -7,15 +7,18 @@ forces and changes to the scene; it never touches the robot's sensors or command
 one that happened is logged as an ``InjectedAnomaly(label, time, skill, skill_index,
 params)``::
 
-    robot = SimRobot(SimConfig(seed=3))
-    human = SimulatedHuman(robot.cell, n_objects=2)
-    injector = AnomalyInjector(robot, human, plan=[
-        Planned("human_collision", "pre_pick", at=0.8),                  # 0.8 s into pre_pick
-        Planned("object_slip", "pre_place", fraction=0.4, execution=1),  # in the 2nd pre_place
-    ], task=injector_task())             # or schedule=random_schedule(seed, 0.1)
-    task = build_kitting_task(robot, human, learn_kitting_skills(robot, human))
-    task.execute()
+    robot = SimRobot(SimConfig(seed=3), scene=scene)    # the task's SimScene
+    profile = TaskProfile(durations={"reach": 2.0, "carry": 2.5}, ...)  # the task's numbers
+    injector = AnomalyInjector(robot, SimulatedHuman(robot.cell), plan=[
+        Planned("human_collision", "reach", at=0.8),                 # 0.8 s into reach
+        Planned("object_slip", "carry", fraction=0.4, execution=1),  # in the 2nd carry
+    ], task=profile)                     # or schedule=profile.schedule(seed, 0.1)
+    ...                                  # run the task
     injector.log                         # [InjectedAnomaly(...), ...]
+
+The simulator knows no task: what it needs of one is a ``TaskProfile`` (the skills'
+durations, where each label may start, which skills approach and close on an object,
+the task's own effects), made by the task (``tasks/kitting/sim.kitting_profile``).
 
 ``time`` is the world time at which the anomaly physically starts: the beginning of the
 first control period whose physics it changes, so the first sensor frame that can show
@@ -25,7 +28,7 @@ which execution of it that is (0: its first). Until the first anomaly starts, a 
 the nominal run of the same seed bit for bit: the injector only reads the scene and
 draws from its own random stream ("anomalies"; the human's pushes from "human_push").
 
-Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
+The generic labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
 
 ``human_collision``
     The human bumps into the arm while it carries nothing: ``SimulatedHuman.push`` on a
@@ -35,7 +38,7 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
     the joint torques and their external torque estimate (the arm is a stiff
     position-controlled one: it hardly gives).
 ``human_collision_with_object``
-    The same while carrying (lift, pre_place); the push may land on the object itself.
+    The same while carrying; the push may land on the object itself.
 ``tool_collision``
     A tool left standing on the table, in the hand's way: a box on the table (30 %
     static, else 0.5-6 kg, to be pushed or tipped over) appears 3-8 cm ahead of the hand
@@ -52,34 +55,28 @@ Labels and their physics (ranges in ``AnomalyConfig`` and ``HumanConfig``):
     is when the friction stops holding it (or the pull starts); the object gets its
     friction back once it has left the fingers.
 ``no_object``
-    The human takes the waiting object back during pre_pick, so pick closes on air.
-    Nothing in the robot's signals changes until the closing fingers reach where the
-    object's side was: ``time`` is then (in pick, when the nominal grasp would have
-    touched it); ``params["removed_at"]`` is the removal.
-``wall_collision``
-    Persistent. From its onset the box's lid stands open on the box's near side (the
-    one the transfer from the collection area crosses), hinged at the near wall and
-    leaning out over the way, its rim (a compliant cardboard edge: soft contact of
-    400-1500 N/m) 2-10 mm above the lowest point of a carried object on the learned
-    transfer. So every pre_place that carries an object drags it over the rim, until
-    the robot is taught a motion that goes higher (``SimulatedHuman.demonstrate(start,
-    goal, avoid=injector.wall)``). Other low passes over the near wall touch it too
-    (pre_pick from a short object's slot). Each skill execution that touches the lid
-    logs one entry (``time``: the first contact; ``params["hit"]``: 1, 2, ...); a
-    contact outside skills, one per fresh contact, but not the one that goes on after a
-    skill's tag is cleared.
-    ``injector.undo_wall()`` takes the lid away.
+    The human takes the object waiting to be picked (the scene's ``waiting_object``)
+    away, so the hand closes on air. Nothing in the robot's signals changes until the
+    closing fingers reach where the object's side was, in one of the task's ``closing``
+    skills: ``time`` is then (when the nominal grasp would have touched it);
+    ``params["removed_at"]`` is the removal.
+
+A task's own effect (``TaskProfile.effects``) may be persistent: it puts an obstacle in
+the scene that stays (``injector.obstacle``) until ``injector.remove_obstacle()``. Each
+skill execution that touches it logs one entry under the effect's label (``time``: the
+first contact; ``params["hit"]``: 1, 2, ...); a contact outside skills, one per fresh
+contact, but not the one that goes on after a skill's tag is cleared. (Kitting's raised
+box lid, ``wall_collision``, is one: ``tasks/kitting/anomalies.py``.)
 
 Scheduling: ``Planned`` anomalies (a skill, a time into it in seconds or as a fraction
 of its duration, an execution index or any) and/or a ``RandomSchedule`` (a probability
-per skill execution, the labels allowed), timed by the task's numbers (a
-``TaskProfile``: the simulator knows no task; ``tasks/kitting/sim.injector_task`` gives
-kitting's); ``inject`` starts one now (``injections.py`` queues requests for a world
-time). Never two at once: an anomaly whose time has come waits while another is going
-on (and for ``guard`` s after it, and while the robot touches the raised lid), and one
-whose preconditions do not hold (carrying or not, a moving hand for a tool, an object
-to take back) waits for them until its skill ends. What never started is in
-``injector.skipped`` with the reason.
+per skill execution, the labels allowed; ``TaskProfile.schedule`` makes one with the
+task's skills and windows), timed by the task's durations; ``inject`` starts one now
+(``injections.py`` queues requests for a world time). Never two at once: an anomaly
+whose time has come waits while another is going on (and for ``guard`` s after it, and
+while the robot touches the obstacle), and one whose preconditions do not hold
+(carrying or not, a moving hand for a tool, an object to take away) waits for them
+until its skill ends. What never started is in ``injector.skipped`` with the reason.
 
 This module is the injector: its skill tracking, timing and log, with the parameter
 ranges (``AnomalyConfig``) and the task's numbers (``TaskProfile``). The labels are in
@@ -96,7 +93,7 @@ import numpy as np
 import pybullet
 
 from . import panda
-from .effects import EFFECTS, EPS, Effect, RaisedLid, plain
+from .effects import EFFECTS, EPS, Effect, Obstacle, plain
 from .labels import (
     ACCIDENTAL,
     HUMAN_COLLISION,
@@ -104,19 +101,17 @@ from .labels import (
     LABELS,
     NO_OBJECT,
     OBJECT_SLIP,
-    PERSISTENT,
     TOOL_COLLISION,
-    WALL_COLLISION,
+    check_label,
 )
 from .robot import SimRobot
-from .schedules import DEFAULT_SKILLS, DEFAULT_WINDOWS, InjectedAnomaly, Planned, RandomSchedule, random_schedule
+from .schedules import InjectedAnomaly, Planned, RandomSchedule, random_schedule
 from .world import SimWorld
 
 __all__ = [
-    "ACCIDENTAL", "DEFAULT_SKILLS", "DEFAULT_WINDOWS", "HUMAN_COLLISION", "HUMAN_COLLISION_WITH_OBJECT",
-    "LABELS", "NO_OBJECT", "OBJECT_SLIP", "PERSISTENT", "TOOL_COLLISION", "WALL_COLLISION",
-    "AnomalyConfig", "AnomalyInjector", "InjectedAnomaly", "Planned", "RaisedLid", "RandomSchedule",
-    "TaskProfile", "random_schedule",
+    "ACCIDENTAL", "EFFECTS", "HUMAN_COLLISION", "HUMAN_COLLISION_WITH_OBJECT", "LABELS", "NO_OBJECT",
+    "OBJECT_SLIP", "TOOL_COLLISION", "AnomalyConfig", "AnomalyInjector", "Effect", "InjectedAnomaly",
+    "Obstacle", "Planned", "RandomSchedule", "TaskProfile", "random_schedule",
 ]
 
 
@@ -141,36 +136,73 @@ class AnomalyConfig:
     slip_pull_probability: float = 0.3
     slip_pull: tuple[float, float] = (0.2, 1.0)  # times the object's weight
     slip_timeout: float = 2.0  # s: the object is given its friction back
-    # wall_collision: the raised lid
-    lid_penetration: tuple[float, float] = (0.002, 0.010)  # rim above the carried bottom
-    lid_rim_y: tuple[float, float] = (-0.06, 0.03)  # world y of the rim
-    lid_stiffness: tuple[float, float] = (400.0, 1500.0)  # N/m of the rim's soft contact
-    lid_damping_ratio: float = 0.5  # of the soft contact (with a 0.5 kg object)
-    lid_thickness: float = 0.003
-    lid_rim_radius: float = 0.012  # its folded edge
-    lid_friction: float = 0.4
-    #: The lowest point of a carried object on the learned transfer (m above the table);
-    #: None: from the injector's ``TaskProfile`` and the cell (approach height + transfer
-    #: clearance + box floor + place clearance), which is where the kitting skills'
-    #: demonstration carries every object (the skills shift their paths with the
-    #: object's height).
-    transfer_bottom: float | None = None
     # pacing
     guard: float = 0.3  # s after an anomaly ends before the next may start
 
 
 @dataclass(frozen=True)
 class TaskProfile:
-    """What the injector knows of the task it disturbs, as plain numbers (the task side
-    makes it from its own configuration: ``tasks/kitting/sim.injector_task``): each
-    skill's duration (s), for ``Planned.fraction`` and the random schedule's windows;
-    the approach height above a release pose and the transfer's clearance over it (m),
-    which place the raised lid's rim just below the carried object. None: not known
-    (a lid then needs ``AnomalyConfig.transfer_bottom``)."""
+    """What the injector knows of the task it disturbs, as plain data (the task side
+    makes it from its own configuration: ``tasks/kitting/sim.kitting_profile``):
+
+    - ``durations``: each skill's duration (s), for ``Planned.fraction`` and the random
+      schedule's windows;
+    - ``skills`` / ``windows``: for each label a random schedule may draw, the skills it
+      may start in and where in them (fractions of the skill's duration);
+    - ``approach`` / ``closing``: the skills that go to the object waiting to be picked,
+      and those that close the hand on it (``no_object``);
+    - ``obstacle_skills``: the skills in which the persistent obstacle is met: they get
+      no random anomaly while it stands (the obstacle is the anomaly there);
+    - ``effects``: the task's own labels and their effects (``effects.Effect``
+      subclasses), besides the generic ``EFFECTS``.
+
+    A task's own effect may need more of its numbers: subclass this (a frozen
+    dataclass) and read them from ``injector.task``."""
 
     durations: Mapping[str, float] = field(default_factory=dict)
-    approach_height: float | None = None
-    transfer_clearance: float | None = None
+    skills: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    windows: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    approach: tuple[str, ...] = ()
+    closing: tuple[str, ...] = ()
+    obstacle_skills: tuple[str, ...] = ()
+    effects: Mapping[str, type[Effect]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        clash = sorted(set(self.effects) & set(EFFECTS))
+        if clash:
+            raise ValueError(f"the task's effects {clash} would replace generic ones: give them labels of their own")
+        for label, effect in self.effects.items():
+            if not (isinstance(effect, type) and issubclass(effect, Effect)):
+                raise TypeError(f"the effect of {label!r} must be an Effect subclass, got {effect!r}")
+
+    @property
+    def table(self) -> dict[str, type[Effect]]:
+        """Every label's effect: the generic ones, then the task's."""
+        return {**EFFECTS, **self.effects}
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        """Every label an injector of this task knows."""
+        return tuple(self.table)
+
+    @property
+    def persistent(self) -> tuple[str, ...]:
+        """The labels whose effect places an obstacle that stays."""
+        return tuple(label for label, effect in self.table.items() if effect.persistent)
+
+    def schedule(self, rng: np.random.Generator | int, anomaly_rate: float,
+                 labels: Sequence[str] | None = None, **options: Any) -> RandomSchedule:
+        """A ``RandomSchedule`` of ``labels`` (default: every label the task gives skills
+        for) with the task's skills, windows and obstacle skills, and each effect's
+        ``carrying`` (``options``: the other ``RandomSchedule`` fields)."""
+        labels = tuple(self.skills) if labels is None else tuple(labels)
+        for label in labels:
+            check_label(label, self.labels)
+        table = self.table
+        carrying = {label: effect.carrying for label, effect in table.items() if effect.carrying is not None}
+        return random_schedule(rng, anomaly_rate, labels, skills=self.skills, windows=self.windows,
+                               carrying=carrying, obstacle_skills=self.obstacle_skills,
+                               persistent=self.persistent, **options)
 
 
 # --- the injector ---------------------------------------------------------------------------------
@@ -189,14 +221,14 @@ class _Pending:
 class AnomalyInjector:
     """Injects anomalies into ``robot``'s cell as a step hook of its world (added on
     construction; ``remove()`` takes it out). ``human`` is the cell's
-    ``SimulatedHuman`` (it pushes and takes objects back). ``plan``: ``Planned``
-    anomalies; ``schedule``: a ``RandomSchedule``; ``task``: the skills' durations (for
-    ``Planned.fraction`` and the schedule) and the transfer's height (for the lid);
-    ``rng``: parameter draws (default: the world's "anomalies" stream).
+    ``SimulatedHuman`` (it pushes and takes objects away). ``plan``: ``Planned``
+    anomalies; ``schedule``: a ``RandomSchedule``; ``task``: the task's numbers and its
+    own effects (``TaskProfile``); ``rng``: parameter draws (default: the world's
+    "anomalies" stream).
 
     ``log`` lists what happened (``InjectedAnomaly``), ``skipped`` the (planned, reason)
-    that never could, ``events`` other changes (the lid raised / removed), ``wall`` the
-    raised lid (or None). ``current_skill``, ``skill_index``, ``skill_start`` and
+    that never could, ``events`` other changes (an obstacle placed / removed),
+    ``obstacle`` the persistent obstacle standing (or None). ``current_skill``, ``skill_index``, ``skill_start`` and
     ``execution`` (executions of any skill so far, from 0) follow the robot's skill tag."""
 
     def __init__(self, robot: SimRobot, human: Any, plan: Sequence[Planned] = (),
@@ -209,6 +241,7 @@ class AnomalyInjector:
         self.config = config or AnomalyConfig()
         self.task = task or TaskProfile()
         self.durations = dict(self.task.durations)
+        self.effects = self.task.table
         self.rng = rng if rng is not None else self.world.config.rng("anomalies")
         self.schedule = schedule
         self._plans: list[Planned] = list(plan)
@@ -219,10 +252,11 @@ class AnomalyInjector:
         self.log: list[InjectedAnomaly] = []
         self.skipped: list[tuple[Planned, str]] = []
         self.events: list[tuple[str, float, dict[str, Any]]] = []
-        self.wall: RaisedLid | None = None
-        self._wall_hits = 0
-        self._wall_logged = (-2, "")  # (execution, skill) of the last logged lid contact
-        self._wall_last = -math.inf  # the last period with a lid contact
+        self.obstacle: Obstacle | None = None
+        self._obstacle_label = ""  # the label of the effect that placed it
+        self._obstacle_hits = 0
+        self._obstacle_logged = (-2, "")  # (execution, skill) of the last logged contact
+        self._obstacle_last = -math.inf  # the last period with a contact
         # skill tracking
         self.current_skill = ""
         self.execution = -1
@@ -248,50 +282,67 @@ class AnomalyInjector:
         if self.schedule is not None:
             labels.update(self.schedule.labels)
             needs.update(s for label in self.schedule.labels for s in self.schedule.skills[label])
+        for label in sorted(labels):
+            check_label(label, self.effects)
         missing = sorted(needs - set(self.durations))
         if missing:
             raise ValueError(f"no duration known for skills {missing}: give task=TaskProfile(durations=...)")
-        if WALL_COLLISION in labels:
-            self.transfer_bottom()
+        for label in sorted(labels):
+            self.effects[label].check(self.task)
 
     # --- installation ---------------------------------------------------------------------
     def remove(self) -> None:
-        """Stop injecting (a raised lid and anything already placed stay)."""
+        """Stop injecting (an obstacle and anything already placed stay)."""
         if self._installed:
             self.world.remove_step_hook(self)
             if self.robot.__dict__.get("set_active_skill") == self._on_skill:
                 del self.robot.__dict__["set_active_skill"]
             self._installed = False
 
-    def undo_wall(self) -> None:
-        """Take the raised lid away (the cell is as before ``wall_collision``)."""
-        if self.wall is not None:
-            self.wall.remove()
-            self.events.append(("wall_removed", self.world.time, {}))
-            self.wall = None
+    def place_obstacle(self, effect: Effect, obstacle: Obstacle) -> None:
+        """What a persistent ``effect`` calls once its ``obstacle`` stands: contacts with
+        it are logged under the effect's label from now on."""
+        self.obstacle = obstacle
+        self._obstacle_label = effect.planned.label
+        self.events.append((f"{obstacle.name}_raised", self.world.time, plain(effect.params)))
+
+    def remove_obstacle(self) -> None:
+        """Take the obstacle away (the cell is as before its effect)."""
+        if self.obstacle is not None:
+            self.obstacle.remove()
+            self.events.append((f"{self.obstacle.name}_removed", self.world.time, {}))
+            self.obstacle = None
 
     # --- injecting now ------------------------------------------------------------------------
     def inject(self, label: str, **params: Any) -> bool:
         """Start ``label`` now, outside the schedule (``params`` as for ``Planned``);
         False if its preconditions do not hold now or another anomaly is going on."""
+        check_label(label, self.effects)
         planned = Planned(label, self.current_skill, at=0.0,
                           execution=self.skill_index if self.current_skill else None, params=params)
         if self.busy:
             return False
-        effect = EFFECTS[label](self, planned)
+        effect = self.effects[label](self, planned)
         if not effect.start():
             return False
-        if label != WALL_COLLISION:
+        if not effect.persistent:
             self._effects.append(effect)
         return True
 
-    def raise_wall(self, **params: Any) -> RaisedLid:
-        """Raise the lid now (``wall_collision``; ``params``: penetration, rim_y,
-        stiffness, rim_z, damping) and return it."""
-        if self.wall is None and not self.inject(WALL_COLLISION, **params):
-            raise RuntimeError("the lid cannot be raised now (something is in its way)")
-        assert self.wall is not None
-        return self.wall
+    def raise_obstacle(self, label: str | None = None, **params: Any) -> Obstacle:
+        """Place the persistent obstacle of ``label`` now (None: the task's only
+        persistent label; ``params`` as for ``Planned``) and return it."""
+        if label is None:
+            persistent = self.task.persistent
+            if len(persistent) != 1:
+                raise ValueError(f"give the persistent label: the task has {list(persistent) or 'none'}")
+            label = persistent[0]
+        if not self.effects[check_label(label, self.effects)].persistent:
+            raise ValueError(f"{label!r} is not a persistent anomaly")
+        if self.obstacle is None and not self.inject(label, **params):
+            raise RuntimeError(f"the obstacle of {label} cannot be placed now (something is in its way)")
+        assert self.obstacle is not None
+        return self.obstacle
 
     # --- skill tracking -------------------------------------------------------------------
     def _on_skill(self, skill: str) -> None:
@@ -315,7 +366,7 @@ class AnomalyInjector:
         if self.schedule is not None:
             # (lift starts with the object grasped, still on the table)
             drawn = self.schedule.draw(skill, self.skill_index, self.held_object() is not None,
-                                       self.wall is not None)
+                                       self.obstacle is not None)
             if drawn is not None:
                 self._pending.append(_Pending(drawn, self.skill_start + drawn.delay(self.durations), True))
 
@@ -338,8 +389,8 @@ class AnomalyInjector:
         self._previous = self._period
         self._period = (self.current_skill, self.skill_index, self.execution)
         now = world.time
-        if self.wall is not None:
-            self._watch_wall(now)
+        if self.obstacle is not None:
+            self._watch_obstacle(now)
         if self._effects:
             still = []
             for effect in self._effects:
@@ -353,34 +404,34 @@ class AnomalyInjector:
         first = min(self._pending, key=lambda p: p.due)
         if now >= first.due - EPS:
             if first.effect is None:
-                first.effect = EFFECTS[first.planned.label](self, first.planned)
+                first.effect = self.effects[first.planned.label](self, first.planned)
             if first.effect.start():  # else the earliest due one waits for its preconditions
                 self._pending.remove(first)
-                if first.planned.label != WALL_COLLISION:
+                if not first.effect.persistent:
                     self._effects.append(first.effect)
 
-    def _watch_wall(self, now: float) -> None:
-        assert self.wall is not None
-        if self.wall.body < 0 or not self.touching(self.wall.body):
+    def _watch_obstacle(self, now: float) -> None:
+        assert self.obstacle is not None
+        if self.obstacle.body < 0 or not self.touching(self.obstacle.body):
             return
         skill, index, execution = self._previous
         key = (execution, skill)
         # one entry per skill execution that touches it (one that starts touching it
-        # too: a re-entry into the lid meets it again); outside skills, per fresh
+        # too: a re-entry into the obstacle meets it again); outside skills, per fresh
         # contact, 0.5 s apart: a contact that goes on as a skill's tag is cleared (the
-        # arm held against the lid after a flag) is the entry already made
+        # arm held against the obstacle after a flag) is the entry already made
         if skill:
-            new = key != self._wall_logged
+            new = key != self._obstacle_logged
         else:
-            continuing = self._wall_last >= now - self.world.control_period - EPS
-            new = not continuing and (key != self._wall_logged or self._wall_last < now - 0.5)
+            continuing = self._obstacle_last >= now - self.world.control_period - EPS
+            new = not continuing and (key != self._obstacle_logged or self._obstacle_last < now - 0.5)
         if new:
-            self._wall_logged = key
-            self._wall_hits += 1
-            self.log.append(InjectedAnomaly(WALL_COLLISION, now - self.world.control_period, skill,
+            self._obstacle_logged = key
+            self._obstacle_hits += 1
+            self.log.append(InjectedAnomaly(self._obstacle_label, now - self.world.control_period, skill,
                                             index if skill else -1,
-                                            plain({**self.wall.params(), "hit": self._wall_hits})))
-        self._wall_last = now
+                                            plain({**self.obstacle.params(), "hit": self._obstacle_hits})))
+        self._obstacle_last = now
 
     # --- bookkeeping --------------------------------------------------------------------------
     def record(self, effect: Effect, time: float, previous_period: bool = False) -> InjectedAnomaly:
@@ -400,14 +451,15 @@ class AnomalyInjector:
 
     @property
     def busy(self) -> bool:
-        """Whether an anomaly is going on now (or the robot touches the raised lid)."""
-        return bool(self._effects) or self._wall_last >= self.world.time - EPS
+        """Whether an anomaly is going on now (or the robot touches the obstacle)."""
+        return bool(self._effects) or self._obstacle_last >= self.world.time - EPS
 
     # --- scene queries ------------------------------------------------------------------------
     def scene_bodies(self) -> list[int]:
-        """Bodies a new thing must not overlap: the robot, the box, the objects, the lid."""
-        lid = [self.wall.body] if self.wall is not None and self.wall.body >= 0 else []
-        return [self.robot.body_id, self.cell.box_id, *self.cell.objects, *lid]
+        """Bodies a new thing must not overlap: the robot, the scene's fixtures, the
+        objects, the obstacle."""
+        obstacle = [self.obstacle.body] if self.obstacle is not None and self.obstacle.body >= 0 else []
+        return [self.robot.body_id, *self.cell.fixtures.values(), *self.cell.objects, *obstacle]
 
     def touches_fingers(self, body: int) -> bool:
         c = self.world.client
@@ -451,16 +503,3 @@ class AnomalyInjector:
         forces = [sum(p[9] for p in c.getContactPoints(self.robot.body_id, body, link))
                   for link in panda.FINGER_JOINTS]
         return float(np.mean(forces))
-
-    def transfer_bottom(self) -> float:
-        """The height of a carried object's lowest point on the learned transfer."""
-        if self.config.transfer_bottom is not None:
-            return float(self.config.transfer_bottom)
-        task = self.task
-        if task.approach_height is None or task.transfer_clearance is None:
-            raise ValueError("the lid needs the transfer's height: give task=TaskProfile(approach_height=..., "
-                             "transfer_clearance=...) or AnomalyConfig(transfer_bottom=...)")
-        layout = self.cell.layout
-        return float(task.approach_height + task.transfer_clearance
-                     + layout.box.floor_top + layout.place_clearance)
-

@@ -1,103 +1,87 @@
-"""The kitting cell: a Franka Panda on a table, a collection area where objects appear and
-a packaging box with six slots.
+"""The simulated cell: a Franka Panda on a table, and the scene a task builds on it.
 
 World frame: the origin is the robot's base, on the table top (z = 0 is the table
-surface), x forward, y to the left, z up. Seen from above::
+surface), x forward, y to the left, z up. The floor is 0.75 m below the table top, so a
+dropped object lands somewhere.
 
-        y
-        ^    [ box: 3 x 2 slots ]   centre (0.45, +0.30)
-        |
-  robot +-----------------------> x
-        |
-        |    [ collection area ]    centre (0.45, -0.30)
-
-Grasps are top-down with the fingers closing along the world y axis (``transforms.TOP_DOWN``);
-objects stand with their ``grasp_width`` side along y. The floor is 0.75 m below the
-table top, so a dropped object lands somewhere.
+The cell knows no task. A task hands it a ``SimScene``, whose ``build(cell)`` adds the
+task's fixtures (static bodies: ``add_fixture``) and markers before the arm is loaded,
+and which names the objects the scene makes (``specs``) and, for the generic anomalies,
+the object waiting to be picked (``waiting_object``). The cell keeps the registry of the
+graspable objects in it (``spawn_object`` / ``remove_object`` / ``object_pose``) and of
+the fixtures, and computes top-down grasps (``grasp_pose``): the fingers close along the
+world y axis (``transforms.TOP_DOWN``), an object stands with its ``grasp_width`` side
+along y.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import pybullet
 
 from ..interface import Pose
 from . import kinematics, panda
-from .objects import ObjectSpec, generate_specs
+from .objects import ObjectSpec
 from .transforms import matrix_to_quat, quat_to_matrix, top_down_quat
 from .world import SimWorld
 
-
-@dataclass(frozen=True)
-class BoxGeometry:
-    """The packaging box: an open box of four walls on a floor, resting on the table.
-    ``center`` is the centre of its footprint on the table (z = 0)."""
-
-    center: tuple[float, float] = (0.45, 0.30)
-    inner_size: tuple[float, float] = (0.28, 0.38)  # m, inside (x, y)
-    wall_thickness: float = 0.01
-    # The hand is 0.21 m long along the finger axis (world y), so it reaches over a wall or
-    # a neighbour: the walls stay below the hand when it places the shortest object
-    # (0.06 m: hand 0.094 m up), and the y pitch keeps it clear of a neighbour's side.
-    wall_height: float = 0.06  # m, from the table to the walls' top
-    floor_thickness: float = 0.01
-    slot_pitch: tuple[float, float] = (0.09, 0.20)  # m, slot spacing along x (3) and y (2)
-
-    @property
-    def floor_top(self) -> float:
-        return self.floor_thickness
-
-    def parts(self) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        """(name, centre, half extents) of the floor and the four walls, in the world."""
-        cx, cy = self.center
-        ix, iy = self.inner_size[0] / 2, self.inner_size[1] / 2
-        t, h, f = self.wall_thickness, self.wall_height, self.floor_thickness
-        ox, oy = ix + t, iy + t
-        wall_h = (h - f) / 2
-        return [
-            ("floor", np.array([cx, cy, f / 2]), np.array([ox, oy, f / 2])),
-            ("wall_near", np.array([cx - ix - t / 2, cy, f + wall_h]), np.array([t / 2, oy, wall_h])),
-            ("wall_far", np.array([cx + ix + t / 2, cy, f + wall_h]), np.array([t / 2, oy, wall_h])),
-            ("wall_right", np.array([cx, cy - iy - t / 2, f + wall_h]), np.array([ix, t / 2, wall_h])),
-            ("wall_left", np.array([cx, cy + iy + t / 2, f + wall_h]), np.array([ix, t / 2, wall_h])),
-        ]
-
-    def slot_positions(self) -> list[np.ndarray]:
-        """Six slot centres on the box floor: index = 2 * row + column, rows along x from
-        the robot outwards, columns along y from right (-y) to left (+y)."""
-        cx, cy = self.center
-        px, py = self.slot_pitch
-        return [np.array([cx + (row - 1) * px, cy + (col - 0.5) * py, self.floor_top])
-                for row in range(3) for col in range(2)]
+#: a fixture's part: (name, centre in the world, half extents), a box
+Part = tuple[str, np.ndarray, np.ndarray]
 
 
 @dataclass(frozen=True)
 class CellLayout:
+    """The table the arm stands on, and how deep a grasp takes an object."""
+
     table_size: tuple[float, float, float] = (1.2, 1.2, 0.05)  # m (x, y, thickness)
     table_center: tuple[float, float] = (0.30, 0.0)  # m: the robot stands 0.3 m from its back edge
     table_height: float = 0.75  # m above the floor
-    collection_center: tuple[float, float] = (0.45, -0.30)
-    collection_size: float = 0.16  # m, the marked square where objects appear
-    box: BoxGeometry = BoxGeometry()
     grasp_depth: float = 0.02  # m, TCP below an object's top when grasping (pads fully on)
-    place_clearance: float = 0.005  # m, an object's bottom above the box floor at release
 
 
-class KittingCell:
-    """Builds the cell into a ``SimWorld`` and knows where things are.
+class SimScene:
+    """What a task builds in the cell (subclass it; every part has a default, so the
+    bare ``SimScene()`` is the empty table).
 
-    Attributes: ``world``, ``layout``, ``robot_id`` (the Panda's body), ``table_id``,
-    ``box_id``, ``objects`` ({body id: ObjectSpec} of spawned objects), ``specs`` (the
-    seed's object specs, in kitting order).
+    ``build(cell)`` adds the scene's fixtures and markers (called once, before the arm is
+    loaded); ``specs`` are the objects the scene may spawn (their heights bound what the
+    hand can carry, for the demonstrations' clearance); ``home_joints`` the arm's home
+    posture (None: the Panda's ready posture, the TCP above the table pointing down);
+    ``waiting_object()`` the body of the object that waits to be picked, which the
+    ``no_object`` anomaly takes away (None: none now)."""
+
+    home_joints: np.ndarray | None = None
+
+    @property
+    def specs(self) -> Sequence[ObjectSpec]:
+        return ()
+
+    def build(self, cell: "SimCell") -> None:
+        """Add the scene's fixtures and markers to ``cell``."""
+
+    def waiting_object(self) -> int | None:
+        return None
+
+
+class SimCell:
+    """Builds the table, the scene and the arm into a ``SimWorld``, and keeps the
+    registry of what is in it.
+
+    Attributes: ``world``, ``layout``, ``scene``, ``robot_id`` (the Panda's body),
+    ``table_id``, ``floor_id``, ``fixtures`` ({name: body id} of the scene's static
+    bodies), ``objects`` ({body id: ObjectSpec} of the spawned graspable objects).
     """
 
-    def __init__(self, world: SimWorld, layout: CellLayout | None = None) -> None:
+    def __init__(self, world: SimWorld, scene: SimScene | None = None,
+                 layout: CellLayout | None = None) -> None:
         self.world = world
         self.layout = layout if layout is not None else CellLayout()
+        self.scene = scene if scene is not None else SimScene()
         self.objects: dict[int, ObjectSpec] = {}
-        self.specs: list[ObjectSpec] = generate_specs(world.config.rng("objects"),
-                                                      world.config.objects)
+        self.fixtures: dict[str, int] = {}
         c = world.client
         lay = self.layout
         # table (top at z = 0) and floor
@@ -116,57 +100,69 @@ class KittingCell:
         c.createMultiBody(0.0, -1, legs, [0.0, 0.0, 0.0])  # legs: to look at only
         floor_shape = c.createCollisionShape(pybullet.GEOM_PLANE)
         self.floor_id = c.createMultiBody(0.0, floor_shape, -1, [0.0, 0.0, -lay.table_height])
-        # collection area: a thin coloured square, visual only
-        marker = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[lay.collection_size / 2,
-                                     lay.collection_size / 2, 0.0005], rgbaColor=[0.2, 0.6, 0.9, 1])
-        c.createMultiBody(0.0, -1, marker, [*lay.collection_center, 0.0005])
-        # packaging box: one static body, a compound of floor and walls
-        parts = lay.box.parts()
-        self.box_id = c.createMultiBody(
-            0.0,
-            c.createCollisionShapeArray([pybullet.GEOM_BOX] * len(parts),
-                                        halfExtents=[p[2].tolist() for p in parts],
-                                        collisionFramePositions=[p[1].tolist() for p in parts]),
-            c.createVisualShapeArray([pybullet.GEOM_BOX] * len(parts),
-                                     halfExtents=[p[2].tolist() for p in parts],
-                                     visualFramePositions=[p[1].tolist() for p in parts],
-                                     rgbaColors=[[0.6, 0.45, 0.3, 1.0]] * len(parts)),
-            [0.0, 0.0, 0.0])
-        c.changeDynamics(self.box_id, -1, lateralFriction=0.6)
+        self.scene.build(self)
         # the robot
+        home = self.home_joint_positions
+        if home.shape != (7,) or not np.all(np.isfinite(home)):
+            raise ValueError(f"the scene's home_joints must be 7 finite joint angles, got {home}")
         self.robot_id = c.loadURDF(panda.urdf_path(), [0.0, 0.0, 0.0], useFixedBase=True)
-        for j, q in zip(panda.ARM_JOINTS, kinematics.Q_READY):
+        for j, q in zip(panda.ARM_JOINTS, home):
             c.resetJointState(self.robot_id, j, float(q))
         for j in panda.FINGER_JOINTS:
             c.resetJointState(self.robot_id, j, panda.FINGER_TRAVEL)
         for link in panda.FINGER_JOINTS:
             c.changeDynamics(self.robot_id, link, lateralFriction=world.config.finger_friction)
 
-    # --- geometry the task needs -----------------------------------------------------
+    # --- the scene's bodies ----------------------------------------------------------
+    @property
+    def specs(self) -> Sequence[ObjectSpec]:
+        """The objects the scene may spawn."""
+        return self.scene.specs
+
+    def add_fixture(self, name: str, parts: Sequence[Part], rgba: Sequence[float] = (0.6, 0.45, 0.3, 1.0),
+                    friction: float | None = None) -> int:
+        """A static body named ``name``: a compound of the boxes ``parts`` (world
+        frame). Returns its body id (also ``fixtures[name]``)."""
+        if name in self.fixtures:
+            raise ValueError(f"the cell already has a fixture {name!r}")
+        if not parts:
+            raise ValueError(f"fixture {name!r} has no parts")
+        c = self.world.client
+        body = c.createMultiBody(
+            0.0,
+            c.createCollisionShapeArray([pybullet.GEOM_BOX] * len(parts),
+                                        halfExtents=[np.asarray(p[2]).tolist() for p in parts],
+                                        collisionFramePositions=[np.asarray(p[1]).tolist() for p in parts]),
+            c.createVisualShapeArray([pybullet.GEOM_BOX] * len(parts),
+                                     halfExtents=[np.asarray(p[2]).tolist() for p in parts],
+                                     visualFramePositions=[np.asarray(p[1]).tolist() for p in parts],
+                                     rgbaColors=[list(rgba)] * len(parts)),
+            [0.0, 0.0, 0.0])
+        if friction is not None:
+            c.changeDynamics(body, -1, lateralFriction=float(friction))
+        self.fixtures[name] = body
+        return body
+
+    def add_marker(self, center: Sequence[float], half_extents: Sequence[float],
+                   rgba: Sequence[float] = (0.2, 0.6, 0.9, 1.0)) -> int:
+        """A box to look at only (no collision), e.g. an area marked on the table."""
+        c = self.world.client
+        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=list(half_extents), rgbaColor=list(rgba))
+        return c.createMultiBody(0.0, -1, visual, list(center))
+
+    # --- the arm's home ----------------------------------------------------------------
     @property
     def home_joint_positions(self) -> np.ndarray:
-        return kinematics.Q_READY.copy()
+        home = self.scene.home_joints
+        return np.array(kinematics.Q_READY if home is None else home, dtype=float)
 
     @property
     def home_pose(self) -> Pose:
-        """The TCP at the home (ready) posture: above the table, pointing down."""
-        tcp = kinematics.tcp_transform(kinematics.Q_READY)
+        """The TCP at the home posture."""
+        tcp = kinematics.tcp_transform(self.home_joint_positions)
         return Pose(tcp[:3, 3], matrix_to_quat(tcp[:3, :3]))
 
-    @property
-    def collection_pose(self) -> Pose:
-        """Where the next object appears: the centre of its bottom face, on the table."""
-        return Pose([*self.layout.collection_center, 0.0], [0.0, 0.0, 0.0, 1.0])
-
-    @property
-    def slot_poses(self) -> list[Pose]:
-        """The six slots: the centre of an object's bottom face when placed, on the box floor."""
-        return [Pose(p, [0.0, 0.0, 0.0, 1.0]) for p in self.layout.box.slot_positions()]
-
-    @property
-    def box_geometry(self) -> BoxGeometry:
-        return self.layout.box
-
+    # --- grasps ------------------------------------------------------------------------
     def grasp_pose(self, bottom: Pose, spec: ObjectSpec, yaw: float | None = None) -> Pose:
         """The top-down TCP pose that grasps ``spec`` standing with its bottom centre at
         ``bottom``: ``grasp_depth`` below its top, fingers across its ``grasp_width``."""
@@ -176,19 +172,16 @@ class KittingCell:
         position = bottom.position + np.array([0.0, 0.0, spec.height - depth])
         return Pose(position, top_down_quat(yaw))
 
-    def place_pose(self, slot: int, spec: ObjectSpec) -> Pose:
-        """The TCP pose that holds ``spec`` (grasped by ``grasp_pose``) just above slot
-        ``slot``'s floor, ready to release."""
-        bottom = self.slot_poses[slot]
-        lifted = Pose(bottom.position + [0.0, 0.0, self.layout.place_clearance], bottom.orientation)
-        return self.grasp_pose(lifted, spec)
+    def carried_hang(self) -> float:
+        """How far below the TCP the tallest of the scene's objects hangs when grasped
+        (0 without objects)."""
+        depth = self.layout.grasp_depth
+        return max((s.height - min(depth, s.height / 2) for s in self.specs), default=0.0)
 
     # --- objects -----------------------------------------------------------------------
-    def spawn_object(self, spec: ObjectSpec, bottom: Pose | None = None) -> int:
-        """Create ``spec`` standing with its bottom centre at ``bottom`` (default: the
-        collection pose). Returns its body id."""
-        if bottom is None:
-            bottom = self.collection_pose
+    def spawn_object(self, spec: ObjectSpec, bottom: Pose) -> int:
+        """Create ``spec`` standing with its bottom centre at ``bottom``. Returns its
+        body id."""
         c = self.world.client
         x, y, z = spec.size
         if spec.shape == "box":
@@ -222,6 +215,15 @@ class KittingCell:
         """An object's centre pose (ground truth)."""
         pos, orn = self.world.client.getBasePositionAndOrientation(body)
         return Pose(pos, orn)
+
+    def upright(self, body: int, tilt: float = 0.35) -> bool:
+        """Whether the object stands (its up axis within ``tilt`` rad of vertical)."""
+        m = quat_to_matrix(self.object_pose(body).orientation)
+        return bool(m[2, 2] > math.cos(tilt))
+
+    def touches_robot(self, body: int) -> bool:
+        """Whether ``body`` touches the arm (e.g. is in its fingers)."""
+        return bool(self.world.client.getContactPoints(bodyA=body, bodyB=self.robot_id))
 
 
 def _yaw(q: np.ndarray) -> float:

@@ -83,9 +83,11 @@ class SimConfig:
     # settling and taring at start-up
     settle_time: float = 0.3  # s at home before taring
     tare_frames: int = 20  # frames averaged by a tare
-    # the kitting cell
+    # the cell
     table_friction: float = 0.5
-    objects: int = 6  # object specs drawn per seed
+    #: how many objects a scene that draws its objects from the seed makes (kitting's
+    #: hand-overs); a scene with a fixed set of objects ignores it
+    objects: int = 6
     noise: NoiseConfig = field(default_factory=NoiseConfig)
 
     def __post_init__(self) -> None:

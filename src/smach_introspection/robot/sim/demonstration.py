@@ -2,8 +2,8 @@
 
 ``demonstrate`` makes the stream of timestamped poses (``DemoSample``, START ... SAMPLE
 ... STOP) of the hand guided from a start to a goal at a human pace, with slow wander and
-tremor, over obstacles given as axis-aligned boxes (such as the raised lid of
-``wall_collision``); ``demo_arrays`` turns such a stream into the arrays a
+tremor, over obstacles given as axis-aligned boxes (such as a task's persistent
+obstacle); ``demo_arrays`` turns such a stream into the arrays a
 ``CartesianDMP`` is fitted to. ``SimulatedHuman.demonstrate`` (``human.py``) calls it
 with its ``HumanConfig`` and its "human_demo" random stream. The path geometry and its
 noise are a piece of their own, apart from the human's hand-overs and pushes.
@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any, Iterator, Sequence
 import numpy as np
 
 from ..interface import Pose
-from .cell import KittingCell
+from .cell import SimCell
 
 from smach_introspection.dmp.interpolation import minimum_jerk, slerp
 
@@ -57,7 +57,7 @@ AABB = tuple[np.ndarray, np.ndarray]
 
 def _aabbs(avoid: Any) -> list[AABB]:
     """Obstacles as axis-aligned boxes: None, a (lower, upper) pair, anything with an
-    ``aabb`` attribute (e.g. ``effects.RaisedLid``), or a sequence of those."""
+    ``aabb`` attribute (an ``effects.Obstacle``), or a sequence of those."""
     if avoid is None:
         return []
     if hasattr(avoid, "aabb"):
@@ -151,7 +151,7 @@ def _small_rotation(q: np.ndarray, rotvec: np.ndarray) -> np.ndarray:
     return out / np.linalg.norm(out)
 
 
-def demonstrate(cell: KittingCell, config: HumanConfig, rng: np.random.Generator, start: Pose,
+def demonstrate(cell: SimCell, config: HumanConfig, rng: np.random.Generator, start: Pose,
                 goal: Pose, avoid: Any = None, rate_hz: float = 100.0, *, hang: float | None = None,
                 t0: float = 0.0) -> Iterator[DemoSample]:
     """Guide the arm from ``start`` to ``goal`` the way a person does in ``cell``, by
@@ -160,16 +160,15 @@ def demonstrate(cell: KittingCell, config: HumanConfig, rng: np.random.Generator
     hand still for a moment after START and before STOP, moving on a bell-shaped speed
     profile at a human pace (``demo_speed``), with slow wander and 8-12 Hz tremor. With
     ``avoid`` (an axis-aligned box ``(lower, upper)``, anything with an ``aabb`` such as
-    ``effects.RaisedLid``, or a list of those) the path rises straight up, goes over
+    an ``effects.Obstacle``, or a list of those) the path rises straight up, goes over
     the obstacles with ``demo_clearance`` to spare for an object hanging ``hang`` m
-    under the TCP (default: the cell's tallest object held at the grasp depth) and comes
+    under the TCP (default: the scene's tallest object held at the grasp depth) and comes
     straight down onto the goal; without, it is a straight line."""
     if not (rate_hz > 0 and math.isfinite(rate_hz)):
         raise ValueError(f"rate_hz must be positive, got {rate_hz}")
     boxes = _aabbs(avoid)
     if hang is None:
-        depth = cell.layout.grasp_depth
-        hang = max(s.height - min(depth, s.height / 2) for s in cell.specs)
+        hang = cell.carried_hang()
     p0, p1 = start.position, goal.position
     if boxes:
         margin = float(rng.uniform(*config.demo_clearance))

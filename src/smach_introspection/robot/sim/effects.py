@@ -1,111 +1,52 @@
 """The physics of each anomaly: what happens in the scene once the injector starts one.
 
-An ``Effect`` per label (``EFFECTS``) changes the cell by pybullet forces and bodies,
-never the robot's sensors: ``start`` when the anomaly is due (False while its
-preconditions do not hold), then ``step`` once per control period until it is over.
-``RaisedLid`` is the box lid of ``wall_collision``, which stays. The labels' physics are
-described in ``anomalies.py``, whose ``AnomalyInjector`` tracks the skills, times and
-logs the effects; this module holds what they do to the scene.
+An ``Effect`` per label changes the cell by pybullet forces and bodies, never the
+robot's sensors: ``start`` when the anomaly is due (False while its preconditions do not
+hold), then ``step`` once per control period until it is over. ``EFFECTS`` are the
+generic ones; a task adds its own (``TaskProfile.effects``): a subclass of ``Effect``
+whose ``carrying`` says what the hand must hold for it, and which, if ``persistent``,
+puts an ``Obstacle`` in the scene with ``AnomalyInjector.place_obstacle`` that stays
+(every contact with it is logged). The labels' physics are described in
+``anomalies.py``, whose ``AnomalyInjector`` tracks the skills, times and logs the
+effects; this module holds what they do to the scene.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 import pybullet
 
 from . import panda
-from .labels import (
-    HUMAN_COLLISION,
-    HUMAN_COLLISION_WITH_OBJECT,
-    NO_OBJECT,
-    OBJECT_SLIP,
-    TOOL_COLLISION,
-    WALL_COLLISION,
-)
+from .labels import HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, NO_OBJECT, OBJECT_SLIP, TOOL_COLLISION
 from .schedules import InjectedAnomaly, Planned
-from .world import SimWorld
 
 if TYPE_CHECKING:
-    from .anomalies import AnomalyConfig, AnomalyInjector
+    from .anomalies import AnomalyInjector, TaskProfile
 
 #: Tolerance (s) of the world-time comparisons.
 EPS = 1e-9
 
 
-# --- the raised lid (wall_collision) ---------------------------------------------------------
+# --- persistent obstacles ----------------------------------------------------------------
 
-@dataclass
-class RaisedLid:
-    """The box's lid standing open over the box's near wall (the one the transfer from
-    the collection area crosses), hinged at the wall's outer top edge and leaning out
-    over the robot's way, its rim (a horizontal cylinder along x) at ``rim_y``,
-    ``rim_z`` (its top). Static, with soft contact of ``stiffness`` N/m and ``damping``
-    N s/m (the cardboard gives). ``aabb`` is its bounding box, for
-    ``SimulatedHuman.demonstrate(avoid=...)``."""
+class Obstacle(Protocol):
+    """What a persistent effect leaves in the scene until it is taken away: its
+    ``body``, its bounding box ``aabb`` (for ``SimulatedHuman.demonstrate(avoid=...)``),
+    its ``params()`` (logged with each contact) and ``remove()``. ``name`` names its
+    events in ``AnomalyInjector.events`` (``<name>_raised``, ``<name>_removed``)."""
 
-    world: SimWorld
+    name: str
     body: int
-    rim_y: float
-    rim_z: float
-    stiffness: float
-    damping: float
-    raised_at: float
-
-    @classmethod
-    def build(cls, world: SimWorld, cell: Any, rim_y: float, rim_z: float, stiffness: float,
-              damping: float, config: AnomalyConfig, avoid: Sequence[int] = ()) -> "RaisedLid | None":
-        """Make the lid, unless it would overlap one of the bodies ``avoid`` (None then:
-        the scene is left as it was)."""
-        c = world.client
-        parts = {name: (centre, half) for name, centre, half in cell.box_geometry.parts()}
-        centre, half = parts["wall_right"]
-        outer = cell.box_geometry.inner_size[0] / 2 + cell.box_geometry.wall_thickness
-        hinge = np.array([centre[0], centre[1] - half[1], centre[2] + half[2]])
-        if rim_y >= hinge[1] - 0.01:
-            raise ValueError(f"the lid's rim must stand out of the box (y < {hinge[1] - 0.01:.3f}), got {rim_y}")
-        r = config.lid_rim_radius
-        rim = np.array([centre[0], rim_y, rim_z - r])
-        span = rim - hinge
-        length = float(np.linalg.norm(span))
-        tilt = float(np.arctan2(-span[1], span[2]))  # about x, from vertical
-        orientation = c.getQuaternionFromEuler([tilt, 0.0, 0.0])
-        along_x = c.getQuaternionFromEuler([0.0, np.pi / 2, 0.0])
-        kinds = [pybullet.GEOM_BOX, pybullet.GEOM_CYLINDER]
-        shapes = dict(halfExtents=[[outer, config.lid_thickness / 2, length / 2], [0, 0, 0]],
-                      radii=[0.0, r], lengths=[0.0, 2 * outer])
-        collision = c.createCollisionShapeArray(
-            kinds, collisionFramePositions=[[0, 0, 0], [0, 0, length / 2]],
-            collisionFrameOrientations=[[0, 0, 0, 1], along_x], **shapes)
-        visual = c.createVisualShapeArray(
-            kinds, visualFramePositions=[[0, 0, 0], [0, 0, length / 2]],
-            visualFrameOrientations=[[0, 0, 0, 1], along_x],
-            rgbaColors=[[0.7, 0.55, 0.35, 1.0]] * 2, **shapes)
-        position = ((hinge + rim) / 2).tolist()
-        if any(_shape_distance(c, collision, position, orientation, b, 0.0) < 0.0 for b in avoid):
-            return None
-        body = c.createMultiBody(0.0, collision, visual, position, orientation)
-        c.changeDynamics(body, -1, lateralFriction=config.lid_friction,
-                         contactStiffness=stiffness, contactDamping=damping)
-        c.setCollisionFilterPair(body, cell.box_id, -1, -1, 0)
-        return cls(world, body, float(rim_y), float(rim_z), float(stiffness), float(damping),
-                   world.time)
 
     @property
-    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
-        low, high = self.world.client.getAABB(self.body)
-        return np.asarray(low), np.asarray(high)
+    def aabb(self) -> tuple[np.ndarray, np.ndarray]: ...
 
-    def params(self) -> dict[str, Any]:
-        return {"rim_y": self.rim_y, "rim_z": self.rim_z, "stiffness": self.stiffness,
-                "damping": self.damping, "raised_at": self.raised_at}
+    def params(self) -> dict[str, Any]: ...
 
-    def remove(self) -> None:
-        if self.body >= 0:
-            self.world.remove_body(self.body)
-            self.body = -1
+    def remove(self) -> None: ...
 
 
 # --- effects in progress ------------------------------------------------------------------------
@@ -113,7 +54,17 @@ class RaisedLid:
 class Effect:
     """An anomaly being injected. ``start`` returns False while its preconditions do
     not hold (it is tried again next period); ``step`` is called once per control
-    period until it returns False."""
+    period until it returns False. ``carrying``: the hand must carry an object (True)
+    or be empty (False) for a random schedule to draw it (None: either way);
+    ``persistent``: it places an obstacle that stays (it is not stepped)."""
+
+    carrying: bool | None = None
+    persistent: bool = False
+
+    @classmethod
+    def check(cls, task: "TaskProfile") -> None:
+        """Refuse (ValueError) a task whose numbers this effect cannot work with, before
+        the run."""
 
     def __init__(self, injector: "AnomalyInjector", planned: Planned) -> None:
         self.injector = injector
@@ -147,13 +98,14 @@ class Effect:
 
 
 class _PushEffect(Effect):
-    """human_collision / human_collision_with_object: the human pushes."""
+    """human_collision: the human pushes the arm while it carries nothing."""
+
+    carrying = False
 
     def start(self) -> bool:
         inj = self.injector
         carried = inj.carried_object()
-        with_object = self.planned.label == HUMAN_COLLISION_WITH_OBJECT
-        if (carried is not None) != with_object:
+        if (carried is not None) != self.carrying:
             return False
         keys = ("target", "peak_force", "duration", "direction", "point")
         overrides = {k: self.planned.params[k] for k in keys if k in self.planned.params}
@@ -166,6 +118,13 @@ class _PushEffect(Effect):
 
     def step(self) -> bool:
         return self.injector.world.time < self.push.end - EPS
+
+
+class _PushWithObjectEffect(_PushEffect):
+    """human_collision_with_object: the same while carrying (the push may land on the
+    object)."""
+
+    carrying = True
 
 
 class _ToolEffect(Effect):
@@ -218,14 +177,14 @@ class _ToolEffect(Effect):
         for _ in range(8):
             centre = [float(tcp[0] + ahead[0] * distance), float(tcp[1] + ahead[1] * distance),
                       top / 2 + 1e-4]
-            free = min(_shape_distance(c, shape, centre, orientation, b, gap + 0.2) for b in hand)
+            free = min(shape_distance(c, shape, centre, orientation, b, gap + 0.2) for b in hand)
             if abs(free - gap) < 0.002:
                 placed = True
                 break
             distance += gap - free
             if distance < size[0] / 2:
                 break
-        if not placed or any(_shape_distance(c, shape, centre, orientation, b, 0.0) < 0.0
+        if not placed or any(shape_distance(c, shape, centre, orientation, b, 0.0) < 0.0
                              for b in inj.scene_bodies() if b not in hand):
             return False  # no room here now: try again next period
         visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.3, 0.35, 1.0])
@@ -268,6 +227,8 @@ class _ToolEffect(Effect):
 
 class _SlipEffect(Effect):
     """object_slip: the carried object's friction fails."""
+
+    carrying = True
 
     def start(self) -> bool:
         inj = self.injector
@@ -366,16 +327,24 @@ class _SlipEffect(Effect):
 
 
 class _NoObjectEffect(Effect):
-    """no_object: the human takes the waiting object back."""
+    """no_object: the human takes the object waiting to be picked (the scene's
+    ``waiting_object``) away; its onset is when the hand, in one of the task's
+    ``closing`` skills, closes where the object was. A new execution of one of its
+    ``approach`` skills (going to the object) before that means the hand never closed
+    there: skipped."""
+
+    @classmethod
+    def check(cls, task: "TaskProfile") -> None:
+        if not task.closing:
+            raise ValueError("no_object needs the skills that close the hand on the waiting object: "
+                             "give TaskProfile(closing=...)")
 
     def start(self) -> bool:
         inj = self.injector
-        human = inj.human
-        name = human.object_in_area()
-        if name is None or inj.touching(human.placed[name]):
+        body = inj.cell.scene.waiting_object()
+        if body is None or inj.touching(body):
             return False
         c = inj.world.client
-        body = human.placed[name]
         spec = inj.cell.objects[body]
         # where it was, as a bare collision shape (no body: the scene is as without it),
         # to tell when the closing fingers reach it
@@ -384,7 +353,7 @@ class _NoObjectEffect(Effect):
         self.shape = (c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[x / 2, y / 2, z / 2])
                       if spec.shape == "box" else
                       c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=x / 2, height=z))
-        human.take_back(name)
+        name = inj.human.take_away(body)
         self.params.update(object=name, removed_at=inj.world.time, removed_in=inj.current_skill,
                            object_position=list(self.where[0]))
         self.execution = inj.execution
@@ -404,10 +373,11 @@ class _NoObjectEffect(Effect):
 
     def step(self) -> bool:
         inj = self.injector
-        if inj.current_skill == "pre_pick" and inj.execution != self.execution:
+        task = inj.task
+        if inj.current_skill in task.approach and inj.execution != self.execution:
             inj.skip(self.planned, "the robot never closed the gripper where the object was")
             return False
-        if inj.current_skill in ("pick", "lift") and (self._reached() or inj.robot.gripper_width < 0.002):
+        if inj.current_skill in task.closing and (self._reached() or inj.robot.gripper_width < 0.002):
             # the fingers would have touched it in the last period's physics
             self.params["width"] = inj.robot.gripper_width
             inj.record(self, inj.world.time - inj.world.control_period, previous_period=True)
@@ -415,37 +385,10 @@ class _NoObjectEffect(Effect):
         return True
 
 
-class _WallEffect(Effect):
-    """wall_collision: the lid is raised (and stays)."""
-
-    def start(self) -> bool:
-        inj = self.injector
-        if inj.wall is not None:
-            return False
-        cfg = inj.config
-        rng = inj.rng
-        bottom = inj.transfer_bottom()
-        depth = self.option("penetration", lambda: float(rng.uniform(*cfg.lid_penetration)))
-        rim_y = self.option("rim_y", lambda: float(rng.uniform(*cfg.lid_rim_y)))
-        stiffness = self.option("stiffness", lambda: float(rng.uniform(*cfg.lid_stiffness)))
-        rim_z = float(self.planned.params.get("rim_z", bottom + float(depth)))
-        # damping for a carried object of ~0.5 kg: 2 zeta sqrt(k m)
-        damping = float(self.planned.params.get(
-            "damping", 2 * cfg.lid_damping_ratio * math.sqrt(float(stiffness) * 0.5)))
-        lid = RaisedLid.build(inj.world, inj.cell, float(rim_y), rim_z, float(stiffness), damping, cfg,
-                              avoid=[b for b in inj.scene_bodies() if b != inj.cell.box_id])
-        if lid is None:
-            return False  # something is in the lid's way now
-        inj.wall = lid
-        self.params.update(lid.params(), transfer_bottom=bottom)
-        inj.events.append(("wall_raised", inj.world.time, plain(self.params)))
-        return True
-
-
+#: The generic effects, by label (a task adds its own: ``TaskProfile.effects``).
 EFFECTS: dict[str, type[Effect]] = {
-    HUMAN_COLLISION: _PushEffect, HUMAN_COLLISION_WITH_OBJECT: _PushEffect,
+    HUMAN_COLLISION: _PushEffect, HUMAN_COLLISION_WITH_OBJECT: _PushWithObjectEffect,
     TOOL_COLLISION: _ToolEffect, OBJECT_SLIP: _SlipEffect, NO_OBJECT: _NoObjectEffect,
-    WALL_COLLISION: _WallEffect,
 }
 
 
@@ -460,7 +403,7 @@ def plain(value: Any) -> Any:
     return value
 
 
-def _shape_distance(c: Any, shape: int, position: Sequence[float], orientation: Sequence[float],
+def shape_distance(c: Any, shape: int, position: Sequence[float], orientation: Sequence[float],
                     body: int, limit: float) -> float:
     """Closest distance between a bare collision ``shape`` at a pose and ``body``, or
     ``limit`` + 1 if further than ``limit``."""

@@ -1,32 +1,40 @@
 """Episodes of the simulated cell, one after another on one continuous clock: each a fresh
-``SimRobot`` with its ``SimulatedHuman``, its ``AnomalyInjector`` (made by the caller:
-the simulator knows no task) and the injection requests waiting on it. ROS-free; the sim
-node's ``~reset`` is ``Episodes.reset``.
+``SimRobot`` in a cell with the task's scene, the task's world in it, its
+``AnomalyInjector`` and the injection requests waiting on it. The task's parts come from
+the caller as factories (the simulator knows no task). ROS-free; the sim node's
+``~reset`` is ``Episodes.reset``.
 """
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable
+from typing import Any, Callable
 
 from .anomalies import AnomalyInjector
+from .cell import SimScene
 from .config import SimConfig
-from .human import SimulatedHuman
 from .injections import InjectionQueue, InjectorFeed
 from .robot import SimRobot
 
-#: Makes an episode's injector: (robot, human, seed) -> injector.
-MakeInjector = Callable[[SimRobot, SimulatedHuman, int], AnomalyInjector]
+#: Makes an episode's scene: a fresh one per episode.
+MakeScene = Callable[[], SimScene]
+#: Makes the task's world on an episode's robot (e.g. its simulated human's hand-overs).
+MakeWorld = Callable[[SimRobot], Any]
+#: Makes an episode's injector: (robot, world, seed) -> injector.
+MakeInjector = Callable[[SimRobot, Any, int], AnomalyInjector]
 
 
 class Episodes:
-    """The current episode (``robot``, ``human``, ``injector``, ``injections``,
+    """The current episode (``robot``, ``world``, ``injector``, ``injections``,
     ``feed``) of ``config``; ``now()`` is its time on the clock that goes on across
     resets."""
 
-    def __init__(self, config: SimConfig, make_injector: MakeInjector) -> None:
+    def __init__(self, config: SimConfig, make_scene: MakeScene, make_world: MakeWorld,
+                 make_injector: MakeInjector) -> None:
         self.config = config
+        self._make_scene = make_scene
+        self._make_world = make_world
         self._make_injector = make_injector
-        self.robot = SimRobot(config)
+        self.robot = SimRobot(config, scene=make_scene())
         self.time_offset = 0.0  # the clock = offset + robot.now()
         self._populate()
 
@@ -41,7 +49,7 @@ class Episodes:
         end = self.now()
         if config.gui:
             old.close()  # pybullet allows one GUI per process
-        robot = SimRobot(config)
+        robot = SimRobot(config, scene=self._make_scene())
         if not config.gui:
             old.close()
         self.robot, self.config = robot, config
@@ -49,10 +57,10 @@ class Episodes:
         self._populate()
 
     def _populate(self) -> None:
-        """The episode's human and injector, on the robot from its first period (the
+        """The episode's world and injector, on the robot from its first period (the
         injector follows the skill tags from the first one)."""
-        self.human = SimulatedHuman(self.robot.cell)
-        self.injector = self._make_injector(self.robot, self.human, self.config.seed)
+        self.world = self._make_world(self.robot)
+        self.injector = self._make_injector(self.robot, self.world, self.config.seed)
         self.injections = InjectionQueue(self.injector)
         self.feed = InjectorFeed(self.injector)
 

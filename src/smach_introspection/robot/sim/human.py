@@ -1,41 +1,38 @@
-"""The simulated human co-worker of the kitting cell.
-
-It puts the seed's objects into the collection area one at a time (each when the area is
-clear, at a slightly different place and angle each time), and tells the robot where
-they are, as a camera would (the true pose plus a few millimetres of noise). It is the
-cell's ``KittingWorld`` for the kitting task.
-
-It is also the one who gets in the robot's way and teaches it:
+"""The simulated human co-worker of the cell: the one who gets in the robot's way and
+teaches it, in any task's scene.
 
 - ``push(...)`` bumps into the arm (or the object it carries): a half-sine force on one
   link, applied by the human's own step hook (``human_collision`` and
   ``human_collision_with_object`` of ``robot.sim.anomalies`` call it);
-- ``take_back(...)`` takes an object back out of the collection area (``no_object``);
+- ``take_away(body)`` takes an object out of the cell (``no_object``); whoever keeps
+  track of the objects (a task's world) hears of it through ``on_take_away``;
 - ``demonstrate(start, goal, avoid)`` guides the arm kinesthetically: a stream of
   timestamped poses (``DemoSample``, START ... SAMPLE ... STOP) at a human speed with hand
-  tremor, over whatever it is told to avoid (e.g. the raised box lid of
-  ``wall_collision``); the path itself is made in ``demonstration.py``;
+  tremor, over whatever it is told to avoid (e.g. a task's persistent obstacle); the
+  path itself is made in ``demonstration.py``;
 - ``choose_reentry(label, behaviour, candidates)`` says which behaviour the robot should
-  go back to after an anomaly, drawn from a ``ReentryPreference``.
+  go back to after an anomaly, drawn from a ``ReentryPreference`` (the task gives its
+  own: the default re-enters where the anomaly happened).
+
+What a task's human does besides (handing objects over, in kitting) is the task's: its
+world wraps this human (``tasks/kitting/scene.py``).
 
 Each of these draws from its own random stream of the world's seed ("human_push",
-"human_demo", "human_reentry"), so using them never changes where the objects are put:
-a run with a push is the nominal run, bit for bit, until the push.
+"human_demo", "human_reentry"), so using them never changes the rest of the scene: a
+run with a push is the nominal run, bit for bit, until the push.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Callable, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from ..interface import Pose, Robot, SeenObject
+from ..interface import Pose
 from . import demonstration
-from .cell import KittingCell
+from .cell import SimCell
 from .demonstration import DemoSample
-from .objects import ObjectSpec
-from .transforms import quat_to_matrix
 from .world import SimWorld
 
 #: Targets of a push: the Panda links from the elbow to the hand, and the carried object.
@@ -50,13 +47,8 @@ ANY = "*"
 
 @dataclass(frozen=True)
 class HumanConfig:
-    """How the human hands over objects (m, rad, s), pushes and demonstrates."""
+    """How the human pushes and demonstrates (m, rad, s, N)."""
 
-    placement_jitter: float = 0.02  # uniform ± offset of the object in x and y
-    yaw_jitter: float = 0.25  # uniform ± rotation about z
-    placement_delay: tuple[float, float] = (0.3, 1.0)  # s after the area is clear
-    settle_time: float = 0.3  # s for a placed object to come to rest
-    perception_noise: float = 0.002  # m, standard deviation of the reported position
     # --- pushes (human collisions) ----------------------------------------------------
     push_force: tuple[float, float] = (5.0, 60.0)  # N, peak of the half-sine (uniform)
     push_duration: tuple[float, float] = (0.1, 0.5)  # s, length of the half-sine (uniform)
@@ -78,14 +70,6 @@ class HumanConfig:
     demo_tremor: float = 0.0003  # m, physiological tremor (8-12 Hz) amplitude per axis
     demo_tremor_rotation: float = 0.001  # rad
     demo_end_error: float = 0.001  # m, std of where the hand stops around the goal
-    # --- helping ----------------------------------------------------------------------
-    #: an object the robot dropped on the table (outside the collection area and the
-    #: box) is picked up by the human, who hands it again after the others
-    return_dropped: bool = True
-
-
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([0.0, 0.0, np.sin(yaw / 2), np.cos(yaw / 2)])
 
 
 # --- pushes ----------------------------------------------------------------------------
@@ -145,21 +129,6 @@ class HumanPush:
 
 # --- re-entry preference -----------------------------------------------------------------
 
-def _default_reentry() -> dict[tuple[str, str], dict[str, float]]:
-    return {
-        # the human steps back / the tool is taken away: carry on where it happened
-        ("human_collision", ANY): {SAME: 0.8, "home": 0.2},
-        ("human_collision_with_object", ANY): {SAME: 0.85, "pre_place": 0.15},
-        ("tool_collision", ANY): {SAME: 0.7, "home": 0.3},
-        # the object is gone from the hand: fetch it (or the next one) again
-        ("object_slip", ANY): {"pre_pick": 0.85, "home": 0.15},
-        ("no_object", ANY): {"pre_pick": 0.7, "home": 0.3},
-        # after the new motion is taught, run it again
-        ("wall_collision", ANY): {SAME: 0.8, "home": 0.2},
-        (ANY, ANY): {SAME: 1.0},
-    }
-
-
 @dataclass(frozen=True)
 class ReentryPreference:
     """Which behaviour the human wants the robot to re-enter after an anomaly:
@@ -167,9 +136,10 @@ class ReentryPreference:
     behaviour the anomaly happened in) to relative weights. Keys may use ``ANY`` for
     the label or the behaviour; the most specific key wins ((label, behaviour), then
     (label, ANY), (ANY, behaviour), (ANY, ANY)). Names compare case-insensitively, so
-    "pre_place" matches the state "PRE_PLACE"."""
+    "carry" matches the state "CARRY"."""
 
-    weights: Mapping[tuple[str, str], Mapping[str, float]] = field(default_factory=_default_reentry)
+    weights: Mapping[tuple[str, str], Mapping[str, float]] = field(
+        default_factory=lambda: {(ANY, ANY): {SAME: 1.0}})
 
     def __post_init__(self) -> None:
         for key, table in self.weights.items():
@@ -206,196 +176,37 @@ class ReentryPreference:
 # --- the human -----------------------------------------------------------------------------
 
 class SimulatedHuman:
-    """Hands the cell's objects to the robot, in the seed's order (``n_objects``: only
-    the first few), bumps into it, takes objects back, demonstrates motions and says
-    where to resume after an anomaly."""
+    """Bumps into the robot, takes objects away, demonstrates motions and says where to
+    resume after an anomaly, in ``cell``."""
 
-    def __init__(self, cell: KittingCell, config: HumanConfig | None = None,
-                 rng: np.random.Generator | None = None, *, n_objects: int | None = None,
+    def __init__(self, cell: SimCell, config: HumanConfig | None = None, *,
                  reentry: ReentryPreference | None = None) -> None:
         self.cell = cell
         self.config = config or HumanConfig()
         seeds = cell.world.config
-        self.rng = rng if rng is not None else seeds.rng("human")
         self.push_rng = seeds.rng("human_push")
         self.demo_rng = seeds.rng("human_demo")
         self.reentry_rng = seeds.rng("human_reentry")
         self.reentry = reentry or ReentryPreference()
-        if n_objects is not None and n_objects < 0:
-            raise ValueError(f"n_objects must be >= 0, got {n_objects}")
-        self._queue: list[ObjectSpec] = list(cell.specs)[:n_objects]
-        self._by_name: dict[str, ObjectSpec] = {s.name: s for s in cell.specs}
-        #: body id of each object the human has put down (and not taken back), by name
-        self.placed: dict[str, int] = {}
-        #: names of the objects the human took back out of the collection area
-        self.taken_back: list[str] = []
-        #: names of the objects the robot dropped that the human picked up to hand again
-        self.returned: list[str] = []
+        #: names of the objects the human took away, in order
+        self.taken_away: list[str] = []
+        #: called with (name, body) of each object taken away, before it is removed
+        self.on_take_away: list[Callable[[str, int], object]] = []
         #: every push the human made (``HumanPush``), in order
         self.pushes: list[HumanPush] = []
         self._active_pushes: list[HumanPush] = []
         self._hooked = False
-        #: (due time, name put down or "") of the hand-over under way (``hand_over``)
-        self._handing: tuple[float, str] | None = None
 
-    # -- KittingWorld ---------------------------------------------------------------------
-    @property
-    def home_pose(self) -> Pose:
-        return self.cell.home_pose
-
-    @property
-    def n_slots(self) -> int:
-        return len(self.cell.slot_poses)
-
-    def objects_left(self) -> int:
-        return len(self._queue)
-
-    def next_object(self, robot: Robot, timeout: float) -> SeenObject | None:
-        if not self._queue:
-            return None
-        deadline = robot.now() + timeout
-        while not self._area_clear():
-            if robot.now() > deadline:
-                return None
-            robot.step()
-        self._wait(robot, self._placement_delay())
-        name = self._put_down_next()
-        self._wait(robot, self.config.settle_time)
-        return self._seen(name)
-
-    def hand_over(self, now: float) -> tuple[str, SeenObject | None]:
-        """``next_object`` without blocking, for a cell that runs by itself (the sim
-        node): call it again and again with the time (s). The first call once the
-        collection area is clear sends the human for the next object. Returns ("none",
-        None) when none is left, ("waiting", None) until it has been put down and has
-        settled, then ("ready", the object) once. The draws are those of
-        ``next_object``, in its order."""
-        if self._handing is None:
-            if not self._queue:
-                return "none", None
-            if not self._area_clear():
-                return "waiting", None
-            self._handing = (now + self._placement_delay(), "")
-        due, name = self._handing
-        if now < due:
-            return "waiting", None
-        if not name:
-            name = self._put_down_next()
-            self._handing = (now + self.config.settle_time, name)
-            return "waiting", None
-        self._handing = None
-        if name not in self.placed:   # taken away again before it settled
-            return "waiting", None
-        return "ready", self._seen(name)
-
-    def _placement_delay(self) -> float:
-        low, high = self.config.placement_delay
-        return float(self.rng.uniform(low, high))
-
-    def _put_down_next(self) -> str:
-        """Put the next object of the queue down in the collection area; its name."""
-        spec = self._queue.pop(0)
-        jitter = self.config.placement_jitter
-        offset = np.array([*self.rng.uniform(-jitter, jitter, 2), 0.0])
-        yaw = float(self.rng.uniform(-self.config.yaw_jitter, self.config.yaw_jitter))
-        bottom = Pose(self.cell.collection_pose.position + offset, _yaw_quat(yaw))
-        self.placed[spec.name] = self.cell.spawn_object(spec, bottom)
-        return spec.name
-
-    def _seen(self, name: str) -> SeenObject:
-        return SeenObject(name, self.cell.grasp_pose(self.seen_bottom(name), self._by_name[name]))
-
-    def release_pose(self, obj: SeenObject, slot: int) -> Pose:
-        return self.cell.place_pose(slot, self._by_name[obj.name])
-
-    def demonstration_poses(self) -> tuple[Pose, Pose]:
-        spec = self.cell.specs[0]
-        return self.cell.grasp_pose(self.cell.collection_pose, spec), self.cell.place_pose(0, spec)
-
-    # -- perception -----------------------------------------------------------------------
-    def seen_bottom(self, name: str) -> Pose:
-        """Where a camera would see the object's bottom centre: truth plus noise."""
-        spec = self._by_name[name]
-        centre = self.cell.object_pose(self.placed[name])
-        m = quat_to_matrix(centre.orientation)
-        down = m @ np.array([0.0, 0.0, spec.size[2] / 2])
-        noise = np.array([*self.rng.normal(0.0, self.config.perception_noise, 2), 0.0])
-        yaw = float(np.arctan2(m[1, 0], m[0, 0]))
-        return Pose(centre.position - down + noise, _yaw_quat(yaw))
-
-    def locate(self, obj: SeenObject) -> SeenObject | None:
-        """Look again for ``obj``: where the camera sees it now if it is still in the
-        collection area (it may have fallen back there) and standing, else None: gone,
-        in the box, or dropped on the table or tipped over — then, with
-        ``return_dropped``, the human picks it up and hands it again after the others (a
-        co-worker does not leave it lying there; the top grasp cannot take a tipped one)."""
-        body = self.placed.get(obj.name)
-        if body is None or body not in self.cell.objects:
-            return None
-        if not self.in_collection_area(body) or not self._upright(body):
-            if self.config.return_dropped and not self.in_box(body) and not self._held(body):
-                self.cell.remove_object(body)
-                del self.placed[obj.name]
-                self._queue.append(self._by_name[obj.name])
-                self.returned.append(obj.name)
-            return None
-        return self._seen(obj.name)
-
-    def in_collection_area(self, body: int) -> bool:
-        half = self.cell.layout.collection_size / 2 + 0.03
-        center = np.asarray(self.cell.layout.collection_center)
-        p = self.cell.object_pose(body).position
-        return bool(np.all(np.abs(p[:2] - center) < half) and p[2] > -0.05)
-
-    def in_box(self, body: int) -> bool:
-        """Whether the object lies over the box's footprint (walls included)."""
-        box = self.cell.layout.box
-        half = np.array(box.inner_size) / 2 + box.wall_thickness
-        p = self.cell.object_pose(body).position
-        return bool(np.all(np.abs(p[:2] - np.asarray(box.center)) < half))
-
-    def object_in_box(self, obj: SeenObject) -> bool:
-        """Whether ``obj`` lies in (or on) the box: released there, or dropped into it."""
-        body = self.placed.get(obj.name)
-        return body is not None and body in self.cell.objects and self.in_box(body)
-
-    def _upright(self, body: int, tilt: float = 0.35) -> bool:
-        """Whether the object stands (its up axis within ``tilt`` rad of vertical)."""
-        m = quat_to_matrix(self.cell.object_pose(body).orientation)
-        return bool(m[2, 2] > math.cos(tilt))
-
-    def _held(self, body: int) -> bool:
-        """Whether the object touches the robot (in its fingers): not the human's to take."""
-        c = self.cell.world.client
-        return bool(c.getContactPoints(bodyA=body, bodyB=self.cell.robot_id))
-
-    def _area_clear(self) -> bool:
-        return not any(self.in_collection_area(body) for body in self.cell.objects)
-
-    @staticmethod
-    def _wait(robot: Robot, seconds: float) -> None:
-        for _ in range(int(np.ceil(seconds / robot.control_period))):
-            robot.step()
-
-    # -- taking an object back --------------------------------------------------------------
-    def object_in_area(self) -> str | None:
-        """The name of the newest object the human put down that is still in the
-        collection area, or None."""
-        for name in reversed(list(self.placed)):
-            body = self.placed[name]
-            if body in self.cell.objects and self.in_collection_area(body):
-                return name
-        return None
-
-    def take_back(self, name: str | None = None) -> str | None:
-        """Take an object (default: the one waiting in the collection area) out of the
-        cell. Returns its name, or None if there was none."""
-        if name is None:
-            name = self.object_in_area()
-        if name is None or name not in self.placed:
-            return None
-        self.cell.remove_object(self.placed.pop(name))
-        self.taken_back.append(name)
+    # -- taking an object away --------------------------------------------------------------
+    def take_away(self, body: int) -> str:
+        """Take the object ``body`` out of the cell; its name."""
+        if body not in self.cell.objects:
+            raise ValueError(f"body {body} is not one of the cell's objects")
+        name = self.cell.objects[body].name
+        for listener in self.on_take_away:
+            listener(name, body)
+        self.cell.remove_object(body)
+        self.taken_away.append(name)
         return name
 
     # -- pushing the arm ----------------------------------------------------------------------

@@ -13,21 +13,32 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from collections.abc import Collection
 from typing import Any
 
 import yaml
 
-from .anomalies import HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, LABELS, AnomalyInjector, InjectedAnomaly, Planned
+from .anomalies import (
+    HUMAN_COLLISION,
+    HUMAN_COLLISION_WITH_OBJECT,
+    LABELS,
+    AnomalyInjector,
+    InjectedAnomaly,
+    Planned,
+    check_label,
+)
 from .human import OBJECT, PUSH_LINKS
 
 _EPS = 1e-9
 
 
-def check_request(label: str, now: float, delay: float, at_time: float, params: str) -> tuple[float, dict[str, Any]]:
+def check_request(label: str, now: float, delay: float, at_time: float, params: str,
+                  labels: Collection[str] = LABELS) -> tuple[float, dict[str, Any]]:
     """The world time a request is due at (``at_time`` if > 0, else ``now + delay``) and
-    its parameters (a YAML / JSON mapping; "" for none). ValueError: why it is refused."""
-    if label not in LABELS:
-        raise ValueError(f"unknown anomaly label {label!r}; known: {', '.join(LABELS)}")
+    its parameters (a YAML / JSON mapping; "" for none). ``labels``: the ones the
+    injector knows (``AnomalyInjector.effects``: the generic ones and the task's).
+    ValueError: why it is refused."""
+    check_label(label, labels)
     delay, at_time = float(delay), float(at_time)
     if not (math.isfinite(delay) and delay >= 0):
         raise ValueError(f"delay must be >= 0 s, got {delay!r}")

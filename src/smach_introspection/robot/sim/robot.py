@@ -1,4 +1,4 @@
-"""``SimRobot``: the ``Robot`` contract on a simulated Panda in the kitting cell.
+"""``SimRobot``: the ``Robot`` contract on a simulated Panda in the cell (``cell.py``).
 
 Control: a streamed Cartesian set-point is rate limited (``max_linear_speed``,
 ``max_angular_speed``), turned into joint positions by ``PandaIK`` (warm started from
@@ -40,7 +40,7 @@ import pybullet
 
 from ..interface import Pose, Robot, SensorFrame, Twist, Wrench
 from . import kinematics, panda
-from .cell import KittingCell
+from .cell import SimCell, SimScene
 from .config import SimConfig
 from .kinematics import PandaIK
 from .sensors import ExternalTorqueEstimator, JointSensor, PoseSensor, TactilePad, WristFTSensor
@@ -74,17 +74,20 @@ class CommandStats:
 class SimRobot(Robot):
     """A simulated Franka Panda with wrist F/T, tactile pads and a gripper.
 
-    ``SimRobot(config)`` builds its own world and cell (``SimConfig()`` by default);
-    ``SimRobot(cell=cell)`` drives the Panda of an existing ``KittingCell``. On
+    ``SimRobot(config, scene=scene)`` builds its own world and a cell with the task's
+    ``scene`` in it (``SimConfig()`` and the empty table by default); ``SimRobot(cell=cell)``
+    drives the Panda of an existing ``SimCell``. On
     construction the arm holds its home posture for ``settle_time`` and the wrist sensor is
     tared, so the first frame's wrench is ~0 and ``now()`` is ``settle_time`` plus the tare.
     """
 
-    def __init__(self, config: SimConfig | None = None, *, cell: KittingCell | None = None) -> None:
+    def __init__(self, config: SimConfig | None = None, *, scene: SimScene | None = None,
+                 cell: SimCell | None = None) -> None:
         if cell is None:
-            cell = KittingCell(SimWorld(config))
-        elif config is not None and config is not cell.world.config:
-            raise ValueError("give either a config or a cell (whose world has its config)")
+            cell = SimCell(SimWorld(config), scene)
+        elif (config is not None and config is not cell.world.config) or scene is not None:
+            raise ValueError("give either a config and a scene or a cell (whose world has its config "
+                             "and whose scene is built)")
         self.cell = cell
         self.world: SimWorld = cell.world
         self.config: SimConfig = self.world.config
@@ -104,7 +107,7 @@ class SimRobot(Robot):
         self._set_arm = functools.partial(pybullet.setJointMotorControlArray, body,
                                           list(panda.ARM_JOINTS), pybullet.POSITION_CONTROL,
                                           physicsClientId=cid)
-        self._ik = PandaIK(rest=kinematics.Q_READY, position_tolerance=5e-5,
+        self._ik = PandaIK(rest=cell.home_joint_positions, position_tolerance=5e-5,
                            orientation_tolerance=5e-4)
         # joint servo: pybullet's position motor drives the joint velocity towards
         # v_ff + kp (q_target - q) / dt, so kp = dt / time constant

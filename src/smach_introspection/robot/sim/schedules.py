@@ -3,9 +3,11 @@
 ``Planned`` names an anomaly for a skill (a time into it, an execution); a
 ``RandomSchedule`` draws one per skill execution (``random_schedule``);
 ``InjectedAnomaly`` is the injector's log entry. Plain data and random draws, with no
-scene in them: the ``AnomalyInjector`` (``anomalies.py``) times them by the task's
-numbers and the effects (``effects.py``) make them happen. ``anomalies.py``
-re-exports the public names.
+scene and no task in them: which skills a label may start in, where in them, and which
+skills get none while a persistent obstacle stands are the task's (its
+``TaskProfile.schedule`` makes a ``RandomSchedule`` with them); the ``AnomalyInjector``
+(``anomalies.py``) times them by the task's numbers and the effects (``effects.py``)
+make them happen. ``anomalies.py`` re-exports the public names.
 """
 from __future__ import annotations
 
@@ -15,39 +17,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .labels import (
-    HUMAN_COLLISION,
-    HUMAN_COLLISION_WITH_OBJECT,
-    LABELS,
-    NO_OBJECT,
-    OBJECT_SLIP,
-    TOOL_COLLISION,
-    WALL_COLLISION,
-    check_label,
-)
-
-#: The kitting skills each label may be injected in (``RandomSchedule`` default).
-DEFAULT_SKILLS: dict[str, tuple[str, ...]] = {
-    HUMAN_COLLISION: ("home", "pre_pick", "pick", "retract"),
-    HUMAN_COLLISION_WITH_OBJECT: ("lift", "pre_place"),
-    TOOL_COLLISION: ("home", "pre_pick", "pre_place"),
-    OBJECT_SLIP: ("lift", "pre_place"),
-    NO_OBJECT: ("pre_pick",),
-    # the lid is raised while the hand is away from the box; it shows in pre_place
-    WALL_COLLISION: ("pre_pick", "pick", "lift"),
-}
-#: Where in a skill (fractions of its duration) a random anomaly starts.
-DEFAULT_WINDOWS: dict[str, tuple[float, float]] = {
-    HUMAN_COLLISION: (0.1, 0.9),
-    HUMAN_COLLISION_WITH_OBJECT: (0.1, 0.9),
-    TOOL_COLLISION: (0.1, 0.4),  # while the way ahead is still outside the box
-    OBJECT_SLIP: (0.1, 0.8),
-    NO_OBJECT: (0.1, 0.8),
-    WALL_COLLISION: (0.0, 1.0),
-}
-#: Labels that need the hand to carry an object (True) or to be empty (False).
-_CARRYING: dict[str, bool] = {HUMAN_COLLISION: False, HUMAN_COLLISION_WITH_OBJECT: True,
-                              OBJECT_SLIP: True}
+from .labels import LABELS
 
 
 @dataclass(frozen=True)
@@ -84,7 +54,8 @@ class Planned:
     params: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        check_label(self.label)
+        if not isinstance(self.label, str) or not self.label:
+            raise ValueError(f"Planned.label must be an anomaly label, got {self.label!r}")
         if self.at is not None and self.fraction is not None:
             raise ValueError("give at most one of at (s) and fraction")
         for name in ("at", "fraction"):
@@ -108,19 +79,24 @@ class Planned:
 class RandomSchedule:
     """Random anomalies: at the start of each skill execution, with probability
     ``anomaly_rate``, one anomaly of a label allowed in that skill (``skills``) and in
-    the robot's state (carrying or not), chosen by ``weights`` (equal by default), at a
-    uniform fraction of the skill within the label's ``windows``; at most
-    ``max_anomalies`` in all (None: no limit). While the lid is raised, pre_place gets
-    none (the lid is hit there). Each execution draws the same amount from ``rng``, so
+    the robot's state (``carrying``: the labels that need the hand to carry an object,
+    True, or to be empty, False; the others either way), chosen by ``weights`` (equal by
+    default), at a uniform fraction of the skill within the label's ``windows``; at most
+    ``max_anomalies`` in all (None: no limit). While a persistent obstacle stands, the
+    skills in which it is met (``obstacle_skills``) get none, and the ``persistent``
+    labels are not drawn again. Each execution draws the same amount from ``rng``, so
     the same seed and the same run give the same schedule."""
 
     rng: np.random.Generator
     anomaly_rate: float
     labels: tuple[str, ...] = LABELS
-    skills: Mapping[str, tuple[str, ...]] = field(default_factory=lambda: dict(DEFAULT_SKILLS))
-    windows: Mapping[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_WINDOWS))
+    skills: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    windows: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     weights: Mapping[str, float] | None = None
     max_anomalies: int | None = None
+    carrying: Mapping[str, bool] = field(default_factory=dict)
+    obstacle_skills: tuple[str, ...] = ()
+    persistent: tuple[str, ...] = ()
     drawn: int = 0
 
     def __post_init__(self) -> None:
@@ -128,21 +104,23 @@ class RandomSchedule:
             raise ValueError(f"anomaly_rate is a probability per skill execution, got {self.anomaly_rate}")
         self.labels = tuple(self.labels)
         for label in self.labels:
-            check_label(label)
             if label not in self.skills or label not in self.windows:
-                raise ValueError(f"no skills / window given for label {label!r}")
+                raise ValueError(f"no skills / window given for label {label!r} (the task's "
+                                 f"TaskProfile names them; known: {', '.join(self.skills) or 'none'})")
         if self.weights is not None and any(w < 0 for w in self.weights.values()):
             raise ValueError(f"weights must be >= 0, got {dict(self.weights)}")
 
-    def draw(self, skill: str, execution: int, carrying: bool, wall_raised: bool) -> Planned | None:
+    def draw(self, skill: str, execution: int, carrying: bool, obstacle: bool) -> Planned | None:
+        """The anomaly of this execution of ``skill``, if any (``obstacle``: whether a
+        persistent obstacle stands)."""
         u, pick, where = self.rng.random(3)
         if u >= self.anomaly_rate or (self.max_anomalies is not None and self.drawn >= self.max_anomalies):
             return None
-        if wall_raised and skill == "pre_place":
+        if obstacle and skill in self.obstacle_skills:
             return None
         options = [label for label in self.labels if skill in self.skills[label]
-                   and _CARRYING.get(label, carrying) == carrying
-                   and not (label == WALL_COLLISION and wall_raised)]
+                   and self.carrying.get(label, carrying) == carrying
+                   and not (label in self.persistent and obstacle)]
         weights = np.array([1.0 if self.weights is None else float(self.weights.get(label, 0.0))
                             for label in options])
         if not options or weights.sum() <= 0:

@@ -1,6 +1,6 @@
 """The simulated human as the recovery manager's teacher (``recovery.manager.Teacher``):
-it says which behaviour to re-enter after an anomaly and guides the arm over the raised
-lid when asked for a demonstration."""
+it says which behaviour to re-enter after an anomaly and guides the arm over the task's
+persistent obstacle, if one stands, when asked for a demonstration."""
 from __future__ import annotations
 
 from typing import Any
@@ -15,7 +15,7 @@ from .human import SimulatedHuman
 
 class SimulatedTeacher:
     """``human``: the cell's simulated human; ``injector``: the anomaly injector, whose
-    raised lid (if any) the demonstrations go over."""
+    obstacle (if any) the demonstrations go over."""
 
     def __init__(self, human: SimulatedHuman, injector: Any = None) -> None:
         self.human = human
@@ -26,5 +26,5 @@ class SimulatedTeacher:
 
     def demonstrate(self, behaviour: str, label: str, start: Pose,
                     goal: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        avoid = getattr(self.injector, "wall", None)
+        avoid = getattr(self.injector, "obstacle", None)
         return demo_arrays(self.human.demonstrate(start, goal, avoid=avoid))

@@ -13,7 +13,7 @@ its physics steps, and may:
   (pybullet clears external forces after every physics step, so the world re-applies it
   on each step until it expires);
 - spawn, move or remove bodies: ``world.client`` is the pybullet client,
-  ``world.move_body`` / ``world.remove_body`` / ``KittingCell.spawn_object``;
+  ``world.move_body`` / ``world.remove_body`` / ``SimCell.spawn_object``;
 - read any state: ``world.time``, ``world.client.getBasePositionAndOrientation`` ...
 
 A hook is any callable ``hook(world)``; references it needs (the robot, the cell) are best

@@ -1,7 +1,9 @@
 """The kitting task in the simulated cell (``KittingSimulation``, the plug-in's
-``simulation()``): the cell and its simulated human, which anomalies can happen in which
-skill (``KITTING_ANOMALIES``), what the anomaly injector must know of the task
-(``injector_task``) and the injector of one kitting run (``kitting_injector``). The
+``simulation()``): the scene and the world it builds in the generic cell
+(``scene.py``), which anomalies can happen in which skill (``KITTING_ANOMALIES``, the
+single source of kitting's skills and windows), what the anomaly injector must know of
+the task (``kitting_profile``: those, the skills the generic effects need, the lid of
+``anomalies.py``) and the injector of one kitting run (``kitting_injector``). The
 simulator knows no task; this module hands it kitting's numbers."""
 from __future__ import annotations
 
@@ -11,33 +13,79 @@ from typing import Any, Sequence
 import numpy as np
 
 from smach_introspection.robot.sim.anomalies import (
-    DEFAULT_SKILLS,
-    DEFAULT_WINDOWS,
-    LABELS,
-    WALL_COLLISION,
+    HUMAN_COLLISION,
+    HUMAN_COLLISION_WITH_OBJECT,
+    NO_OBJECT,
+    OBJECT_SLIP,
+    TOOL_COLLISION,
     AnomalyInjector,
     Planned,
-    TaskProfile,
-    random_schedule,
+    RandomSchedule,
 )
+from smach_introspection.robot.sim.config import SimConfig
 from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.robot import SimRobot
 from smach_introspection.robot.sim.teacher import SimulatedTeacher
 
 from ..plugin import AnomalyKinds
-from .episode import HandOvers, KittingEpisode
+from .anomalies import WALL_COLLISION, KittingProfile, LidEffect
+from .episode import KittingEpisode
+from .scene import KittingScene, SimKittingWorld
 from .task import KittingConfig
 
+#: which anomalies the kitting cell has, in which skills, and where in them they start
+#: (the persistent lid too, for a schedule that raises it at random: it is raised while
+#: the hand is away from the box and shows in pre_place)
+KITTING_ANOMALIES = AnomalyKinds(
+    accidental=(HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, TOOL_COLLISION, OBJECT_SLIP, NO_OBJECT),
+    skills={
+        HUMAN_COLLISION: ("home", "pre_pick", "pick", "retract"),
+        HUMAN_COLLISION_WITH_OBJECT: ("lift", "pre_place"),
+        TOOL_COLLISION: ("home", "pre_pick", "pre_place"),
+        OBJECT_SLIP: ("lift", "pre_place"),
+        NO_OBJECT: ("pre_pick",),
+        WALL_COLLISION: ("pre_pick", "pick", "lift"),
+    },
+    windows={
+        HUMAN_COLLISION: (0.1, 0.9),
+        HUMAN_COLLISION_WITH_OBJECT: (0.1, 0.9),
+        TOOL_COLLISION: (0.1, 0.4),  # while the way ahead is still outside the box
+        OBJECT_SLIP: (0.1, 0.8),
+        NO_OBJECT: (0.1, 0.8),
+        WALL_COLLISION: (0.0, 1.0),
+    },
+    persistent=WALL_COLLISION,
+)
+#: the skills that go to the waiting object and that close the hand on it (no_object)
+APPROACH: tuple[str, ...] = ("pre_pick",)
+CLOSING: tuple[str, ...] = ("pick", "lift")
+#: the skill whose start raises the lid in a run with the persistent anomaly, and in
+#: which the lid is met (no random anomaly there while it stands)
+LID_SKILL = "pre_place"
 
-def injector_task(config: KittingConfig | None = None) -> TaskProfile:
-    """The numbers of ``config`` (default: ``KittingConfig()``) the injector times and
-    places its anomalies by: the skills' durations and the transfer's height."""
+
+def kitting_profile(config: KittingConfig | None = None) -> KittingProfile:
+    """What the injector must know of kitting with ``config`` (default:
+    ``KittingConfig()``): the skills' durations, ``KITTING_ANOMALIES``' skills and
+    windows, the skills of no_object and of the lid, the lid's effect and the transfer's
+    height."""
     config = config or KittingConfig()
-    return TaskProfile(durations=dict(config.durations), approach_height=config.approach_height,
-                       transfer_clearance=config.transfer_clearance)
+    return KittingProfile(durations=dict(config.durations), skills=dict(KITTING_ANOMALIES.skills),
+                          windows=dict(KITTING_ANOMALIES.windows), approach=APPROACH, closing=CLOSING,
+                          obstacle_skills=(LID_SKILL,), effects={WALL_COLLISION: LidEffect},
+                          approach_height=config.approach_height,
+                          transfer_clearance=config.transfer_clearance)
 
 
-def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[str] = (),
+def kitting_schedule(seed: int, anomaly_rate: float, labels: Sequence[str],
+                     config: KittingConfig | None = None) -> RandomSchedule:
+    """The random schedule of one kitting run of ``seed`` (its own stream, ``[seed, 1]``):
+    each skill execution draws one of ``labels`` (any of ``KITTING_ANOMALIES.labels``)
+    with probability ``anomaly_rate``."""
+    return kitting_profile(config).schedule(np.random.default_rng([seed, 1]), anomaly_rate, tuple(labels))
+
+
+def kitting_injector(robot: SimRobot, world: SimKittingWorld, seed: int, labels: Sequence[str] = (),
                      anomaly_rate: float = 0.0, lid: bool = False,
                      config: KittingConfig | None = None) -> AnomalyInjector:
     """The injector of one kitting run in the cell of ``seed``: each skill execution
@@ -48,54 +96,55 @@ def kitting_injector(robot: SimRobot, human: Any, seed: int, labels: Sequence[st
     another anomaly) must not take the lid with it; if it cannot be raised then, the
     next pre_place tries. ``config``: the task's timing and geometry (default:
     ``KittingConfig()``)."""
-    unknown = [label for label in labels if label not in LABELS or label == WALL_COLLISION]
+    accidental = KITTING_ANOMALIES.accidental
+    unknown = [label for label in labels if label not in accidental]
     if unknown:
-        raise ValueError(f"random anomalies must be of {[a for a in LABELS if a != WALL_COLLISION]}, "
-                         f"got {unknown} (the lid is the persistent one: lid=True)")
+        raise ValueError(f"random anomalies must be of {list(accidental)}, got {unknown} (the lid is "
+                         f"the persistent one: lid=True)")
     if not 0.0 <= anomaly_rate <= 1.0:
         raise ValueError(f"anomaly_rate must be in [0, 1], got {anomaly_rate}")
-    plan = [Planned(WALL_COLLISION, "pre_place", at=0.0)] if lid else []
-    schedule = (random_schedule(np.random.default_rng([seed, 1]), anomaly_rate, tuple(labels))
-                if labels and anomaly_rate > 0 else None)
-    return AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=injector_task(config))
-
-
-#: which anomalies the kitting cell has, in which skills, and where in them they start
-KITTING_ANOMALIES = AnomalyKinds(
-    accidental=tuple(label for label in LABELS if label != WALL_COLLISION),
-    skills={label: skills for label, skills in DEFAULT_SKILLS.items() if label != WALL_COLLISION},
-    windows={label: window for label, window in DEFAULT_WINDOWS.items() if label != WALL_COLLISION},
-    persistent=WALL_COLLISION,
-)
+    plan = [Planned(WALL_COLLISION, LID_SKILL, at=0.0)] if lid else []
+    schedule = kitting_schedule(seed, anomaly_rate, labels, config) if labels and anomaly_rate > 0 else None
+    human = world if isinstance(world, SimulatedHuman) else world.human
+    return AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=kitting_profile(config))
 
 
 class KittingSimulation:
-    """The kitting task in the simulated cell: the simulated human is its world (it hands
-    the objects over), the raised lid its persistent obstacle."""
+    """The kitting task in the simulated cell: its scene the box and the collection
+    area, its world the simulated human's hand-overs, the raised lid its persistent
+    obstacle."""
 
     anomalies = KITTING_ANOMALIES
 
     def __init__(self, task: Any = None) -> None:
         self.task = task
 
-    def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[SimRobot, SimulatedHuman]:
-        from smach_introspection.robot.sim.config import SimConfig
+    def scene(self) -> KittingScene:
+        return KittingScene()
 
+    def world(self, robot: SimRobot, objects: int | None = None) -> SimKittingWorld:
+        """The hand-overs of the first ``objects`` of the scene (None: all of them)."""
+        return SimKittingWorld(robot.cell, n_objects=objects)
+
+    def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[SimRobot, SimKittingWorld]:
         config = SimConfig(seed=seed, **({} if objects is None else {"objects": objects}), **sim)
-        robot = SimRobot(config)
-        return robot, SimulatedHuman(robot.cell)
+        robot = SimRobot(config, scene=self.scene())
+        return robot, self.world(robot)
 
-    def injector(self, robot: SimRobot, world: Any, seed: int, labels: Sequence[str] = (),
+    def injector(self, robot: SimRobot, world: SimKittingWorld, seed: int, labels: Sequence[str] = (),
                  anomaly_rate: float = 0.0, persistent: bool = False,
                  durations: Mapping[str, float] | None = None) -> AnomalyInjector:
         config = None if durations is None else KittingConfig(durations=dict(durations))
         return kitting_injector(robot, world, seed, labels, anomaly_rate, lid=persistent, config=config)
 
-    def teacher(self, world: Any, injector: Any) -> SimulatedTeacher:
-        return SimulatedTeacher(world, injector)
+    def teacher(self, world: SimKittingWorld, injector: Any) -> SimulatedTeacher:
+        return SimulatedTeacher(world.human, injector)
 
-    def episode(self, world: SimulatedHuman, robot: Any,
+    def episode(self, world: SimKittingWorld, robot: Any,
                 durations: Mapping[str, float] | None = None) -> KittingEpisode:
         config = None if durations is None else KittingConfig(durations=dict(durations))
-        return KittingEpisode(world, lambda: HandOvers(len(world.cell.specs), len(world.taken_back),
-                                                       len(world.returned)), robot, config)
+        return KittingEpisode(world, world.hand_overs, robot, config)
+
+
+__all__ = ["APPROACH", "CLOSING", "KITTING_ANOMALIES", "LID_SKILL", "KittingSimulation", "kitting_injector",
+           "kitting_profile", "kitting_schedule"]

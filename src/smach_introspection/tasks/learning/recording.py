@@ -178,16 +178,16 @@ def record_whole_task_demos(config: DemoConfig | None = None,
     seed ``config.seed + i`` (where the human puts the objects, the durations, the
     start pose and the sensor noise all follow it)."""
     from smach_introspection.robot.sim.config import SimConfig
-    from smach_introspection.robot.sim.human import SimulatedHuman
     from smach_introspection.robot.sim.robot import SimRobot
+    from smach_introspection.tasks.kitting.scene import KittingScene, SimKittingWorld
 
     config = config or DemoConfig()
     demos = []
     for i in range(config.n_demos):
         seed = config.seed + i
-        robot = SimRobot(SimConfig(seed=seed, objects=max(config.n_objects, 1)))
+        robot = SimRobot(SimConfig(seed=seed, objects=max(config.n_objects, 1)), scene=KittingScene())
         try:
-            human = SimulatedHuman(robot.cell, n_objects=config.n_objects)
+            human = SimKittingWorld(robot.cell, n_objects=config.n_objects)
             demo = record_whole_task_demo(robot, human, config,
                                           rng=np.random.default_rng([seed, 7]), seed=seed)
         finally:
