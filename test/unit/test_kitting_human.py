@@ -1,4 +1,4 @@
-"""The simulated human: hands over objects (as before), pushes the arm with a half-sine
+"""The simulated human in the kitting cell: hands over objects (kitting's world), pushes the arm with a half-sine
 force, takes objects back, demonstrates motions that go over an obstacle the way a person
 guides an arm (and the robot, executing them, does not touch it), and says where to
 resume after an anomaly — real pybullet physics where it matters."""
@@ -22,15 +22,15 @@ from smach_introspection.robot.sim.human import (
     SAME,
     HumanConfig,
     ReentryPreference,
-    SimulatedHuman,
 )
 from smach_introspection.tasks.kitting import KittingConfig, above, build_kitting_task, learn_kitting_skills
-from smach_introspection.tasks.kitting.sim import injector_task
+from smach_introspection.tasks.kitting.scene import HandOverConfig, KittingScene, SimKittingWorld
+from smach_introspection.tasks.kitting.sim import kitting_profile
 
 H = KittingConfig().approach_height
 
 
-def _transfer(human: SimulatedHuman) -> tuple[Pose, Pose]:
+def _transfer(human: SimKittingWorld) -> tuple[Pose, Pose]:
     """pre_place's start and goal, as the kitting skills are demonstrated."""
     grasp, release = human.demonstration_poses()
     return above(grasp, H), above(release, H)
@@ -39,11 +39,11 @@ def _transfer(human: SimulatedHuman) -> tuple[Pose, Pose]:
 # --- handing over (unchanged) and taking back -------------------------------------------------------
 
 def test_hands_over_the_first_objects_and_takes_one_back():
-    with SimRobot(SimConfig(seed=4)) as robot:
-        assert SimulatedHuman(robot.cell).objects_left() == len(robot.cell.specs)
+    with SimRobot(SimConfig(seed=4), scene=KittingScene()) as robot:
+        assert SimKittingWorld(robot.cell).objects_left() == len(robot.cell.specs)
         with pytest.raises(ValueError):
-            SimulatedHuman(robot.cell, n_objects=-1)
-        human = SimulatedHuman(robot.cell, n_objects=2)
+            SimKittingWorld(robot.cell, n_objects=-1)
+        human = SimKittingWorld(robot.cell, n_objects=2)
         assert human.objects_left() == 2
         seen = human.next_object(robot, timeout=5.0)
         assert seen is not None and seen.name == robot.cell.specs[0].name
@@ -70,8 +70,8 @@ def _drop(robot, body, xy):
 
 
 def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left():
-    with SimRobot(SimConfig(seed=4)) as robot:
-        human = SimulatedHuman(robot.cell, n_objects=2)
+    with SimRobot(SimConfig(seed=4), scene=KittingScene()) as robot:
+        human = SimKittingWorld(robot.cell, n_objects=2)
         first = human.next_object(robot, timeout=5.0)
         assert human.locate(first) is not None            # still where it was put
         _drop(robot, human.placed[first.name], (0.15, 0.0))  # on the table, out of the area
@@ -80,7 +80,7 @@ def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left()
         assert human.objects_left() == 2                   # handed again, after the other
         second = human.next_object(robot, timeout=5.0)
         assert second.name == robot.cell.specs[1].name
-        box = robot.cell.layout.box.center
+        box = robot.cell.scene.layout.box.center
         _drop(robot, human.placed[second.name], box)       # fell into the box: left there
         assert human.locate(second) is None and human.returned == [first.name]
         assert human.object_in_box(second) and not human.object_in_box(first)
@@ -98,7 +98,7 @@ def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left()
         assert human.locate(third) is None and human.returned == [first.name, first.name]
         # a human told not to help leaves a dropped object where it is
         assert human.next_object(robot, timeout=5.0).name == first.name
-        lazy = SimulatedHuman(robot.cell, HumanConfig(return_dropped=False))
+        lazy = SimKittingWorld(robot.cell, config=HandOverConfig(return_dropped=False))
         lazy.placed[first.name] = human.placed[first.name]
         _drop(robot, lazy.placed[first.name], (0.15, 0.0))
         assert lazy.locate(first) is None and lazy.returned == [] and first.name in lazy.placed
@@ -107,11 +107,11 @@ def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left()
 # --- pushes ---------------------------------------------------------------------------------------------
 
 def test_a_push_is_a_half_sine_at_the_wrist():
-    with SimRobot(SimConfig(seed=1)) as robot:
-        human = SimulatedHuman(robot.cell)
+    with SimRobot(SimConfig(seed=1), scene=KittingScene()) as robot:
+        human = SimKittingWorld(robot.cell)
         robot.run(0.2)
         quiet = np.linalg.norm(robot.read().wrench.force)
-        push = human.push(target="panda_hand", peak_force=20.0, duration=0.3, direction=[1.0, 0.0, 0.0],
+        push = human.human.push(target="panda_hand", peak_force=20.0, duration=0.3, direction=[1.0, 0.0, 0.0],
                           point=[0.0, 0.0, 0.0])
         start = robot.now()
         assert push.start == start and push.end == pytest.approx(start + 0.3)
@@ -121,7 +121,7 @@ def test_a_push_is_a_half_sine_at_the_wrist():
         # each frame averages its period's two physics steps of the half sine
         dt = robot.world.physics_dt
         expected = np.array([np.mean([push.magnitude(s - (i + 0.5) * dt) for i in range(2)]) for s in t])
-        assert quiet < 0.5 and not human.pushing
+        assert quiet < 0.5 and not human.human.pushing
         assert np.abs(measured - expected).max() < 1.5
         assert measured.max() == pytest.approx(20.0, abs=1.0) and 0.12 < t[np.argmax(measured)] - start < 0.18
         assert measured[t > start + 0.35].max() < 0.5
@@ -130,12 +130,12 @@ def test_a_push_is_a_half_sine_at_the_wrist():
 def test_a_push_above_the_wrist_shows_in_the_external_torques_only():
     # the stiff arm hardly yields: the wrist sensor does not feel a push on the elbow;
     # the joint torque estimate does, about J^T F (F = 20 N at ~0.3-0.5 m: several N m)
-    with SimRobot(SimConfig(seed=1)) as robot:
-        human = SimulatedHuman(robot.cell)
+    with SimRobot(SimConfig(seed=1), scene=KittingScene()) as robot:
+        human = SimKittingWorld(robot.cell)
         quiet = robot.run(0.3)
         rest = np.array([f.external_torques for f in quiet])
         assert rest.shape == (30, 7)
-        human.push(target="panda_link4", peak_force=20.0, duration=0.3, direction=[0.0, 1.0, 0.0],
+        human.human.push(target="panda_link4", peak_force=20.0, duration=0.3, direction=[0.0, 1.0, 0.0],
                    point=[0.0, 0.0, 0.0])
         frames = robot.run(0.5)
         torque = np.array([np.linalg.norm(f.external_torques) for f in frames])
@@ -148,10 +148,10 @@ def test_a_push_above_the_wrist_shows_in_the_external_torques_only():
 
 def test_push_draws_stay_in_their_ranges():
     config = HumanConfig()
-    with SimRobot(SimConfig(seed=2)) as robot:
-        human = SimulatedHuman(robot.cell, config)
-        body = robot.cell.spawn_object(robot.cell.specs[0])
-        pushes = [human.push() for _ in range(300)] + [human.push(carried=body) for _ in range(300)]
+    with SimRobot(SimConfig(seed=2), scene=KittingScene()) as robot:
+        human = SimKittingWorld(robot.cell, human_config=config)
+        body = robot.cell.spawn_object(robot.cell.specs[0], robot.cell.scene.collection_pose)
+        pushes = [human.human.push() for _ in range(300)] + [human.human.push(carried=body) for _ in range(300)]
     empty, carrying = pushes[:300], pushes[300:]
     for p in pushes:
         assert config.push_force[0] <= p.peak <= config.push_force[1]
@@ -168,7 +168,7 @@ def test_push_draws_stay_in_their_ranges():
     weak = np.mean([p.peak < 15 for p in pushes])
     assert weak == pytest.approx(10 / 55, abs=0.05)  # weak pushes are as likely as any
     with pytest.raises(ValueError):
-        SimulatedHuman(robot.cell).push(target=OBJECT)
+        SimKittingWorld(robot.cell).human.push(target=OBJECT)
 
 
 # --- demonstrations ---------------------------------------------------------------------------------
@@ -176,10 +176,10 @@ def test_push_draws_stay_in_their_ranges():
 @pytest.fixture(scope="module")
 def cell_with_lid():
     """A cell whose box lid stands up in the way of the learned transfer."""
-    robot = SimRobot(SimConfig(seed=0))
-    human = SimulatedHuman(robot.cell, n_objects=2)
-    injector = AnomalyInjector(robot, human, task=injector_task())
-    lid = injector.raise_wall(penetration=0.006, stiffness=1000.0)
+    robot = SimRobot(SimConfig(seed=0), scene=KittingScene())
+    human = SimKittingWorld(robot.cell, n_objects=2)
+    injector = AnomalyInjector(robot, human.human, task=kitting_profile())
+    lid = injector.raise_obstacle(penetration=0.006, stiffness=1000.0)
     yield robot, human, injector, lid
     robot.close()
 
@@ -187,7 +187,7 @@ def cell_with_lid():
 def test_a_demonstration_streams_like_a_guided_arm(cell_with_lid):
     robot, human, _, lid = cell_with_lid
     start, goal = _transfer(human)
-    samples = list(human.demonstrate(start, goal, avoid=lid, rate_hz=100.0, t0=5.0))
+    samples = list(human.human.demonstrate(start, goal, avoid=lid, rate_hz=100.0, t0=5.0))
     phases = [s.phase for s in samples]
     assert phases[0] == DemoPhase.START and phases[-1] == DemoPhase.STOP
     assert set(phases[1:-1]) == {DemoPhase.SAMPLE}
@@ -210,14 +210,14 @@ def test_a_demonstration_streams_like_a_guided_arm(cell_with_lid):
     over = (positions[:, 1] > low[1] - 0.05) & (positions[:, 1] < high[1] + 0.05)
     assert over.any() and positions[over, 2].min() > high[2] + hang + 0.02
     # a person never demonstrates the same way twice; the same seed repeats it
-    again = demo_arrays(human.demonstrate(start, goal, avoid=lid))[1]
+    again = demo_arrays(human.human.demonstrate(start, goal, avoid=lid))[1]
     assert len(again) != len(positions) or not np.allclose(again, positions)
 
 
 def test_without_an_obstacle_the_demonstration_goes_straight(cell_with_lid):
     _, human, _, _ = cell_with_lid
     start, goal = _transfer(human)
-    positions = demo_arrays(human.demonstrate(start, goal))[1]
+    positions = demo_arrays(human.human.demonstrate(start, goal))[1]
     line = goal.position - start.position
     off = positions - start.position
     across = np.linalg.norm(off - np.outer(off @ line / (line @ line), line), axis=1)
@@ -228,8 +228,8 @@ def test_streaming_the_demonstration_clears_the_lid(cell_with_lid):
     robot, human, injector, lid = cell_with_lid
     cell = robot.cell
     spec = cell.specs[0]
-    body = cell.spawn_object(spec)
-    grasp = cell.grasp_pose(cell.collection_pose, spec)
+    body = cell.spawn_object(spec, cell.scene.collection_pose)
+    grasp = cell.grasp_pose(cell.scene.collection_pose, spec)
     start, goal = _transfer(human)
     motion.move_linear(robot, above(grasp, H), 1.5)
     motion.move_linear(robot, grasp, 1.0)
@@ -237,7 +237,7 @@ def test_streaming_the_demonstration_clears_the_lid(cell_with_lid):
     motion.wait(robot, 0.8)
     motion.move_linear(robot, start, 1.0)
     touched = []
-    for sample in human.demonstrate(start, goal, avoid=lid):
+    for sample in human.human.demonstrate(start, goal, avoid=lid):
         robot.command_pose(sample.pose)
         frame = robot.step()
         touched.append(injector.touching(lid.body))
@@ -245,7 +245,7 @@ def test_streaming_the_demonstration_clears_the_lid(cell_with_lid):
     assert np.linalg.norm(frame.pose.position - goal.position) < 0.01
     assert frame.tactile_left.sum() > 1.0 and cell.object_pose(body).position[2] > 0.15  # still held
     # the straight way would have dragged it over the lid
-    for sample in human.demonstrate(goal, start):
+    for sample in human.human.demonstrate(goal, start):
         robot.command_pose(sample.pose)
         robot.step()
         touched.append(injector.touching(lid.body))
@@ -255,18 +255,18 @@ def test_streaming_the_demonstration_clears_the_lid(cell_with_lid):
 
 def test_a_taught_transfer_no_longer_hits_the_lid():
     def kitting(teach: bool) -> list:
-        with SimRobot(SimConfig(seed=0)) as robot:
-            human = SimulatedHuman(robot.cell, n_objects=2)
-            injector = AnomalyInjector(robot, human, task=injector_task())
+        with SimRobot(SimConfig(seed=0), scene=KittingScene()) as robot:
+            human = SimKittingWorld(robot.cell, n_objects=2)
+            injector = AnomalyInjector(robot, human.human, task=kitting_profile())
             skills = learn_kitting_skills(robot, human)
-            lid = injector.raise_wall(penetration=0.006, stiffness=1000.0)
+            lid = injector.raise_obstacle(penetration=0.006, stiffness=1000.0)
             if teach:
                 start, goal = _transfer(human)
-                times, positions, quats = demo_arrays(human.demonstrate(start, goal, avoid=lid))
+                times, positions, quats = demo_arrays(human.human.demonstrate(start, goal, avoid=lid))
                 skills["pre_place"] = CartesianDMP().fit(times, positions, quats)
             task = build_kitting_task(robot, human, skills)
             assert task.execute() == "succeeded"
-            assert all(np.linalg.norm(robot.cell.object_pose(b).position[:2] - robot.cell.slot_poses[i].position[:2])
+            assert all(np.linalg.norm(robot.cell.object_pose(b).position[:2] - robot.cell.scene.slot_poses[i].position[:2])
                        < 0.02 for i, b in enumerate(human.placed.values()))
             return [e for e in injector.log if e.skill == "pre_place"]
 
@@ -278,15 +278,15 @@ def test_a_taught_transfer_no_longer_hits_the_lid():
 
 @pytest.fixture(scope="module")
 def human():
-    with SimRobot(SimConfig(seed=5)) as robot:
-        yield SimulatedHuman(robot.cell)
+    with SimRobot(SimConfig(seed=5), scene=KittingScene()) as robot:
+        yield SimKittingWorld(robot.cell)
 
 
 CHAIN = ["HOME", "PRE_PICK", "PICK", "LIFT", "PRE_PLACE", "PLACE", "RETRACT"]
 
 
 def _frequencies(human, label, behaviour, candidates, n=2000):
-    counts = collections.Counter(human.choose_reentry(label, behaviour, candidates) for _ in range(n))
+    counts = collections.Counter(human.human.choose_reentry(label, behaviour, candidates) for _ in range(n))
     return {c: counts[c] / n for c in candidates}
 
 
@@ -302,7 +302,7 @@ def test_default_reentry_preferences(human):
 
 
 def test_configured_reentry_preference(human):
-    human.reentry = ReentryPreference({
+    human.human.reentry = ReentryPreference({
         ("object_slip", ANY): {"pre_pick": 3.0, "home": 1.0},
         ("tool_collision", "pre_place"): {SAME: 1.0, "lift": 1.0},
         (ANY, ANY): {SAME: 1.0},
@@ -315,16 +315,16 @@ def test_configured_reentry_preference(human):
     odd = _frequencies(human, "object_slip", "LIFT", ["PLACE", "RETRACT"])
     assert odd["PLACE"] == pytest.approx(0.5, abs=0.04)
     with pytest.raises(ValueError):
-        human.choose_reentry("object_slip", "LIFT", [])
+        human.human.choose_reentry("object_slip", "LIFT", [])
     with pytest.raises(ValueError):
         ReentryPreference({("a", "b"): {"c": -1.0}})
 
 
 def test_reentry_choices_repeat_with_the_seed():
     def choices(seed):
-        with SimRobot(SimConfig(seed=seed)) as robot:
-            human = SimulatedHuman(robot.cell)
-            return [human.choose_reentry("human_collision", "PICK", CHAIN) for _ in range(50)]
+        with SimRobot(SimConfig(seed=seed), scene=KittingScene()) as robot:
+            human = SimKittingWorld(robot.cell)
+            return [human.human.choose_reentry("human_collision", "PICK", CHAIN) for _ in range(50)]
 
     assert choices(7) == choices(7) and choices(7) != choices(8)
 
@@ -334,8 +334,8 @@ def test_hand_over_is_next_object_without_blocking():
     after the same number of periods as next_object, and says "waiting" meanwhile."""
     seen, periods = [], []
     for blocking in (True, False):
-        with SimRobot(SimConfig(seed=5)) as robot:
-            human = SimulatedHuman(robot.cell, n_objects=1)
+        with SimRobot(SimConfig(seed=5), scene=KittingScene()) as robot:
+            human = SimKittingWorld(robot.cell, n_objects=1)
             start = robot.now()
             if blocking:
                 seen.append(human.next_object(robot, timeout=5.0))
@@ -357,8 +357,8 @@ def test_hand_over_is_next_object_without_blocking():
 
 
 def test_hand_over_waits_while_the_collection_area_is_occupied():
-    with SimRobot(SimConfig(seed=5)) as robot:
-        human = SimulatedHuman(robot.cell, n_objects=2)
+    with SimRobot(SimConfig(seed=5), scene=KittingScene()) as robot:
+        human = SimKittingWorld(robot.cell, n_objects=2)
         first = human.next_object(robot, timeout=5.0)
         for _ in range(300):   # 3 s: far longer than a placement takes
             assert human.hand_over(robot.now()) == ("waiting", None)

@@ -1,4 +1,5 @@
-"""Anomaly injection in the simulated kitting cell: each anomaly leaves the signature it
+"""Anomaly injection in the simulated kitting cell (the generic effects and kitting's lid,
+in kitting's scene, timed by kitting's profile): each anomaly leaves the signature it
 should in the robot's signals, against the nominal run of the same seed (which the
 anomalous run equals, bit for bit, until the logged onset), and the ground-truth log
 says when and in which skill — real pybullet physics, one or two objects per run."""
@@ -10,18 +11,22 @@ import numpy as np
 import pytest
 
 from smach_introspection.robot.sim import SimConfig, SimRobot
-from smach_introspection.robot.sim.anomalies import (
-    DEFAULT_SKILLS,
-    LABELS,
-    AnomalyInjector,
-    InjectedAnomaly,
-    Planned,
-    RandomSchedule,
-    random_schedule,
-)
-from smach_introspection.robot.sim.human import SimulatedHuman
+from smach_introspection.robot.sim.anomalies import AnomalyInjector, InjectedAnomaly, Planned, TaskProfile
 from smach_introspection.tasks.kitting import KittingConfig, build_kitting_task, learn_kitting_skills
-from smach_introspection.tasks.kitting.sim import injector_task, kitting_injector
+from smach_introspection.tasks.kitting.anomalies import KittingProfile, LidConfig, transfer_bottom
+from smach_introspection.tasks.kitting.scene import KittingScene, SimKittingWorld
+from smach_introspection.tasks.kitting.sim import (
+    KITTING_ANOMALIES,
+    KittingSimulation,
+    kitting_injector,
+    kitting_profile,
+)
+
+SKILLS = KITTING_ANOMALIES.skills
+
+
+def kitting_schedule(seed, rate: float, **options):
+    return kitting_profile().schedule(seed, rate, **options)
 
 SEED = 0
 DT = 0.01
@@ -33,7 +38,7 @@ class Run:
     outcome: str
     frames: list
     injector: AnomalyInjector | None
-    human: SimulatedHuman
+    human: SimKittingWorld
     specs: list
 
     def series(self, name: str) -> np.ndarray:
@@ -66,9 +71,10 @@ class Run:
 
 
 def _run(plan=(), n_objects=1, schedule=None, injector=True, hook=None) -> Run:
-    with SimRobot(SimConfig(seed=SEED)) as robot:
-        human = SimulatedHuman(robot.cell, n_objects=n_objects)
-        inj = AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=injector_task()) if injector else None
+    with SimRobot(SimConfig(seed=SEED), scene=KittingScene()) as robot:
+        human = SimKittingWorld(robot.cell, n_objects=n_objects)
+        inj = (AnomalyInjector(robot, human.human, plan=plan, schedule=schedule, task=kitting_profile())
+               if injector else None)
         skills = learn_kitting_skills(robot, human)
         if hook is not None:
             robot.world.add_step_hook(lambda world: hook(inj))
@@ -262,29 +268,29 @@ def test_wall_collision_hits_every_transfer(nominal):
         n = min(a.stop - a.start, b.stop - b.start)
         change = np.linalg.norm(run.series("force")[a][:n] - nominal.series("force")[b][:n], axis=1)
         assert change.max() > 2.0, f"pre_place {k}: no transient"
-    assert run.injector.wall is not None and run.injector.wall.rim_z > 0.195
+    assert run.injector.obstacle is not None and run.injector.obstacle.rim_z > 0.195
 
 
 def test_undoing_the_wall():
     def undo_after_the_first_hit(inj):
-        if inj.current_skill == "retract" and inj.wall is not None:
-            inj.undo_wall()
+        if inj.current_skill == "retract" and inj.obstacle is not None:
+            inj.remove_obstacle()
 
     run = _run([Planned("wall_collision", "pick", at=0.1, execution=0)], n_objects=2,
                hook=undo_after_the_first_hit)
     assert [(e.skill, e.skill_index) for e in run.log if e.skill == "pre_place"] == [("pre_place", 0)]
-    assert run.injector.wall is None and [e[0] for e in run.injector.events] == ["wall_raised", "wall_removed"]
+    assert run.injector.obstacle is None and [e[0] for e in run.injector.events] == ["wall_raised", "wall_removed"]
 
 
 def test_the_kitting_lid_goes_up_as_the_first_pre_place_starts_even_if_it_is_cut_short():
     # a pre_place stopped after two periods (a flag on its first samples) must not take the
     # planned lid with it: it is raised in its first period and stays up
-    robot = SimRobot(SimConfig(seed=SEED, objects=1))
+    robot = SimRobot(SimConfig(seed=SEED, objects=1), scene=KittingScene())
     try:
-        injector = kitting_injector(robot, SimulatedHuman(robot.cell), SEED, lid=True)
+        injector = kitting_injector(robot, SimKittingWorld(robot.cell), SEED, lid=True)
         for _ in range(3):
             robot.step()
-        assert injector.wall is None
+        assert injector.obstacle is None
         robot.set_active_skill("pre_place")
         start = robot.now()
         robot.step()
@@ -293,7 +299,7 @@ def test_the_kitting_lid_goes_up_as_the_first_pre_place_starts_even_if_it_is_cut
         for _ in range(3):
             robot.step()
         assert [(kind, when) for kind, when, _ in injector.events] == [("wall_raised", start)]
-        assert injector.wall is not None and not injector.skipped
+        assert injector.obstacle is not None and not injector.skipped
     finally:
         robot.close()
 
@@ -301,9 +307,9 @@ def test_the_kitting_lid_goes_up_as_the_first_pre_place_starts_even_if_it_is_cut
 def test_a_lid_contact_is_one_entry_per_execution_not_per_tag_change():
     from smach_introspection.robot.interface import Pose
 
-    robot = SimRobot(SimConfig(seed=SEED, objects=1))
+    robot = SimRobot(SimConfig(seed=SEED, objects=1), scene=KittingScene())
     try:
-        injector = kitting_injector(robot, SimulatedHuman(robot.cell), SEED, lid=True)
+        injector = kitting_injector(robot, SimKittingWorld(robot.cell), SEED, lid=True)
         frame = robot.read()
         here, orientation = frame.pose.position.copy(), frame.pose.orientation.copy()
 
@@ -334,9 +340,9 @@ def test_a_lid_contact_is_one_entry_per_execution_not_per_tag_change():
 # --- schedules ---------------------------------------------------------------------------------------------
 
 def test_random_schedules_are_reproducible_and_never_overlap():
-    first = _run(schedule=random_schedule(11, 0.6))
-    again = _run(schedule=random_schedule(11, 0.6))
-    other = _run(schedule=random_schedule(12, 0.6))
+    first = _run(schedule=kitting_schedule(11, 0.6))
+    again = _run(schedule=kitting_schedule(11, 0.6))
+    other = _run(schedule=kitting_schedule(12, 0.6))
     key = [(e.label, e.time, e.skill, e.skill_index, e.params) for e in first.log]
     assert len(key) >= 3
     assert key == [(e.label, e.time, e.skill, e.skill_index, e.params) for e in again.log]
@@ -344,7 +350,7 @@ def test_random_schedules_are_reproducible_and_never_overlap():
     for run in (first, other):
         events = sorted((e for e in run.log if e.label != "wall_collision"), key=lambda e: e.time)
         for e in events:
-            assert e.skill in DEFAULT_SKILLS[e.label] or (e.label == "no_object" and e.skill == "pick")
+            assert e.skill in SKILLS[e.label] or (e.label == "no_object" and e.skill == "pick")
         for a, b in zip(events, events[1:]):
             assert b.time >= _end(a) - 1e-9, (a, b)
 
@@ -361,31 +367,33 @@ def _end(entry: InjectedAnomaly) -> float:
 
 
 def test_random_schedule_draws():
-    schedule = RandomSchedule(np.random.default_rng(3), 0.3)
-    drawn = [schedule.draw(skill, 0, carrying=skill in ("lift", "pre_place"), wall_raised=False)
+    schedule = kitting_schedule(np.random.default_rng(3), 0.3)
+    drawn = [schedule.draw(skill, 0, carrying=skill in ("lift", "pre_place"), obstacle=False)
              for _ in range(500) for skill in ("home", "pre_pick", "pick", "lift", "pre_place", "place", "retract")]
     hits = [p for p in drawn if p is not None]
     # place has no anomaly of its own: 6 of 7 skills can get one
     assert len(hits) / len(drawn) == pytest.approx(0.3 * 6 / 7, abs=0.03)
     for p in hits:
-        assert p.skill in DEFAULT_SKILLS[p.label] and p.execution == 0
-    assert {p.label for p in hits} == set(LABELS)
+        assert p.skill in SKILLS[p.label] and p.execution == 0
+    assert {p.label for p in hits} == set(KITTING_ANOMALIES.labels)
     carrying = {p.label for p in hits if p.skill in ("lift", "pre_place")}
     assert "human_collision" not in carrying
-    same = RandomSchedule(np.random.default_rng(3), 0.3)
-    again = [same.draw(skill, 0, carrying=skill in ("lift", "pre_place"), wall_raised=False)
+    same = kitting_schedule(np.random.default_rng(3), 0.3)
+    again = [same.draw(skill, 0, carrying=skill in ("lift", "pre_place"), obstacle=False)
              for _ in range(500) for skill in ("home", "pre_pick", "pick", "lift", "pre_place", "place", "retract")]
     assert drawn == again
-    limited = random_schedule(4, 1.0, labels=["human_collision"], max_anomalies=2)
+    limited = kitting_schedule(4, 1.0, labels=["human_collision"], max_anomalies=2)
     assert sum(limited.draw("home", i, False, False) is not None for i in range(10)) == 2
     # the raised lid is hit in pre_place: nothing else is scheduled there
-    walled = random_schedule(5, 1.0)
+    walled = kitting_schedule(5, 1.0)
     assert all(walled.draw("pre_place", i, True, True) is None for i in range(20))
 
 
 def test_planned_validation():
-    with pytest.raises(ValueError, match="unknown anomaly"):
-        Planned("earthquake", "pick")
+    with pytest.raises(ValueError, match="anomaly label"):
+        Planned("", "pick")
+    with pytest.raises(ValueError, match="unknown anomaly label 'earthquake'; known: human_collision"):
+        kitting_schedule(0, 0.5, labels=["earthquake"])
     with pytest.raises(ValueError, match="at most one"):
         Planned("no_object", "pre_pick", at=1.0, fraction=0.5)
     with pytest.raises(ValueError):
@@ -395,27 +403,37 @@ def test_planned_validation():
     assert Planned("no_object", "pre_pick").delay(durations) == pytest.approx(1.0)
     assert Planned("no_object", "pre_pick", at=0.3).delay(durations) == 0.3
     with pytest.raises(ValueError, match="anomaly_rate"):
-        random_schedule(0, 1.5)
+        kitting_schedule(0, 1.5)
     entry = InjectedAnomaly("object_slip", 12.5, "lift", 0, {"mass": 0.1})
     assert entry.as_label() == {"label": "object_slip", "time": 12.5}
 
 
 def test_the_injector_refuses_what_the_task_numbers_it_was_given_cannot_time():
-    with SimRobot(SimConfig(seed=SEED)) as robot:
-        human = SimulatedHuman(robot.cell)
+    robot, world = KittingSimulation().make(SEED)
+    with robot:
+        human = world.human
+        bare = TaskProfile(closing=("pick",))
         with pytest.raises(ValueError, match=r"no duration known for skills \['pre_pick'\]"):
-            AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", fraction=0.5)])
+            AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", fraction=0.5)], task=bare)
         with pytest.raises(ValueError, match="no duration known"):
-            AnomalyInjector(robot, human, schedule=random_schedule(0, 0.5))
+            AnomalyInjector(robot, human, schedule=kitting_schedule(0, 0.5, labels=KITTING_ANOMALIES.accidental),
+                            task=bare)
+        # the lid is kitting's: an injector without kitting's profile does not know it
+        with pytest.raises(ValueError, match="unknown anomaly label 'wall_collision'; known: human_collision"):
+            AnomalyInjector(robot, human, plan=[Planned("wall_collision", "pre_place", at=0.0)], task=bare)
+        with pytest.raises(ValueError, match="closing"):
+            AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", at=0.5)])
+        untimed = KittingProfile(effects=kitting_profile().effects)
         with pytest.raises(ValueError, match="transfer's height"):
-            AnomalyInjector(robot, human, plan=[Planned("wall_collision", "pre_place", at=0.0)])
-        timed = AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", at=0.5)])
-        with pytest.raises(ValueError, match="transfer's height"):
-            timed.raise_wall()
+            AnomalyInjector(robot, human, plan=[Planned("wall_collision", "pre_place", at=0.0)], task=untimed)
+        timed = AnomalyInjector(robot, human, plan=[Planned("no_object", "pre_pick", at=0.5)], task=bare)
+        with pytest.raises(ValueError, match="the task has none"):
+            timed.raise_obstacle()
         timed.remove()
-        task = injector_task(KittingConfig(approach_height=0.1, transfer_clearance=0.05))
+        task = kitting_profile(KittingConfig(approach_height=0.1, transfer_clearance=0.05))
         assert task.durations == dict(KittingConfig().durations)
-        injector = AnomalyInjector(robot, human, schedule=random_schedule(0, 0.5), task=task)
-        layout = robot.cell.layout
-        assert injector.transfer_bottom() == pytest.approx(0.15 + layout.box.floor_top + layout.place_clearance)
-        injector.remove()
+        layout = robot.cell.scene.layout
+        assert transfer_bottom(task, robot.cell.scene) == pytest.approx(
+            0.15 + layout.box.floor_top + layout.place_clearance)
+        fixed = KittingProfile(effects=task.effects, lid=LidConfig(transfer_bottom=0.2))
+        assert transfer_bottom(fixed, robot.cell.scene) == 0.2
