@@ -9,16 +9,16 @@ import pytest
 from smach_introspection.core import Remapper, UserData
 from smach_introspection.pipeline.recorder import RecordingRobot
 from smach_introspection.robot import Pose
-from smach_introspection.robot.sim.config import SimConfig
-from smach_introspection.robot.sim.human import SimulatedHuman
-from smach_introspection.robot.sim.robot import SimRobot
+from smach_introspection.robot.sim import motion
+from smach_introspection.robot.sim.kinematics import rotation_angle
+from smach_introspection.robot.sim.transforms import quat_to_matrix
 from smach_introspection.tasks.kitting import SKILLS, build_kitting_task, learn_kitting_skills
+from smach_introspection.tasks.kitting.sim import KittingSimulation
 
 
 @pytest.fixture(scope="module")
 def cell():
-    robot = SimRobot(SimConfig(seed=11, objects=2))
-    human = SimulatedHuman(robot.cell)
+    robot, human = KittingSimulation().make(11, objects=2)
     skills = learn_kitting_skills(robot, human)
     yield robot, human, skills
     robot.close()
@@ -30,7 +30,7 @@ def test_nominal_kitting_packs_every_object_into_its_slot(cell):
     task = build_kitting_task(recording, human, skills)
     assert task.execute() == "succeeded"
     assert task.userdata.placed == 2
-    slots = robot.cell.slot_poses
+    slots = robot.cell.scene.slot_poses
     for index, body in enumerate(human.placed.values()):
         position = robot.cell.object_pose(body).position
         assert np.linalg.norm(position[:2] - slots[index].position[:2]) < 0.01
@@ -47,7 +47,7 @@ def test_nominal_kitting_packs_every_object_into_its_slot(cell):
 def test_a_preempted_skill_stops_within_one_control_period(cell):
     robot, human, skills = cell
     home = build_kitting_task(robot, human, skills)["HOME"]
-    above_box = robot.cell.slot_poses[0].position + [0.0, 0.0, 0.25]
+    above_box = robot.cell.scene.slot_poses[0].position + [0.0, 0.0, 0.25]
     home.goal = lambda ud: Pose(above_box, robot.cell.home_pose.orientation)
     original_step = robot.step
     steps_after_request = []
@@ -136,3 +136,26 @@ def test_the_re_entry_hook_looks_again_keeps_a_carried_object_and_asks_for_the_n
     assert hook(ud, "PICK") == "PICK"
     ud.object = None
     assert hook(ud, "PICK") == "PICK"
+
+
+def test_every_slot_is_reachable_from_home():
+    robot, world = KittingSimulation().make(11)
+    with robot:
+        cell, scene = robot.cell, robot.cell.scene
+        spec = cell.specs[0]
+        misses = []
+        for slot in range(len(scene.slot_poses)):
+            motion.move_linear(robot, cell.home_pose, 1.0)
+            place = scene.place_pose(slot, spec)
+            above = motion.offset(place, 0.25)
+            for target in (above, place):
+                motion.move_linear(robot, target, 1.2)
+                motion.wait(robot, 0.2)
+                pose = robot.read().pose
+                position = float(np.linalg.norm(pose.position - target.position))
+                angle = rotation_angle(quat_to_matrix(pose.orientation), quat_to_matrix(target.orientation))
+                if position > 0.005 or np.degrees(angle) > 2.0:
+                    misses.append((slot, position, np.degrees(angle)))
+            motion.move_linear(robot, above, 0.8)
+        assert misses == []
+        assert robot.stats.unreachable == 0

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 from smach_introspection.robot.sim import SimConfig, SimRobot
-from smach_introspection.robot.sim.anomalies import WALL_COLLISION
-from smach_introspection.robot.sim.human import SimulatedHuman
 import smach_introspection.core as smach
 from smach_introspection.tasks.episode import PlainEpisode, TaskRun
 from smach_introspection.tasks.kitting import REENTRY_KEYS, REENTRY_TARGETS, SKILLS, load_kitting_skills
 from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode, KittingRun
+from smach_introspection.tasks.kitting.anomalies import WALL_COLLISION
+from smach_introspection.tasks.kitting.scene import KittingScene, SimKittingWorld
 from smach_introspection.tasks.kitting.sim import kitting_injector
 from smach_introspection.tasks.reach_back import skill_dmp
 
@@ -68,12 +68,12 @@ def test_a_plain_task_completes_when_it_succeeds():
 
 @pytest.fixture(scope="module")
 def robot():
-    with SimRobot(SimConfig(seed=1)) as r:
+    with SimRobot(SimConfig(seed=1), scene=KittingScene()) as r:
         yield r
 
 
 def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
-    human = SimulatedHuman(robot.cell)
+    human = SimKittingWorld(robot.cell)
     injector = kitting_injector(robot, human, seed=1, labels=("tool_collision",), anomaly_rate=0.5, lid=True)
     try:
         assert [p.label for p in injector._plans] == [WALL_COLLISION]
@@ -94,7 +94,7 @@ def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
 ])
 def test_the_injector_refuses_what_cannot_be(robot, labels, anomaly_rate, message):
     with pytest.raises(ValueError, match=message):
-        kitting_injector(robot, SimulatedHuman(robot.cell), 1, labels, anomaly_rate)
+        kitting_injector(robot, SimKittingWorld(robot.cell), 1, labels, anomaly_rate)
 
 
 def test_the_skills_come_back_from_their_folder(tmp_path):

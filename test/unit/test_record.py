@@ -70,7 +70,9 @@ def test_an_anomalies_only_recording_writes_no_nominal_execution(tmp_path, capsy
 
 
 def test_anomaly_argument_parsing():
-    from smach_introspection.robot.sim.anomalies import LABELS
+    from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
+
+    LABELS = KITTING_ANOMALIES.labels
 
     assert parse_anomalies("none") == () and parse_anomalies("random") == LABELS
     assert parse_anomalies("object_slip, no_object") == ("object_slip", "no_object")

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from smach_introspection.robot.sim import ObjectSpec, SimConfig, SimRobot, motion
+from smach_introspection.robot.sim import ObjectSpec, SimRobot, motion
+from table_scene import table_robot
 
 G = 9.81
 
@@ -27,10 +28,10 @@ class Pick:
 
 
 def _pick(spec: ObjectSpec, force: float = 40.0, seed: int = 0, release: bool = True) -> Pick:
-    with SimRobot(SimConfig(seed=seed)) as robot:
+    with table_robot(seed=seed) as robot:
         cell = robot.cell
-        body = cell.spawn_object(spec)
-        grasp = cell.grasp_pose(cell.collection_pose, spec)
+        body = cell.spawn_object(spec, cell.scene.pick_pose)
+        grasp = cell.grasp_pose(cell.scene.pick_pose, spec)
         motion.move_linear(robot, motion.offset(grasp, 0.12), 1.5)
         motion.move_linear(robot, grasp, 1.0)
         hover = motion.wait(robot, 0.3)
@@ -137,7 +138,7 @@ def test_too_weak_a_grasp_slips_out():
 
 
 def test_closing_on_nothing():
-    with SimRobot(SimConfig(seed=2)) as robot:
+    with table_robot(seed=2) as robot:
         robot.close_gripper(40.0)
         frames = motion.wait(robot, 1.2)
         assert frames[-1].gripper_width < 0.002

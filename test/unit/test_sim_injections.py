@@ -6,10 +6,11 @@ from __future__ import annotations
 import pytest
 
 from smach_introspection.robot.sim import SimConfig
-from smach_introspection.robot.sim.anomalies import InjectedAnomaly, Planned
+from smach_introspection.robot.sim.anomalies import AnomalyInjector, InjectedAnomaly, Planned, TaskProfile
 from smach_introspection.robot.sim.episodes import Episodes
+from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.injections import InjectionQueue, InjectorFeed, check_request
-from smach_introspection.tasks.kitting.sim import kitting_injector
+from table_scene import TableScene
 
 
 class FakeInjector:
@@ -53,6 +54,10 @@ def test_requests_are_checked_in_order():
         with pytest.raises(ValueError, match=match):
             check_request(*args)
     assert check_request("human_collision_with_object", 1.0, 0.0, 0.0, "{target: object}")[1] == {"target": "object"}
+    # a task's own label: known when the injector's labels are given
+    with pytest.raises(ValueError, match="unknown anomaly label 'jam'; known: human_collision"):
+        check_request("jam", 1.0, 0.0, 0.0, "")
+    assert check_request("jam", 1.0, 0.5, 0.0, "{depth: 0.01}", ("object_slip", "jam")) == (1.5, {"depth": 0.01})
 
 
 def test_a_request_starts_at_its_time_one_at_a_time_in_order():
@@ -120,11 +125,12 @@ def test_the_feed_hands_out_each_entry_once():
 def test_episodes_go_on_on_one_clock_with_a_fresh_injector_each():
     made = []
 
-    def make(robot, human, seed):
+    def make(robot, world, seed):
         made.append(seed)
-        return kitting_injector(robot, human, seed)
+        assert world.cell is robot.cell and isinstance(robot.cell.scene, TableScene)
+        return AnomalyInjector(robot, world, task=TaskProfile())
 
-    episodes = Episodes(SimConfig(seed=3, objects=1), make)
+    episodes = Episodes(SimConfig(seed=3, objects=1), TableScene, lambda robot: SimulatedHuman(robot.cell), make)
     try:
         first = episodes.injector
         for _ in range(5):

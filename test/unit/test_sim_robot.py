@@ -12,11 +12,12 @@ from smach_introspection.robot.interface import TACTILE_SHAPE, Pose, Robot, Sens
 from smach_introspection.robot.sim import SimConfig, SimRobot, motion
 from smach_introspection.robot.sim.kinematics import rotation_angle
 from smach_introspection.robot.sim.transforms import TOP_DOWN, matrix_to_quat, quat_to_matrix, rot_z, top_down_quat
+from table_scene import table_robot
 
 
 @pytest.fixture(scope="module")
 def robot():
-    with SimRobot(SimConfig(seed=11)) as r:
+    with table_robot(seed=11) as r:
         yield r
 
 
@@ -102,20 +103,19 @@ def test_follows_a_streamed_straight_line(robot: SimRobot):
     motion.move_linear(robot, start, 1.5)
 
 
-def test_every_slot_is_reachable_from_home(robot: SimRobot):
-    cell = robot.cell
+def test_the_scene_spots_are_reachable_from_home(robot: SimRobot):
+    cell, scene = robot.cell, robot.cell.scene
     spec = cell.specs[0]
     misses = []
-    for slot in range(6):
+    for place in (cell.grasp_pose(scene.pick_pose, spec), scene.drop_pose(spec)):
         motion.move_linear(robot, cell.home_pose, 1.0)
-        place = cell.place_pose(slot, spec)
         above = motion.offset(place, 0.25)
         for target in (above, place):
             motion.move_linear(robot, target, 1.2)
             motion.wait(robot, 0.2)
             position, degrees = _errors(robot, target)
             if position > 0.005 or degrees > 2.0:
-                misses.append((slot, position, degrees))
+                misses.append((target, position, degrees))
         motion.move_linear(robot, above, 0.8)
     assert misses == []
     assert robot.stats.unreachable == 0

@@ -8,6 +8,7 @@ import pytest
 from smach_introspection.robot.interface import Pose
 from smach_introspection.robot.sim import NoiseConfig, SimConfig, SimRobot, SimWorld, motion, panda
 from smach_introspection.robot.sim.sensors import TactilePad
+from table_scene import TableScene, table_robot
 
 PAD = panda.PadGeometry()
 
@@ -24,8 +25,8 @@ def _short_task(robot: SimRobot) -> list:
     """Move, grasp the seed's first object, lift: every sensor gets to say something."""
     cell = robot.cell
     spec = cell.specs[0]
-    cell.spawn_object(spec)
-    grasp = cell.grasp_pose(cell.collection_pose, spec)
+    cell.spawn_object(spec, cell.scene.pick_pose)
+    grasp = cell.grasp_pose(cell.scene.pick_pose, spec)
     frames = motion.move_linear(robot, motion.offset(grasp, 0.08), 1.0)
     motion.move_linear(robot, grasp, 0.6, frames=frames)
     robot.close_gripper(30.0)
@@ -36,7 +37,7 @@ def _short_task(robot: SimRobot) -> list:
 
 # --- noise ---------------------------------------------------------------------------------
 def test_wrist_noise_and_tare_match_the_model():
-    with SimRobot(SimConfig(seed=5)) as robot:
+    with table_robot(seed=5) as robot:
         frames = motion.wait(robot, 2.0)
         forces = np.array([f.wrench.force for f in frames])
         torques = np.array([f.wrench.torque for f in frames])
@@ -52,7 +53,7 @@ def test_wrist_noise_and_tare_match_the_model():
 
 
 def test_noise_free_sensors_report_the_truth():
-    with SimRobot(SimConfig(seed=5, noise=NoiseConfig().scaled(0.0))) as robot:
+    with table_robot(seed=5, noise=NoiseConfig().scaled(0.0)) as robot:
         frames = motion.wait(robot, 0.5)
         forces = np.array([f.wrench.force for f in frames])
         assert np.abs(forces).max() < 0.02
@@ -66,7 +67,7 @@ def test_ft_lowpass_smooths_the_noise():
     smooth = SimConfig(seed=1, noise=NoiseConfig(ft_lowpass_hz=5.0))
     stds = []
     for config in (raw, smooth):
-        with SimRobot(config) as robot:
+        with SimRobot(config, scene=TableScene()) as robot:
             stds.append(np.array([f.wrench.force for f in motion.wait(robot, 1.0)]).std(axis=0).mean())
     assert stds[1] < 0.6 * stds[0]
 
@@ -121,7 +122,7 @@ def test_tactile_noise_gain_threshold_and_saturation():
 
 # --- a push at the wrist -------------------------------------------------------------------------
 def test_a_push_hook_shows_as_a_wrist_transient():
-    with SimRobot(SimConfig(seed=8)) as robot:
+    with table_robot(seed=8) as robot:
         hand = robot.link_index("panda_hand")
         assert hand == panda.HAND_LINK
 
@@ -149,7 +150,7 @@ def test_a_push_hook_shows_as_a_wrist_transient():
 
 
 def test_a_push_on_the_arm_upstream_of_the_sensor_barely_shows():
-    with SimRobot(SimConfig(seed=8)) as robot:
+    with table_robot(seed=8) as robot:
         robot.world.apply_force(robot.body_id, robot.link_index("panda_link4"), [0, 25.0, 0], 0.2)
         frames = motion.wait(robot, 0.5)
         assert max(np.linalg.norm(f.wrench.force) for f in frames) < 2.0  # only inertia
@@ -157,8 +158,8 @@ def test_a_push_on_the_arm_upstream_of_the_sensor_barely_shows():
 
 # --- determinism and independence ------------------------------------------------------------------
 def test_same_seed_same_series_different_seed_different_noise():
-    with SimRobot(SimConfig(seed=21)) as a, SimRobot(SimConfig(seed=21)) as b, \
-            SimRobot(SimConfig(seed=22)) as c:
+    with table_robot(seed=21) as a, table_robot(seed=21) as b, \
+            table_robot(seed=22) as c:
         assert a.cell.specs == b.cell.specs and a.cell.specs != c.cell.specs
         c.cell.specs[0] = a.cell.specs[0]  # same object, so only the noise differs
         series = [_series(_short_task(r)) for r in (a, b, c)]
@@ -171,10 +172,10 @@ def test_same_seed_same_series_different_seed_different_noise():
 
 
 def test_two_worlds_in_one_process_do_not_interfere():
-    alone = SimRobot(SimConfig(seed=31))
+    alone = table_robot(seed=31)
     reference = _series(_short_task(alone))
     alone.close()
-    with SimRobot(SimConfig(seed=31)) as a, SimRobot(SimConfig(seed=31)) as b:
+    with table_robot(seed=31) as a, table_robot(seed=31) as b:
         assert a.world.client_id != b.world.client_id
         # while a runs the task, b is pushed and sent elsewhere, stepped in between a's steps
         b.world.apply_force(b.body_id, panda.HAND_LINK, [0.0, 0.0, 60.0], 0.5)

@@ -9,9 +9,10 @@ import pybullet
 import pytest
 
 from smach_introspection.robot.sim import ObjectSpec, SimConfig, SimWorld, generate_specs
-from smach_introspection.robot.sim.cell import KittingCell
+from smach_introspection.robot.sim.cell import SimCell
 from smach_introspection.robot.sim.config import DEFAULT_CONFIG_PATH
 from smach_introspection.robot.sim.objects import DENSITY_RANGE, MASS_RANGE
+from table_scene import TableScene
 
 
 @pytest.fixture
@@ -161,13 +162,13 @@ def test_force_can_be_cancelled_and_is_validated(world: SimWorld):
 
 def test_a_hook_spawns_moves_and_removes_objects():
     with SimWorld(SimConfig()) as world:
-        cell = KittingCell(world)
+        cell = SimCell(world, TableScene())
         spec = ObjectSpec.box("b", (0.04, 0.04, 0.06), 0.2)
         seen: dict[str, object] = {}
 
         def scene(w: SimWorld) -> None:
             if w.steps == 2:
-                seen["body"] = cell.spawn_object(spec)
+                seen["body"] = cell.spawn_object(spec, cell.scene.pick_pose)
             elif w.steps == 30:
                 w.move_body(seen["body"], [0.3, 0.0, 0.03])
             elif w.steps == 40:
@@ -178,7 +179,7 @@ def test_a_hook_spawns_moves_and_removes_objects():
         for _ in range(29):
             world.step()
         resting = cell.object_pose(seen["body"]).position
-        assert resting == pytest.approx([*cell.collection_pose.position[:2], 0.03], abs=1e-3)
+        assert resting == pytest.approx([*cell.scene.pick_pose.position[:2], 0.03], abs=1e-3)
         for _ in range(12):
             world.step()
         assert seen["moved"][0] == pytest.approx(0.3, abs=1e-3)

@@ -1,15 +1,20 @@
-"""The simulated kitting cell: a pybullet Franka Panda with wrist F/T, tactile pads and a
-gripper, implementing ``smach_introspection.robot.Robot``.
+"""The simulated cell: a pybullet Franka Panda with wrist F/T, tactile pads and a gripper
+on a table, implementing ``smach_introspection.robot.Robot``, in which a task builds its
+scene. The simulator knows no task: a task hands it a ``SimScene`` (its fixtures and
+objects) and a ``TaskProfile`` (its numbers for the anomalies), and may add effects of
+its own (``docs/simulation.md``; kitting's are in ``tasks/kitting/``).
 
 Quick start::
 
-    from smach_introspection.robot.sim import SimConfig, SimRobot, motion
+    from smach_introspection.robot import Pose
+    from smach_introspection.robot.sim import ObjectSpec, SimConfig, SimRobot, SimScene, motion
 
-    robot = SimRobot(SimConfig(seed=3))          # or SimConfig.from_yaml() (config/sim.yaml)
+    robot = SimRobot(SimConfig(seed=3), scene=SimScene())  # or a task's scene
     cell = robot.cell
-    spec = cell.specs[0]                         # the seed's first object
-    cell.spawn_object(spec)                      # stands at cell.collection_pose
-    grasp = cell.grasp_pose(cell.collection_pose, spec)
+    spec = ObjectSpec.box("block", (0.04, 0.05, 0.08), mass=0.3)
+    spot = Pose([0.45, -0.30, 0.0], [0.0, 0.0, 0.0, 1.0])  # its bottom centre on the table
+    cell.spawn_object(spec, spot)
+    grasp = cell.grasp_pose(spot, spec)
     frames = motion.move_linear(robot, motion.offset(grasp, 0.1), 2.0)  # SensorFrames
     robot.command_pose(grasp)                    # or stream set-points yourself (a 10 cm
     frame = robot.step()                         # jump: taken at the speed limit, logged)
@@ -20,13 +25,22 @@ velocity step in a stream is an acceleration spike that the wrist feels, as on a
 The cell (``cell.py``)
     World frame = the robot's base on the table top (z up, x forward). A Panda
     (pybullet_data's ``franka_panda/panda.urdf``, fixed base, finger collision replaced by
-    flat pads: ``panda.py``) stands on a 1.2 x 1.2 m table; objects appear in the
-    collection area at (0.45, -0.30); the packaging box (four walls and a floor, inside
-    0.28 x 0.30 m, 0.06 m high) at (0.45, +0.30) has six slots (3 x 2). ``home_pose``,
-    ``collection_pose``, ``slot_poses``, ``box_geometry``, ``grasp_pose``, ``place_pose``
-    and ``spawn_object`` give the task what it needs. ``cell.specs``: six seeded
-    ``ObjectSpec`` (boxes and bottles, 0.03-1.05 kg, friction 0.4-1.0, 3-7 cm between the
-    fingers).
+    flat pads: ``panda.py``) stands on a 1.2 x 1.2 m table. ``SimCell`` keeps the
+    registry of the graspable objects (``spawn_object``, ``remove_object``,
+    ``object_pose``) and of the scene's fixtures (static bodies, ``add_fixture``), and
+    computes top-down grasps (``grasp_pose``). The scene (``SimScene``) is built into
+    the cell before the arm is loaded (``build(cell)``), names its objects (``specs``),
+    may give the arm's home posture (``home_joints``; default: the Panda's ready
+    posture, the TCP above the table pointing down) and says which object waits to be
+    picked (``waiting_object``, for ``no_object``). ``generate_specs`` draws seeded
+    ``ObjectSpec`` (boxes and bottles, 0.03-1.05 kg, friction 0.4-1.0, 3-7 cm between
+    the fingers) for a scene that wants random objects.
+
+The human and the anomalies (``human.py``, ``anomalies.py``, ``effects.py``)
+    ``SimulatedHuman`` pushes the arm, takes an object away, demonstrates motions over
+    obstacles and chooses where to resume; the ``AnomalyInjector`` makes the generic
+    anomalies happen (``labels.py``) by effect, timed and placed by the task's
+    ``TaskProfile``, plus the task's own effects.
 
 Rates (``SimConfig``)
     Physics at 200 Hz (``physics_dt`` 5 ms), two physics steps per control period, 50
