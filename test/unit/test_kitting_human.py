@@ -1,7 +1,8 @@
-"""The simulated human in the kitting cell: hands over objects (kitting's world), pushes the arm with a half-sine
-force, takes objects back, demonstrates motions that go over an obstacle the way a person
-guides an arm (and the robot, executing them, does not touch it), and says where to
-resume after an anomaly — real pybullet physics where it matters."""
+"""The simulated human in the kitting cell: hands over objects (kitting's world), takes
+them back, demonstrates motions over the raised lid the way a person guides an arm (and
+the robot, executing them, does not touch it), and prefers kitting's re-entries — real
+pybullet physics where it matters. (Its generic part, in a scene of the tests' own:
+``test_sim_human.py``.)"""
 from __future__ import annotations
 
 import collections
@@ -15,14 +16,6 @@ from smach_introspection.robot import Pose
 from smach_introspection.robot.sim import SimConfig, SimRobot, motion
 from smach_introspection.robot.sim.anomalies import AnomalyInjector
 from smach_introspection.robot.sim.demonstration import DemoPhase, demo_arrays
-from smach_introspection.robot.sim.human import (
-    ANY,
-    OBJECT,
-    PUSH_LINKS,
-    SAME,
-    HumanConfig,
-    ReentryPreference,
-)
 from smach_introspection.tasks.kitting import KittingConfig, above, build_kitting_task, learn_kitting_skills
 from smach_introspection.tasks.kitting.scene import HandOverConfig, KittingScene, SimKittingWorld
 from smach_introspection.tasks.kitting.sim import kitting_profile
@@ -102,73 +95,6 @@ def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left()
         lazy.placed[first.name] = human.placed[first.name]
         _drop(robot, lazy.placed[first.name], (0.15, 0.0))
         assert lazy.locate(first) is None and lazy.returned == [] and first.name in lazy.placed
-
-
-# --- pushes ---------------------------------------------------------------------------------------------
-
-def test_a_push_is_a_half_sine_at_the_wrist():
-    with SimRobot(SimConfig(seed=1), scene=KittingScene()) as robot:
-        human = SimKittingWorld(robot.cell)
-        robot.run(0.2)
-        quiet = np.linalg.norm(robot.read().wrench.force)
-        push = human.human.push(target="panda_hand", peak_force=20.0, duration=0.3, direction=[1.0, 0.0, 0.0],
-                          point=[0.0, 0.0, 0.0])
-        start = robot.now()
-        assert push.start == start and push.end == pytest.approx(start + 0.3)
-        frames = robot.run(0.5)
-        t = np.array([f.time for f in frames])
-        measured = np.array([np.linalg.norm(f.wrench.force) for f in frames])
-        # each frame averages its period's two physics steps of the half sine
-        dt = robot.world.physics_dt
-        expected = np.array([np.mean([push.magnitude(s - (i + 0.5) * dt) for i in range(2)]) for s in t])
-        assert quiet < 0.5 and not human.human.pushing
-        assert np.abs(measured - expected).max() < 1.5
-        assert measured.max() == pytest.approx(20.0, abs=1.0) and 0.12 < t[np.argmax(measured)] - start < 0.18
-        assert measured[t > start + 0.35].max() < 0.5
-
-
-def test_a_push_above_the_wrist_shows_in_the_external_torques_only():
-    # the stiff arm hardly yields: the wrist sensor does not feel a push on the elbow;
-    # the joint torque estimate does, about J^T F (F = 20 N at ~0.3-0.5 m: several N m)
-    with SimRobot(SimConfig(seed=1), scene=KittingScene()) as robot:
-        human = SimKittingWorld(robot.cell)
-        quiet = robot.run(0.3)
-        rest = np.array([f.external_torques for f in quiet])
-        assert rest.shape == (30, 7)
-        human.human.push(target="panda_link4", peak_force=20.0, duration=0.3, direction=[0.0, 1.0, 0.0],
-                   point=[0.0, 0.0, 0.0])
-        frames = robot.run(0.5)
-        torque = np.array([np.linalg.norm(f.external_torques) for f in frames])
-        force = np.array([np.linalg.norm(f.wrench.force) for f in frames])
-        baseline = np.linalg.norm(rest, axis=1).max()
-        assert baseline < 0.5
-        assert torque.max() > max(2.0, 10 * baseline) and torque[36:].max() < baseline + 0.3
-        assert force.max() < 1.0  # the wrist never felt it
-
-
-def test_push_draws_stay_in_their_ranges():
-    config = HumanConfig()
-    with SimRobot(SimConfig(seed=2), scene=KittingScene()) as robot:
-        human = SimKittingWorld(robot.cell, human_config=config)
-        body = robot.cell.spawn_object(robot.cell.specs[0], robot.cell.scene.collection_pose)
-        pushes = [human.human.push() for _ in range(300)] + [human.human.push(carried=body) for _ in range(300)]
-    empty, carrying = pushes[:300], pushes[300:]
-    for p in pushes:
-        assert config.push_force[0] <= p.peak <= config.push_force[1]
-        assert config.push_duration[0] <= p.duration <= config.push_duration[1]
-        assert abs(np.linalg.norm(p.direction) - 1.0) < 1e-9
-        assert abs(np.arcsin(p.direction[2])) <= config.push_max_elevation + 1e-9
-    assert {p.target for p in empty} == set(PUSH_LINKS)
-    assert {p.target for p in carrying} == set(PUSH_LINKS) | {OBJECT}
-    assert all(p.body == body for p in carrying if p.target == OBJECT)
-    elevation = np.degrees(np.arcsin([p.direction[2] for p in pushes]))
-    assert np.mean(np.abs(elevation) < 30) > 0.9  # mostly horizontal
-    hand = np.mean([p.target == "panda_hand" for p in empty])
-    assert hand == pytest.approx(0.6, abs=0.08)
-    weak = np.mean([p.peak < 15 for p in pushes])
-    assert weak == pytest.approx(10 / 55, abs=0.05)  # weak pushes are as likely as any
-    with pytest.raises(ValueError):
-        SimKittingWorld(robot.cell).human.push(target=OBJECT)
 
 
 # --- demonstrations ---------------------------------------------------------------------------------
@@ -299,34 +225,6 @@ def test_default_reentry_preferences(human):
     assert sum(after_slip.values()) == pytest.approx(1.0) and after_slip["PLACE"] == 0.0
     unknown = _frequencies(human, "false_positive", "LIFT", CHAIN, n=200)
     assert unknown["LIFT"] == 1.0
-
-
-def test_configured_reentry_preference(human):
-    human.human.reentry = ReentryPreference({
-        ("object_slip", ANY): {"pre_pick": 3.0, "home": 1.0},
-        ("tool_collision", "pre_place"): {SAME: 1.0, "lift": 1.0},
-        (ANY, ANY): {SAME: 1.0},
-    })
-    slip = _frequencies(human, "object_slip", "LIFT", CHAIN)
-    assert slip["PRE_PICK"] == pytest.approx(0.75, abs=0.03) and slip["HOME"] == pytest.approx(0.25, abs=0.03)
-    tool = _frequencies(human, "tool_collision", "pre_place", ["pre_place", "lift", "home"])
-    assert tool["pre_place"] == pytest.approx(0.5, abs=0.04) and tool["home"] == 0.0
-    # none of the preferred behaviours on offer: any of them
-    odd = _frequencies(human, "object_slip", "LIFT", ["PLACE", "RETRACT"])
-    assert odd["PLACE"] == pytest.approx(0.5, abs=0.04)
-    with pytest.raises(ValueError):
-        human.human.choose_reentry("object_slip", "LIFT", [])
-    with pytest.raises(ValueError):
-        ReentryPreference({("a", "b"): {"c": -1.0}})
-
-
-def test_reentry_choices_repeat_with_the_seed():
-    def choices(seed):
-        with SimRobot(SimConfig(seed=seed), scene=KittingScene()) as robot:
-            human = SimKittingWorld(robot.cell)
-            return [human.human.choose_reentry("human_collision", "PICK", CHAIN) for _ in range(50)]
-
-    assert choices(7) == choices(7) and choices(7) != choices(8)
 
 
 def test_hand_over_is_next_object_without_blocking():
