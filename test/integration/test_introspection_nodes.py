@@ -66,8 +66,9 @@ def record_run(driver, seed: int, plan=(), skills=("reach", "back")):
     from smach_introspection.robot.sim import SimConfig, SimRobot
     from smach_introspection.robot.sim.anomalies import AnomalyInjector
     from smach_introspection.robot.sim.human import SimulatedHuman
+    from smach_introspection.tasks.kitting.scene import KittingScene
 
-    robot = SimRobot(SimConfig.from_yaml(None, seed=seed))
+    robot = SimRobot(SimConfig.from_yaml(None, seed=seed), scene=KittingScene())  # the sim node's cell
     try:
         injector = AnomalyInjector(robot, SimulatedHuman(robot.cell), plan=list(plan))
         held = [robot.step() for _ in range(driver.HOME_SAMPLES)]

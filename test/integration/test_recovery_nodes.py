@@ -90,6 +90,7 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
     from smach_introspection.robot.sim import SimConfig, SimRobot
     from smach_introspection.robot.sim.anomalies import AnomalyInjector
     from smach_introspection.robot.sim.human import SimulatedHuman
+    from smach_introspection.tasks.kitting.scene import KittingScene
     from smach_introspection.tasks import reach_back
 
     class Recorder(RobotWrapper):
@@ -134,7 +135,7 @@ def record_run(seed: int, plan=(), reach_only: bool = False, repeats: int = 2):
             self.tag = frame.skill
             return frame
 
-    robot = SimRobot(SimConfig.from_yaml(None, seed=seed))
+    robot = SimRobot(SimConfig.from_yaml(None, seed=seed), scene=KittingScene())  # the sim node's cell
     try:
         injector = AnomalyInjector(robot, SimulatedHuman(robot.cell), plan=list(plan))
         recorder = Recorder(robot, np.random.default_rng(seed))

@@ -40,7 +40,7 @@ class ContactWatch:
         self.first: float | None = None
 
     def __call__(self, world) -> None:
-        lid = self.sim.injector.wall
+        lid = self.sim.injector.obstacle
         if self.first is not None or lid is None or lid.body < 0:
             return
         if world.client.getContactPoints(bodyA=lid.body, bodyB=self.sim.robot.body_id):

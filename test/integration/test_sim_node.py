@@ -396,7 +396,7 @@ def test_settings_are_checked(sim_module):
                 {"seed": "abc"}, {"seed": 1.5}, {"gui": "maybe"}, {"command_timeout": 0.0},
                 {"anomaly_rate": 1.5}, {"anomaly_rate": "often"}, {"anomaly_labels": "tool_collision,wall_collision"},
                 {"anomaly_labels": "nonsense"}, {"objects": 0}, {"objects": 2.5}, {"lid": "maybe"},
-                {"simulated_teacher": 3}):
+                {"simulated_teacher": 3}, {"task": "no_such_task"}, {"task": "json:dumps"}):
         with pytest.raises(ValueError, match="~"):
             Settings(**bad)
     with pytest.raises(OSError):
@@ -498,7 +498,7 @@ def test_lockstep_needs_the_simulated_clock(sim_module):
         sim_module.SimNodeSettings(lockstep=True, publish_clock=True, lockstep_timeout=0)
 
 
-# --- the cell's world and its human (ros/sim_world.py) ----------------------------------
+# --- the cell's world and its human (ros/kitting_sim_world.py, ros/sim_world.py) ---------
 @pytest.fixture
 def running_sim(sim):
     """The ``sim`` fixture's node, stepping as fast as it can in a thread of its own."""
@@ -519,8 +519,8 @@ def test_the_world_services_hand_objects_over_and_say_where_they_go(ros_node, ru
     world = RosKittingWorld(sim.topic("world"), timeout=10.0)
     try:
         world.wait_ready(10.0)
-        human = sim.human
-        assert world.n_slots == human.n_slots and world.objects_left() == len(human.cell.specs)
+        human = sim.world
+        assert world.n_slots == human.n_slots and world.objects_left() == len(human.specs)
         assert np.allclose(world.home_pose.position, human.home_pose.position)
 
         class Clocked:   # what next_object needs of a robot: time, steps, holds
@@ -533,14 +533,14 @@ def test_the_world_services_hand_objects_over_and_say_where_they_go(ros_node, ru
                 pass
 
         seen = world.next_object(Clocked(), timeout=10.0)
-        assert seen is not None and seen.name == human.cell.specs[0].name
+        assert seen is not None and seen.name == human.specs[0].name
         truth = human.cell.object_pose(human.placed[seen.name]).position
         assert np.linalg.norm(seen.grasp_pose.position[:2] - truth[:2]) < 0.02
-        assert world.objects_left() == len(human.cell.specs) - 1
+        assert world.objects_left() == len(human.specs) - 1
         again = world.locate(seen)
         assert again is not None and not world.object_in_box(seen)
         release = world.release_pose(seen, 1)
-        slot = human.cell.slot_poses[1].position
+        slot = human.scene.slot_poses[1].position
         assert np.linalg.norm(release.position[:2] - slot[:2]) < 0.01
         # the collection area is occupied: the next one waits
         assert world._call("next_object").status == "waiting"
@@ -577,18 +577,18 @@ def test_the_world_services_hand_objects_over_and_say_where_they_go(ros_node, ru
 
 def test_the_simulated_human_teaches_over_the_kinesthetic_topic(ros_node, running_sim):
     from smach_introspection.robot.interface import Pose
-    from smach_introspection.ros.sim_world import SimWorldServices
+    from smach_introspection.ros.sim_world import SimHumanServices
     from smach_introspection.ros.teacher import RosTeacher
 
     sim = running_sim
     base = f"/teach_test_{os.getpid()}_{next(_namespaces)}"
-    services = SimWorldServices(sim, base + "/", teach=True, request_topic=base + "/request",
+    services = SimHumanServices(sim, base + "/", teach=True, request_topic=base + "/request",
                                 demo_topic=base + "/demo")
     teacher = RosTeacher(request_topic=base + "/request", demo_topic=base + "/demo",
                          start_timeout=20.0, demo_timeout=60.0)
     try:
         wait_for(lambda: teacher._pub.get_num_connections() > 0, 10.0, "the human listening")
-        home = sim.human.home_pose
+        home = sim.world.home_pose
         goal = Pose(home.position + np.array([0.1, 0.05, -0.1]), home.orientation)
         times, positions, quaternions = teacher.demonstrate("PRE_PLACE", "wall_collision", home, goal)
         # (counted once its last message is out: the teacher may have it already)

@@ -1,5 +1,5 @@
 """The kitting task's world (``tasks.kitting.KittingWorld``) when the cell is reached
-through ROS: the services of ros/sim_world.py under ``world_ns`` (``/sim/world``), or
+through ROS: the services of ros/kitting_sim_world.py under ``world_ns`` (``/sim/world``), or
 the same services of a real cell's perception node.
 
 :meth:`RosKittingWorld.next_object` keeps the arm going (``robot.step()``) between its

@@ -1,5 +1,6 @@
-"""The simulated kitting cell as a ROS node (``sim``): it owns a ``SimRobot``, steps it
-one control period (10 ms of simulated time) at a time and publishes every frame.
+"""The simulated cell as a ROS node (``sim``): it owns a ``SimRobot`` in a cell with the
+scene of the task ``~task`` (``load_task(task).simulation()``), steps it one control
+period (10 ms of simulated time) at a time and publishes every frame.
 
 Topics out (``~`` = the node's name, ``/sim/`` under ``launch/sim.launch``), one message
 per frame, 100 Hz of simulated time:
@@ -46,8 +47,11 @@ Services:
                      skill running at the request ends first (robot/sim/injections.py)
     ~reset           smach_introspection/ResetSim: a fresh episode; time keeps going
                      (robot/sim/episodes.py)
-    ~world/...       the cell for the kitting task (info, next_object, locate,
-                     release_pose) and ~human/choose_reentry: ros/sim_world.py
+    ~human/...       the simulated human (choose_reentry, and demonstrations under
+                     ``~simulated_teacher``): ros/sim_world.py
+    ~world/...       the task's world, if the task serves one
+                     (``SimulatedTask.ros_world_services``; kitting's: info,
+                     next_object, locate, release_pose in ros/kitting_sim_world.py)
 
 Parameters: ``SimNodeSettings`` (ros/sim_settings.py, ``docs/ros.md``). Bad values: the
 node exits (2) with a fatal log naming the parameter.
@@ -71,6 +75,7 @@ up at once (back-to-back frames would be too fast for the task and the monitors)
 """
 from __future__ import annotations
 
+import importlib
 import logging
 import threading
 from dataclasses import dataclass
@@ -199,8 +204,10 @@ class SimNode:
             rospy.Service(ns + "inject_anomaly", InjectAnomaly, self._handle_inject),
             rospy.Service(ns + "reset", ResetSim, self._handle_reset),
         ]
-        from smach_introspection.ros.sim_world import SimWorldServices
-        self.world_services = SimWorldServices(self, ns, teach=s.simulated_teacher)
+        from smach_introspection.ros.sim_world import SimHumanServices
+        self.human_services = SimHumanServices(self, ns, teach=s.simulated_teacher)
+        serve = getattr(simulation, "ros_world_services", None)
+        self.world_services = _resolve(serve)(self, ns) if serve else None
 
     # --- names and time --------------------------------------------------------------
     @property
@@ -215,6 +222,11 @@ class SimNode:
     def world(self) -> Any:
         """The episode's task world (kitting: its simulated human's hand-overs)."""
         return self.episodes.world
+
+    def teacher(self) -> Any:
+        """The simulated human as the episode's teacher (its re-entry choices, its
+        demonstrations over the episode's obstacle)."""
+        return self.simulation.teacher(self.world, self.injector)
 
     @property
     def injector(self) -> AnomalyInjector:
@@ -415,7 +427,9 @@ class SimNode:
             subscriber.unregister()
         for service in self._services:
             service.shutdown("sim node closed")
-        self.world_services.close()
+        self.human_services.close()
+        if self.world_services is not None:
+            self.world_services.close()
         self.episodes.close()
 
     # --- services, in the loop thread ------------------------------------------------
@@ -483,6 +497,18 @@ class SimNode:
             self._count("injected")
             rospy.loginfo(f"sim: injected {entry.label} at t={stamp:.3f} s"
                           + (f" in {entry.skill!r}" if entry.skill else ""))
+
+
+def _resolve(reference: str) -> Any:
+    """What ``package.module:attr`` names (a task's reference to ROS code of its own)."""
+    module, _, attribute = reference.partition(":")
+    try:
+        target: Any = importlib.import_module(module)
+        for part in attribute.split("."):
+            target = getattr(target, part)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"~task: cannot load its world services {reference!r} ({error})") from error
+    return target
 
 
 def _caller(msg: Any) -> str:

@@ -8,9 +8,8 @@ from typing import Any
 
 from smach_introspection.robot.sim import SimConfig
 from smach_introspection.ros.params import RosParams, param
-from smach_introspection.tasks.plugin import SimulatedTask
-from smach_introspection.tasks.registry import DEFAULT_TASK, check_task_name, load_task
-from smach_introspection.tasks.kitting.sim import KITTING_ANOMALIES
+from smach_introspection.tasks.plugin import SimulatedTask, TaskError
+from smach_introspection.tasks.registry import DEFAULT_TASK, load_task
 
 
 @dataclass(frozen=True)
@@ -38,8 +37,8 @@ class SimNodeSettings(RosParams):
                                       "empty: the config file's", low=1)
     anomaly_rate: float = param(0.0, "probability of an anomaly per skill execution, drawn from "
                                      "~anomaly_labels", low=0.0, high=1.0)
-    anomaly_labels: str = param(",".join(KITTING_ANOMALIES.accidental), "comma-separated accidental "
-                                "anomalies of the task ~anomaly_rate draws from")
+    anomaly_labels: str = param("", "comma-separated accidental anomalies of the task ~anomaly_rate "
+                                    "draws from; empty: all of them")
     lid: bool = param(False, "put the task's persistent obstacle in place in each episode (kitting: "
                              "the box's lid, raised as the first pre_place starts: wall_collision)")
     simulated_teacher: bool = param(False, "the simulated human answers demonstration requests")
@@ -49,8 +48,10 @@ class SimNodeSettings(RosParams):
         if self.lockstep and not self.publish_clock:
             raise ValueError("~lockstep needs ~publish_clock (and /use_sim_time): in lockstep "
                              "simulated time is not the wall clock")
-        check_task_name(self.task)
-        kinds = self.simulation().anomalies
+        try:
+            kinds = self.simulation().anomalies
+        except TaskError as error:
+            raise ValueError(f"~task: {error}") from None
         unknown = [label for label in self.labels() if label not in kinds.accidental]
         if unknown:
             raise ValueError(f"~anomaly_labels: {unknown} are not among {', '.join(kinds.accidental)} "
@@ -62,7 +63,8 @@ class SimNodeSettings(RosParams):
 
     def labels(self) -> tuple[str, ...]:
         """The labels ``~anomaly_rate`` draws from."""
-        return tuple(label.strip() for label in self.anomaly_labels.split(",") if label.strip())
+        given = tuple(label.strip() for label in self.anomaly_labels.split(",") if label.strip())
+        return given or self.simulation().anomalies.accidental
 
     def sim_config(self) -> SimConfig:
         """The simulator's configuration: the file, with ``seed`` and ``gui`` on top (and

@@ -70,6 +70,10 @@ class SimulatedTask(Protocol):
     simulates (pybullet is heavy)."""
 
     anomalies: AnomalyKinds
+    #: ``module:attr`` of the services the sim node offers for the task's world
+    #: (``factory(node, namespace)``, with ``close()``; None: none). A reference, not an
+    #: import: the ROS shell imports it, a layer above the tasks.
+    ros_world_services: str | None
 
     def scene(self) -> Any:
         """A fresh ``robot.sim.SimScene`` of the task, for ``SimRobot(config, scene=...)``

@@ -115,6 +115,8 @@ class KittingSimulation:
     obstacle."""
 
     anomalies = KITTING_ANOMALIES
+    #: the sim node's services of the kitting world (``ros/kitting_sim_world.py``)
+    ros_world_services = "smach_introspection.ros.kitting_sim_world:KittingWorldServices"
 
     def __init__(self, task: Any = None) -> None:
         self.task = task
