@@ -1,4 +1,4 @@
-# The simulated kitting cell (src/smach_introspection/robot/sim), read once by
+# The simulated cell (src/smach_introspection/robot/sim), read once by
 # SimConfig.from_yaml(). Every key is optional (SimConfig's defaults are these values);
 # unknown keys are errors. One seed names a run: sensor noise and object specs.
 seed: 0
@@ -24,7 +24,7 @@ finger_friction: 1.0       # rubber pads
 settle_time: 0.3           # s at home before the start-up tare
 tare_frames: 20            # frames averaged by a tare
 table_friction: 0.5
-objects: 6                 # object specs drawn per seed
+objects: 6                 # objects a scene that draws them per seed makes (kitting's)
 
 noise:                     # standard deviations unless said otherwise; 0 turns one off
   force: 0.1               # N, white (Robotiq FT 300 signal noise)
