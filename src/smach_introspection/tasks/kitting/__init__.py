@@ -2,7 +2,12 @@
 
 - ``task.py``      the state machine, its skills, goals and scripted demonstrations
 - ``episode.py``   what an episode is, the re-entry hook, when a run is complete
-- ``sim.py``       what the simulated cell's anomaly injector needs of the task
+- ``plugin.py``    the task as a plug-in (``KittingTask``)
+- ``scene.py``     its scene in the simulated cell (the box, the collection area, the
+                   objects) and the simulated human's hand-overs
+- ``anomalies.py`` its own anomaly in simulation: the raised lid (``wall_collision``)
+- ``sim.py``       the task in the simulated cell: which anomalies happen where, the
+                   injector's numbers, ``KittingSimulation``
 
 The names of ``task.py`` are importable from here.
 """

@@ -62,15 +62,23 @@ class KittingProfile(TaskProfile):
     lid: LidConfig = field(default_factory=LidConfig)
 
 
-def transfer_bottom(task: TaskProfile, scene: Any) -> float:
-    """The height of a carried object's lowest point on the learned transfer."""
+def lid_numbers(task: TaskProfile) -> KittingProfile:
+    """``task`` if it has what the lid needs (kitting's numbers, the transfer's height),
+    else an error saying what is missing."""
     if not isinstance(task, KittingProfile):
-        raise TypeError(f"the lid needs kitting's numbers (a KittingProfile), got {type(task).__name__}")
-    if task.lid.transfer_bottom is not None:
-        return float(task.lid.transfer_bottom)
-    if task.approach_height is None or task.transfer_clearance is None:
+        raise TypeError(f"{WALL_COLLISION} needs kitting's numbers (a KittingProfile), got {type(task).__name__}")
+    if task.lid.transfer_bottom is None and (task.approach_height is None or task.transfer_clearance is None):
         raise ValueError("the lid needs the transfer's height: give KittingProfile(approach_height=..., "
                          "transfer_clearance=...) or LidConfig(transfer_bottom=...)")
+    return task
+
+
+def transfer_bottom(task: TaskProfile, scene: Any) -> float:
+    """The height of a carried object's lowest point on the learned transfer."""
+    task = lid_numbers(task)
+    if task.lid.transfer_bottom is not None:
+        return float(task.lid.transfer_bottom)
+    assert task.approach_height is not None and task.transfer_clearance is not None
     if not isinstance(scene, KittingScene):
         raise TypeError(f"the lid stands on the kitting box: the cell's scene is a {type(scene).__name__}")
     return float(task.approach_height + task.transfer_clearance
@@ -159,21 +167,16 @@ class LidEffect(Effect):
 
     @classmethod
     def check(cls, task: TaskProfile) -> None:
-        if not isinstance(task, KittingProfile):
-            raise TypeError(f"{WALL_COLLISION} needs kitting's numbers (a KittingProfile), "
-                            f"got {type(task).__name__}")
-        if task.lid.transfer_bottom is None and (task.approach_height is None or task.transfer_clearance is None):
-            raise ValueError("the lid needs the transfer's height: give KittingProfile(approach_height=..., "
-                             "transfer_clearance=...) or LidConfig(transfer_bottom=...)")
+        lid_numbers(task)
 
     def start(self) -> bool:
         inj: AnomalyInjector = self.injector
         if inj.obstacle is not None:
             return False
-        task = inj.task
+        task = lid_numbers(inj.task)
         scene = inj.cell.scene
         bottom = transfer_bottom(task, scene)
-        cfg: LidConfig = task.lid  # type: ignore[attr-defined]
+        cfg = task.lid
         rng = inj.rng
         depth = self.option("penetration", lambda: float(rng.uniform(*cfg.penetration)))
         rim_y = self.option("rim_y", lambda: float(rng.uniform(*cfg.rim_y)))
@@ -191,4 +194,5 @@ class LidEffect(Effect):
         return True
 
 
-__all__ = ["WALL_COLLISION", "KittingProfile", "LidConfig", "LidEffect", "RaisedLid", "transfer_bottom"]
+__all__ = ["WALL_COLLISION", "KittingProfile", "LidConfig", "LidEffect", "RaisedLid", "lid_numbers",
+           "transfer_bottom"]

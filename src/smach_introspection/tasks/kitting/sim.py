@@ -23,7 +23,6 @@ from smach_introspection.robot.sim.anomalies import (
     RandomSchedule,
 )
 from smach_introspection.robot.sim.config import SimConfig
-from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.robot import SimRobot
 from smach_introspection.robot.sim.teacher import SimulatedTeacher
 
@@ -105,8 +104,7 @@ def kitting_injector(robot: SimRobot, world: SimKittingWorld, seed: int, labels:
         raise ValueError(f"anomaly_rate must be in [0, 1], got {anomaly_rate}")
     plan = [Planned(WALL_COLLISION, LID_SKILL, at=0.0)] if lid else []
     schedule = kitting_schedule(seed, anomaly_rate, labels, config) if labels and anomaly_rate > 0 else None
-    human = world if isinstance(world, SimulatedHuman) else world.human
-    return AnomalyInjector(robot, human, plan=plan, schedule=schedule, task=kitting_profile(config))
+    return AnomalyInjector(robot, world.human, plan=plan, schedule=schedule, task=kitting_profile(config))
 
 
 class KittingSimulation:
