@@ -119,7 +119,8 @@ def test_a_task_defined_effect_is_injected_and_logged():
         # the arm feels it: the external torques rise while it pushes, not before
         torque = np.array([np.linalg.norm(f.external_torques) for f in frames])
         times = np.array([f.time for f in frames])
-        assert torque[times <= entry.time].max() < 0.5 * torque[(times > entry.time) & (times < entry.time + 0.2)].max()
+        pushed = (times > entry.time) & (times < entry.time + 0.2)
+        assert torque[times <= entry.time].max() < 0.5 * torque[pushed].max()
         assert entry.as_label() == {"label": "nudge", "time": entry.time}
         # the injector's labels are the generic ones and the task's
         assert check_request("nudge", 1.0, 0.0, 0.0, "", injector.effects)[0] == 1.0

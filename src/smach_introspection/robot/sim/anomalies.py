@@ -104,6 +104,7 @@ from .labels import (
     TOOL_COLLISION,
     check_label,
 )
+from .human import SimulatedHuman
 from .robot import SimRobot
 from .schedules import InjectedAnomaly, Planned, RandomSchedule, random_schedule
 from .world import SimWorld
@@ -170,7 +171,8 @@ class TaskProfile:
     def __post_init__(self) -> None:
         clash = sorted(set(self.effects) & set(EFFECTS))
         if clash:
-            raise ValueError(f"the task's effects {clash} would replace generic ones: give them labels of their own")
+            raise ValueError(f"the task's effects {clash} would replace generic ones: "
+                             f"give them labels of their own")
         for label, effect in self.effects.items():
             if not (isinstance(effect, type) and issubclass(effect, Effect)):
                 raise TypeError(f"the effect of {label!r} must be an Effect subclass, got {effect!r}")
@@ -228,10 +230,12 @@ class AnomalyInjector:
 
     ``log`` lists what happened (``InjectedAnomaly``), ``skipped`` the (planned, reason)
     that never could, ``events`` other changes (an obstacle placed / removed),
-    ``obstacle`` the persistent obstacle standing (or None). ``current_skill``, ``skill_index``, ``skill_start`` and
-    ``execution`` (executions of any skill so far, from 0) follow the robot's skill tag."""
+    ``obstacle`` the persistent obstacle standing (or None). ``current_skill``,
+    ``skill_index``, ``skill_start`` and ``execution`` (executions of any skill so far,
+    from 0) follow the robot's skill tag; ``effects`` are the effects it knows by label
+    (the generic ones and the task's)."""
 
-    def __init__(self, robot: SimRobot, human: Any, plan: Sequence[Planned] = (),
+    def __init__(self, robot: SimRobot, human: SimulatedHuman, plan: Sequence[Planned] = (),
                  schedule: RandomSchedule | None = None, *, config: AnomalyConfig | None = None,
                  rng: np.random.Generator | None = None, task: TaskProfile | None = None) -> None:
         self.robot = robot
