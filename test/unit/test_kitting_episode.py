@@ -87,6 +87,30 @@ def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
         quiet.remove()
 
 
+def test_the_kitting_simulation_builds_its_scene_world_injector_and_teacher():
+    from smach_introspection.tasks.registry import load_task
+
+    sim = load_task("kitting").simulation()
+    robot, world = sim.make(2, objects=2)
+    try:
+        assert isinstance(robot.cell.scene, KittingScene) and world.cell is robot.cell
+        assert set(robot.cell.fixtures) == {"box"} and len(world.specs) == 2
+        assert world.hand_overs() == HandOvers(2, 0, 0)
+        injector = sim.injector(robot, world, 2, ("object_slip",), 0.3, persistent=True)
+        assert WALL_COLLISION in injector.effects and injector.human is world.human
+        assert set(sim.anomalies.labels) <= set(injector.effects)
+        teacher = sim.teacher(world, injector)
+        assert teacher.human is world.human and teacher.injector is injector
+        # the kitting human prefers kitting's re-entries
+        assert world.human.reentry.lookup("object_slip", "LIFT") == {"pre_pick": 0.85, "home": 0.15}
+        machine = _machine()
+        machine.userdata.placed = 1
+        world.taken_back.append(world.specs[1].name)   # as the human's take-away counts it
+        assert sim.episode(world, robot).finish(machine, "succeeded") == KittingRun(1, 2, 1, 0, True)
+    finally:
+        robot.close()
+
+
 @pytest.mark.parametrize("labels, anomaly_rate, message", [
     (("wall_collision",), 0.2, "lid=True"),
     (("nonsense",), 0.2, "random anomalies must be"),
