@@ -85,6 +85,14 @@ def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
         assert quiet.schedule is None and not quiet._plans
     finally:
         quiet.remove()
+    # the lid among the random labels: raised at random where KITTING_ANOMALIES says, not planned
+    drawn = kitting_injector(robot, human, seed=1, labels=("wall_collision",), anomaly_rate=1.0)
+    try:
+        assert not drawn._plans and drawn.schedule.labels == ("wall_collision",)
+        assert drawn.schedule.persistent == ("wall_collision",) and drawn.schedule.obstacle_skills == ("pre_place",)
+        assert drawn.schedule.draw("pick", 0, carrying=False, obstacle=False).label == "wall_collision"
+    finally:
+        drawn.remove()
 
 
 def test_the_kitting_simulation_builds_its_scene_world_injector_and_teacher():
@@ -112,8 +120,7 @@ def test_the_kitting_simulation_builds_its_scene_world_injector_and_teacher():
 
 
 @pytest.mark.parametrize("labels, anomaly_rate, message", [
-    (("wall_collision",), 0.2, "lid=True"),
-    (("nonsense",), 0.2, "random anomalies must be"),
+    (("nonsense",), 0.2, "random anomalies must be of .*wall_collision"),
     (("object_slip",), 1.5, "anomaly_rate must be in"),
 ])
 def test_the_injector_refuses_what_cannot_be(robot, labels, anomaly_rate, message):

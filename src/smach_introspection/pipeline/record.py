@@ -178,9 +178,8 @@ def _attach_anomalies(robot, human, config: RecordConfig, seed: int, tempo):
     so far as (label, onset time) pairs (or None when anomalies are off)."""
     if not config.anomalies:
         return None
-    from smach_introspection.robot.sim.anomalies import AnomalyInjector
-    from smach_introspection.tasks.kitting.sim import kitting_profile, kitting_schedule
+    from smach_introspection.tasks.kitting.sim import KittingSimulation
 
-    schedule = kitting_schedule(seed, config.anomaly_rate, config.anomalies, tempo)
-    injector = AnomalyInjector(robot, human.human, schedule=schedule, task=kitting_profile(tempo))
+    injector = KittingSimulation().injector(robot, human, seed, config.anomalies, config.anomaly_rate,
+                                            durations=tempo.durations)
     return lambda: [(a.label, a.time) for a in injector.log]

@@ -90,9 +90,11 @@ class SimulatedTask(Protocol):
     def injector(self, robot: Any, world: Any, seed: int, labels: tuple[str, ...] = (),
                  anomaly_rate: float = 0.0, persistent: bool = False,
                  durations: Mapping[str, float] | None = None) -> Any:
-        """The ``AnomalyInjector`` of one run: each skill execution draws one of the
-        accidental ``labels`` with probability ``anomaly_rate``; with ``persistent`` the
-        task's obstacle is put in place and stays."""
+        """The ``AnomalyInjector`` of one run: each skill execution draws one of
+        ``labels`` with probability ``anomaly_rate`` (accidental ones, or the persistent
+        one too where ``anomalies.skills`` gives it skills: then it is placed at random
+        and stays); with ``persistent`` the task's obstacle is put in place as the task
+        plans it and stays."""
 
     def teacher(self, world: Any, injector: Any) -> Any:
         """The simulated human as the recovery manager's ``Teacher``."""

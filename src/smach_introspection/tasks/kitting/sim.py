@@ -89,17 +89,17 @@ def kitting_injector(robot: SimRobot, world: SimKittingWorld, seed: int, labels:
                      config: KittingConfig | None = None) -> AnomalyInjector:
     """The injector of one kitting run in the cell of ``seed``: each skill execution
     draws an anomaly of ``labels`` with probability ``anomaly_rate`` (its own stream,
-    ``[seed, 1]``), and with ``lid`` the box's lid is raised as the run's first
-    pre_place starts (the persistent anomaly, ``wall_collision``) and stays up. At the
-    start, not later in the skill: a pre_place that is stopped early (a false alarm,
-    another anomaly) must not take the lid with it; if it cannot be raised then, the
-    next pre_place tries. ``config``: the task's timing and geometry (default:
+    ``[seed, 1]``; ``wall_collision`` among them raises the lid at random, in the skills
+    ``KITTING_ANOMALIES`` gives it), and with ``lid`` the box's lid is raised as the
+    run's first pre_place starts (the persistent anomaly) and stays up. At the start,
+    not later in the skill: a pre_place that is stopped early (a false alarm, another
+    anomaly) must not take the lid with it; if it cannot be raised then, the next
+    pre_place tries. ``config``: the task's timing and geometry (default:
     ``KittingConfig()``)."""
-    accidental = KITTING_ANOMALIES.accidental
-    unknown = [label for label in labels if label not in accidental]
+    known = KITTING_ANOMALIES.labels
+    unknown = [label for label in labels if label not in known]
     if unknown:
-        raise ValueError(f"random anomalies must be of {list(accidental)}, got {unknown} (the lid is "
-                         f"the persistent one: lid=True)")
+        raise ValueError(f"random anomalies must be of {list(known)}, got {unknown}")
     if not 0.0 <= anomaly_rate <= 1.0:
         raise ValueError(f"anomaly_rate must be in [0, 1], got {anomaly_rate}")
     plan = [Planned(WALL_COLLISION, LID_SKILL, at=0.0)] if lid else []
