@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 from smach_introspection.robot.sim import SimConfig, SimRobot
-from smach_introspection.robot.sim.anomalies import WALL_COLLISION
-from smach_introspection.robot.sim.human import SimulatedHuman
 import smach_introspection.core as smach
 from smach_introspection.tasks.episode import PlainEpisode, TaskRun
 from smach_introspection.tasks.kitting import REENTRY_KEYS, REENTRY_TARGETS, SKILLS
 from smach_introspection.tasks.kitting.plugin import KittingTask
 from smach_introspection.tasks.kitting.episode import HandOvers, KittingEpisode, KittingRun
+from smach_introspection.tasks.kitting.anomalies import WALL_COLLISION
+from smach_introspection.tasks.kitting.scene import KittingScene, SimKittingWorld
 from smach_introspection.tasks.kitting.sim import kitting_injector
 from smach_introspection.tasks.reach_back import skill_dmp
 
@@ -69,12 +69,12 @@ def test_a_plain_task_completes_when_it_succeeds():
 
 @pytest.fixture(scope="module")
 def robot():
-    with SimRobot(SimConfig(seed=1)) as r:
+    with SimRobot(SimConfig(seed=1), scene=KittingScene()) as r:
         yield r
 
 
 def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
-    human = SimulatedHuman(robot.cell)
+    human = SimKittingWorld(robot.cell)
     injector = kitting_injector(robot, human, seed=1, labels=("tool_collision",), anomaly_rate=0.5, lid=True)
     try:
         assert [p.label for p in injector._plans] == [WALL_COLLISION]
@@ -86,16 +86,47 @@ def test_the_injector_has_the_lid_and_a_schedule_as_asked(robot):
         assert quiet.schedule is None and not quiet._plans
     finally:
         quiet.remove()
+    # the lid among the random labels: raised at random where KITTING_ANOMALIES says, not planned
+    drawn = kitting_injector(robot, human, seed=1, labels=("wall_collision",), anomaly_rate=1.0)
+    try:
+        assert not drawn._plans and drawn.schedule.labels == ("wall_collision",)
+        assert drawn.schedule.persistent == ("wall_collision",) and drawn.schedule.obstacle_skills == ("pre_place",)
+        assert drawn.schedule.draw("pick", 0, carrying=False, obstacle=False).label == "wall_collision"
+    finally:
+        drawn.remove()
+
+
+def test_the_kitting_simulation_builds_its_scene_world_injector_and_teacher():
+    from smach_introspection.tasks.registry import load_task
+
+    sim = load_task("kitting").simulation()
+    robot, world = sim.make(2, objects=2)
+    try:
+        assert isinstance(robot.cell.scene, KittingScene) and world.cell is robot.cell
+        assert set(robot.cell.fixtures) == {"box"} and len(world.specs) == 2
+        assert world.hand_overs() == HandOvers(2, 0, 0)
+        injector = sim.injector(robot, world, 2, ("object_slip",), 0.3, persistent=True)
+        assert WALL_COLLISION in injector.effects and injector.human is world.human
+        assert set(sim.anomalies.labels) <= set(injector.effects)
+        teacher = sim.teacher(world, injector)
+        assert teacher.human is world.human and teacher.injector is injector
+        # the kitting human prefers kitting's re-entries
+        assert world.human.reentry.lookup("object_slip", "LIFT") == {"pre_pick": 0.85, "home": 0.15}
+        machine = _machine()
+        machine.userdata.placed = 1
+        world.taken_back.append(world.specs[1].name)   # as the human's take-away counts it
+        assert sim.episode(world, robot).finish(machine, "succeeded") == KittingRun(1, 2, 1, 0, True)
+    finally:
+        robot.close()
 
 
 @pytest.mark.parametrize("labels, anomaly_rate, message", [
-    (("wall_collision",), 0.2, "lid=True"),
-    (("nonsense",), 0.2, "random anomalies must be"),
+    (("nonsense",), 0.2, "random anomalies must be of .*wall_collision"),
     (("object_slip",), 1.5, "anomaly_rate must be in"),
 ])
 def test_the_injector_refuses_what_cannot_be(robot, labels, anomaly_rate, message):
     with pytest.raises(ValueError, match=message):
-        kitting_injector(robot, SimulatedHuman(robot.cell), 1, labels, anomaly_rate)
+        kitting_injector(robot, SimKittingWorld(robot.cell), 1, labels, anomaly_rate)
 
 
 def test_the_skills_come_back_from_their_folder(tmp_path):

@@ -87,11 +87,12 @@ def test_anomaly_argument_parsing_takes_the_tasks_labels():
 
 
 def test_kittings_random_anomalies_are_every_label_of_its_cell():
-    from smach_introspection.robot.sim.anomalies import LABELS
     from smach_introspection.tasks.registry import load_task
 
     kinds = load_task("kitting").simulation().anomalies
-    assert parse_anomalies("random", kinds) == LABELS
+    assert parse_anomalies("random", kinds) == (
+        "human_collision", "human_collision_with_object", "tool_collision", "object_slip",
+        "no_object", "wall_collision")
     assert parse_anomalies("object_slip, no_object", kinds) == ("object_slip", "no_object")
 
 

@@ -1,19 +1,16 @@
-"""The simulated human: hands over objects (as before), pushes the arm with a half-sine
-force, takes objects back, demonstrates motions that go over an obstacle the way a person
-guides an arm (and the robot, executing them, does not touch it), and says where to
-resume after an anomaly — real pybullet physics where it matters."""
+"""The simulated human in any scene (here a tiny one of the tests' own): pushes the arm
+with a half-sine force, takes an object away and tells whoever listens, demonstrates
+motions over an obstacle given as a box, and says where to resume after an anomaly by
+the task's preferences — real pybullet physics where it matters. (Kitting's hand-overs
+and its lid: ``test_kitting_human.py``.)"""
 from __future__ import annotations
 
 import collections
 
 import numpy as np
 import pytest
-from scipy.ndimage import gaussian_filter1d
 
-from smach_introspection.dmp import CartesianDMP
 from smach_introspection.robot import Pose
-from smach_introspection.robot.sim import SimConfig, SimRobot, motion
-from smach_introspection.robot.sim.anomalies import AnomalyInjector
 from smach_introspection.robot.sim.demonstration import DemoPhase, demo_arrays
 from smach_introspection.robot.sim.human import (
     ANY,
@@ -24,90 +21,15 @@ from smach_introspection.robot.sim.human import (
     ReentryPreference,
     SimulatedHuman,
 )
-from smach_introspection.tasks.kitting import KittingConfig, above, build_kitting_task, learn_kitting_skills
-from smach_introspection.tasks.kitting.sim import injector_task
+from table_scene import table_robot
 
-H = KittingConfig().approach_height
-
-
-def _transfer(human: SimulatedHuman) -> tuple[Pose, Pose]:
-    """pre_place's start and goal, as the kitting skills are demonstrated."""
-    grasp, release = human.demonstration_poses()
-    return above(grasp, H), above(release, H)
-
-
-# --- handing over (unchanged) and taking back -------------------------------------------------------
-
-def test_hands_over_the_first_objects_and_takes_one_back():
-    with SimRobot(SimConfig(seed=4)) as robot:
-        assert SimulatedHuman(robot.cell).objects_left() == len(robot.cell.specs)
-        with pytest.raises(ValueError):
-            SimulatedHuman(robot.cell, n_objects=-1)
-        human = SimulatedHuman(robot.cell, n_objects=2)
-        assert human.objects_left() == 2
-        seen = human.next_object(robot, timeout=5.0)
-        assert seen is not None and seen.name == robot.cell.specs[0].name
-        body = human.placed[seen.name]
-        assert human.object_in_area() == seen.name
-        truth = robot.cell.grasp_pose(human.seen_bottom(seen.name), robot.cell.specs[0])
-        assert np.linalg.norm(truth.position - seen.grasp_pose.position) < 0.02
-        assert human.take_back() == seen.name
-        assert body not in robot.cell.objects and seen.name not in human.placed
-        assert human.taken_back == [seen.name] and human.object_in_area() is None
-        assert human.take_back() is None
-        # the area is clear again: the next one comes
-        assert human.next_object(robot, timeout=5.0).name == robot.cell.specs[1].name
-        assert human.objects_left() == 0 and human.next_object(robot, timeout=1.0) is None
-
-
-def _drop(robot, body, xy):
-    """Put the object down on the table at ``xy`` (as if it fell there) and let it rest."""
-    c = robot.cell.world.client
-    z = robot.cell.object_pose(body).position[2]
-    c.resetBasePositionAndOrientation(body, [xy[0], xy[1], z], [0.0, 0.0, 0.0, 1.0])
-    for _ in range(30):
-        robot.step()
-
-
-def test_an_object_dropped_on_the_table_is_handed_again_one_in_the_box_is_left():
-    with SimRobot(SimConfig(seed=4)) as robot:
-        human = SimulatedHuman(robot.cell, n_objects=2)
-        first = human.next_object(robot, timeout=5.0)
-        assert human.locate(first) is not None            # still where it was put
-        _drop(robot, human.placed[first.name], (0.15, 0.0))  # on the table, out of the area
-        assert human.locate(first) is None
-        assert human.returned == [first.name] and first.name not in human.placed
-        assert human.objects_left() == 2                   # handed again, after the other
-        second = human.next_object(robot, timeout=5.0)
-        assert second.name == robot.cell.specs[1].name
-        box = robot.cell.layout.box.center
-        _drop(robot, human.placed[second.name], box)       # fell into the box: left there
-        assert human.locate(second) is None and human.returned == [first.name]
-        assert human.object_in_box(second) and not human.object_in_box(first)
-        # handed again: one that falls back into the collection area lying on its side is
-        # handed again too
-        third = human.next_object(robot, timeout=5.0)
-        assert third.name == first.name and human.locate(third) is not None
-        body = human.placed[third.name]
-        c = robot.cell.world.client
-        where = robot.cell.object_pose(body).position
-        c.resetBasePositionAndOrientation(body, [where[0], where[1], 0.06],
-                                          [0.7071068, 0.0, 0.0, 0.7071068])
-        for _ in range(30):
-            robot.step()
-        assert human.locate(third) is None and human.returned == [first.name, first.name]
-        # a human told not to help leaves a dropped object where it is
-        assert human.next_object(robot, timeout=5.0).name == first.name
-        lazy = SimulatedHuman(robot.cell, HumanConfig(return_dropped=False))
-        lazy.placed[first.name] = human.placed[first.name]
-        _drop(robot, lazy.placed[first.name], (0.15, 0.0))
-        assert lazy.locate(first) is None and lazy.returned == [] and first.name in lazy.placed
+CHAIN = ["REACH", "CLOSE", "CARRY", "OPEN", "BACK"]
 
 
 # --- pushes ---------------------------------------------------------------------------------------------
 
 def test_a_push_is_a_half_sine_at_the_wrist():
-    with SimRobot(SimConfig(seed=1)) as robot:
+    with table_robot(seed=1) as robot:
         human = SimulatedHuman(robot.cell)
         robot.run(0.2)
         quiet = np.linalg.norm(robot.read().wrench.force)
@@ -130,7 +52,7 @@ def test_a_push_is_a_half_sine_at_the_wrist():
 def test_a_push_above_the_wrist_shows_in_the_external_torques_only():
     # the stiff arm hardly yields: the wrist sensor does not feel a push on the elbow;
     # the joint torque estimate does, about J^T F (F = 20 N at ~0.3-0.5 m: several N m)
-    with SimRobot(SimConfig(seed=1)) as robot:
+    with table_robot(seed=1) as robot:
         human = SimulatedHuman(robot.cell)
         quiet = robot.run(0.3)
         rest = np.array([f.external_torques for f in quiet])
@@ -148,9 +70,9 @@ def test_a_push_above_the_wrist_shows_in_the_external_torques_only():
 
 def test_push_draws_stay_in_their_ranges():
     config = HumanConfig()
-    with SimRobot(SimConfig(seed=2)) as robot:
+    with table_robot(seed=2) as robot:
         human = SimulatedHuman(robot.cell, config)
-        body = robot.cell.spawn_object(robot.cell.specs[0])
+        body = robot.cell.scene.put(0)
         pushes = [human.push() for _ in range(300)] + [human.push(carried=body) for _ in range(300)]
     empty, carrying = pushes[:300], pushes[300:]
     for p in pushes:
@@ -171,118 +93,52 @@ def test_push_draws_stay_in_their_ranges():
         SimulatedHuman(robot.cell).push(target=OBJECT)
 
 
+# --- taking an object away ------------------------------------------------------------------------
+
+def test_taking_an_object_away_tells_the_listeners_first():
+    with table_robot(seed=3) as robot:
+        human = SimulatedHuman(robot.cell)
+        body = robot.cell.scene.put(0)
+        heard = []
+        human.on_take_away.append(lambda name, b: heard.append((name, b, b in robot.cell.objects)))
+        name = human.take_away(body)
+        assert name == robot.cell.specs[0].name and heard == [(name, body, True)]
+        assert body not in robot.cell.objects and human.taken_away == [name]
+        with pytest.raises(ValueError, match="not one of the cell's objects"):
+            human.take_away(body)
+
+
 # --- demonstrations ---------------------------------------------------------------------------------
 
-@pytest.fixture(scope="module")
-def cell_with_lid():
-    """A cell whose box lid stands up in the way of the learned transfer."""
-    robot = SimRobot(SimConfig(seed=0))
-    human = SimulatedHuman(robot.cell, n_objects=2)
-    injector = AnomalyInjector(robot, human, task=injector_task())
-    lid = injector.raise_wall(penetration=0.006, stiffness=1000.0)
-    yield robot, human, injector, lid
-    robot.close()
+def test_a_demonstration_goes_over_a_box_and_repeats_with_the_seed():
+    def demo(seed):
+        with table_robot(seed=seed) as robot:
+            human = SimulatedHuman(robot.cell)
+            home = robot.cell.home_pose
+            start = Pose(home.position + [0.0, -0.25, -0.2], home.orientation)
+            goal = Pose(home.position + [0.0, 0.25, -0.2], home.orientation)
+            box = (np.array([0.3, -0.05, 0.0]), np.array([0.6, 0.05, 0.25]))
+            hang = robot.cell.carried_hang()
+            samples = list(human.demonstrate(start, goal, avoid=box))
+            return samples, start, goal, box, hang
 
-
-def test_a_demonstration_streams_like_a_guided_arm(cell_with_lid):
-    robot, human, _, lid = cell_with_lid
-    start, goal = _transfer(human)
-    samples = list(human.demonstrate(start, goal, avoid=lid, rate_hz=100.0, t0=5.0))
-    phases = [s.phase for s in samples]
-    assert phases[0] == DemoPhase.START and phases[-1] == DemoPhase.STOP
-    assert set(phases[1:-1]) == {DemoPhase.SAMPLE}
-    times, positions, quats = demo_arrays(samples)
-    assert samples[0].time == 5.0 and np.allclose(np.diff(times), 0.01)
+    samples, start, goal, (low, high), hang = demo(2)
+    assert samples[0].phase == DemoPhase.START and samples[-1].phase == DemoPhase.STOP
+    times, positions, _ = demo_arrays(samples)
     assert np.linalg.norm(positions[0] - start.position) < 0.002
     assert np.linalg.norm(positions[-1] - goal.position) < 0.006
-    assert np.allclose(np.linalg.norm(quats, axis=1), 1.0)
-    speed = np.linalg.norm(np.diff(positions, axis=0), axis=1) / 0.01
-    smooth_speed = gaussian_filter1d(speed, 5)
-    assert 0.1 < np.mean(speed) < 0.35 and 0.2 < smooth_speed.max() < 0.8  # a person's pace
-    # held still (but for the tremor) for a moment after START and before STOP
-    assert np.linalg.norm(positions[:10] - positions[0], axis=1).max() < 0.0015
-    assert np.linalg.norm(positions[-10:] - positions[-1], axis=1).max() < 0.0015
-    tremor = positions - gaussian_filter1d(positions, 3, axis=0)
-    assert 5e-5 < np.sqrt(np.mean(tremor[10:-10] ** 2)) < 1e-3  # sub-millimetre hand tremor
-    # over the lid: with the tallest object hanging under the TCP, and a few cm to spare
-    low, high = lid.aabb
-    hang = max(s.height - 0.02 for s in robot.cell.specs)
     over = (positions[:, 1] > low[1] - 0.05) & (positions[:, 1] < high[1] + 0.05)
-    assert over.any() and positions[over, 2].min() > high[2] + hang + 0.02
-    # a person never demonstrates the same way twice; the same seed repeats it
-    again = demo_arrays(human.demonstrate(start, goal, avoid=lid))[1]
-    assert len(again) != len(positions) or not np.allclose(again, positions)
-
-
-def test_without_an_obstacle_the_demonstration_goes_straight(cell_with_lid):
-    _, human, _, _ = cell_with_lid
-    start, goal = _transfer(human)
-    positions = demo_arrays(human.demonstrate(start, goal))[1]
-    line = goal.position - start.position
-    off = positions - start.position
-    across = np.linalg.norm(off - np.outer(off @ line / (line @ line), line), axis=1)
-    assert across.max() < 0.01
-
-
-def test_streaming_the_demonstration_clears_the_lid(cell_with_lid):
-    robot, human, injector, lid = cell_with_lid
-    cell = robot.cell
-    spec = cell.specs[0]
-    body = cell.spawn_object(spec)
-    grasp = cell.grasp_pose(cell.collection_pose, spec)
-    start, goal = _transfer(human)
-    motion.move_linear(robot, above(grasp, H), 1.5)
-    motion.move_linear(robot, grasp, 1.0)
-    robot.close_gripper()
-    motion.wait(robot, 0.8)
-    motion.move_linear(robot, start, 1.0)
-    touched = []
-    for sample in human.demonstrate(start, goal, avoid=lid):
-        robot.command_pose(sample.pose)
-        frame = robot.step()
-        touched.append(injector.touching(lid.body))
-    assert not any(touched) and injector.log == []
-    assert np.linalg.norm(frame.pose.position - goal.position) < 0.01
-    assert frame.tactile_left.sum() > 1.0 and cell.object_pose(body).position[2] > 0.15  # still held
-    # the straight way would have dragged it over the lid
-    for sample in human.demonstrate(goal, start):
-        robot.command_pose(sample.pose)
-        robot.step()
-        touched.append(injector.touching(lid.body))
-    assert any(touched)
-    cell.remove_object(body)
-
-
-def test_a_taught_transfer_no_longer_hits_the_lid():
-    def kitting(teach: bool) -> list:
-        with SimRobot(SimConfig(seed=0)) as robot:
-            human = SimulatedHuman(robot.cell, n_objects=2)
-            injector = AnomalyInjector(robot, human, task=injector_task())
-            skills = learn_kitting_skills(robot, human)
-            lid = injector.raise_wall(penetration=0.006, stiffness=1000.0)
-            if teach:
-                start, goal = _transfer(human)
-                times, positions, quats = demo_arrays(human.demonstrate(start, goal, avoid=lid))
-                skills["pre_place"] = CartesianDMP().fit(times, positions, quats)
-            task = build_kitting_task(robot, human, skills)
-            assert task.execute() == "succeeded"
-            assert all(np.linalg.norm(robot.cell.object_pose(b).position[:2] - robot.cell.slot_poses[i].position[:2])
-                       < 0.02 for i, b in enumerate(human.placed.values()))
-            return [e for e in injector.log if e.skill == "pre_place"]
-
-    assert [e.skill_index for e in kitting(teach=False)] == [0, 1]
-    assert kitting(teach=True) == []
+    assert hang > 0.0 and over.any() and positions[over, 2].min() > high[2] + hang + 0.02
+    again, other = demo_arrays(demo(2)[0])[1], demo_arrays(demo(3)[0])[1]
+    assert np.array_equal(again, positions) and (len(other) != len(positions) or not np.allclose(other, positions))
 
 
 # --- re-entry ----------------------------------------------------------------------------------------
 
 @pytest.fixture(scope="module")
 def human():
-    with SimRobot(SimConfig(seed=5)) as robot:
+    with table_robot(seed=5) as robot:
         yield SimulatedHuman(robot.cell)
-
-
-CHAIN = ["HOME", "PRE_PICK", "PICK", "LIFT", "PRE_PLACE", "PLACE", "RETRACT"]
 
 
 def _frequencies(human, label, behaviour, candidates, n=2000):
@@ -290,83 +146,37 @@ def _frequencies(human, label, behaviour, candidates, n=2000):
     return {c: counts[c] / n for c in candidates}
 
 
-def test_default_reentry_preferences(human):
-    after_push = _frequencies(human, "human_collision", "PRE_PLACE", CHAIN)
-    assert after_push["PRE_PLACE"] == pytest.approx(0.8, abs=0.03)
-    assert after_push["HOME"] == pytest.approx(0.2, abs=0.03)
-    after_slip = _frequencies(human, "object_slip", "pre_place", CHAIN)
-    assert after_slip["PRE_PICK"] == pytest.approx(0.85, abs=0.03)
-    assert sum(after_slip.values()) == pytest.approx(1.0) and after_slip["PLACE"] == 0.0
-    unknown = _frequencies(human, "false_positive", "LIFT", CHAIN, n=200)
-    assert unknown["LIFT"] == 1.0
+def test_without_preferences_the_robot_resumes_where_the_anomaly_happened():
+    with table_robot(seed=5) as robot:
+        plain = SimulatedHuman(robot.cell)
+        assert _frequencies(plain, "object_slip", "CARRY", CHAIN, n=100) == {c: float(c == "CARRY") for c in CHAIN}
 
 
 def test_configured_reentry_preference(human):
     human.reentry = ReentryPreference({
-        ("object_slip", ANY): {"pre_pick": 3.0, "home": 1.0},
-        ("tool_collision", "pre_place"): {SAME: 1.0, "lift": 1.0},
+        ("object_slip", ANY): {"reach": 3.0, "back": 1.0},
+        ("tool_collision", "carry"): {SAME: 1.0, "close": 1.0},
         (ANY, ANY): {SAME: 1.0},
     })
-    slip = _frequencies(human, "object_slip", "LIFT", CHAIN)
-    assert slip["PRE_PICK"] == pytest.approx(0.75, abs=0.03) and slip["HOME"] == pytest.approx(0.25, abs=0.03)
-    tool = _frequencies(human, "tool_collision", "pre_place", ["pre_place", "lift", "home"])
-    assert tool["pre_place"] == pytest.approx(0.5, abs=0.04) and tool["home"] == 0.0
+    slip = _frequencies(human, "object_slip", "CLOSE", CHAIN)
+    assert slip["REACH"] == pytest.approx(0.75, abs=0.03) and slip["BACK"] == pytest.approx(0.25, abs=0.03)
+    tool = _frequencies(human, "tool_collision", "carry", ["carry", "close", "back"])
+    assert tool["carry"] == pytest.approx(0.5, abs=0.04) and tool["back"] == 0.0
     # none of the preferred behaviours on offer: any of them
-    odd = _frequencies(human, "object_slip", "LIFT", ["PLACE", "RETRACT"])
-    assert odd["PLACE"] == pytest.approx(0.5, abs=0.04)
+    odd = _frequencies(human, "object_slip", "CLOSE", ["OPEN", "CARRY"])
+    assert odd["OPEN"] == pytest.approx(0.5, abs=0.04)
     with pytest.raises(ValueError):
-        human.choose_reentry("object_slip", "LIFT", [])
+        human.choose_reentry("object_slip", "CLOSE", [])
     with pytest.raises(ValueError):
         ReentryPreference({("a", "b"): {"c": -1.0}})
 
 
 def test_reentry_choices_repeat_with_the_seed():
     def choices(seed):
-        with SimRobot(SimConfig(seed=seed)) as robot:
-            human = SimulatedHuman(robot.cell)
-            return [human.choose_reentry("human_collision", "PICK", CHAIN) for _ in range(50)]
+        with table_robot(seed=seed) as robot:
+            human = SimulatedHuman(robot.cell, reentry=ReentryPreference({(ANY, ANY): {SAME: 1.0, "back": 1.0}}))
+            return [human.choose_reentry("human_collision", "CLOSE", CHAIN) for _ in range(50)]
 
     assert choices(7) == choices(7) and choices(7) != choices(8)
 
 
-def test_hand_over_is_next_object_without_blocking():
-    """Asked every period, the hand-over puts the same object down at the same place
-    after the same number of periods as next_object, and says "waiting" meanwhile."""
-    seen, periods = [], []
-    for blocking in (True, False):
-        with SimRobot(SimConfig(seed=5)) as robot:
-            human = SimulatedHuman(robot.cell, n_objects=1)
-            start = robot.now()
-            if blocking:
-                seen.append(human.next_object(robot, timeout=5.0))
-            else:
-                answers = []
-                while True:
-                    status, obj = human.hand_over(robot.now())
-                    answers.append(status)
-                    if status != "waiting":
-                        break
-                    robot.step()
-                assert status == "ready" and set(answers[:-1]) == {"waiting"}
-                seen.append(obj)
-                assert human.hand_over(robot.now()) == ("none", None)
-            periods.append(round((robot.now() - start) / robot.control_period))
-    assert seen[0].name == seen[1].name
-    assert abs(periods[0] - periods[1]) <= 1
-    assert np.linalg.norm(seen[0].grasp_pose.position - seen[1].grasp_pose.position) < 1e-3
-
-
-def test_hand_over_waits_while_the_collection_area_is_occupied():
-    with SimRobot(SimConfig(seed=5)) as robot:
-        human = SimulatedHuman(robot.cell, n_objects=2)
-        first = human.next_object(robot, timeout=5.0)
-        for _ in range(300):   # 3 s: far longer than a placement takes
-            assert human.hand_over(robot.now()) == ("waiting", None)
-            robot.step()
-        human.take_back(first.name)
-        for _ in range(500):
-            status, obj = human.hand_over(robot.now())
-            if status == "ready":
-                break
-            robot.step()
-        assert status == "ready" and obj.name == robot.cell.specs[1].name

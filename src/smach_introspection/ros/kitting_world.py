@@ -1,7 +1,7 @@
 """The kitting task's world (``tasks.kitting.KittingWorld``) when the cell is reached
-through ROS: the services of ros/sim_world.py under ``world_ns`` (``/sim/world``), or
-the same services of a real cell's perception node. :func:`connect` is what the kitting
-plug-in's ``ros_world_factory`` names.
+through ROS: the services of ros/kitting_sim_world.py under ``world_ns`` (``/sim/world``),
+or the same services of a real cell's perception node. :func:`connect` is what the
+kitting plug-in's ``ros_world_factory`` names.
 
 :meth:`RosKittingWorld.next_object` keeps the arm going (``robot.step()``) between its
 questions, so the arm holds and its monitors keep their frames while the human brings

@@ -1,5 +1,6 @@
-"""The simulated kitting cell as a ROS node (``sim``): it owns a ``SimRobot``, steps it
-one control period (10 ms of simulated time) at a time and publishes every frame.
+"""The simulated cell as a ROS node (``sim``): it owns a ``SimRobot`` in a cell with the
+scene of the task ``~task`` (``load_task(task).simulation()``), steps it one control
+period (10 ms of simulated time) at a time and publishes every frame.
 
 Topics out (``~`` = the node's name, ``/sim/`` under ``launch/sim.launch``), one message
 per frame, 100 Hz of simulated time:
@@ -46,8 +47,11 @@ Services:
                      skill running at the request ends first (robot/sim/injections.py)
     ~reset           smach_introspection/ResetSim: a fresh episode; time keeps going
                      (robot/sim/episodes.py)
-    ~world/...       the cell for the kitting task (info, next_object, locate,
-                     release_pose) and ~human/choose_reentry: ros/sim_world.py
+    ~human/...       the simulated human (choose_reentry, and demonstrations under
+                     ``~simulated_teacher``): ros/sim_world.py
+    ~world/...       the task's world, if the task serves one
+                     (``SimulatedTask.ros_world_services``; kitting's: info,
+                     next_object, locate, release_pose in ros/kitting_sim_world.py)
 
 Parameters: ``SimNodeSettings`` (ros/sim_settings.py, ``docs/ros.md``). Bad values: the
 node exits (2) with a fatal log naming the parameter.
@@ -71,6 +75,7 @@ up at once (back-to-back frames would be too fast for the task and the monitors)
 """
 from __future__ import annotations
 
+import importlib
 import logging
 import threading
 from dataclasses import dataclass
@@ -87,7 +92,6 @@ from smach_introspection.robot.interface import SensorFrame
 from smach_introspection.robot.sim import SimConfig, SimRobot, setpoints
 from smach_introspection.robot.sim.anomalies import AnomalyInjector
 from smach_introspection.robot.sim.episodes import Episodes
-from smach_introspection.robot.sim.human import SimulatedHuman
 from smach_introspection.robot.sim.injections import check_request
 from smach_introspection.robot.sim.loop_calls import LoopCalls
 from smach_introspection.robot.sim.pacing import Pacer
@@ -102,7 +106,6 @@ from smach_introspection.srv import (
     ResetSim,
     ResetSimResponse,
 )
-from smach_introspection.tasks.kitting.sim import kitting_injector
 
 _WARN_PERIOD = 5.0  # s between repeated warnings of one kind
 
@@ -152,9 +155,11 @@ class SimNode:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._closed = False
-        self.episodes = Episodes(config if config is not None else s.sim_config(),
-                                 lambda robot, human, seed: kitting_injector(
-                                     robot, human, seed, s.labels(), s.anomaly_rate, s.lid))
+        self.simulation = simulation = s.simulation()
+        self.episodes = Episodes(config if config is not None else s.sim_config(), simulation.scene,
+                                 simulation.world,
+                                 lambda robot, world, seed: simulation.injector(
+                                     robot, world, seed, s.labels(), s.anomaly_rate, s.lid))
         rate = self.settings.rate_factor
         self._pacer = Pacer(self.robot.control_period / rate if rate > 0 else 0.0,
                             catch_up=not self.settings.publish_clock)
@@ -199,8 +204,10 @@ class SimNode:
             rospy.Service(ns + "inject_anomaly", InjectAnomaly, self._handle_inject),
             rospy.Service(ns + "reset", ResetSim, self._handle_reset),
         ]
-        from smach_introspection.ros.sim_world import SimWorldServices
-        self.world_services = SimWorldServices(self, ns, teach=s.simulated_teacher)
+        from smach_introspection.ros.sim_world import SimHumanServices
+        self.human_services = SimHumanServices(self, ns, teach=s.simulated_teacher)
+        serve = getattr(simulation, "ros_world_services", None)
+        self.world_services = _resolve(serve)(self, ns) if serve else None
 
     # --- names and time --------------------------------------------------------------
     @property
@@ -212,8 +219,14 @@ class SimNode:
         return self.episodes.config
 
     @property
-    def human(self) -> SimulatedHuman:
-        return self.episodes.human
+    def world(self) -> Any:
+        """The episode's task world (kitting: its simulated human's hand-overs)."""
+        return self.episodes.world
+
+    def teacher(self) -> Any:
+        """The simulated human as the episode's teacher (its re-entry choices, its
+        demonstrations over the episode's obstacle)."""
+        return self.simulation.teacher(self.world, self.injector)
 
     @property
     def injector(self) -> AnomalyInjector:
@@ -414,7 +427,9 @@ class SimNode:
             subscriber.unregister()
         for service in self._services:
             service.shutdown("sim node closed")
-        self.world_services.close()
+        self.human_services.close()
+        if self.world_services is not None:
+            self.world_services.close()
         self.episodes.close()
 
     # --- services, in the loop thread ------------------------------------------------
@@ -440,7 +455,7 @@ class SimNode:
     def _inject(self, request: Any) -> InjectAnomalyResponse:
         try:
             start, params = check_request(request.label, self.sim_time(), request.delay,
-                                          request.at_time, request.params)
+                                          request.at_time, request.params, self.injector.effects)
             skill = self.episodes.injections.schedule(request.label, start - self.episodes.time_offset, params)
         except (ValueError, TypeError) as error:
             self._count("rejected_injections")
@@ -482,6 +497,18 @@ class SimNode:
             self._count("injected")
             rospy.loginfo(f"sim: injected {entry.label} at t={stamp:.3f} s"
                           + (f" in {entry.skill!r}" if entry.skill else ""))
+
+
+def _resolve(reference: str) -> Any:
+    """What ``package.module:attr`` names (a task's reference to ROS code of its own)."""
+    module, _, attribute = reference.partition(":")
+    try:
+        target: Any = importlib.import_module(module)
+        for part in attribute.split("."):
+            target = getattr(target, part)
+    except (ImportError, AttributeError) as error:
+        raise ValueError(f"~task: cannot load its world services {reference!r} ({error})") from error
+    return target
 
 
 def _caller(msg: Any) -> str:

@@ -5,17 +5,16 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
-import numpy as np
-
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
 from smach_introspection.robot import Pose, Robot
 
-from ..demonstrations import Demonstration, via_point_path
+from ..demonstrations import Demonstration
 from ..episode import Episode
 from ..plugin import SimulatedTask, SkillStep, TaskPlugin
 from .episode import HandOvers, KittingEpisode
-from .task import SKILLS, KittingConfig, above, build_kitting_task, skill_demonstrations
+from .task import (SKILLS, KittingConfig, above, build_kitting_task, skill_demonstrations, skill_path,
+                   transfer_top)
 
 #: the skill order of the task per object (``build_kitting_task``), between two homes
 PER_OBJECT: tuple[str, ...] = ("pre_pick", "pick", "lift", "pre_place", "place", "retract")
@@ -73,7 +72,7 @@ class KittingTask(TaskPlugin):
                 raise RuntimeError(f"object {k + 1} did not come within {timeout} s")
             grasp, release = obj.grasp_pose, world.release_pose(obj, k)
             pre_grasp, pre_release = above(grasp, h), above(release, h)
-            top = max(pre_grasp.position[2], pre_release.position[2]) + config.transfer_clearance
+            top = transfer_top(pre_grasp, pre_release, config)
             goals = {"pre_pick": pre_grasp, "pick": grasp, "lift": pre_grasp,
                      "pre_place": pre_release, "place": release, "retract": pre_release}
             for name in PER_OBJECT:
@@ -88,18 +87,4 @@ class KittingTask(TaskPlugin):
         return KittingSimulation(self)
 
 
-def skill_path(name: str, start: Pose, goal: Pose, duration: float, top: float) -> Demonstration:
-    """The scripted path of skill ``name`` from ``start`` to ``goal`` (as
-    ``skill_demonstrations``: straight, and an arc at height ``top`` over the box wall for
-    pre_place)."""
-    a, b = start.position, goal.position
-    if name == "pre_place":
-        points = [a, np.array([*(a[:2] + 0.25 * (b[:2] - a[:2])), top]),
-                  np.array([*(a[:2] + 0.75 * (b[:2] - a[:2])), top]), b]
-        quats = [start.orientation, start.orientation, goal.orientation, goal.orientation]
-    else:
-        points, quats = [a, b], [start.orientation, goal.orientation]
-    return via_point_path(points, quats, duration)
-
-
-__all__ = ["GRIPPER_ACTIONS", "HandOvers", "KittingTask", "PER_OBJECT", "kitting_config", "skill_path"]
+__all__ = ["GRIPPER_ACTIONS", "HandOvers", "KittingTask", "PER_OBJECT", "kitting_config"]

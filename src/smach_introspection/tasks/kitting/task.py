@@ -6,7 +6,7 @@ start and one at the end. (The book names Lift "Pre-pick" and Retract "Pre-place
 are different motions, so here each has its own DMP, model and name.) Each skill is a
 ``SkillState`` running one DMP learned from one scripted demonstration::
 
-    skills = learn_kitting_skills(robot, world)
+    skills = KittingTask().learn_skills(robot, world)    # tasks/kitting/plugin.py
     task = build_kitting_task(robot, world, skills)
     outcome = task.execute()
 
@@ -26,7 +26,7 @@ from smach_introspection.dmp import CartesianDMP
 from smach_introspection.robot import Pose, Robot, SeenObject
 from smach_introspection.skills import SkillState
 
-from ..demonstrations import Demonstration, record_demonstration, via_point_path
+from ..demonstrations import Demonstration, via_point_path
 
 LOG = logging.getLogger(__name__)
 
@@ -260,6 +260,24 @@ def build_kitting_task(
     return task
 
 
+def skill_path(name: str, start: Pose, goal: Pose, duration: float, top: float) -> Demonstration:
+    """The scripted path of skill ``name`` from ``start`` to ``goal``: straight, and for
+    pre_place an arc whose two via points are at height ``top`` (over the box wall)."""
+    a, b = start.position, goal.position
+    if name == "pre_place":
+        points = [a, np.array([*(a[:2] + 0.25 * (b[:2] - a[:2])), top]),
+                  np.array([*(a[:2] + 0.75 * (b[:2] - a[:2])), top]), b]
+        quats = [start.orientation, start.orientation, goal.orientation, goal.orientation]
+    else:
+        points, quats = [a, b], [start.orientation, goal.orientation]
+    return via_point_path(points, quats, duration)
+
+
+def transfer_top(pre_grasp: Pose, pre_release: Pose, config: KittingConfig) -> float:
+    """The height the carrying arc passes at: over the higher end by the clearance."""
+    return float(max(pre_grasp.position[2], pre_release.position[2]) + config.transfer_clearance)
+
+
 def skill_demonstrations(world: KittingWorld, config: KittingConfig | None = None) -> dict[str, Demonstration]:
     """One scripted demonstration per skill, on the cell's typical poses: straight
     approaches and retreats, and an arc over the box wall while carrying."""
@@ -267,36 +285,8 @@ def skill_demonstrations(world: KittingWorld, config: KittingConfig | None = Non
     grasp, release = world.demonstration_poses()
     home, h = world.home_pose, config.approach_height
     pre_grasp, pre_release = above(grasp, h), above(release, h)
-    top = max(pre_grasp.position[2], pre_release.position[2]) + config.transfer_clearance
-
-    def path(points: list[Pose], name: str, lift_to: float | None = None) -> Demonstration:
-        positions = [p.position for p in points]
-        quats = [p.orientation for p in points]
-        if lift_to is not None:  # two via points at carrying height: up, across, down
-            a, b = positions[0], positions[-1]
-            positions = [a, np.array([*(a[:2] + 0.25 * (b[:2] - a[:2])), lift_to]),
-                         np.array([*(a[:2] + 0.75 * (b[:2] - a[:2])), lift_to]), b]
-            quats = [quats[0], quats[0], quats[-1], quats[-1]]
-        return via_point_path(positions, quats, config.durations[name])
-
-    return {
-        "home": path([pre_release, home], "home"),
-        "pre_pick": path([home, pre_grasp], "pre_pick"),
-        "pick": path([pre_grasp, grasp], "pick"),
-        "lift": path([grasp, pre_grasp], "lift"),
-        "pre_place": path([pre_grasp, pre_release], "pre_place", lift_to=top),
-        "place": path([pre_release, release], "place"),
-        "retract": path([release, pre_release], "retract"),
-    }
-
-
-def learn_kitting_skills(
-    robot: Robot, world: KittingWorld, config: KittingConfig | None = None
-) -> dict[str, CartesianDMP]:
-    """Demonstrate each skill on ``robot`` (guiding the arm along the scripted path and
-    recording what it actually did, as kinesthetic teaching would) and fit its DMP."""
-    skills = {}
-    for name, demo in skill_demonstrations(world, config).items():
-        recorded = record_demonstration(robot, demo)
-        skills[name] = CartesianDMP().fit(recorded.times, recorded.positions, recorded.quaternions)
-    return skills
+    top = transfer_top(pre_grasp, pre_release, config)
+    moves = {"home": (pre_release, home), "pre_pick": (home, pre_grasp), "pick": (pre_grasp, grasp),
+             "lift": (grasp, pre_grasp), "pre_place": (pre_grasp, pre_release),
+             "place": (pre_release, release), "retract": (release, pre_release)}
+    return {name: skill_path(name, a, b, config.durations[name], top) for name, (a, b) in moves.items()}
