@@ -10,8 +10,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any, Sequence
 
-import numpy as np
-
 from smach_introspection.robot.sim.anomalies import (
     HUMAN_COLLISION,
     HUMAN_COLLISION_WITH_OBJECT,
@@ -19,14 +17,11 @@ from smach_introspection.robot.sim.anomalies import (
     OBJECT_SLIP,
     TOOL_COLLISION,
     AnomalyInjector,
-    Planned,
-    RandomSchedule,
 )
-from smach_introspection.robot.sim.config import SimConfig
 from smach_introspection.robot.sim.robot import SimRobot
-from smach_introspection.robot.sim.teacher import SimulatedTeacher
 
 from ..plugin import AnomalyKinds
+from ..simulation import SceneSimulation
 from .anomalies import WALL_COLLISION, KittingProfile, LidEffect
 from .episode import KittingEpisode
 from .scene import KittingScene, SimKittingWorld
@@ -76,48 +71,36 @@ def kitting_profile(config: KittingConfig | None = None) -> KittingProfile:
                           transfer_clearance=config.transfer_clearance)
 
 
-def kitting_schedule(seed: int, anomaly_rate: float, labels: Sequence[str],
-                     config: KittingConfig | None = None) -> RandomSchedule:
-    """The random schedule of one kitting run of ``seed`` (its own stream, ``[seed, 1]``):
-    each skill execution draws one of ``labels`` (any of ``KITTING_ANOMALIES.labels``)
-    with probability ``anomaly_rate``."""
-    return kitting_profile(config).schedule(np.random.default_rng([seed, 1]), anomaly_rate, tuple(labels))
-
-
 def kitting_injector(robot: SimRobot, world: SimKittingWorld, seed: int, labels: Sequence[str] = (),
                      anomaly_rate: float = 0.0, lid: bool = False,
                      config: KittingConfig | None = None) -> AnomalyInjector:
-    """The injector of one kitting run in the cell of ``seed``: each skill execution
-    draws an anomaly of ``labels`` with probability ``anomaly_rate`` (its own stream,
-    ``[seed, 1]``; ``wall_collision`` among them raises the lid at random, in the skills
-    ``KITTING_ANOMALIES`` gives it), and with ``lid`` the box's lid is raised as the
-    run's first pre_place starts (the persistent anomaly) and stays up. At the start,
-    not later in the skill: a pre_place that is stopped early (a false alarm, another
-    anomaly) must not take the lid with it; if it cannot be raised then, the next
-    pre_place tries. ``config``: the task's timing and geometry (default:
-    ``KittingConfig()``)."""
-    known = KITTING_ANOMALIES.labels
-    unknown = [label for label in labels if label not in known]
-    if unknown:
-        raise ValueError(f"random anomalies must be of {list(known)}, got {unknown}")
-    if not 0.0 <= anomaly_rate <= 1.0:
-        raise ValueError(f"anomaly_rate must be in [0, 1], got {anomaly_rate}")
-    plan = [Planned(WALL_COLLISION, LID_SKILL, at=0.0)] if lid else []
-    schedule = kitting_schedule(seed, anomaly_rate, labels, config) if labels and anomaly_rate > 0 else None
-    return AnomalyInjector(robot, world.human, plan=plan, schedule=schedule, task=kitting_profile(config))
+    """The injector of one kitting run in the cell of ``seed``
+    (``KittingSimulation.injector``): ``wall_collision`` among ``labels`` raises the lid
+    at random, in the skills ``KITTING_ANOMALIES`` gives it; with ``lid`` the box's lid
+    is raised as the run's first pre_place starts (the persistent anomaly) and stays up.
+    ``config``: the task's timing and geometry (default: ``KittingConfig()``)."""
+    return KittingSimulation().injector(robot, world, seed, labels, anomaly_rate, persistent=lid,
+                                        durations=None if config is None else config.durations)
 
 
-class KittingSimulation:
+class KittingSimulation(SceneSimulation):
     """The kitting task in the simulated cell: its scene the box and the collection
     area, its world the simulated human's hand-overs, the raised lid its persistent
-    obstacle."""
+    obstacle, raised as the run's first pre_place starts (not later in the skill: a
+    pre_place stopped early, by a false alarm or another anomaly, must not take the lid
+    with it)."""
 
     anomalies = KITTING_ANOMALIES
+    obstacle_plan = (LID_SKILL, 0.0)
+    approach, closing, obstacle_skills = APPROACH, CLOSING, (LID_SKILL,)
+    effects = {WALL_COLLISION: LidEffect}
     #: the sim node's services of the kitting world (``ros/kitting_sim_world.py``)
     ros_world_services = "smach_introspection.ros.kitting_sim_world:KittingWorldServices"
 
     def __init__(self, task: Any = None) -> None:
-        self.task = task
+        from .plugin import KittingTask
+
+        super().__init__(task if task is not None else KittingTask())
 
     def scene(self) -> KittingScene:
         return KittingScene()
@@ -126,19 +109,8 @@ class KittingSimulation:
         """The hand-overs of the first ``objects`` of the scene (None: all of them)."""
         return SimKittingWorld(robot.cell, n_objects=objects)
 
-    def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[SimRobot, SimKittingWorld]:
-        config = SimConfig(seed=seed, **({} if objects is None else {"objects": objects}), **sim)
-        robot = SimRobot(config, scene=self.scene())
-        return robot, self.world(robot)
-
-    def injector(self, robot: SimRobot, world: SimKittingWorld, seed: int, labels: Sequence[str] = (),
-                 anomaly_rate: float = 0.0, persistent: bool = False,
-                 durations: Mapping[str, float] | None = None) -> AnomalyInjector:
-        config = None if durations is None else KittingConfig(durations=dict(durations))
-        return kitting_injector(robot, world, seed, labels, anomaly_rate, lid=persistent, config=config)
-
-    def teacher(self, world: SimKittingWorld, injector: Any) -> SimulatedTeacher:
-        return SimulatedTeacher(world.human, injector)
+    def profile(self, durations: Mapping[str, float] | None = None) -> KittingProfile:
+        return kitting_profile(None if durations is None else KittingConfig(durations=dict(durations)))
 
     def episode(self, world: SimKittingWorld, robot: Any,
                 durations: Mapping[str, float] | None = None) -> KittingEpisode:
@@ -147,4 +119,4 @@ class KittingSimulation:
 
 
 __all__ = ["APPROACH", "CLOSING", "KITTING_ANOMALIES", "LID_SKILL", "KittingSimulation", "kitting_injector",
-           "kitting_profile", "kitting_schedule"]
+           "kitting_profile"]
