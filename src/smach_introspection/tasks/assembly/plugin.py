@@ -1,0 +1,39 @@
+"""The assembly task as a plug-in (``tasks/plugin.py``); not registered by name yet:
+reach it as ``smach_introspection.tasks.assembly.plugin:AssemblyTask``."""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import smach_introspection.core as smach
+from smach_introspection.dmp import CartesianDMP
+from smach_introspection.robot import Robot
+
+from ..demonstrations import Demonstration
+from ..plugin import TaskPlugin
+from .task import SKILLS, AssemblyConfig, build_assembly_task, skill_demonstrations
+
+
+def assembly_config(durations: Mapping[str, float] | None) -> AssemblyConfig:
+    """The task's configuration with ``durations`` (None: the nominal ones)."""
+    return AssemblyConfig() if durations is None else AssemblyConfig(durations=dict(durations))
+
+
+class AssemblyTask(TaskPlugin):
+    """Peg-in-hole: the robot pulls a peg out of its holder and presses it into a
+    fixture's hole (``task.py``). Its world is an ``AssemblyWorld``; a run is one peg."""
+
+    name = "assembly"
+    skills = SKILLS
+    durations = AssemblyConfig().durations
+
+    def build(self, robot: Robot, world: Any, dmps: Mapping[str, CartesianDMP],
+              durations: Mapping[str, float] | None = None) -> smach.StateMachine:
+        return build_assembly_task(robot, world, dmps, assembly_config(self.timed(durations)))
+
+    def demonstrations(self, world: Any, durations: Mapping[str, float] | None = None
+                       ) -> dict[str, Demonstration]:
+        return skill_demonstrations(world, assembly_config(self.timed(durations)))
+
+
+__all__ = ["AssemblyTask", "assembly_config"]
