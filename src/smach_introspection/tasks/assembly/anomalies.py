@@ -20,9 +20,11 @@ The effects (ranges: each class's fields, drawn from ``rng``):
     A person bumps into the arm: a half-sine push of 20-60 N peak over 0.1-0.4 s on a
     link from the elbow to the hand, horizontal at a random azimuth.
 ``tool_collision`` (``ToolInTheWay``)
-    A tool left on the table in the moving hand's way: a static box appears 3-6 cm
-    ahead of the hand (or of the peg it carries), its top 1-3 cm above their lowest
-    point, and is taken away 0.3-0.8 s after the first contact.
+    A tool left on the table in the moving hand's way: a box (30 % static, else
+    0.3-2 kg, to be pushed or tipped over) appears 1-3 cm ahead of the hand (or of the
+    peg it carries), its top 1-3 cm above their lowest point, and is taken away 0.3-0.8
+    s after the first contact. Against a static one the peg is knocked out of the
+    fingers.
 ``peg_slip`` (``PegSlip``)
     The grasp loses the carried peg: its friction falls to 10-40 % of what holds its
     weight in the measured grip, so it slides out of the fingers.
@@ -30,14 +32,18 @@ The effects (ranges: each class's fields, drawn from ``rng``):
     A person takes the peg out of the holder while the robot approaches it: the grasp
     closes on air. ``onset``: when the closing fingers reach where the peg was.
 ``jam`` (``Jam``, the task's own)
-    The fixture is knocked 6-9 mm out of place while the peg is carried; the robot
+    The fixture is knocked 8-12 mm out of place while the peg is carried; the robot
     still aims at where it was, the peg lands on the hole's rim and is pressed against
-    it (tens of N against the few N of a nominal insertion) instead of sliding in.
+    it (around 100 N against the 40 N peak of a nominal insertion's final press)
+    instead of sliding in. (Up to about 6 mm the hole's lead-in and the peg sliding in
+    the pads absorb the shift: the peg goes in, with more force.)
 ``cable_across`` (``CableAcross``, persistent)
-    A hose lies across the transfer's way, strung between two stands, its top 5-15 mm
+    A hose lies across the transfer's way, strung between two stands, its top 6-9 mm
     above the lowest point of the carried peg on the learned transfer: a soft contact
-    (1-3 kN/m) that every transfer drags the peg through, until the robot is taught a
-    transfer that goes higher. It stays; each transfer that touches it logs one entry.
+    (0.8-1.4 kN/m) that every transfer drags the peg through (10-50 N at the wrist; much
+    deeper or stiffer and the drag twists the peg out of the pads), until the robot is
+    taught a transfer that goes higher. It stays; each skill execution that touches it
+    logs one entry.
 """
 from __future__ import annotations
 
@@ -69,7 +75,8 @@ class Happened:
 
 class Effect:
     """One anomaly's physics. ``start`` is called once it is due (False: not possible
-    now, tried again next period); then ``step`` once per period while it returns True."""
+    now, tried again next period) and does the period it starts in; then ``step`` once
+    per later period while it returns True."""
 
     label = ""
 
@@ -124,7 +131,8 @@ class HumanPush(Effect):
         self.began = run.world.time
         run.happened(self, self.began, peak=self.peak, duration=self.duration, azimuth=self.azimuth,
                      link=self.link)
-        return self.step(run)
+        self.step(run)
+        return True
 
     def step(self, run: "AssemblyAnomalies") -> bool:
         elapsed = run.world.time - self.began
@@ -145,6 +153,8 @@ class ToolInTheWay(Effect):
     gap: float | None = None  # m between the hand (or peg) and the tool when it appears
     overlap: float | None = None  # m, the tool's top above the hand's lowest point
     linger: float | None = None  # s after the first contact until it is taken away
+    mass: float | None = None  # kg; 0: static (screwed down, or too heavy to move)
+    static_probability: float = 0.3
     size: float = 0.03  # m, its footprint's side
     min_speed: float = 0.05  # m/s: a hand slower than this is not going anywhere
     label = "tool_collision"
@@ -158,9 +168,11 @@ class ToolInTheWay(Effect):
         if speed < self.min_speed:
             return False
         ahead = np.array([velocity[0] / speed, velocity[1] / speed, 0.0])
-        gap = self.draw("gap", rng, 0.03, 0.06)
+        gap = self.draw("gap", rng, 0.01, 0.03)
         overlap = self.draw("overlap", rng, 0.01, 0.03)
         self.draw("linger", rng, 0.3, 0.8)
+        if self.mass is None:
+            self.mass = 0.0 if rng.random() < self.static_probability else float(rng.uniform(0.3, 2.0))
         low, lead = math.inf, 0.0
         for body, link in run.hand_parts():
             lo, hi = (np.asarray(v) for v in (c.getAABB(body, link)))
@@ -179,9 +191,10 @@ class ToolInTheWay(Effect):
                                   collisionShapeOrientationA=orientation):
                 return False  # a part is where the tool would stand: try again next period
         visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.3, 0.35, 1.0])
-        self.body: int | None = c.createMultiBody(0.0, shape, visual, centre.tolist(), orientation)
+        self.body: int | None = c.createMultiBody(self.mass, shape, visual, centre.tolist(), orientation)
+        c.changeDynamics(self.body, -1, lateralFriction=0.5)
         self.contact: float | None = None
-        self.params = dict(position=centre.tolist(), height=top, gap=gap, overlap=overlap)
+        self.params = dict(position=centre.tolist(), height=top, gap=gap, overlap=overlap, mass=self.mass)
         self.spawned = run.world.time
         return True
 
@@ -309,7 +322,7 @@ class Jam(Effect):
 
     def start(self, run: "AssemblyAnomalies") -> bool:
         rng = run.rng
-        distance = self.draw("distance", rng, 0.006, 0.009)
+        distance = self.draw("distance", rng, 0.008, 0.012)
         direction = self.draw("direction", rng, 0.0, 2 * math.pi)
         run.scene.shift_fixture(distance * math.cos(direction), distance * math.sin(direction))
         self.shifted = run.world.time
@@ -344,8 +357,8 @@ class CableAcross(Effect):
         c = run.world.client
         scene = run.scene
         rng = run.rng
-        penetration = self.draw("penetration", rng, 0.005, 0.015)
-        stiffness = self.draw("stiffness", rng, 1000.0, 3000.0)
+        penetration = self.draw("penetration", rng, 0.006, 0.009)
+        stiffness = self.draw("stiffness", rng, 800.0, 1400.0)
         poses = scene.poses
         bottom = transfer_height(poses, self.config) - (scene.peg_spec.height - scene.layout.grasp_depth)
         top = bottom + penetration
@@ -435,12 +448,13 @@ class AssemblyAnomalies:
 
     def __call__(self, world: Any) -> None:
         now = world.time
+        # an effect's start does its first period: it steps from the next one on
+        self._active = [effect for effect in self._active if effect.step(self)]
         for item in list(self._due):
             planned, when = item
             if now >= when - EPS and planned.effect.start(self):
                 self._due.remove(item)
                 self._active.append(planned.effect)
-        self._active = [effect for effect in self._active if effect.step(self)]
 
     # --- for the effects ------------------------------------------------------------------
     def happened(self, effect: Effect, onset: float, **params: Any) -> None:

@@ -22,13 +22,14 @@ from .scene import AssemblyLayout, AssemblyScene
 
 @dataclass(frozen=True)
 class SkillSignals:
-    """One skill execution's signals: wrist force magnitude (N) and tactile sum (N, both
-    pads) per frame, and its frames' times (s)."""
+    """One skill execution's signals per frame: wrist force magnitude (N), tactile sum
+    (N, both pads), the external joint torque estimate's magnitude (N m), at ``times`` (s)."""
 
     skill: str
     times: np.ndarray
     force: np.ndarray
     tactile: np.ndarray
+    external_torque: np.ndarray
 
     @property
     def peak_force(self) -> float:
@@ -62,16 +63,17 @@ class RunResult:
 
 
 class SignalLog(RobotWrapper):
-    """A ``Robot`` that keeps every frame's skill tag, force magnitude and tactile sum."""
+    """A ``Robot`` that keeps every frame's skill tag and ``SkillSignals`` values."""
 
     def __init__(self, robot: Robot) -> None:
         super().__init__(robot)
-        self.rows: list[tuple[str, float, float, float]] = []
+        self.rows: list[tuple[str, float, float, float, float]] = []
 
     def step(self) -> SensorFrame:
         frame = self.inner.step()
         self.rows.append((frame.skill, frame.time, float(np.linalg.norm(frame.wrench.force)),
-                          float(frame.tactile_left.sum() + frame.tactile_right.sum())))
+                          float(frame.tactile_left.sum() + frame.tactile_right.sum()),
+                          float(np.linalg.norm(frame.external_torques))))
         return frame
 
     def executions(self) -> list[SkillSignals]:
@@ -83,7 +85,7 @@ class SignalLog(RobotWrapper):
             if i == len(rows) or rows[i][0] != rows[start][0]:
                 if rows[start][0]:
                     block = np.array([r[1:] for r in rows[start:i]])
-                    found.append(SkillSignals(rows[start][0], block[:, 0], block[:, 1], block[:, 2]))
+                    found.append(SkillSignals(rows[start][0], *block.T))
                 start = i
         return found
 

@@ -22,7 +22,8 @@ it put the parts (``poses``): that is what the robot perceives before a run, and
 anomaly that moves a part afterwards (a knocked fixture) leaves it as it was.
 
 World frame: the robot's base, z = 0 the table top, x forward, y left. The peg stands
-with its faces along the axes; grasps are top-down with the fingers closing along y.
+with its faces along the axes; grasps are top-down with the fingers closing along x
+(``AssemblyLayout.grasp_yaw``).
 """
 from __future__ import annotations
 
@@ -65,10 +66,10 @@ class AssemblyLayout:
 
     The defaults place the holder and the fixture in front of the robot, clear of the
     kitting cell's box (y >= 0.10) and collection area (y <= -0.22); the transfer
-    between them runs along y."""
+    between them runs along y, 19 cm."""
 
-    holder_center: tuple[float, float] = (0.55, -0.12)
-    fixture_center: tuple[float, float] = (0.55, 0.03)
+    holder_center: tuple[float, float] = (0.55, -0.14)
+    fixture_center: tuple[float, float] = (0.55, 0.05)
     #: the fixture stands up to this far (m, per axis) from ``fixture_center``, per seed
     fixture_jitter: float = 0.004
     peg_width: tuple[float, float] = (0.023, 0.027)
@@ -87,6 +88,10 @@ class AssemblyLayout:
     wall_friction: float = 0.5
     #: TCP below the peg's top when grasping (the pads cover its upper 2 cm)
     grasp_depth: float = 0.02
+    #: the top-down grasp's turn about z (rad): pi/2 closes the fingers along x, so the
+    #: hand (21 cm along its finger axis) lies along x and sweeps a narrow band in y, the
+    #: transfer's direction: nothing standing beside the holder or the fixture is under it
+    grasp_yaw: float = math.pi / 2
     #: how far the insertion presses the peg into the hole's floor (m)
     press_depth: float = 0.003
     #: the peg's bottom above the fixture's top at the mouth (the align skill's end)
@@ -218,7 +223,7 @@ class AssemblyScene:
     # --- what the robot perceives ---------------------------------------------------------
     def _perceived_poses(self) -> AssemblyPoses:
         lay, peg = self.layout, self.peg_spec
-        down = top_down_quat(0.0)
+        down = top_down_quat(lay.grasp_yaw)
         above_bottom = peg.height - lay.grasp_depth  # the TCP above the peg's bottom
 
         def tcp(x: float, y: float, bottom: float) -> Pose:

@@ -1,0 +1,84 @@
+"""The peg-in-hole task in the simulated cell: the nominal run puts the seed's peg into
+the fixture's hole, its contact skills carry contact forces that free motion does not,
+and the scene varies per seed."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from smach_introspection.robot.sim import SimConfig, SimRobot
+from smach_introspection.tasks.assembly import CONTACT_SKILLS, SKILLS, AssemblyConfig, build_assembly_task
+from smach_introspection.tasks.assembly.measure import run_assembly
+from smach_introspection.tasks.assembly.plugin import AssemblyTask
+from smach_introspection.tasks.assembly.scene import AssemblyLayout, AssemblyScene
+
+ORDER = ["home", "pre_grasp", "grasp", "extract", "transfer", "align", "insert", "retract", "home"]
+
+
+@pytest.fixture(scope="module", params=[0, 1])
+def nominal(request):
+    return run_assembly(request.param)
+
+
+def test_a_nominal_run_presses_the_peg_into_the_hole(nominal):
+    assert nominal.outcome == "succeeded"
+    assert nominal.inserted
+    assert [e.skill for e in nominal.executions] == ORDER
+    assert nominal.anomalies == []
+
+
+def test_extract_and_insert_are_in_contact_and_free_motion_is_not(nominal):
+    free = np.concatenate([nominal.skill(s).force for s in ("home", "pre_grasp", "transfer", "align", "retract")])
+    for skill in CONTACT_SKILLS:
+        contact = nominal.skill(skill)
+        # the holder's walls and the hole's taper and floor: some N to a few tens of N,
+        # far above free motion (its weight, accelerations and the sensor's noise) ...
+        assert contact.peak_force > 15.0 + free.max(), skill
+        assert contact.mean_force > 2.5 * free.mean(), skill
+        # ... and gentle: not the stiff arm jammed into a rigid part
+        assert contact.peak_force < 80.0, skill
+    # the peg is held from the grasp's end to the insertion's release
+    for skill in ("extract", "transfer", "align"):
+        assert nominal.skill(skill).tactile.min() > 20.0, skill
+    assert nominal.skill("retract").tactile.max() == 0.0
+
+
+def test_the_scene_varies_per_seed_and_is_the_same_for_the_same_seed():
+    scenes = []
+    for seed in (3, 3, 4):
+        with SimRobot(SimConfig(seed=seed)) as robot:
+            scene = AssemblyScene.build(robot, settle=0.0)
+            scenes.append((scene.peg_spec, scene.hole_center))
+    assert scenes[0] == scenes[1]
+    assert scenes[0][0] != scenes[2][0] and scenes[0][1] != scenes[2][1]
+    layout = AssemblyLayout()
+    for spec, (x, y) in scenes:
+        assert layout.peg_width[0] <= spec.width <= layout.peg_width[1]
+        assert layout.peg_mass[0] <= spec.mass <= layout.peg_mass[1]
+        assert abs(x - layout.fixture_center[0]) <= layout.fixture_jitter
+        assert abs(y - layout.fixture_center[1]) <= layout.fixture_jitter
+
+
+def test_bad_settings_and_missing_skills_are_refused_with_their_names():
+    with pytest.raises(ValueError, match="durations missing for skills \\['insert'\\]"):
+        AssemblyConfig(durations={s: 1.0 for s in SKILLS if s != "insert"})
+    with pytest.raises(ValueError, match="peg_mass"):
+        AssemblyLayout(peg_mass=(0.3, 0.1))
+    with pytest.raises(ValueError, match="no DMP for skills \\['align'\\].*'transfer', 'align'"):
+        build_assembly_task(None, None, {s: None for s in SKILLS if s != "align"})  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="no duration for skills \\['retract'\\]"):
+        AssemblyTask().timed({s: 1.0 for s in SKILLS if s != "retract"})
+
+
+def test_the_plugin_demonstrates_every_skill_from_its_start_to_its_goal():
+    with SimRobot(SimConfig(seed=0)) as robot:
+        scene = AssemblyScene.build(robot, settle=0.0)
+        demos = AssemblyTask().demonstrations(scene)
+    assert list(demos) == list(SKILLS)
+    poses = scene.poses
+    assert np.allclose(demos["extract"].positions[0], poses.grasp.position)
+    assert np.allclose(demos["extract"].positions[-1], poses.extracted.position)
+    assert np.allclose(demos["insert"].positions[-1], poses.seat.position)
+    # the transfer rises above both of its ends
+    transfer = demos["transfer"].positions
+    assert transfer[:, 2].max() > max(transfer[0, 2], transfer[-1, 2]) + 0.03
