@@ -1,5 +1,5 @@
 """The peg-in-hole anomalies happen physically and show in the wrist: a jam presses the
-peg against the hole's rim (far above a nominal insertion's force, the peg stays out),
+peg against the hole's rim (far above a nominal insertion's force),
 the cable across the way drags on every learned transfer until a taught transfer goes
 over it, and a slip or a missing peg empties the fingers."""
 from __future__ import annotations
@@ -25,7 +25,8 @@ def test_a_jam_presses_the_peg_on_the_rim_instead_of_into_the_hole(nominal, seed
     jammed = run_assembly(seed, lambda: [A.Planned(A.Jam(), "transfer", at=0.5)])
     [jam] = [h for h in jammed.anomalies if h.label == "jam"]
     assert jam.skill in ("align", "insert") and 0.008 <= jam.params["distance"] <= 0.012
-    assert not jammed.inserted
+    # (whether the peg ends in the hole varies: released on the rim, it may drop into
+    # the shifted hole; the wrist force is what tells a jam)
     normal, stuck = nominal[seed].skill("insert"), jammed.skill("insert")
     assert stuck.peak_force > 2.0 * normal.peak_force
     assert stuck.mean_force > 1.5 * normal.mean_force

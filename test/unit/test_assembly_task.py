@@ -37,10 +37,11 @@ def test_extract_and_insert_are_in_contact_and_free_motion_is_not(nominal):
         assert contact.mean_force > 2.5 * free.mean(), skill
         # ... and gentle: not the stiff arm jammed into a rigid part
         assert contact.peak_force < 80.0, skill
-    # the peg is held from the grasp's end to the insertion's release
+    # the peg is held from the grasp's end to the insertion's release (both pads pressed,
+    # but for a frame or two of the extraction's drag)
     for skill in ("extract", "transfer", "align"):
-        assert nominal.skill(skill).tactile.min() > 20.0, skill
-    assert nominal.skill("retract").tactile.max() == 0.0
+        assert np.percentile(nominal.skill(skill).tactile, 5) > 40.0, skill
+    assert nominal.skill("retract").tactile.max() < 1.0  # a pad may brush the peg as it leaves
 
 
 def test_the_scene_varies_per_seed_and_is_the_same_for_the_same_seed():

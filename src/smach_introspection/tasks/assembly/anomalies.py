@@ -32,11 +32,13 @@ The effects (ranges: each class's fields, drawn from ``rng``):
     A person takes the peg out of the holder while the robot approaches it: the grasp
     closes on air. ``onset``: when the closing fingers reach where the peg was.
 ``jam`` (``Jam``, the task's own)
-    The fixture is knocked 8-12 mm out of place while the peg is carried; the robot
+    The fixture is knocked 8-12 mm out of place, along the fingers' closing axis, while
+    the peg is carried; the robot
     still aims at where it was, the peg lands on the hole's rim and is pressed against
-    it (around 100 N against the 40 N peak of a nominal insertion's final press)
-    instead of sliding in. (Up to about 6 mm the hole's lead-in and the peg sliding in
-    the pads absorb the shift: the peg goes in, with more force.)
+    it (100-200 N against the 40 N peak of a nominal insertion's final press)
+    instead of sliding in; released there, it may still drop into the shifted hole. (Up to about 6 mm the hole's lead-in absorbs the shift, and
+    knocked across the closing axis the peg slides across the pads into the hole: it
+    goes in, with more force.)
 ``cable_across`` (``CableAcross``, persistent)
     A hose lies across the transfer's way, strung between two stands, its top 6-9 mm
     above the lowest point of the carried peg on the learned transfer: a soft contact
@@ -317,13 +319,19 @@ class Jam(Effect):
     """jam: the fixture is knocked out of place while the peg is carried (see the module)."""
 
     distance: float | None = None  # m
-    direction: float | None = None  # rad, of the shift in the table's plane
+    #: rad, of the shift in the table's plane: within ``spread`` of the fingers' closing
+    #: axis (either way), where the grasp holds the peg stiffly; knocked the other way,
+    #: the peg pressed on the rim slides across the pads into the hole
+    direction: float | None = None
+    spread: float = 0.3
     label = "jam"
 
     def start(self, run: "AssemblyAnomalies") -> bool:
         rng = run.rng
         distance = self.draw("distance", rng, 0.008, 0.012)
-        direction = self.draw("direction", rng, 0.0, 2 * math.pi)
+        # the top-down grasp of yaw 0 closes the fingers along y
+        closing = run.scene.layout.grasp_yaw + math.pi / 2 + (math.pi if rng.random() < 0.5 else 0.0)
+        direction = self.draw("direction", rng, closing - self.spread, closing + self.spread)
         run.scene.shift_fixture(distance * math.cos(direction), distance * math.sin(direction))
         self.shifted = run.world.time
         self.params = dict(distance=distance, direction=direction, shifted_at=self.shifted,
