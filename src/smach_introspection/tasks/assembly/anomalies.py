@@ -391,9 +391,6 @@ class CableAcross(Effect):
             run.happened(self, run.world.time - run.world.control_period, **self.params)
         return True  # it stays
 
-    def remove(self, run: "AssemblyAnomalies") -> None:
-        run.world.remove_body(self.body)
-
 
 class AssemblyAnomalies:
     """Starts ``plan``'s effects in ``robot``'s world (a step hook, added on
