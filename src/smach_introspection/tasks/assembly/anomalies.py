@@ -51,7 +51,8 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import pybullet
@@ -392,14 +393,53 @@ class CableAcross(Effect):
         return True  # it stays
 
 
+#: the effect of each label, made with its default ranges
+EFFECTS: dict[str, Callable[[], Effect]] = {
+    "human_collision": HumanPush, "tool_collision": ToolInTheWay, "peg_slip": PegSlip,
+    "no_object": MissingPeg, "jam": Jam, "cable_across": CableAcross,
+}
+
+
+@dataclass
+class RandomAnomalies:
+    """Random anomalies: at the start of each skill execution, with probability
+    ``rate``, one of the ``labels`` allowed in that skill (``skills[label]``), at a
+    uniform fraction of the skill's duration within the label's ``windows``. Each
+    execution draws the same amount from ``rng``, so a seed gives one schedule."""
+
+    rng: np.random.Generator
+    rate: float
+    labels: tuple[str, ...]
+    skills: Mapping[str, tuple[str, ...]]
+    windows: Mapping[str, tuple[float, float]]
+    durations: Mapping[str, float]
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.rate <= 1.0:
+            raise ValueError(f"the anomaly rate is a probability per skill execution, got {self.rate}")
+        unknown = [label for label in self.labels if label not in EFFECTS or label not in self.skills]
+        if unknown:
+            raise ValueError(f"unknown anomaly labels {unknown}: known {sorted(EFFECTS)}")
+
+    def draw(self, skill: str) -> Planned | None:
+        u, pick, where = self.rng.random(3)
+        options = [label for label in self.labels if skill in self.skills[label]]
+        if u >= self.rate or not options:
+            return None
+        label = options[min(int(pick * len(options)), len(options) - 1)]
+        low, high = self.windows.get(label, (0.0, 1.0))
+        return Planned(EFFECTS[label](), skill, at=(low + where * (high - low)) * self.durations[skill])
+
+
 class AssemblyAnomalies:
-    """Starts ``plan``'s effects in ``robot``'s world (a step hook, added on
-    construction; ``remove()`` takes it out). ``log``: what happened; ``skipped``:
-    (effect label, reason) of what never could; ``events``: other changes (a cable laid).
-    ``rng``: the effects' draws (default: the world's "assembly_anomalies" stream)."""
+    """Starts ``plan``'s effects in ``robot``'s world, and those ``schedule`` draws at
+    each skill start (a step hook, added on construction; ``remove()`` takes it out).
+    ``log``: what happened; ``skipped``: (effect label, reason) of what never could;
+    ``events``: other changes (a cable laid). ``rng``: the effects' draws (default: the
+    world's "assembly_anomalies" stream)."""
 
     def __init__(self, robot: Any, scene: AssemblyScene, plan: Sequence[Planned] = (),
-                 rng: np.random.Generator | None = None) -> None:
+                 rng: np.random.Generator | None = None, schedule: RandomAnomalies | None = None) -> None:
         self.robot = robot
         self.scene = scene
         self.world = robot.world
@@ -413,6 +453,7 @@ class AssemblyAnomalies:
         self.skill_index = -1  # ... of the current skill
         self._counts: dict[str, int] = {}
         self._plans = list(plan)
+        self.schedule = schedule
         self._due: list[tuple[Planned, float]] = []
         self._active: list[Effect] = []
         self._original = robot.set_active_skill
@@ -430,6 +471,11 @@ class AssemblyAnomalies:
             return False
         self._active.append(effect)
         return True
+
+    @property
+    def busy(self) -> bool:
+        """Whether an effect is going on (the cable, which stays, aside)."""
+        return any(not isinstance(effect, CableAcross) for effect in self._active)
 
     # --- skill tracking -------------------------------------------------------------------
     def _on_skill(self, skill: str) -> None:
@@ -450,6 +496,9 @@ class AssemblyAnomalies:
             if planned.skill == skill and planned.execution in (None, self.skill_index):
                 self._plans.remove(planned)
                 self._due.append((planned, self.world.time + planned.at))
+        drawn = self.schedule.draw(skill) if self.schedule is not None else None
+        if drawn is not None:
+            self._due.append((drawn, self.world.time + drawn.at))
 
     def __call__(self, world: Any) -> None:
         now = world.time
@@ -457,7 +506,8 @@ class AssemblyAnomalies:
         self._active = [effect for effect in self._active if effect.step(self)]
         for item in list(self._due):
             planned, when = item
-            if now >= when - EPS and planned.effect.start(self):
+            # never two at once: a due effect waits while another is going on
+            if now >= when - EPS and not self.busy and planned.effect.start(self):
                 self._due.remove(item)
                 self._active.append(planned.effect)
 

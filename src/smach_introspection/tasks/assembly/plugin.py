@@ -10,7 +10,7 @@ from smach_introspection.dmp import CartesianDMP
 from smach_introspection.robot import Robot
 
 from ..demonstrations import Demonstration
-from ..plugin import TaskPlugin
+from ..plugin import SimulatedTask, TaskPlugin
 from .task import SKILLS, AssemblyConfig, build_assembly_task, skill_demonstrations
 
 
@@ -34,6 +34,11 @@ class AssemblyTask(TaskPlugin):
     def demonstrations(self, world: Any, durations: Mapping[str, float] | None = None
                        ) -> dict[str, Demonstration]:
         return skill_demonstrations(world, assembly_config(self.timed(durations)))
+
+    def simulation(self) -> SimulatedTask:
+        from .sim import AssemblySimulation
+
+        return AssemblySimulation()
 
 
 __all__ = ["AssemblyTask", "assembly_config"]

@@ -164,7 +164,6 @@ class AssemblyScene:
         self.layout = layout
         self.peg_spec = peg
         self.hole_center = (float(hole_center[0]), float(hole_center[1]))
-        c = self.world.client
         lay = layout
         half = peg.width / 2
         # the bodies' soft contact, critically damped for the peg's mass
@@ -181,14 +180,33 @@ class AssemblyScene:
             [([*self.hole_center, lay.floor_height / 2], [outer, outer, lay.floor_height / 2], [0, 0, 0, 1])],
             lay.floor_stiffness, peg.mass, [0.4, 0.4, 0.42, 1.0])
         self._fixture_offset = np.zeros(2)
-        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[half, half, peg.height / 2])
-        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=[half, half, peg.height / 2],
-                                     rgbaColor=[0.85, 0.6, 0.15, 1.0])
-        self.peg_id: int | None = c.createMultiBody(
-            peg.mass, shape, visual, [*lay.holder_center, peg.height / 2 + 1e-4])
+        self.peg_id: int | None = None
+        self._spawn_peg()
+        self.poses = self._perceived_poses()
+
+    def _spawn_peg(self) -> None:
+        """The peg standing in the holder. Its friction anchors keep the contacts that
+        squeeze it there from creeping (without them the soft walls tilt it by a degree
+        or more within seconds)."""
+        c = self.world.client
+        peg = self.peg_spec
+        half = [peg.width / 2, peg.width / 2, peg.height / 2]
+        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
+        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.85, 0.6, 0.15, 1.0])
+        self.peg_id = c.createMultiBody(peg.mass, shape, visual, [*self.layout.holder_center, peg.height / 2 + 1e-4])
         c.changeDynamics(self.peg_id, -1, lateralFriction=peg.friction, linearDamping=0.0,
                          angularDamping=0.01, frictionAnchor=1)
-        self.poses = self._perceived_poses()
+
+    def reset(self, settle: float = 0.2) -> None:
+        """The parts as built, for the next run: the fixture back in its place, the peg
+        (a new one if it was taken away) standing in the holder, settled for ``settle`` s."""
+        if self._fixture_offset.any():
+            self.shift_fixture(*(-self._fixture_offset))
+        if self.peg_id is not None:
+            self.world.remove_body(self.peg_id)
+        self._spawn_peg()
+        if settle > 0:
+            self.robot.run(settle)
 
     @classmethod
     def build(cls, robot: Any, layout: AssemblyLayout | None = None, settle: float = 0.2) -> "AssemblyScene":
