@@ -21,13 +21,15 @@ The effects (ranges: each class's fields, drawn from ``rng``):
     link from the elbow to the hand, horizontal at a random azimuth.
 ``tool_collision`` (``ToolInTheWay``)
     A tool left on the table in the moving hand's way: a box (30 % static, else
-    0.3-2 kg, to be pushed or tipped over) appears 1-3 cm ahead of the hand (or of the
+    0.5-3 kg, to be pushed or tipped over) appears 1-3 cm ahead of the hand (or of the
     peg it carries), its top 1-3 cm above their lowest point, and is taken away 0.3-0.8
     s after the first contact. Against a static one the peg is knocked out of the
     fingers.
 ``peg_slip`` (``PegSlip``)
     The grasp loses the carried peg: its friction falls to 10-40 % of what holds its
-    weight in the measured grip, so it slides out of the fingers.
+    weight in the measured grip, so it slides out of the fingers. (The pads let go of
+    it for one period as it starts: a contact point keeps the friction it was made
+    with while it persists, and one that sticks would hold the peg at any friction.)
 ``no_object`` (``MissingPeg``)
     A person takes the peg out of the holder while the robot approaches it: the grasp
     closes on air. ``onset``: when the closing fingers reach where the peg was.
@@ -175,7 +177,7 @@ class ToolInTheWay(Effect):
         overlap = self.draw("overlap", rng, 0.01, 0.03)
         self.draw("linger", rng, 0.3, 0.8)
         if self.mass is None:
-            self.mass = 0.0 if rng.random() < self.static_probability else float(rng.uniform(0.3, 2.0))
+            self.mass = 0.0 if rng.random() < self.static_probability else float(rng.uniform(0.5, 3.0))
         low, lead = math.inf, 0.0
         for body, link in run.hand_parts():
             lo, hi = (np.asarray(v) for v in (c.getAABB(body, link)))
@@ -254,17 +256,29 @@ class PegSlip(Effect):
         for link in scene.finger_links:
             c.changeDynamics(run.robot.body_id, link, frictionAnchor=0)
         c.changeDynamics(scene.peg_id, -1, lateralFriction=relative * holds, frictionAnchor=0)
+        # a contact point keeps the friction it was made with while it persists: the pads
+        # let go of the peg for one period, so that their contacts are made afresh
+        self._pads_touch(run, False)
+        self.regrip = True
         self.began = run.world.time
         self.left: float | None = None
         run.happened(self, self.began, grip_force=grip, friction_before=self.before,
                      friction_after=relative * holds, holding_friction=holds)
         return True
 
+    def _pads_touch(self, run: "AssemblyAnomalies", enable: bool) -> None:
+        for link in run.scene.finger_links:
+            run.world.client.setCollisionFilterPair(run.robot.body_id, run.scene.peg_id, link, -1, int(enable))
+
     def step(self, run: "AssemblyAnomalies") -> bool:
         now = run.world.time
         scene = run.scene
         if scene.peg_id is None:
             return self._restore(run)
+        if self.regrip:  # (the last period's contacts are without the pads)
+            self._pads_touch(run, True)
+            self.regrip = False
+            return True
         if self.left is None and not run.touches_fingers(scene.peg_id):
             self.left = now
         if (self.left is not None and now - self.left >= 0.1) or now - self.began > self.timeout:
