@@ -18,13 +18,14 @@ The effects (ranges: each class's fields, drawn from ``rng``):
 
 ``human_collision`` (``HumanPush``)
     A person bumps into the arm: a half-sine push of 20-60 N peak over 0.1-0.4 s on a
-    link from the elbow to the hand, horizontal at a random azimuth.
+    link from the elbow to the hand, horizontal at a random azimuth. A push above the
+    wrist shows in the external joint torques, not in the wrist's F/T.
 ``tool_collision`` (``ToolInTheWay``)
     A tool left on the table in the moving hand's way: a box (30 % static, else
     0.5-3 kg, to be pushed or tipped over) appears 1-3 cm ahead of the hand (or of the
     peg it carries), its top 1-3 cm above their lowest point, and is taken away 0.3-0.8
-    s after the first contact. Against a static one the peg is knocked out of the
-    fingers.
+    s after the first contact. A static one knocks the peg out of the fingers; a light
+    one, tall and narrow, tips over at a few N.
 ``peg_slip`` (``PegSlip``)
     The grasp loses the carried peg: its friction falls to 10-40 % of what holds its
     weight in the measured grip, so it slides out of the fingers. (The pads let go of
@@ -35,16 +36,16 @@ The effects (ranges: each class's fields, drawn from ``rng``):
     closes on air. ``onset``: when the closing fingers reach where the peg was.
 ``jam`` (``Jam``, the task's own)
     The fixture is knocked 8-12 mm out of place, along the fingers' closing axis, while
-    the peg is carried; the robot
-    still aims at where it was, the peg lands on the hole's rim and is pressed against
-    it (100-200 N against the 40 N peak of a nominal insertion's final press)
-    instead of sliding in; released there, it may still drop into the shifted hole. (Up to about 6 mm the hole's lead-in absorbs the shift, and
-    knocked across the closing axis the peg slides across the pads into the hole: it
-    goes in, with more force.)
+    the peg is carried; the robot still aims at where it was, the peg lands on the
+    hole's rim and is pressed against it (60-200 N against the 40-48 N peak of a
+    nominal insertion's final press) instead of sliding in; released there, it may
+    still drop into the shifted hole. (Up to about 6 mm the hole's lead-in absorbs the
+    shift, and knocked across the closing axis the peg slides across the pads into the
+    hole: it goes in, with more force.)
 ``cable_across`` (``CableAcross``, persistent)
     A hose lies across the transfer's way, strung between two stands, its top 6-9 mm
     above the lowest point of the carried peg on the learned transfer: a soft contact
-    (0.8-1.4 kN/m) that every transfer drags the peg through (10-50 N at the wrist; much
+    (0.8-1.4 kN/m) that every transfer drags the peg through (10-30 N at the wrist; much
     deeper or stiffer and the drag twists the peg out of the pads), until the robot is
     taught a transfer that goes higher. It stays; each skill execution that touches it
     logs one entry.

@@ -14,6 +14,12 @@ fixture), and the nominal skills are in gentle contact every time:
   lead-in, like a chamfer) to ``fit_interference`` inside them at its floor: the peg
   enters freely, then the walls grip it more the deeper it goes, and the insertion ends
   pressing the peg ``press_depth`` into the hole's soft floor (``floor_stiffness``).
+  (A hole narrower than the peg at its mouth would catch the peg's bottom on the walls'
+  top faces, and a wide one leaves the insertion in contact only by chance.)
+
+Measured over seeds 0-9 (``bench/bench_assembly.py``): |F| at the wrist 9-14 N on
+average and 25-37 N at its peak while extracting, 10-12 N and 39-48 N while inserting,
+about 1 N in free motion.
 
 What varies per seed (``AssemblyScene.build``, from the world's "assembly" stream): the
 peg's width, height, mass and friction, and where the fixture stands (a few mm around
