@@ -83,3 +83,13 @@ def test_the_plugin_demonstrates_every_skill_from_its_start_to_its_goal():
     # the transfer rises above both of its ends
     transfer = demos["transfer"].positions
     assert transfer[:, 2].max() > max(transfer[0, 2], transfer[-1, 2]) + 0.03
+
+
+def test_skills_learned_in_one_seeds_scene_assemble_another_seeds_peg():
+    task = AssemblyTask()
+    with SimRobot(SimConfig(seed=0)) as robot:
+        dmps = task.learn_skills(robot, AssemblyScene.build(robot))
+    with SimRobot(SimConfig(seed=6)) as robot:
+        scene = AssemblyScene.build(robot)
+        assert task.build(robot, scene, dmps).execute() == "succeeded"
+        assert scene.peg_inserted()
