@@ -8,7 +8,7 @@
 
          roslaunch smach_introspection demo.launch experiment:=$PWD/runs/kitting
          roslaunch smach_introspection demo.launch experiment:=$PWD/runs/kitting gui:=true rate_factor:=1
-         roslaunch smach_introspection demo.launch experiment:=DIR lid:=false anomaly_rate:=0.5
+         roslaunch smach_introspection demo.launch experiment:=DIR persistent:=false anomaly_rate:=0.5
 
        `smach-introspection demo` (make demo TASK=NAME) runs the experiment when DIR has no models,
        this launch file for a few runs, and prints what happened.
@@ -49,12 +49,13 @@
   <arg name="seed" default="100" doc="run i is a fresh cell of seed+i" />
   <arg name="objects" default="4" doc="objects the human hands over per run" />
   <arg name="anomaly_rate" default="0.2" doc="probability of an accidental anomaly per skill execution" />
-  <arg name="anomaly_labels" default="human_collision,human_collision_with_object,tool_collision,object_slip,no_object" doc="the accidental anomalies drawn" />
-  <arg name="lid" default="true" doc="raise the box's lid as each run's first pre_place starts: the persistent anomaly, taught once, then passed" />
+  <arg name="anomaly_labels" default="" doc="the accidental anomalies drawn, comma-separated; empty: all of the task's" />
+  <arg name="persistent" default="true" doc="put the task's persistent obstacle in place in each run (kitting: the box's lid, raised as the first pre_place starts): taught once, then passed" />
 
   <arg name="robot_ns" default="/sim" doc="namespace of the arm's topics" />
   <arg name="robot" default="sim" doc="robot name in Redis: streams ROBOT/raw and ROBOT/features/SKILL" />
   <arg name="world_ns" default="$(arg robot_ns)/world" doc="namespace of the cell's world services" />
+  <arg name="graph" default="" doc="YAML graph of the task's states built instead of the task's own state machine (e.g. config/kitting_graph.yaml); empty: the task's" />
   <arg name="reset_service" default="$(arg robot_ns)/reset" doc="ResetSim called before each run; empty: none (a real cell)" />
   <arg name="reentry_service" default="$(arg robot_ns)/human/choose_reentry" doc="ChooseReentry the task asks where to resume while its counts are few; empty: re-run the behaviour" />
   <arg name="injected_topic" default="$(arg robot_ns)/injected_anomalies" doc="ground truth of the injected anomalies for the outcomes; empty: none" />
@@ -84,7 +85,7 @@
     <arg name="objects" value="$(arg objects)" />
     <arg name="anomaly_rate" value="$(arg anomaly_rate)" />
     <arg name="anomaly_labels" value="$(arg anomaly_labels)" />
-    <arg name="lid" value="$(arg lid)" />
+    <arg name="persistent" value="$(arg persistent)" />
     <arg name="simulated_teacher" value="true" />
     <arg name="machine" value="$(arg sim_machine)" />
   </include>
@@ -107,6 +108,7 @@
     <arg name="runs" value="$(arg runs)" />
     <arg name="robot_ns" value="$(arg robot_ns)" />
     <arg name="world_ns" value="$(arg world_ns)" />
+    <arg name="graph" value="$(arg graph)" />
     <arg name="reset_service" value="$(arg reset_service)" />
     <arg name="seed" value="$(arg seed)" />
     <arg name="reentry_service" value="$(arg reentry_service)" />

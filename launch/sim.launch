@@ -20,8 +20,8 @@
   <arg name="lockstep_timeout" default="0.5" doc="wall s of a client's silence after which lockstep no longer waits for it" />
   <arg name="objects" default="" doc="objects the simulated human hands over per episode; empty: the config file's" />
   <arg name="anomaly_rate" default="0.0" doc="probability of an anomaly per skill execution, drawn from anomaly_labels" />
-  <arg name="anomaly_labels" default="human_collision,human_collision_with_object,tool_collision,object_slip,no_object" doc="comma-separated accidental anomalies anomaly_rate draws from" />
-  <arg name="lid" default="false" doc="raise the box's lid as each episode's first pre_place starts (the persistent anomaly, wall_collision)" />
+  <arg name="anomaly_labels" default="" doc="comma-separated accidental anomalies anomaly_rate draws from; empty: all of the task's" />
+  <arg name="persistent" default="false" doc="put the task's persistent obstacle in place in each episode (kitting: the box's lid, raised as the first pre_place starts)" />
   <arg name="simulated_teacher" default="false" doc="the simulated human answers demonstration requests on /introspection/kinesthetic_demo" />
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />
@@ -40,7 +40,7 @@
     <param if="$(eval objects != '')" name="objects" value="$(arg objects)" type="int" />
     <param name="anomaly_rate" value="$(arg anomaly_rate)" type="double" />
     <param name="anomaly_labels" value="$(arg anomaly_labels)" type="str" />
-    <param name="lid" value="$(arg lid)" />
+    <param name="persistent" value="$(arg persistent)" />
     <param name="simulated_teacher" value="$(arg simulated_teacher)" />
   </node>
 </launch>

@@ -11,6 +11,7 @@
   <arg name="runs" default="1" doc="how many times the task runs" />
   <arg name="task" default="reach_back" doc="the task: a registered name (kitting, reach_back, ...) or package.module:attr of a TaskPlugin" />
   <arg name="skills" default="" doc="directory of the task's skills' DMPs (an experiment's DIR/skills); a task that makes them in code (reach_back) needs none" />
+  <arg name="graph" default="" doc="YAML graph of the task's states (e.g. config/kitting_graph.yaml) built instead of the task's own state machine; empty: the task's" />
   <arg name="world_ns" default="/sim/world" doc="namespace of the task's world services (kitting: info, next_object, locate, release_pose)" />
   <arg name="reset_service" default="" doc="ResetSim service called before every run (/sim/reset: a fresh cell each run); empty: none" />
   <arg name="seed" default="-1" doc="with reset_service: run i starts in the cell of seed+i; -1: keep the cell's seed" />
@@ -44,6 +45,7 @@
     <param name="exit_when_done" value="$(arg exit_when_done)" />
     <param name="skills" value="$(arg skills)" type="str" />
     <param name="world_ns" value="$(arg world_ns)" type="str" />
+    <param name="graph" value="$(arg graph)" type="str" />
     <param name="reset_service" value="$(arg reset_service)" type="str" />
     <param name="seed" value="$(arg seed)" type="int" />
     <param name="reentry_service" value="$(arg reentry_service)" type="str" />

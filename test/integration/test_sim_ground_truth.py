@@ -71,7 +71,7 @@ def lid_cell(ros_node):
     from smach_introspection.ros.robot_client import RosRobot
 
     ns = f"/gt_test_{os.getpid()}_{next(_namespaces)}"
-    settings = sim_node.SimNodeSettings(rate_factor=0.0, seed=SEED, lid=True, objects=1,
+    settings = sim_node.SimNodeSettings(rate_factor=0.0, seed=SEED, persistent=True, objects=1,
                                         publish_clock=True, lockstep=True, lockstep_timeout=0.3)
     sim = sim_node.SimNode(settings, namespace=ns)
     got: list = []

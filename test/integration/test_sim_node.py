@@ -395,7 +395,7 @@ def test_settings_are_checked(sim_module):
     for bad in ({"rate_factor": -1.0}, {"rate_factor": math.nan}, {"rate_factor": "fast"},
                 {"seed": "abc"}, {"seed": 1.5}, {"gui": "maybe"}, {"command_timeout": 0.0},
                 {"anomaly_rate": 1.5}, {"anomaly_rate": "often"}, {"anomaly_labels": "tool_collision,wall_collision"},
-                {"anomaly_labels": "nonsense"}, {"objects": 0}, {"objects": 2.5}, {"lid": "maybe"},
+                {"anomaly_labels": "nonsense"}, {"objects": 0}, {"objects": 2.5}, {"persistent": "maybe"},
                 {"simulated_teacher": 3}, {"task": "no_such_task"}, {"task": "json:dumps"}):
         with pytest.raises(ValueError, match="~"):
             Settings(**bad)

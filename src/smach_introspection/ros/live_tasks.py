@@ -20,6 +20,7 @@ from typing import Any
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
 from smach_introspection.tasks.episode import Episode
+from smach_introspection.tasks.graph_file import GraphFileError, TaskGraphSpec, build_from_graph
 from smach_introspection.tasks.plugin import TaskError, TaskPlugin
 
 
@@ -46,6 +47,16 @@ def load_live_skills(task: TaskPlugin, folder: str) -> dict[str, CartesianDMP]:
         raise ValueError(f"~skills: {error}") from error
 
 
+def load_live_graph(path: str) -> TaskGraphSpec | None:
+    """The graph file ``~graph`` names, checked as the node starts (None: none given)."""
+    if not path:
+        return None
+    try:
+        return TaskGraphSpec.from_yaml(path)
+    except GraphFileError as error:
+        raise ValueError(f"~graph: {error}") from error
+
+
 def world_factory(task: TaskPlugin) -> Callable[[str, float], Any] | None:
     """The callable ``task.ros_world_factory`` names (None: the task needs no world)."""
     reference = task.ros_world_factory
@@ -67,14 +78,15 @@ def world_factory(task: TaskPlugin) -> Callable[[str, float], Any] | None:
 
 
 def build_live_task(task: TaskPlugin, robot: Any, skills: Mapping[str, CartesianDMP],
-                    world_ns: str, timeout: float) -> LiveTask:
+                    world_ns: str, timeout: float, graph: TaskGraphSpec | None = None) -> LiveTask:
     """``task`` on ``robot`` with ``skills``, its world made under ``world_ns`` (ready
-    within ``timeout`` s)."""
+    within ``timeout`` s); its state machine from ``graph`` if given, else its own."""
     factory = world_factory(task)
     world = None if factory is None else factory(world_ns, timeout)
-    machine = task.build(robot, world, skills)
+    machine = (task.build(robot, world, skills) if graph is None
+               else build_from_graph(graph, task, robot, world, skills))
     return LiveTask(task, machine, task.episode(world, robot), world,
                     home=getattr(world, "home_pose", None), close=getattr(world, "close", None))
 
 
-__all__ = ["LiveTask", "build_live_task", "load_live_skills", "world_factory"]
+__all__ = ["LiveTask", "build_live_task", "load_live_graph", "load_live_skills", "world_factory"]

@@ -159,7 +159,7 @@ class SimNode:
         self.episodes = Episodes(config if config is not None else s.sim_config(), simulation.scene,
                                  simulation.world,
                                  lambda robot, world, seed: simulation.injector(
-                                     robot, world, seed, s.labels(), s.anomaly_rate, s.lid))
+                                     robot, world, seed, s.labels(), s.anomaly_rate, s.persistent))
         rate = self.settings.rate_factor
         self._pacer = Pacer(self.robot.control_period / rate if rate > 0 else 0.0,
                             catch_up=not self.settings.publish_clock)

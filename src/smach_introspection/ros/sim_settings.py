@@ -39,7 +39,7 @@ class SimNodeSettings(RosParams):
                                      "~anomaly_labels", low=0.0, high=1.0)
     anomaly_labels: str = param("", "comma-separated accidental anomalies of the task ~anomaly_rate "
                                     "draws from; empty: all of them")
-    lid: bool = param(False, "put the task's persistent obstacle in place in each episode (kitting: "
+    persistent: bool = param(False, "put the task's persistent obstacle in place in each episode (kitting: "
                              "the box's lid, raised as the first pre_place starts: wall_collision)")
     simulated_teacher: bool = param(False, "the simulated human answers demonstration requests")
 
@@ -55,7 +55,7 @@ class SimNodeSettings(RosParams):
         unknown = [label for label in self.labels() if label not in kinds.accidental]
         if unknown:
             raise ValueError(f"~anomaly_labels: {unknown} are not among {', '.join(kinds.accidental)} "
-                             f"({kinds.persistent or 'no label'} is the persistent one: ~lid)")
+                             f"({kinds.persistent or 'no label'} is the persistent one: ~persistent)")
 
     def simulation(self) -> SimulatedTask:
         """The task's part in the simulated cell."""

@@ -87,6 +87,8 @@ class TaskRunnerSettings(RosParams):
                              plain=True, expect="be a name without '/'")
     skills: str = param("", "directory of the task's skills' DMPs (an experiment's DIR/skills); "
                             "a task that makes them in code reads none")
+    graph: str = param("", "YAML graph of the task's states (tasks/graph_file.py) built instead "
+                           "of the task's own state machine; empty: the task's")
     world_ns: str = param("/sim/world", "namespace of the task's world services (a task with a "
                                         "ros_world_factory, e.g. kitting)")
     reset_service: str = param("", "ResetSim service called before every run; empty: none")
@@ -120,7 +122,7 @@ class TaskRunner:
         from smach_introspection.introspection.model_store import load_bundle
         from smach_introspection.recovery.manager import RecoveryConfig
         from smach_introspection.ros.live import RosIntrospection
-        from smach_introspection.ros.live_tasks import load_live_skills
+        from smach_introspection.ros.live_tasks import load_live_graph, load_live_skills
         from smach_introspection.ros.robot_client import RosRobot
         from smach_introspection.ros.teacher import RosTeacher
         from smach_introspection.skills import IntrospectionSettings, SampleTap
@@ -129,6 +131,7 @@ class TaskRunner:
         self.settings = s = settings
         self.plugin = load_task(s.task)
         self.skills = load_live_skills(self.plugin, s.skills)
+        self.graph = load_live_graph(s.graph)
         path = Path(s.models)
         if not path.is_dir():
             raise ValueError(f"~models: no such models directory {s.models!r}")
@@ -175,7 +178,7 @@ class TaskRunner:
         from smach_introspection.ros.live_tasks import build_live_task
         from smach_introspection.tasks.episode import install_recovery
         self.task = task = build_live_task(self.plugin, self.robot, self.skills, s.world_ns,
-                                           s.ready_timeout)
+                                           s.ready_timeout, self.graph)
         self.manager = install_recovery(task.machine, task.episode, self.live, self.teacher,
                                         self._config, store=s.store or None)
         if s.server_name:

@@ -121,19 +121,42 @@ class SimulatedTask(Protocol):
 
 class TaskPlugin(ABC):
     """Base class of a task (see the module's docstring). Subclass it, set ``name``,
-    ``skills`` and ``durations``, and write :meth:`build` and :meth:`demonstrations`;
-    the rest has defaults."""
+    ``skills`` and ``durations``, and write :meth:`demonstrations` and either
+    :meth:`build` or a ``graph`` file with :meth:`skill_state` (and :meth:`make_state`
+    for states that are not skills); the rest has defaults."""
 
     name: str = ""
     skills: tuple[str, ...] = ()
     durations: Mapping[str, float] = {}
     ros_world_factory: str | None = None
+    #: a YAML graph of the task's states (``tasks/graph_file.py``) that the default
+    #: :meth:`build` builds; None: the task writes ``build`` itself
+    graph: str | Path | None = None
 
-    @abstractmethod
     def build(self, robot: Robot, world: Any, dmps: Mapping[str, CartesianDMP],
               durations: Mapping[str, float] | None = None) -> smach.StateMachine:
         """The task's state machine on ``robot`` (``durations``: each skill's, default
-        ``self.durations``)."""
+        ``self.durations``); by default the graph file ``graph``."""
+        if self.graph is None:
+            raise TaskError(f"task {self.name!r} has neither a build() nor a graph file")
+        return self.build_graph(self.graph, robot, world, dmps, durations)
+
+    def build_graph(self, path: str | Path, robot: Robot, world: Any, dmps: Mapping[str, CartesianDMP],
+                    durations: Mapping[str, float] | None = None) -> smach.StateMachine:
+        """The state machine of the YAML graph at ``path``, of this task's skill states
+        (:meth:`skill_state`) and state classes (:meth:`make_state`)."""
+        from .graph_file import TaskGraphSpec, build_from_graph
+
+        return build_from_graph(TaskGraphSpec.from_yaml(path), self, robot, world, dmps, durations)
+
+    def skill_state(self, skill: str, robot: Robot, world: Any, dmps: Mapping[str, CartesianDMP],
+                    durations: Mapping[str, float]) -> smach.State:
+        """The state that runs ``skill`` (a ``SkillState``), for a graph file."""
+        raise TaskError(f"task {self.name!r} cannot be built from a graph file: it has no skill_state()")
+
+    def make_state(self, name: str, robot: Robot, world: Any, params: Mapping[str, Any]) -> smach.State:
+        """The task's state class ``name`` built with ``params``, for a graph file."""
+        raise TaskError(f"task {self.name!r} has no state class {name!r}")
 
     @abstractmethod
     def demonstrations(self, world: Any, durations: Mapping[str, float] | None = None

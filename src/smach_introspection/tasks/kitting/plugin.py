@@ -13,8 +13,18 @@ from ..demonstrations import Demonstration
 from ..episode import Episode
 from ..plugin import SimulatedTask, SkillStep, TaskPlugin
 from .episode import HandOvers, KittingEpisode
-from .task import (SKILLS, KittingConfig, above, build_kitting_task, skill_demonstrations, skill_path,
-                   transfer_top)
+from .task import (
+    SKILLS,
+    CountPlaced,
+    KittingConfig,
+    NextObject,
+    above,
+    build_kitting_task,
+    kitting_skill_state,
+    skill_demonstrations,
+    skill_path,
+    transfer_top,
+)
 
 #: the skill order of the task per object (``build_kitting_task``), between two homes
 PER_OBJECT: tuple[str, ...] = ("pre_pick", "pick", "lift", "pre_place", "place", "retract")
@@ -44,6 +54,22 @@ class KittingTask(TaskPlugin):
     def demonstrations(self, world: Any, durations: Mapping[str, float] | None = None
                        ) -> dict[str, Demonstration]:
         return skill_demonstrations(world, kitting_config(durations))
+
+    def skill_state(self, skill: str, robot: Robot, world: Any, dmps: Mapping[str, CartesianDMP],
+                    durations: Mapping[str, float]) -> smach.State:
+        return kitting_skill_state(skill, robot, world, dmps, kitting_config(durations))
+
+    def make_state(self, name: str, robot: Robot, world: Any, params: Mapping[str, Any]) -> smach.State:
+        """``next_object`` (``timeout``: s to wait for it) and ``count_placed``."""
+        takes = {"next_object": {"timeout"}, "count_placed": set()}
+        if name not in takes:
+            raise ValueError(f"kitting has no state class {name!r}; its state classes: {', '.join(takes)}")
+        unknown = sorted(set(params) - takes[name])
+        if unknown:
+            raise ValueError(f"{name} takes no params {unknown} (it takes {sorted(takes[name]) or 'none'})")
+        if name == "next_object":
+            return NextObject(robot, world, float(params.get("timeout", KittingConfig().object_timeout)))
+        return CountPlaced()
 
     def episode(self, world: Any, robot: Robot | None = None,
                 durations: Mapping[str, float] | None = None) -> Episode:

@@ -224,6 +224,15 @@ def skill_goals(world: KittingWorld, config: KittingConfig) -> dict[str, Any]:
 GRIPPER = {"pre_pick": "open", "pick": "close", "place": "open"}
 
 
+def kitting_skill_state(name: str, robot: Robot, world: KittingWorld, skills: Mapping[str, CartesianDMP],
+                        config: KittingConfig) -> SkillState:
+    """The state that runs skill ``name``: its DMP to its goal, its gripper action."""
+    if name not in SKILLS:
+        raise ValueError(f"kitting has no skill {name!r}; its skills: {', '.join(SKILLS)}")
+    return SkillState(name, robot, skills[name], skill_goals(world, config)[name], config.durations[name],
+                      gripper=GRIPPER.get(name), input_keys=("object", "slot"))  # type: ignore[arg-type]
+
+
 def build_kitting_task(
     robot: Robot,
     world: KittingWorld,
@@ -236,11 +245,9 @@ def build_kitting_task(
     missing = [s for s in SKILLS if s not in skills]
     if missing:
         raise ValueError(f"no DMP for skills {missing}")
-    goals = skill_goals(world, config)
 
     def skill(name: str) -> SkillState:
-        return SkillState(name, robot, skills[name], goals[name], config.durations[name],
-                          gripper=GRIPPER.get(name), input_keys=("object", "slot"))  # type: ignore[arg-type]
+        return kitting_skill_state(name, robot, world, skills, config)
 
     task = smach.StateMachine(outcomes=["succeeded", "failed", "preempted"])
     task.userdata.placed = 0
