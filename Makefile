@@ -24,7 +24,7 @@ PYTEST_ARGS ?=
 DEMO_ARGS   ?=
 # the task of make demo / make experiment: a registered name (smach-introspection record --help)
 TASK        ?= kitting
-# empty: the task's default (config/TASK.yaml, or config/kitting.yaml with its task replaced)
+# empty: the task's own config/TASK.yaml, or config/experiment.yaml with its task replaced
 CONFIG      ?=
 OUT         ?= runs/$(TASK)
 
@@ -76,7 +76,7 @@ demo: setup ## TASK's experiment (default kitting) if its models are missing, li
 example: setup ## roslaunch smach_introspection example.launch (the example task); args: EXAMPLE_ARGS='steps:=20'
 	$(ENV) roslaunch smach_introspection example.launch $(EXAMPLE_ARGS)
 
-experiment: setup ## TASK's experiment end to end (resumable): TASK=kitting CONFIG=config/TASK.yaml OUT=runs/TASK
+experiment: setup ## TASK's experiment end to end (resumable): TASK=kitting CONFIG=config/experiment.yaml OUT=runs/TASK
 	OPENBLAS_NUM_THREADS=1 $(VENV)/bin/smach-introspection experiment --task $(TASK) $(if $(CONFIG),--config $(CONFIG)) --out $(OUT)
 
 clean: ## remove .venv, generated messages, build output and caches

@@ -224,7 +224,7 @@ def test_the_checker_finds_what_does_not_exist(command, problem):
 
 
 @pytest.mark.parametrize("command", [
-    "smach-introspection experiment --task kitting --config config/kitting.yaml --out runs/kitting",
+    "smach-introspection experiment --task kitting --config config/experiment.yaml --out runs/kitting",
     "make demo QUICK=1 DEMO_ARGS='--runs 4 gui:=true'",
     "roslaunch smach_introspection demo.launch experiment:=$PWD/runs/demo reset_service:=",
     "smach-introspection demo --runs 4 gui:=true",

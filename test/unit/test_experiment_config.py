@@ -76,11 +76,19 @@ def test_the_task_comes_from_the_file_and_the_command_overrides_it(tmp_path):
     path.write_text("task: 3\n")
     with pytest.raises(ExperimentConfigError, match="task: expected a string"):
         load_experiment_config(path)
-    # each task's default configs; another task without its own gets the default experiment config
-    assert task_config(None) == task_config("kitting") == DEFAULT_CONFIG
-    assert task_config("kitting", "demo").name == "kitting_demo.yaml"
-    assert task_config("kitting", "quick").name == "kitting_quick.yaml"
-    assert task_config("reach_back") == DEFAULT_CONFIG
-    with pytest.raises(ExperimentConfigError, match="task 'reach_back' has no demo config .*reach_back_demo.yaml: "
-                                                    "give one with --config"):
-        task_config("reach_back", "demo")
+    # the configs every task shares, unless it has its own
+    assert task_config(None) == task_config("kitting") == task_config("reach_back") == DEFAULT_CONFIG
+    assert task_config("kitting", "demo").name == task_config("my.tasks:Peg", "demo").name == "demo.yaml"
+    assert task_config("kitting", "quick").name == "quick.yaml"
+    with pytest.raises(ExperimentConfigError, match="no config kind 'fast'"):
+        task_config("kitting", "fast")
+
+
+def test_a_tasks_own_config_wins_over_the_shared_one(tmp_path, monkeypatch):
+    from smach_introspection.pipeline import experiment_config as ec
+
+    monkeypatch.setattr(ec, "CONFIG_DIR", tmp_path)
+    (tmp_path / "kitting_demo.yaml").write_text("task: kitting\n")
+    assert ec.task_config("kitting", "demo") == tmp_path / "kitting_demo.yaml"
+    assert ec.task_config("kitting", "quick") == ec.KIND_CONFIGS["quick"]
+    assert ec.task_config("kitting") == ec.DEFAULT_CONFIG

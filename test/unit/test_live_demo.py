@@ -139,11 +139,10 @@ def test_the_live_part_launches_the_generic_demo_with_the_task(monkeypatch, tmp_
     assert "runs:=1" in args and args[-1] == "gui:=true"
 
 
-def test_the_demo_of_a_task_without_its_configs_says_which_file_is_missing(capsys):
+def test_the_demo_of_a_task_that_cannot_be_simulated_or_is_unknown_is_refused(capsys):
     from smach_introspection.cli import main
 
     assert main(["demo", "--task", "reach_back", "--no-live"]) == 2
-    err = capsys.readouterr().err
-    assert "task 'reach_back' has no demo config" in err and "reach_back_demo.yaml" in err
+    assert "task 'reach_back' has no simulated scene" in capsys.readouterr().err
     assert main(["demo", "--task", "juggle", "--quick", "--no-live"]) == 2
     assert "unknown task 'juggle': give one of kitting, reach_back" in capsys.readouterr().err

@@ -27,7 +27,7 @@ from the start. --until stops after a phase; --redo runs phases again.
             task_arg(default=None, suffix="; overrides the config's task:"),
             arg("--out", required=True, metavar="DIR", help="experiment folder (created or resumed)"),
             arg("--config", metavar="YAML",
-                help="experiment config (default: config/<task>.yaml, or config/kitting.yaml "
+                help="experiment config (default: config/<task>.yaml, or config/experiment.yaml "
                      "with its task: replaced by --task when the task has none)"),
             arg("--until", metavar="PHASE",
                 help="stop after this phase (e.g. models: just what the live demo needs)"),
@@ -84,7 +84,7 @@ def _experiment(args):
 
 DEMO_HELP = """\
 The project in one command (make demo, make demo TASK=NAME): the task's experiment into
---out when it has no models yet (config/<task>_demo.yaml, or config/<task>_quick.yaml
+--out when it has no models yet (config/demo.yaml, or config/quick.yaml
 with --quick; resumable, so a second demo starts the live part at once), then the live
 system (roslaunch smach_introspection demo.launch task:=<task>: the simulated cell with
 anomalies on a schedule and a simulated human, the introspection nodes, redis, the task
@@ -105,8 +105,8 @@ Each live launch keeps its outcomes, what recovery learned and roslaunch's log i
                 help="experiment folder (default: runs/demo, with --quick runs/demo-quick; "
                      "another task's: runs/<task>-demo, runs/<task>-demo-quick)"),
             arg("--quick", action="store_true",
-                help="the small experiment (config/<task>_quick.yaml) and one live run"),
-            arg("--config", metavar="YAML", help="experiment config (default: config/<task>_demo.yaml)"),
+                help="the small experiment (config/quick.yaml) and one live run"),
+            arg("--config", metavar="YAML", help="experiment config (default: config/<task>_demo.yaml if the task has one, else config/demo.yaml)"),
             arg("--runs", type=int, help="live task runs (default: 2; 1 with --quick)"),
             arg("--seed", type=int, default=100, help="run i is a fresh cell of seed+i (default: %(default)s)"),
             arg("--timeout", type=float, default=900.0,
@@ -140,7 +140,9 @@ def _demo(args):
             check_task_name(args.task)
         source = args.config or task_config(args.task, "quick" if args.quick else "demo")
         config = load_experiment_config(source, args.task)
-        out = Path(args.out or default_demo_folder(load_task(config.task).name, args.quick))
+        task = load_task(config.task)
+        task.simulation()           # a task with no simulated scene has no demo
+        out = Path(args.out or default_demo_folder(task.name, args.quick))
         live = LiveDemoConfig(out, runs=args.runs or (1 if args.quick else 2),
                               objects=config.record.objects, seed=args.seed, timeout=args.timeout,
                               launch_args=tuple(args.launch_args), task=config.task)

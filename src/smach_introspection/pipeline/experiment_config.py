@@ -1,5 +1,5 @@
 """The configuration of ``smach-introspection experiment``: one YAML file, read once and
-checked here, passed down as frozen dataclasses (``config/kitting.yaml`` is the default
+checked here, passed down as frozen dataclasses (``config/experiment.yaml`` is the default
 and documents every key). ``task`` names the task (``tasks/registry.py``; the CLI's
 ``--task`` overrides it).
 
@@ -19,9 +19,13 @@ from typing import Any
 
 import yaml
 
-from smach_introspection.tasks.registry import DEFAULT_TASK, check_task_name
+from smach_introspection.tasks.registry import DEFAULT_TASK, check_task_name, is_reference
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[3] / "config" / "kitting.yaml"
+CONFIG_DIR = Path(__file__).resolve().parents[3] / "config"
+#: the experiment every task runs unless it has its own (``config/<task>.yaml``)
+DEFAULT_CONFIG = CONFIG_DIR / "experiment.yaml"
+#: the default config of each kind of run that is not the experiment itself
+KIND_CONFIGS = {"demo": CONFIG_DIR / "demo.yaml", "quick": CONFIG_DIR / "quick.yaml"}
 
 
 class ExperimentConfigError(ValueError):
@@ -29,18 +33,18 @@ class ExperimentConfigError(ValueError):
 
 
 def task_config(task: str | None, kind: str = "") -> Path:
-    """The config a command defaults to for ``task`` (None: the default task).
-    ``kind`` "": the experiment's, ``config/<task>.yaml``, or the default config (its
-    ``task:`` replaced by the command's) when the task has none; ``kind`` ``demo`` or
-    ``quick``: ``config/<task>_<kind>.yaml``, an error naming it and ``--config`` when it
-    is missing."""
+    """The config a command defaults to for ``task`` (None: the default task): the
+    task's own (``config/<task>.yaml``, ``kind`` ``demo`` or ``quick``:
+    ``config/<task>_<kind>.yaml``) if there is one, else the one every task shares
+    (``config/experiment.yaml``, ``config/demo.yaml``, ``config/quick.yaml``), whose
+    ``task:`` the command replaces."""
+    if kind and kind not in KIND_CONFIGS:
+        raise ExperimentConfigError(f"no config kind {kind!r}; kinds: {', '.join(KIND_CONFIGS)}")
     name = task or DEFAULT_TASK
-    path = DEFAULT_CONFIG.with_name(f"{name}_{kind}.yaml" if kind else f"{name}.yaml")
-    if path.is_file():
-        return path
-    if not kind:
-        return DEFAULT_CONFIG
-    raise ExperimentConfigError(f"task {name!r} has no {kind} config {path}: give one with --config")
+    own = CONFIG_DIR / (f"{name}_{kind}.yaml" if kind else f"{name}.yaml")
+    if is_reference(name) or not own.is_file():
+        return KIND_CONFIGS[kind] if kind else DEFAULT_CONFIG
+    return own
 
 
 @dataclass(frozen=True)
@@ -272,7 +276,7 @@ def _coerce(value: Any, default: Any, where: str) -> Any:
 
 
 def load_experiment_config(path: str | Path | None = None, task: str | None = None) -> ExperimentConfig:
-    """Read an experiment YAML (default: ``config/kitting.yaml``); ``task`` (the CLI's
+    """Read an experiment YAML (default: ``config/experiment.yaml``); ``task`` (the CLI's
     ``--task``) replaces the file's ``task``."""
     source = Path(path) if path is not None else DEFAULT_CONFIG
     try:

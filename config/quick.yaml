@@ -1,8 +1,8 @@
-# A small kitting experiment (`make demo QUICK=1`): the same phases as
-# config/kitting.yaml on a few runs of two objects each, to see everything work in
+# A small experiment (`make demo QUICK=1`): the same phases as
+# config/experiment.yaml on a few runs of two objects each, to see everything work in
 # about three minutes with the live run. Its numbers are noisy; the default config's
 # are the ones to compare with the book.
-name: kitting-quick
+name: quick
 task: kitting
 jobs: 2
 record:

@@ -1,8 +1,8 @@
 # The experiment `make demo` runs (smach-introspection demo) before the live runs, when
-# its folder has no models yet: the phases of config/kitting.yaml on fewer runs, sized to
+# its folder has no models yet: the phases of config/experiment.yaml on fewer runs, sized to
 # fit the demo's 10 minutes on 2 cores (about 2.5 of them). Its numbers are noisier than
 # the default config's, which are the ones to compare with the book.
-name: kitting-demo
+name: demo
 task: kitting
 jobs: 2
 record:

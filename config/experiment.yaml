@@ -1,8 +1,8 @@
-# The kitting experiment: `smach-introspection experiment --task kitting --config
-# config/kitting.yaml --out DIR` (pipeline/experiment.py). Every key is optional (the
+# The default experiment of every task: `smach-introspection experiment --task NAME
+# --out DIR` (pipeline/experiment.py; --task replaces task: below). Every key is optional (the
 # defaults are the values below); an unknown key is an error. Changing a section redoes the phases that
 # read it, and those after them that depend on them; the others are kept.
-name: kitting
+name: experiment
 task: kitting                # a registered task name or package.module:attr; --task overrides it
 jobs: 2                      # processes for recordings, folds and the two recovery runs
 
