@@ -282,7 +282,7 @@ def test_demonstrations_round_trip_and_a_wrong_file_is_refused(tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["--demos", "0"], "at least one demonstration"),
-    (["--objects", "7"], "n_objects must be 1..6"),
+    (["--objects", "0"], "n_objects must be at least 1"),
     (["--signals", "position,force"], "unknown signals ['force']"),
     (["--tolerance", "0"], "--tolerance must be positive"),
     (["--rate", "-1"], "rate_hz must be positive"),

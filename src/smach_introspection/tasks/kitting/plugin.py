@@ -87,6 +87,8 @@ class KittingTask(TaskPlugin):
         where the world says it is (``world.next_object``, the arm waiting meanwhile) into
         the next slot, then home: the scripted paths of ``skill_demonstrations`` (straight,
         and an arc over the box wall for pre_place)."""
+        if objects > world.n_slots:
+            raise ValueError(f"the box has {world.n_slots} slots: no room for {objects} objects")
         config = KittingConfig()
         h = config.approach_height
         home = world.home_pose

@@ -38,8 +38,8 @@ class DemoConfig:
     def __post_init__(self) -> None:
         if self.n_demos < 1:
             raise ValueError(f"need at least one demonstration, got n_demos={self.n_demos}")
-        if not 1 <= self.n_objects <= 6:
-            raise ValueError(f"n_objects must be 1..6 (the box has six slots), got {self.n_objects}")
+        if self.n_objects < 1:
+            raise ValueError(f"n_objects must be at least 1, got {self.n_objects}")
         if not 0 <= self.duration_jitter < 1:
             raise ValueError(f"duration_jitter must be in [0, 1), got {self.duration_jitter}")
         if self.start_offset < 0 or self.grasp_time < 0 or self.release_time < 0:
