@@ -50,7 +50,7 @@
   <arg name="objects" default="4" doc="objects the human hands over per run" />
   <arg name="anomaly_rate" default="0.2" doc="probability of an accidental anomaly per skill execution" />
   <arg name="anomaly_labels" default="" doc="the accidental anomalies drawn, comma-separated; empty: all of the task's" />
-  <arg name="persistent" default="true" doc="put the task's persistent obstacle in place in each run (kitting: the box's lid, raised as the first pre_place starts): taught once, then passed" />
+  <arg name="persistent" default="true" doc="put the task's persistent obstacle in place in each run, where the task plans it: taught once, then passed" />
 
   <arg name="robot_ns" default="/sim" doc="namespace of the arm's topics" />
   <arg name="robot" default="sim" doc="robot name in Redis: streams ROBOT/raw and ROBOT/features/SKILL" />

@@ -21,7 +21,7 @@
   <arg name="objects" default="" doc="objects the simulated human hands over per episode; empty: the config file's" />
   <arg name="anomaly_rate" default="0.0" doc="probability of an anomaly per skill execution, drawn from anomaly_labels" />
   <arg name="anomaly_labels" default="" doc="comma-separated accidental anomalies anomaly_rate draws from; empty: all of the task's" />
-  <arg name="persistent" default="false" doc="put the task's persistent obstacle in place in each episode (kitting: the box's lid, raised as the first pre_place starts)" />
+  <arg name="persistent" default="false" doc="put the task's persistent obstacle in place in each episode, where the task plans it" />
   <arg name="simulated_teacher" default="false" doc="the simulated human answers demonstration requests on /introspection/kinesthetic_demo" />
 
   <param name="/use_sim_time" value="$(arg use_sim_time)" />

@@ -3,6 +3,7 @@ an import that breaks it."""
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -63,3 +64,37 @@ def test_a_library_module_that_imports_the_simulator_breaks_the_check(tmp_path):
     result = lint(src, tmp_path)
     assert result.returncode != 0
     assert "smach_introspection.recovery.policies -> smach_introspection.robot.sim" in report(result)
+
+
+#: names only the kitting task knows: its skills, states, labels, obstacle and types
+KITTING_NAMES = re.compile(r"\b(pre_pick|pre_place|wall_collision|lid|next_object|"
+                           r"kittingconfig|kittingworld|kittingscene)\b", re.I)
+#: the kitting task's own modules
+KITTING_MODULES = ("tasks/kitting/", "ros/kitting_", "msg/", "srv/")
+
+
+def kitting_mentions(package: Path) -> list[str]:
+    found = []
+    for path in sorted(package.rglob("*.py")):
+        relative = path.relative_to(package).as_posix()
+        if relative.startswith(KITTING_MODULES):
+            continue
+        for number, line in enumerate(path.read_text().splitlines(), 1):
+            if KITTING_NAMES.search(line):
+                found.append(f"{relative}:{number}: {line.strip()}")
+    return found
+
+
+def test_only_the_kitting_task_names_its_skills_and_objects():
+    """Kitting is one task among others: no other module, code or docstring, knows its
+    skills, states, anomaly or lid (the task's name itself may appear: it is the default)."""
+    mentions = kitting_mentions(ROOT / "src" / "smach_introspection")
+    assert not mentions, "\n".join(mentions)
+
+
+def test_a_kitting_name_in_a_generic_module_is_found(tmp_path):
+    src = copy_package(tmp_path)
+    path = src / "smach_introspection" / "recovery" / "policies.py"
+    path.write_text(path.read_text() + "\n# back to PRE_PICK\n")
+    assert kitting_mentions(src / "smach_introspection") == [
+        f"recovery/policies.py:{len(path.read_text().splitlines())}: # back to PRE_PICK"]

@@ -9,8 +9,7 @@ Learn a task's graph (--task; default kitting) from whole, untagged demonstratio
 3.3.1, 6.4, Figs. 6.7-6.8) and compare it with the hand-written task.
 
 Records --demos continuous demonstrations of the whole task in the simulated cell (its
-nominal run; kitting: home, then pre_pick .. retract per object, then home;
-demonstration i uses seed --seed+i),
+nominal run, TaskPlugin.nominal_run; demonstration i uses seed --seed+i),
 segments them jointly with the sticky HDP-VAR-HMM on TCP position, velocity and gripper
 width, makes one primitive per hidden state used, counts the transitions between
 primitives and fits one Cartesian DMP per primitive. Compares with the true skills:

@@ -168,9 +168,8 @@ diagnosis: a window of features from --window s before to --after s after every
             arg("--runs", type=int, default=50, help="recovery: task runs (default: 50)"),
             arg("--anomalies", default="accidental",
                 help="recovery: accidental or random (the task's labels that pass by "
-                     "themselves), or a comma list of its labels; its persistent one (kitting: "
-                     "wall_collision, the box's lid) puts its obstacle in every run "
-                     "(default: accidental)"),
+                     "themselves), or a comma list of its labels; its persistent one puts "
+                     "its obstacle in every run (default: accidental)"),
             arg("--anomaly-rate", type=float, default=0.3,
                 help="recovery: probability of an anomaly per skill execution (default: 0.3)"),
             arg("--objects", type=int, default=4, help="recovery: objects per run (default: 4)"),

@@ -52,7 +52,7 @@ class LevelWatch:
     A skill whose nominal executions keep every watched channel still (standard
     deviation below ``min_spread``, in the units of features standardised over all
     skills, as ``train`` and ``evaluate`` do: the hand open and empty throughout, as in
-    home or retract) is not watched: there is no level to keep, and standardised sensor
+    the moves to and from the objects) is not watched: there is no level to keep, and standardised sensor
     noise would only raise false alarms."""
     channels: tuple[int, ...]
     estimator: HMMBase

@@ -1,9 +1,9 @@
 """A trained introspection bundle on disk: everything the online nodes load (the bundle
 itself, and its diagnosis, is ``bundle.py``'s).
 
-    bundle = IntrospectionBundle(pipeline, {"pick": introspector, ...}, diagnoser, window=1.0)
-    save_bundle(bundle, "models/kitting")
-    bundle = load_bundle("models/kitting")
+    bundle = IntrospectionBundle(pipeline, {"reach": introspector, ...}, diagnoser, window=1.0)
+    save_bundle(bundle, "models/my_task")
+    bundle = load_bundle("models/my_task")
 
 Layout of the bundle directory (JSON, ``.npz`` and, for a window-feature diagnoser, one
 skops file; nothing is pickled or evaluated)::

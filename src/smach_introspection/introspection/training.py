@@ -14,8 +14,8 @@ From one or more datasets (docs/dataset-format.md, same columns), resampled to o
    diagnoser on the +-``window`` s of scaled features around every labelled anomaly
    time (windows too close to an execution's start or end are skipped, with the
    reason): ``diagnoser="features"`` (default) the window-feature ensemble
-   (FeatureDiagnoser), the best of ``evaluate diagnosis`` (0.96 against 0.87 for the
-   HMMs on the simulated kitting set), or ``"hmm"`` one HMM per class (book Alg. 1);
+   (FeatureDiagnoser), the better of the two in ``evaluate diagnosis``
+   (``docs/results.md``), or ``"hmm"`` one HMM per class (book Alg. 1);
 4. the bundle, written atomically (``model_store.save_bundle``).
 
 ``false_positive`` labels count as nominal (docs/dataset-format.md). Everything is seeded.

@@ -57,9 +57,9 @@ window, from the force and torque of the wrist's wrench in physical units (N, N 
 - ``contact__lever_mean``: sum |tau_t| |F_t| / sum (|F_t|^2 + f0^2), the same distance
   weighted by force over the window (robust to one noisy peak sample).
 
-Why: the book's 31 features describe each channel alone; a hand that runs into a box
-on the table and one that catches a raised lid reach similar forces, but at different
-points of the hand (a few cm from the F/T sensor against about ten in pre_place).
+Why: the book's 31 features describe each channel alone; a hand that runs into a tool
+on the table and an object it carries that catches an obstacle reach similar forces,
+but at different points (a few cm from the F/T sensor against about ten).
 """
 from __future__ import annotations
 

@@ -10,8 +10,8 @@ plug-in (``tasks/plugin.py``, ``task:`` in the config; kitting by default):
 5. ``identification``, ``detection``, ``diagnosis``: the book's offline measurements
 6. ``timing``       the online path's cost per sample, against a plain peer
 7. ``recovery``     task runs with the recovery manager: the task's accidental
-                    anomalies, and its persistent one (kitting: the raised lid) that a
-                    human teaches once
+                    anomalies, and its persistent obstacle, which a human teaches the
+                    robot past once
 8. ``report``       ``summary.json`` and ``report.html`` (redone every time; cheap)
 
 Recordings run on ``jobs`` processes, one run per job; the two recovery experiments

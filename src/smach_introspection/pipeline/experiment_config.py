@@ -132,8 +132,8 @@ class RecoverySection:
 
     objects: int = 4
     accidental: RecoveryBatch = RecoveryBatch(50, 1000, 0.1)
-    #: the task's persistent obstacle in every run (kitting: the box's lid raised): the
-    #: human teaches once, then it passes alone; no runs for a task without one
+    #: the task's persistent obstacle in every run: the human teaches once, then the
+    #: robot passes it alone; no runs for a task without one
     persistent: RecoveryBatch = RecoveryBatch(21, 2000)
 
 

@@ -6,8 +6,8 @@ The experiment is resumable, so a second demo reuses its models and report. Each
 launch gets a folder of its own, ``DIR/live/NNN`` (never overwritten): the runs'
 outcomes (``results.json``, written by the task runner), what recovery learned
 (``store/``), the summary (``summary.json``) and roslaunch's log (``roslaunch.log``).
-Learning starts from nothing in each launch, so every demo shows the persistent
-obstacle (kitting: the raised lid) being taught.
+Learning starts from nothing in each launch, so every demo shows the recovery past the
+task's persistent obstacle being taught.
 
 This module runs roslaunch as a child process and reads its files; it imports nothing of
 ROS, so the CLI stays usable where ROS is not installed (it then says so).

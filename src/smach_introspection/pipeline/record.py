@@ -9,7 +9,7 @@ onset falls inside it (its label and time go to the trial's JSON), ``nominal``
 otherwise, except that an execution without an anomaly that comes after one in the
 same run is not written (``after_anomaly`` in the run's trial counts) unless
 ``keep_after_anomaly``: once an anomaly happened, the cell is no longer the one the
-skills were taught in (in kitting: a dropped object on the table, a raised lid, an
+skills were taught in (a dropped object on the table, an obstacle that stays, an
 empty hand for the rest of the cycle), so what follows is no evidence of nominal behaviour: such
 "nominal" executions can hold drops as deep as collisions. Without ``keep_nominal``
 only the anomalous executions are written (``nominal_not_kept``): a recording made for
@@ -80,8 +80,8 @@ class RecordConfig:
     keep_after_anomaly: bool = False
     #: Write the nominal executions at all. A run's nominal executions come before its
     #: first anomaly, so mostly the first object's: many runs of them skew the skill
-    #: models toward that object's paths (and then flag the other objects' HOME and
-    #: PRE_PICK). Off for more diagnosis windows alone.
+    #: models toward that object's paths (and then flag the moves to the other
+    #: objects). Off for more diagnosis windows alone.
     keep_nominal: bool = True
     #: Index of the first run (run i uses seed + i and is named run<first_run + i>): a
     #: recording split over processes names its runs as one recording would.

@@ -5,8 +5,7 @@ learning carried from run to run (one store), as a user's robot would.
 The task is a plug-in (``tasks/plugin.py``); its simulation makes each run's cell
 (seed + i), the injector and the simulated human as the teacher. Anomalies are drawn
 per skill execution (``anomaly_rate``) from the given labels; the task's persistent
-label among them (``anomalies.persistent``; kitting: ``wall_collision``, the box's lid
-raised as every run's first pre_place starts) puts its obstacle in place in every run,
+label among them (``anomalies.persistent``) puts its obstacle in place in every run,
 where it stays. Each run goes through the task's episode (as under the task runner
 node): its start, its re-entry hook and its end, whose record (``RunResult.end``; in
 kitting what was placed, taken back and handed again) says whether the run completed.

@@ -94,8 +94,8 @@ class RecoveryConfig:
       behaviour B_h shares the start node of B_j; the arm goes back there first, as in
       reverse execution), or ``"here"``, where the flag stopped the arm, backed off by
       ``back_off``. From the start, a taught motion runs from where it was taught;
-      from wherever an anomaly stopped the arm, measured on the raised lid, it often
-      went on into the lid (its shape is learned relative to a start that moves);
+      from wherever an anomaly stopped the arm it may go on into the obstacle it was
+      taught to pass (its shape is learned relative to a start that moves);
     - ``back_off``: with ``teach_from`` "here", m the arm moves back towards where the
       interrupted behaviour started before a taught recovery or a demonstration (0: not
       at all). Held where the flag stopped it, the arm may still press on what it hit,
@@ -124,8 +124,8 @@ class RecoveryConfig:
     - ``taught_radius``: m from where a behaviour's taught recovery was needed (the
       hand's position at those anomalies) within which a new anomaly in that behaviour
       gets that recovery, whatever its diagnosis says (0: by label only). A persistent
-      cause stays where it is, but its diagnosis varies from contact to contact: the
-      raised lid was told from a tool or a slip in 5 of 6 of its windows only."""
+      cause stays where it is, but its diagnosis varies from contact to contact (an
+      obstacle's edge may look like a tool in one window and a slip in the next)."""
     alpha: float = 0.5
     min_counts: int = 3
     pause: float = 1.0
@@ -379,8 +379,8 @@ class RecoveryManager:
     def _taught_for(self, label: str, behaviour: str, report: Any) -> TaughtBehaviour | None:
         """The recovery taught for ``label`` at ``behaviour``; else, when the diagnosis
         was unsure, the one taught for the likeliest other label that has at least
-        ``taught_probability`` (one persistent cause is not always given one name: a
-        raised lid's rim may be taken for a tool)."""
+        ``taught_probability`` (one persistent cause is not always given one name: an
+        obstacle's edge may be taken for a tool)."""
         known = self.taught.get((label, behaviour))
         if known is not None:
             return known

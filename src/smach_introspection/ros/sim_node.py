@@ -50,8 +50,8 @@ Services:
     ~human/...       the simulated human (choose_reentry, and demonstrations under
                      ``~simulated_teacher``): ros/sim_world.py
     ~world/...       the task's world, if the task serves one
-                     (``SimulatedTask.ros_world_services``; kitting's: info,
-                     next_object, locate, release_pose in ros/kitting_sim_world.py)
+                     (``SimulatedTask.ros_world_services``; kitting's in
+                     ros/kitting_sim_world.py)
 
 Parameters: ``SimNodeSettings`` (ros/sim_settings.py, ``docs/ros.md``). Bad values: the
 node exits (2) with a fatal log naming the parameter.
@@ -480,7 +480,7 @@ class SimNode:
 
     def _report_injections(self) -> None:
         """Publish what the injector logged since the last period (ground truth), and
-        log the scene's changes (the lid raised) and the anomalies of its plan or
+        log the scene's changes (an obstacle placed) and the anomalies of its plan or
         schedule that never could start (counted in ``skipped_injections``)."""
         injector, news, offset = self.injector, self.episodes.feed.read(), self.episodes.time_offset
         for kind, when, _ in news.events:

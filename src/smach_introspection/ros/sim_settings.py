@@ -39,8 +39,8 @@ class SimNodeSettings(RosParams):
                                      "~anomaly_labels", low=0.0, high=1.0)
     anomaly_labels: str = param("", "comma-separated accidental anomalies of the task ~anomaly_rate "
                                     "draws from; empty: all of them")
-    persistent: bool = param(False, "put the task's persistent obstacle in place in each episode (kitting: "
-                             "the box's lid, raised as the first pre_place starts: wall_collision)")
+    persistent: bool = param(False, "put the task's persistent obstacle in place in each episode, "
+                                    "where the task plans it")
     simulated_teacher: bool = param(False, "the simulated human answers demonstration requests")
 
     def __post_init__(self) -> None:

@@ -1,5 +1,5 @@
 """A skill: one learned Cartesian DMP, executed from wherever the arm is to a goal the
-task chooses at run time (an object's pose, a box slot), streaming one set-point per
+task chooses at run time (an object's pose, where it goes), streaming one set-point per
 control period.
 
 Preemption is checked every control period, so a skill stops within one period: it

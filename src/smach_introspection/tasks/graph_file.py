@@ -4,16 +4,16 @@ task's skills and the state classes the task registers, with their transitions.
 ::
 
     outcomes: [succeeded, failed, preempted]
-    userdata: {placed: 0, object: null}
-    initial: HOME                    # default: the first state
+    userdata: {parts_done: 0}
+    initial: WAIT                    # default: the first state
     states:
-      - label: HOME
-        skill: home                  # a skill state of the task (TaskPlugin.skill_state)
-        transitions: {succeeded: NEXT_OBJECT, failed: failed, preempted: preempted}
-      - label: NEXT_OBJECT
-        state: next_object           # one of the task's state classes (TaskPlugin.make_state)
+      - label: WAIT
+        state: wait_for_part         # one of the task's state classes (TaskPlugin.make_state)
         params: {timeout: 20.0}      # given to it
-        transitions: {ready: PRE_PICK, finished: HOME_END, timeout: failed}
+        transitions: {ready: REACH, finished: succeeded, timeout: failed}
+      - label: REACH
+        skill: reach                 # a skill state of the task (TaskPlugin.skill_state)
+        transitions: {succeeded: WAIT, failed: failed, preempted: preempted}
 
 Every name is checked before anything is built (an unknown skill, state class, key,
 target or outcome is an error naming the file, the state and what is known). The file

@@ -18,7 +18,8 @@ params)``::
 
 The simulator knows no task: what it needs of one is a ``TaskProfile`` (the skills'
 durations, where each label may start, which skills approach and close on an object,
-the task's own effects), made by the task (``tasks/kitting/sim.kitting_profile``).
+the task's own effects), made by the task (``tasks/simulation.py``'s
+``SceneSimulation.profile``).
 
 ``time`` is the world time at which the anomaly physically starts: the beginning of the
 first control period whose physics it changes, so the first sensor frame that can show
@@ -65,8 +66,7 @@ A task's own effect (``TaskProfile.effects``) may be persistent: it puts an obst
 the scene that stays (``injector.obstacle``) until ``injector.remove_obstacle()``. Each
 skill execution that touches it logs one entry under the effect's label (``time``: the
 first contact; ``params["hit"]``: 1, 2, ...); a contact outside skills, one per fresh
-contact, but not the one that goes on after a skill's tag is cleared. (Kitting's raised
-box lid, ``wall_collision``, is one: ``tasks/kitting/anomalies.py``.)
+contact, but not the one that goes on after a skill's tag is cleared.
 
 Scheduling: ``Planned`` anomalies (a skill, a time into it in seconds or as a fraction
 of its duration, an execution index or any) and/or a ``RandomSchedule`` (a probability
@@ -144,7 +144,7 @@ class AnomalyConfig:
 @dataclass(frozen=True)
 class TaskProfile:
     """What the injector knows of the task it disturbs, as plain data (the task side
-    makes it from its own configuration: ``tasks/kitting/sim.kitting_profile``):
+    makes it from its own configuration: ``SceneSimulation.profile``):
 
     - ``durations``: each skill's duration (s), for ``Planned.fraction`` and the random
       schedule's windows;

@@ -18,9 +18,9 @@ from .recording import WholeTaskDemo, true_segments
 def task_transitions(plugin: TaskPlugin) -> set[tuple[str, str]]:
     """The skill-to-skill transitions of the task's hand-written state machine
     (``plugin.build``): from each skill state's ``succeeded``, through the states that
-    move no arm (kitting: NEXT_OBJECT, COUNT), to the next skill states. (Built with no
+    move no arm (waiting for an object, counting it), to the next skill states. (Built with no
     robot, no world and placeholder DMPs: only its wiring is read.) A skill to itself
-    (kitting: Home -> Home, a run with no objects) is left out: a skill repeated back
+    (home to home, in a run with nothing to do) is left out: a skill repeated back
     to back is one segment, so no segmentation can show it."""
     from smach_introspection.skills import SkillState
 
@@ -122,8 +122,8 @@ def compare_with_task(demos: Sequence[WholeTaskDemo], learned: LearnedTaskGraph,
       edit distance), and the set of learned skill transitions against the hand-written
       ones (``task_transitions``): precision/recall, missing, extra, and
       ``structure_matches`` when the two sets are equal. ``not_demonstrated``: the
-      hand-written transitions the demonstrations never show (kitting: retract ->
-      pre_pick with one object), which no learning could find.
+      hand-written transitions the demonstrations never show (on to the next object's
+      first skill, in demonstrations of one object), which no learning could find.
     """
     dt = learned.dt
     found_frames = []
