@@ -17,16 +17,13 @@ import rospy
 
 from smach_introspection.robot import Pose, Robot, SeenObject
 from smach_introspection.ros import conversions as conv
+from smach_introspection.ros.pose_world import WorldUnavailable
 from smach_introspection.srv import LocateObject, NextObject, ReleasePose, WorldInfo
 from smach_introspection.tasks.kitting.episode import HandOvers
 
 LOG = logging.getLogger(__name__)
 #: s of robot time between two ``next_object`` questions
 POLL = 0.05
-
-
-class WorldUnavailable(RuntimeError):
-    """A world service did not answer."""
 
 
 class RosKittingWorld:
