@@ -26,6 +26,7 @@ LOG = logging.getLogger(__name__)
 ENTRY_POINT_GROUP = "smach_introspection.tasks"
 #: the tasks of this package, by name
 BUILTIN: dict[str, str] = {
+    "assembly": "smach_introspection.tasks.assembly.plugin:AssemblyTask",
     "kitting": "smach_introspection.tasks.kitting.plugin:KittingTask",
     "reach_back": "smach_introspection.tasks.reach_back:ReachBackTask",
 }

@@ -120,26 +120,41 @@ class SimCell:
         return self.scene.specs
 
     def add_fixture(self, name: str, parts: Sequence[Part], rgba: Sequence[float] = (0.6, 0.45, 0.3, 1.0),
-                    friction: float | None = None) -> int:
+                    friction: float | None = None, *, orientations: Sequence[Sequence[float]] | None = None,
+                    contact: tuple[float, float] | None = None) -> int:
         """A static body named ``name``: a compound of the boxes ``parts`` (world
-        frame). Returns its body id (also ``fixtures[name]``)."""
+        frame), each turned by its quaternion in ``orientations`` (None: along the
+        axes). ``contact``: (stiffness N/m, damping N s/m) of a soft surface (a
+        rubber-lined part the stiff arm can press on; None: rigid). Returns its body id
+        (also ``fixtures[name]``)."""
         if name in self.fixtures:
             raise ValueError(f"the cell already has a fixture {name!r}")
         if not parts:
             raise ValueError(f"fixture {name!r} has no parts")
+        if orientations is not None and len(orientations) != len(parts):
+            raise ValueError(f"fixture {name!r}: {len(orientations)} orientations for {len(parts)} parts")
         c = self.world.client
+        turned = {} if orientations is None else {"FrameOrientations": [list(map(float, q)) for q in orientations]}
         body = c.createMultiBody(
             0.0,
             c.createCollisionShapeArray([pybullet.GEOM_BOX] * len(parts),
                                         halfExtents=[np.asarray(p[2]).tolist() for p in parts],
-                                        collisionFramePositions=[np.asarray(p[1]).tolist() for p in parts]),
+                                        collisionFramePositions=[np.asarray(p[1]).tolist() for p in parts],
+                                        **{f"collision{k}": v for k, v in turned.items()}),
             c.createVisualShapeArray([pybullet.GEOM_BOX] * len(parts),
                                      halfExtents=[np.asarray(p[2]).tolist() for p in parts],
                                      visualFramePositions=[np.asarray(p[1]).tolist() for p in parts],
-                                     rgbaColors=[list(rgba)] * len(parts)),
+                                     rgbaColors=[list(rgba)] * len(parts),
+                                     **{f"visual{k}": v for k, v in turned.items()}),
             [0.0, 0.0, 0.0])
         if friction is not None:
             c.changeDynamics(body, -1, lateralFriction=float(friction))
+        if contact is not None:
+            stiffness, damping = contact
+            if not (stiffness > 0 and damping >= 0):
+                raise ValueError(f"fixture {name!r}: contact stiffness must be > 0 and damping >= 0, "
+                                 f"got {contact}")
+            c.changeDynamics(body, -1, contactStiffness=float(stiffness), contactDamping=float(damping))
         self.fixtures[name] = body
         return body
 

@@ -2,9 +2,14 @@
 
 - ``task.py``       the state machine, its skills, goals and scripted demonstrations
                     (no simulator: it runs on any ``Robot`` and ``AssemblyWorld``)
-- ``plugin.py``     the task as a ``TaskPlugin``
-- ``scene.py``      the simulated parts: the peg, its holder, the fixture with the hole
-- ``anomalies.py``  the simulated anomalies: what each does to the scene, and when
+- ``episode.py``    what an episode is (a peg), the re-entry hook, when a run is complete
+- ``plugin.py``     the task as a ``TaskPlugin`` (``AssemblyTask``)
+- ``scene.py``      its scene in the simulated cell (the peg, its holder, the fixture with
+                    the hole) and the simulated world
+- ``anomalies.py``  its own anomalies in simulation: the jam and the cable across the transfer
+- ``sim.py``        the task in the simulated cell: which anomalies happen where, the
+                    injector's numbers, ``AssemblySimulation``
+- ``measure.py``    one simulated run measured (``bench/bench_assembly.py``)
 
 The names of ``task.py`` are importable from here.
 """
@@ -15,6 +20,7 @@ from .task import (
     AssemblyConfig,
     AssemblyPoses,
     AssemblyWorld,
+    Locate,
     above,
     build_assembly_task,
     skill_demonstrations,
@@ -23,6 +29,6 @@ from .task import (
 )
 
 __all__ = [
-    "CONTACT_SKILLS", "GRIPPER", "SKILLS", "AssemblyConfig", "AssemblyPoses", "AssemblyWorld", "above",
+    "CONTACT_SKILLS", "GRIPPER", "SKILLS", "AssemblyConfig", "AssemblyPoses", "AssemblyWorld", "Locate", "above",
     "build_assembly_task", "skill_demonstrations", "skill_goals", "transfer_height",
 ]

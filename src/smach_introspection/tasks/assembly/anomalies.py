@@ -1,566 +1,342 @@
-"""What can go wrong in the peg-in-hole cell, made to happen physically (forces, bodies,
-friction; never the sensors), each with its onset: prototypes of the assembly task's
-effects, to be fitted into the simulator's anomaly injector.
+"""The assembly task's own anomalies, effects it adds to the simulator's generic ones
+(``AssemblyProfile.effects``; the generic human collisions, tool and missing object work
+on the peg as they are, configured in ``sim.py``):
 
-``AssemblyAnomalies`` is a step hook of the robot's world that follows the robot's skill
-tag (it wraps ``set_active_skill``) and starts each planned effect when its skill has
-run for ``at`` s; an effect that cannot start yet (a slip while nothing is carried)
-tries again every period until its skill ends. Each effect logs ``onset``: the world
-time of the first control period whose physics shows it (the first contact, for a part
-that is run into)::
-
-    scene = AssemblyScene.build(robot)
-    anomalies = AssemblyAnomalies(robot, scene, [Planned(Jam(), "transfer", at=0.5)])
-    build_assembly_task(robot, scene, skills).execute()
-    anomalies.log       # [Happened("jam", onset=..., skill="align", params={...})]
-
-The effects (ranges: each class's fields, drawn from ``rng``):
-
-``human_collision`` (``HumanPush``)
-    A person bumps into the arm: a half-sine push of 20-60 N peak over 0.1-0.4 s on a
-    link from the elbow to the hand, horizontal at a random azimuth. A push above the
-    wrist shows in the external joint torques, not in the wrist's F/T.
-``tool_collision`` (``ToolInTheWay``)
-    A tool left on the table in the moving hand's way: a box (30 % static, else
-    0.5-3 kg, to be pushed or tipped over) appears 1-3 cm ahead of the hand (or of the
-    peg it carries), its top 1-3 cm above their lowest point, and is taken away 0.3-0.8
-    s after the first contact. A static one knocks the peg out of the fingers; a light
-    one, tall and narrow, tips over at a few N.
-``peg_slip`` (``PegSlip``)
+``peg_slip``
     The grasp loses the carried peg: its friction falls to 10-40 % of what holds its
-    weight in the measured grip, so it slides out of the fingers. (The pads let go of
-    it for one period as it starts: a contact point keeps the friction it was made
-    with while it persists, and one that sticks would hold the peg at any friction.)
-``no_object`` (``MissingPeg``)
-    A person takes the peg out of the holder while the robot approaches it: the grasp
-    closes on air. ``onset``: when the closing fingers reach where the peg was.
-``jam`` (``Jam``, the task's own)
+    weight in the measured grip, so it slides out of the fingers. (The generic
+    ``object_slip`` lowers the friction with the pads' contacts kept: on the peg, held
+    by its friction anchors and pressed by a 40 N grasp, those contacts keep the
+    friction they were made with and it slips in some seeds only. Here the peg's and
+    the pads' anchors let go, and the pads let go of the peg for one period as it
+    starts, so that their contacts are made afresh with the low friction.)
+
+``jam``
     The fixture is knocked 8-12 mm out of place, along the fingers' closing axis, while
     the peg is carried; the robot still aims at where it was, the peg lands on the
-    hole's rim and is pressed against it (60-200 N against the 40-48 N peak of a
-    nominal insertion's final press) instead of sliding in; released there, it may
-    still drop into the shifted hole. (Up to about 6 mm the hole's lead-in absorbs the
-    shift, and knocked across the closing axis the peg slides across the pads into the
-    hole: it goes in, with more force.)
-``cable_across`` (``CableAcross``, persistent)
-    A hose lies across the transfer's way, strung between two stands, its top 6-9 mm
-    above the lowest point of the carried peg on the learned transfer: a soft contact
-    (0.8-1.4 kN/m) that every transfer drags the peg through (10-30 N at the wrist; much
-    deeper or stiffer and the drag twists the peg out of the pads), until the robot is
-    taught a transfer that goes higher. It stays; each skill execution that touches it
-    logs one entry.
+    hole's rim and is pressed against it (60-200 N at the wrist against the 40-48 N
+    peak of a nominal insertion's final press) instead of sliding in. ``time`` is the
+    first contact of the peg with the shifted fixture. (Up to about 6 mm the hole's
+    lead-in absorbs the shift, and knocked across the closing axis the peg slides
+    across the pads into the hole: it goes in, with more force.) When the skill that
+    met it ends (the anomaly was flagged, or it ran to its end) and the peg is off the
+    fixture, the human sets the fixture right again: the recovery runs the insertion
+    again.
+``cable_across`` (persistent)
+    A hose lies across the transfer's way, its top 6-9 mm above the lowest point of the
+    carried peg on the learned transfer: a soft contact (0.8-1.4 kN/m) that every
+    transfer drags the peg through (10-30 N at the wrist; much deeper or stiffer and
+    the drag twists the peg out of the pads), until the robot is taught a transfer that
+    goes higher (``SimulatedHuman.demonstrate(start, goal, avoid=injector.obstacle)``).
+    It stays; each skill execution that touches it logs one entry (the injector's
+    obstacle watch); ``injector.remove_obstacle()`` takes it away.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 import pybullet
 
+from smach_introspection.robot.sim import panda
+from smach_introspection.robot.sim.anomalies import AnomalyInjector, Effect, TaskProfile
+from smach_introspection.robot.sim.effects import EPS, shape_distance
+from smach_introspection.robot.sim.world import SimWorld
+
 from .scene import AssemblyScene
 from .task import AssemblyConfig, transfer_height
 
-#: world-time comparisons' tolerance (s)
-EPS = 1e-9
+PEG_SLIP = "peg_slip"
+JAM = "jam"
+CABLE_ACROSS = "cable_across"
 
 
-@dataclass
-class Happened:
-    """An anomaly that happened: its ``label``, ``onset`` (world time, s), the skill
-    running then (and which execution of it), and its parameters."""
+@dataclass(frozen=True)
+class SlipConfig:
+    """Ranges of the failing grasp."""
 
-    label: str
-    onset: float
-    skill: str
-    execution: int
-    params: dict[str, Any] = field(default_factory=dict)
-
-
-class Effect:
-    """One anomaly's physics. ``start`` is called once it is due (False: not possible
-    now, tried again next period) and does the period it starts in; then ``step`` once
-    per later period while it returns True."""
-
-    label = ""
-
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        raise NotImplementedError
-
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        return False
-
-    def skill_ended(self, run: "AssemblyAnomalies") -> None:
-        """The skill the effect started in has ended."""
-
-    def draw(self, name: str, rng: np.random.Generator, low: float, high: float) -> float:
-        """``self.<name>`` if set, else a uniform draw in [low, high] (kept)."""
-        value = getattr(self, name)
-        if value is None:
-            value = float(rng.uniform(low, high))
-            setattr(self, name, value)
-        return float(value)
-
-
-@dataclass
-class Planned:
-    """``effect`` to start ``at`` s into ``skill`` (its ``execution``-th run, 0-based;
-    None: the first one it can start in)."""
-
-    effect: Effect
-    skill: str
-    at: float = 0.0
-    execution: int | None = None
-
-
-@dataclass
-class HumanPush(Effect):
-    """human_collision: a half-sine push on an arm link (see the module)."""
-
-    peak: float | None = None  # N
-    duration: float | None = None  # s
-    azimuth: float | None = None  # rad
-    link: str | None = None
-    links: tuple[str, ...] = ("panda_link4", "panda_link5", "panda_link6", "panda_link7", "panda_hand")
-    label = "human_collision"
-
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        rng = run.rng
-        self.draw("peak", rng, 20.0, 60.0)
-        self.draw("duration", rng, 0.1, 0.4)
-        self.draw("azimuth", rng, 0.0, 2 * math.pi)
-        if self.link is None:
-            self.link = str(self.links[int(rng.integers(len(self.links)))])
-        self.link_index = run.robot.link_index(self.link)
-        self.began = run.world.time
-        run.happened(self, self.began, peak=self.peak, duration=self.duration, azimuth=self.azimuth,
-                     link=self.link)
-        self.step(run)
-        return True
-
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        elapsed = run.world.time - self.began
-        assert self.duration is not None and self.peak is not None and self.azimuth is not None
-        if elapsed >= self.duration - EPS:
-            return False
-        # the force over this period: the half sine at its middle
-        magnitude = self.peak * math.sin(math.pi * min(1.0, (elapsed + 0.5 * run.world.control_period) / self.duration))
-        force = magnitude * np.array([math.cos(self.azimuth), math.sin(self.azimuth), 0.0])
-        run.world.apply_force(run.robot.body_id, self.link_index, force, run.world.control_period)
-        return True
-
-
-@dataclass
-class ToolInTheWay(Effect):
-    """tool_collision: a static box in the moving hand's way (see the module)."""
-
-    gap: float | None = None  # m between the hand (or peg) and the tool when it appears
-    overlap: float | None = None  # m, the tool's top above the hand's lowest point
-    linger: float | None = None  # s after the first contact until it is taken away
-    mass: float | None = None  # kg; 0: static (screwed down, or too heavy to move)
-    static_probability: float = 0.3
-    size: float = 0.03  # m, its footprint's side
-    min_speed: float = 0.05  # m/s: a hand slower than this is not going anywhere
-    label = "tool_collision"
-
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        rng = run.rng
-        c = run.world.client
-        state = c.getLinkState(run.robot.body_id, run.tcp_link, computeLinkVelocity=1, computeForwardKinematics=1)
-        tcp, velocity = np.asarray(state[4]), np.asarray(state[6])
-        speed = float(np.linalg.norm(velocity[:2]))
-        if speed < self.min_speed:
-            return False
-        ahead = np.array([velocity[0] / speed, velocity[1] / speed, 0.0])
-        gap = self.draw("gap", rng, 0.01, 0.03)
-        overlap = self.draw("overlap", rng, 0.01, 0.03)
-        self.draw("linger", rng, 0.3, 0.8)
-        if self.mass is None:
-            self.mass = 0.0 if rng.random() < self.static_probability else float(rng.uniform(0.5, 3.0))
-        low, lead = math.inf, 0.0
-        for body, link in run.hand_parts():
-            lo, hi = (np.asarray(v) for v in (c.getAABB(body, link)))
-            low = min(low, float(lo[2]))
-            corners = np.array([[x, y] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])])
-            lead = max(lead, float(np.max((corners - tcp[:2]) @ ahead[:2])))
-        top = low + overlap
-        half = [self.size / 2, self.size / 2, top / 2]
-        centre = tcp + ahead * (lead + gap + self.size / 2)
-        centre[2] = top / 2 + 1e-4
-        orientation = c.getQuaternionFromEuler([0.0, 0.0, math.atan2(ahead[1], ahead[0])])
-        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
-        for body in run.scene.bodies():
-            if c.getClosestPoints(bodyA=-1, bodyB=body, distance=0.0, collisionShapeA=shape,
-                                  collisionShapePositionA=centre.tolist(),
-                                  collisionShapeOrientationA=orientation):
-                return False  # a part is where the tool would stand: try again next period
-        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.3, 0.3, 0.35, 1.0])
-        self.body: int | None = c.createMultiBody(self.mass, shape, visual, centre.tolist(), orientation)
-        c.changeDynamics(self.body, -1, lateralFriction=0.5)
-        self.contact: float | None = None
-        self.params = dict(position=centre.tolist(), height=top, gap=gap, overlap=overlap, mass=self.mass)
-        self.spawned = run.world.time
-        return True
-
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        if self.body is None:
-            return False
-        now = run.world.time
-        if self.contact is None:
-            if run.touches_hand(self.body):
-                self.contact = now - run.world.control_period  # touched in the last period
-                run.happened(self, self.contact, **self.params)
-            elif now - self.spawned > 2.0:
-                self._take_away(run)
-                run.skip(self, "the hand never reached the tool")
-                return False
-            return True
-        assert self.linger is not None
-        if now - self.contact >= self.linger:
-            self._take_away(run)
-            return False
-        return True
-
-    def skill_ended(self, run: "AssemblyAnomalies") -> None:
-        if self.contact is not None:
-            self._take_away(run)
-
-    def _take_away(self, run: "AssemblyAnomalies") -> None:
-        if self.body is not None:
-            run.world.remove_body(self.body)
-            self.body = None
-
-
-@dataclass
-class PegSlip(Effect):
-    """peg_slip: the carried peg's friction fails (see the module)."""
-
-    relative: float | None = None  # the friction left, as a share of what holds the peg
+    relative_friction: tuple[float, float] = (0.1, 0.4)  # friction left / friction that holds
     timeout: float = 2.0  # s: the peg gets its friction back
-    label = "peg_slip"
 
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        scene = run.scene
-        if not run.carrying():
+
+@dataclass(frozen=True)
+class JamConfig:
+    """Ranges of the knocked fixture (m, rad, s)."""
+
+    distance: tuple[float, float] = (0.008, 0.012)
+    #: within this of the fingers' closing axis (either way), where the grasp holds the
+    #: peg stiffly; knocked the other way, the peg pressed on the rim slides across the
+    #: pads into the hole
+    spread: float = 0.3
+    #: s after the shift without the peg reaching the fixture: the human sets it right
+    timeout: float = 6.0
+    #: s after the skill that met it ended: the human sets it right even if the peg
+    #: still touches it
+    restore_after: float = 2.0
+
+
+@dataclass(frozen=True)
+class CableConfig:
+    """Ranges and make of the hose (m, N/m)."""
+
+    penetration: tuple[float, float] = (0.006, 0.009)  # its top above the carried bottom
+    stiffness: tuple[float, float] = (800.0, 1400.0)
+    damping_ratio: float = 1.0  # of the soft contact, with the peg's mass
+    radius: float = 0.01
+    length: float = 0.3  # along x, across the transfer (which runs along y)
+    friction: float = 0.6
+
+
+@dataclass(frozen=True)
+class AssemblyProfile(TaskProfile):
+    """The assembly task's ``TaskProfile``, with what its own effects need: the task's
+    geometry (``config``: the transfer's height) and their ranges."""
+
+    config: AssemblyConfig = field(default_factory=AssemblyConfig)
+    slip: SlipConfig = field(default_factory=SlipConfig)
+    jam: JamConfig = field(default_factory=JamConfig)
+    cable: CableConfig = field(default_factory=CableConfig)
+
+
+def assembly_numbers(task: TaskProfile) -> AssemblyProfile:
+    """``task`` if it is the assembly task's profile, else an error saying so."""
+    if not isinstance(task, AssemblyProfile):
+        raise TypeError(f"{PEG_SLIP}, {JAM} and {CABLE_ACROSS} need the assembly task's numbers (an AssemblyProfile), "
+                        f"got {type(task).__name__}")
+    return task
+
+
+def assembly_scene(injector: AnomalyInjector) -> AssemblyScene:
+    scene = injector.cell.scene
+    if not isinstance(scene, AssemblyScene):
+        raise TypeError(f"{PEG_SLIP}, {JAM} and {CABLE_ACROSS} act on the assembly scene: the cell's scene is a "
+                        f"{type(scene).__name__}")
+    return scene
+
+
+class PegSlipEffect(Effect):
+    """peg_slip: the carried peg's friction fails (see the module). Parameter that may
+    be fixed (``Planned.params``): relative_friction."""
+
+    carrying = True
+
+    @classmethod
+    def check(cls, task: TaskProfile) -> None:
+        assembly_numbers(task)
+
+    def start(self) -> bool:
+        inj = self.injector
+        scene = assembly_scene(inj)
+        peg = scene.peg_id
+        if peg is None or inj.carried_object() != peg:
             return False
-        c = run.world.client
-        assert scene.peg_id is not None
-        grip = run.grip_force()
-        finger = c.getDynamicsInfo(run.robot.body_id, scene.finger_links[0])[1]
-        holds = scene.peg_spec.mass * run.world.config.gravity / max(2.0 * grip * finger, 1e-6)  # Coulomb, two pads
-        relative = self.draw("relative", run.rng, 0.1, 0.4)
-        self.before = float(c.getDynamicsInfo(scene.peg_id, -1)[1])
-        # friction anchors (the pads' and the peg's) keep a sticking contact where it was
-        # made: let go
-        for link in scene.finger_links:
-            c.changeDynamics(run.robot.body_id, link, frictionAnchor=0)
-        c.changeDynamics(scene.peg_id, -1, lateralFriction=relative * holds, frictionAnchor=0)
-        # a contact point keeps the friction it was made with while it persists: the pads
-        # let go of the peg for one period, so that their contacts are made afresh
-        self._pads_touch(run, False)
+        c = inj.world.client
+        cfg = assembly_numbers(inj.task).slip
+        grip = inj.grip_force(peg)
+        finger = c.getDynamicsInfo(inj.robot.body_id, panda.LEFT_FINGER)[1]
+        holds = scene.peg_spec.mass * inj.world.config.gravity / max(2.0 * grip * finger, 1e-6)  # Coulomb
+        relative = float(self.option("relative_friction", lambda: float(inj.rng.uniform(*cfg.relative_friction))))
+        self.body = peg
+        self.before = float(c.getDynamicsInfo(peg, -1)[1])
+        for link in panda.FINGER_JOINTS:
+            c.changeDynamics(inj.robot.body_id, link, frictionAnchor=0)
+        c.changeDynamics(peg, -1, lateralFriction=relative * holds, frictionAnchor=0)
+        self._pads_touch(False)
         self.regrip = True
-        self.began = run.world.time
+        self.began = inj.world.time
         self.left: float | None = None
-        run.happened(self, self.began, grip_force=grip, friction_before=self.before,
-                     friction_after=relative * holds, holding_friction=holds)
+        self.params.update(object=scene.peg_spec.name, grip_force=grip, friction_before=self.before,
+                           friction_after=relative * holds, holding_friction=holds)
+        inj.record(self, self.began)
         return True
 
-    def _pads_touch(self, run: "AssemblyAnomalies", enable: bool) -> None:
-        for link in run.scene.finger_links:
-            run.world.client.setCollisionFilterPair(run.robot.body_id, run.scene.peg_id, link, -1, int(enable))
+    def _pads_touch(self, enable: bool) -> None:
+        inj = self.injector
+        for link in panda.FINGER_JOINTS:
+            inj.world.client.setCollisionFilterPair(inj.robot.body_id, self.body, link, -1, int(enable))
 
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        now = run.world.time
-        scene = run.scene
-        if scene.peg_id is None:
-            return self._restore(run)
-        if self.regrip:  # (the last period's contacts are without the pads)
-            self._pads_touch(run, True)
+    def step(self) -> bool:
+        inj = self.injector
+        now = inj.world.time
+        if self.body not in inj.cell.objects:
+            return self._restore()
+        if self.regrip:  # (the last period's contacts were without the pads)
+            self._pads_touch(True)
             self.regrip = False
             return True
-        if self.left is None and not run.touches_fingers(scene.peg_id):
+        if self.left is None and not inj.touches_fingers(self.body):
             self.left = now
-        if (self.left is not None and now - self.left >= 0.1) or now - self.began > self.timeout:
-            return self._restore(run)
+            self.note("left_hand_at", now)
+        if (self.left is not None and now - self.left >= 0.1) or \
+                now - self.began > assembly_numbers(inj.task).slip.timeout:
+            return self._restore()
         return True
 
-    def _restore(self, run: "AssemblyAnomalies") -> bool:
-        c = run.world.client
-        if run.scene.peg_id is not None:
-            c.changeDynamics(run.scene.peg_id, -1, lateralFriction=self.before, frictionAnchor=1)
-        for link in run.scene.finger_links:
-            c.changeDynamics(run.robot.body_id, link, frictionAnchor=1)
+    def _restore(self) -> bool:
+        c = self.injector.world.client
+        if self.body in self.injector.cell.objects:
+            c.changeDynamics(self.body, -1, lateralFriction=self.before, frictionAnchor=1)
+            if self.regrip:
+                self._pads_touch(True)
+        for link in panda.FINGER_JOINTS:
+            c.changeDynamics(self.injector.robot.body_id, link, frictionAnchor=1)
         return False
 
 
-@dataclass
-class MissingPeg(Effect):
-    """no_object: the peg is taken out of the holder before the grasp (see the module)."""
+class JamEffect(Effect):
+    """jam: the fixture is knocked out of place while the peg is carried (see the
+    module). Parameters that may be fixed (``Planned.params``): distance, direction (rad
+    in the table's plane)."""
 
-    label = "no_object"
+    carrying = True
 
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        scene = run.scene
-        if not scene.peg_in_holder() or run.touches_hand(scene.peg_id):
+    @classmethod
+    def check(cls, task: TaskProfile) -> None:
+        assembly_numbers(task)
+
+    def start(self) -> bool:
+        inj = self.injector
+        scene = assembly_scene(inj)
+        peg = scene.peg_id
+        if peg is None or inj.carried_object() != peg:
             return False
-        c = run.world.client
-        assert scene.peg_id is not None
-        spec = scene.peg_spec
-        self.where = c.getBasePositionAndOrientation(scene.peg_id)
-        # the peg's place as a bare shape: the scene is as without it
-        self.shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=[spec.width / 2, spec.width / 2,
-                                                                             spec.height / 2])
-        scene.remove_peg()
-        self.removed = run.world.time
-        self.removed_in = run.current_skill
+        cfg, rng = assembly_numbers(inj.task).jam, inj.rng
+        distance = float(self.option("distance", lambda: float(rng.uniform(*cfg.distance))))
+
+        def direction() -> float:
+            # the top-down grasp of yaw 0 closes the fingers along y
+            closing = scene.layout.grasp_yaw + math.pi / 2 + (math.pi if rng.random() < 0.5 else 0.0)
+            return float(rng.uniform(closing - cfg.spread, closing + cfg.spread))
+
+        angle = float(self.option("direction", direction))
+        scene.shift_fixture(distance * math.cos(angle), distance * math.sin(angle))
+        self.shifted = inj.world.time
+        self.params.update(shifted_at=self.shifted, shifted_in=inj.current_skill)
+        self.met: float | None = None
+        self.ended: float | None = None
+        self.restored = False
         return True
 
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        c = run.world.client
-        for link in run.scene.finger_links:
-            if c.getClosestPoints(bodyA=-1, bodyB=run.robot.body_id, distance=0.0, linkIndexB=link,
-                                  collisionShapeA=self.shape, collisionShapePositionA=self.where[0],
-                                  collisionShapeOrientationA=self.where[1]):
-                # a finger got where the peg's side was in the last period's physics
-                run.happened(self, run.world.time - run.world.control_period, removed_at=self.removed,
-                             removed_in=self.removed_in)
+    def step(self) -> bool:
+        inj = self.injector
+        scene = assembly_scene(inj)
+        now = inj.world.time
+        peg = scene.peg_id
+        touching = peg is not None and bool(inj.world.client.getContactPoints(bodyA=peg, bodyB=scene.fixture_id))
+        if self.met is None:
+            if touching:
+                self.met = now - inj.world.control_period
+                inj.record(self, self.met, previous_period=True)
+                return True
+            if peg is None or now - self.shifted > assembly_numbers(inj.task).jam.timeout:
+                self._restore()
+                inj.skip(self.planned, "the peg never reached the shifted fixture")
                 return False
-        return True
-
-
-@dataclass
-class Jam(Effect):
-    """jam: the fixture is knocked out of place while the peg is carried (see the module)."""
-
-    distance: float | None = None  # m
-    #: rad, of the shift in the table's plane: within ``spread`` of the fingers' closing
-    #: axis (either way), where the grasp holds the peg stiffly; knocked the other way,
-    #: the peg pressed on the rim slides across the pads into the hole
-    direction: float | None = None
-    spread: float = 0.3
-    label = "jam"
-
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        rng = run.rng
-        distance = self.draw("distance", rng, 0.008, 0.012)
-        # the top-down grasp of yaw 0 closes the fingers along y
-        closing = run.scene.layout.grasp_yaw + math.pi / 2 + (math.pi if rng.random() < 0.5 else 0.0)
-        direction = self.draw("direction", rng, closing - self.spread, closing + self.spread)
-        run.scene.shift_fixture(distance * math.cos(direction), distance * math.sin(direction))
-        self.shifted = run.world.time
-        self.params = dict(distance=distance, direction=direction, shifted_at=self.shifted,
-                           shifted_in=run.current_skill)
-        return True
-
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        peg = run.scene.peg_id
-        if peg is None:
-            return False
-        c = run.world.client
-        if c.getContactPoints(bodyA=peg, bodyB=run.scene.fixture_id):
-            run.happened(self, run.world.time - run.world.control_period, **self.params)
+            return True
+        if self.ended is not None and (not touching or
+                                       now - self.ended >= assembly_numbers(inj.task).jam.restore_after - EPS):
+            self._restore()
             return False
         return True
 
+    def skill_ended(self) -> None:
+        if self.met is not None and self.ended is None:
+            self.ended = self.injector.world.time
+
+    def _restore(self) -> None:
+        """The human sets the fixture right."""
+        if not self.restored:
+            scene = assembly_scene(self.injector)
+            offset = scene.fixture_offset
+            scene.shift_fixture(-float(offset[0]), -float(offset[1]))
+            self.restored = True
+            self.note("restored_at", self.injector.world.time)
+
 
 @dataclass
-class CableAcross(Effect):
-    """cable_across: a soft hose across the transfer's way, which stays (see the module)."""
+class Cable:
+    """The hose across the transfer: a static horizontal cylinder along x, its top at
+    ``top`` over (``x``, ``y``), with soft contact of ``stiffness`` N/m and ``damping``
+    N s/m. An ``effects.Obstacle``: ``aabb`` is its bounding box, for
+    ``SimulatedHuman.demonstrate(avoid=...)``."""
 
-    penetration: float | None = None  # m, its top above the carried peg's lowest point
-    stiffness: float | None = None  # N/m
-    radius: float = 0.01  # m
-    length: float = 0.3  # m, along x
-    damping_ratio: float = 1.0
-    config: AssemblyConfig = field(default_factory=AssemblyConfig)
-    label = "cable_across"
+    world: SimWorld
+    body: int
+    x: float
+    y: float
+    top: float
+    stiffness: float
+    damping: float
+    laid_at: float
+    #: its events: "cable_raised", "cable_removed"
+    name: str = "cable"
 
-    def start(self, run: "AssemblyAnomalies") -> bool:
-        c = run.world.client
-        scene = run.scene
-        rng = run.rng
-        penetration = self.draw("penetration", rng, 0.006, 0.009)
-        stiffness = self.draw("stiffness", rng, 800.0, 1400.0)
-        poses = scene.poses
-        bottom = transfer_height(poses, self.config) - (scene.peg_spec.height - scene.layout.grasp_depth)
-        top = bottom + penetration
-        y = 0.5 * (float(poses.extracted.position[1]) + float(poses.mouth.position[1]))
-        x = 0.5 * (float(poses.extracted.position[0]) + float(poses.mouth.position[0]))
+    @classmethod
+    def build(cls, world: SimWorld, x: float, y: float, top: float, stiffness: float, damping: float,
+              config: CableConfig, avoid: Sequence[int] = ()) -> "Cable | None":
+        """Lay the hose, unless it would overlap one of the bodies ``avoid`` (None then:
+        the scene is left as it was)."""
+        c = world.client
         along_x = c.getQuaternionFromEuler([0.0, math.pi / 2, 0.0])
-        shape = c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=self.radius, height=self.length)
-        visual = c.createVisualShape(pybullet.GEOM_CYLINDER, radius=self.radius, length=self.length,
-                                     rgbaColor=[0.15, 0.5, 0.2, 1.0])
-        self.body = c.createMultiBody(0.0, shape, visual, [x, y, top - self.radius], along_x)
-        mass = scene.peg_spec.mass
-        c.changeDynamics(self.body, -1, lateralFriction=0.6, contactStiffness=stiffness,
-                         contactDamping=2 * self.damping_ratio * math.sqrt(stiffness * mass))
-        self.params = dict(top=top, y=y, penetration=penetration, stiffness=stiffness, transfer_bottom=bottom)
-        self.execution = -1
-        run.events.append(("cable_laid", run.world.time, dict(self.params)))
-        return True
-
-    def step(self, run: "AssemblyAnomalies") -> bool:
-        if run.execution != self.execution and run.current_skill and run.touches_hand(self.body):
-            self.execution = run.execution  # one entry per skill execution that touches it
-            run.happened(self, run.world.time - run.world.control_period, **self.params)
-        return True  # it stays
-
-
-#: the effect of each label, made with its default ranges
-EFFECTS: dict[str, Callable[[], Effect]] = {
-    "human_collision": HumanPush, "tool_collision": ToolInTheWay, "peg_slip": PegSlip,
-    "no_object": MissingPeg, "jam": Jam, "cable_across": CableAcross,
-}
-
-
-@dataclass
-class RandomAnomalies:
-    """Random anomalies: at the start of each skill execution, with probability
-    ``rate``, one of the ``labels`` allowed in that skill (``skills[label]``), at a
-    uniform fraction of the skill's duration within the label's ``windows``. Each
-    execution draws the same amount from ``rng``, so a seed gives one schedule."""
-
-    rng: np.random.Generator
-    rate: float
-    labels: tuple[str, ...]
-    skills: Mapping[str, tuple[str, ...]]
-    windows: Mapping[str, tuple[float, float]]
-    durations: Mapping[str, float]
-
-    def __post_init__(self) -> None:
-        if not 0.0 <= self.rate <= 1.0:
-            raise ValueError(f"the anomaly rate is a probability per skill execution, got {self.rate}")
-        unknown = [label for label in self.labels if label not in EFFECTS or label not in self.skills]
-        if unknown:
-            raise ValueError(f"unknown anomaly labels {unknown}: known {sorted(EFFECTS)}")
-
-    def draw(self, skill: str) -> Planned | None:
-        u, pick, where = self.rng.random(3)
-        options = [label for label in self.labels if skill in self.skills[label]]
-        if u >= self.rate or not options:
+        shape = c.createCollisionShape(pybullet.GEOM_CYLINDER, radius=config.radius, height=config.length)
+        centre = [float(x), float(y), float(top) - config.radius]
+        if any(shape_distance(c, shape, centre, along_x, b, 0.0) < 0.0 for b in avoid):
             return None
-        label = options[min(int(pick * len(options)), len(options) - 1)]
-        low, high = self.windows.get(label, (0.0, 1.0))
-        return Planned(EFFECTS[label](), skill, at=(low + where * (high - low)) * self.durations[skill])
-
-
-class AssemblyAnomalies:
-    """Starts ``plan``'s effects in ``robot``'s world, and those ``schedule`` draws at
-    each skill start (a step hook, added on construction; ``remove()`` takes it out).
-    ``log``: what happened; ``skipped``: (effect label, reason) of what never could;
-    ``events``: other changes (a cable laid). ``rng``: the effects' draws (default: the
-    world's "assembly_anomalies" stream)."""
-
-    def __init__(self, robot: Any, scene: AssemblyScene, plan: Sequence[Planned] = (),
-                 rng: np.random.Generator | None = None, schedule: RandomAnomalies | None = None) -> None:
-        self.robot = robot
-        self.scene = scene
-        self.world = robot.world
-        self.rng = rng if rng is not None else self.world.config.rng("assembly_anomalies")
-        self.tcp_link = robot.link_index("panda_grasptarget")
-        self.log: list[Happened] = []
-        self.skipped: list[tuple[str, str]] = []
-        self.events: list[tuple[str, float, dict[str, Any]]] = []
-        self.current_skill = ""
-        self.execution = -1  # executions of any skill so far
-        self.skill_index = -1  # ... of the current skill
-        self._counts: dict[str, int] = {}
-        self._plans = list(plan)
-        self.schedule = schedule
-        self._due: list[tuple[Planned, float]] = []
-        self._active: list[Effect] = []
-        self._original = robot.set_active_skill
-        robot.set_active_skill = self._on_skill
-        self.world.add_step_hook(self)
-
-    def remove(self) -> None:
-        self.world.remove_step_hook(self)
-        if self.robot.__dict__.get("set_active_skill") == self._on_skill:
-            del self.robot.__dict__["set_active_skill"]
-
-    def inject(self, effect: Effect) -> bool:
-        """Start ``effect`` now (False: it cannot start now)."""
-        if not effect.start(self):
-            return False
-        self._active.append(effect)
-        return True
+        visual = c.createVisualShape(pybullet.GEOM_CYLINDER, radius=config.radius, length=config.length,
+                                     rgbaColor=[0.15, 0.5, 0.2, 1.0])
+        body = c.createMultiBody(0.0, shape, visual, centre, along_x)
+        c.changeDynamics(body, -1, lateralFriction=config.friction, contactStiffness=stiffness,
+                         contactDamping=damping)
+        return cls(world, body, float(x), float(y), float(top), float(stiffness), float(damping), world.time)
 
     @property
-    def busy(self) -> bool:
-        """Whether an effect is going on (the cable, which stays, aside)."""
-        return any(not isinstance(effect, CableAcross) for effect in self._active)
+    def aabb(self) -> tuple[np.ndarray, np.ndarray]:
+        low, high = self.world.client.getAABB(self.body)
+        return np.asarray(low), np.asarray(high)
 
-    # --- skill tracking -------------------------------------------------------------------
-    def _on_skill(self, skill: str) -> None:
-        self._original(skill)
-        if self.current_skill:
-            for effect in self._active:
-                effect.skill_ended(self)
-            for planned, _ in self._due:
-                self.skip(planned.effect, f"not possible before {self.current_skill} ended")
-            self._due = []
-        self.current_skill = str(skill)
-        if not skill:
-            return
-        self.execution += 1
-        self.skill_index = self._counts.get(skill, 0)
-        self._counts[skill] = self.skill_index + 1
-        for planned in list(self._plans):
-            if planned.skill == skill and planned.execution in (None, self.skill_index):
-                self._plans.remove(planned)
-                self._due.append((planned, self.world.time + planned.at))
-        drawn = self.schedule.draw(skill) if self.schedule is not None else None
-        if drawn is not None:
-            self._due.append((drawn, self.world.time + drawn.at))
+    def params(self) -> dict[str, Any]:
+        return {"x": self.x, "y": self.y, "top": self.top, "stiffness": self.stiffness,
+                "damping": self.damping, "laid_at": self.laid_at}
 
-    def __call__(self, world: Any) -> None:
-        now = world.time
-        # an effect's start does its first period: it steps from the next one on
-        self._active = [effect for effect in self._active if effect.step(self)]
-        for item in list(self._due):
-            planned, when = item
-            # never two at once: a due effect waits while another is going on
-            if now >= when - EPS and not self.busy and planned.effect.start(self):
-                self._due.remove(item)
-                self._active.append(planned.effect)
+    def remove(self) -> None:
+        if self.body >= 0:
+            self.world.remove_body(self.body)
+            self.body = -1
 
-    # --- for the effects ------------------------------------------------------------------
-    def happened(self, effect: Effect, onset: float, **params: Any) -> None:
-        self.log.append(Happened(effect.label, float(onset), self.current_skill, self.skill_index, params))
 
-    def skip(self, effect: Effect, reason: str) -> None:
-        self.skipped.append((effect.label, reason))
+class CableEffect(Effect):
+    """cable_across: the hose is laid across the transfer (and stays). Parameters that
+    may be fixed (``Planned.params``): penetration, stiffness."""
 
-    def hand_parts(self) -> list[tuple[int, int]]:
-        """(body, link) of what leads the moving hand: the fingers, the hand, the peg if held."""
-        robot = self.robot.body_id
-        parts = [(robot, link) for link in (*self.scene.finger_links, self.robot.link_index("panda_hand"))]
-        if self.carrying():
-            parts.append((self.scene.peg_id, -1))
-        return parts
+    persistent = True
 
-    def touches_fingers(self, body: int) -> bool:
-        c = self.world.client
-        return any(c.getContactPoints(self.robot.body_id, body, link) for link in self.scene.finger_links)
+    @classmethod
+    def check(cls, task: TaskProfile) -> None:
+        assembly_numbers(task)
 
-    def touches_hand(self, body: int | None) -> bool:
-        """Whether ``body`` touches the robot or the peg in its fingers."""
-        if body is None:
+    def start(self) -> bool:
+        inj = self.injector
+        if inj.obstacle is not None:
             return False
-        c = self.world.client
-        if c.getContactPoints(bodyA=body, bodyB=self.robot.body_id):
-            return True
-        peg = self.scene.peg_id
-        return peg is not None and self.carrying() and bool(c.getContactPoints(bodyA=body, bodyB=peg))
+        scene = assembly_scene(inj)
+        task = assembly_numbers(inj.task)
+        cfg, rng = task.cable, inj.rng
+        penetration = float(self.option("penetration", lambda: float(rng.uniform(*cfg.penetration))))
+        stiffness = float(self.option("stiffness", lambda: float(rng.uniform(*cfg.stiffness))))
+        poses = scene.poses
+        bottom = transfer_height(poses, task.config) - (scene.peg_spec.height - scene.layout.grasp_depth)
+        a, b = poses.extracted.position, poses.mouth.position
+        damping = 2 * cfg.damping_ratio * math.sqrt(stiffness * scene.peg_spec.mass)
+        cable = Cable.build(inj.world, 0.5 * float(a[0] + b[0]), 0.5 * float(a[1] + b[1]), bottom + penetration,
+                            stiffness, damping, cfg, avoid=inj.scene_bodies())
+        if cable is None:
+            return False  # something is in the hose's way now
+        self.params.update(cable.params(), penetration=penetration, transfer_bottom=bottom)
+        inj.place_obstacle(self, cable)
+        return True
 
-    def carrying(self) -> bool:
-        """Whether both pads hold the peg."""
-        return self.scene.peg_in_fingers()
 
-    def grip_force(self) -> float:
-        """The mean normal force (N) of the two pads on the peg."""
-        c = self.world.client
-        return float(np.mean([sum(p[9] for p in c.getContactPoints(self.robot.body_id, self.scene.peg_id, link))
-                              for link in self.scene.finger_links]))
+__all__ = ["CABLE_ACROSS", "JAM", "PEG_SLIP", "AssemblyProfile", "Cable", "CableConfig", "CableEffect",
+           "JamConfig", "JamEffect", "PegSlipEffect", "SlipConfig", "assembly_numbers"]

@@ -1,6 +1,7 @@
 """One simulated peg-in-hole run, measured: what ``bench/bench_assembly.py`` prints and
 the unit tests check. The seed's scene, its skills learned from the scripted
-demonstrations, then the task with the planned anomalies; per skill execution the wrist
+demonstrations, then the task with the planned anomalies (the task's injector, the
+generic ``AnomalyInjector`` with the task's profile); per skill execution the wrist
 force magnitude and the tactile sum (both pads), and whether the peg ended in the hole.
 """
 from __future__ import annotations
@@ -13,11 +14,12 @@ from typing import Any
 import numpy as np
 
 from smach_introspection.robot import Robot, RobotWrapper, SensorFrame
-from smach_introspection.robot.sim import SimConfig, SimRobot
+from smach_introspection.robot.sim.anomalies import AnomalyInjector, InjectedAnomaly, Planned
+from smach_introspection.robot.sim.robot import SimRobot
 
-from .anomalies import AssemblyAnomalies, Happened, Planned
 from .plugin import AssemblyTask
-from .scene import AssemblyLayout, AssemblyScene
+from .scene import AssemblyLayout, SimAssemblyWorld
+from .sim import AssemblySimulation
 
 
 @dataclass(frozen=True)
@@ -49,8 +51,8 @@ class RunResult:
     outcome: str
     inserted: bool
     executions: list[SkillSignals]
-    anomalies: list[Happened] = field(default_factory=list)
-    skipped: list[tuple[str, str]] = field(default_factory=list)
+    anomalies: list[InjectedAnomaly] = field(default_factory=list)
+    skipped: list[tuple[Planned, str]] = field(default_factory=list)
     sim_time: float = 0.0
     wall_time: float = 0.0
     learn_wall_time: float = 0.0
@@ -91,28 +93,33 @@ class SignalLog(RobotWrapper):
 
 
 def run_assembly(seed: int, plan: Callable[[], Sequence[Planned]] | None = None,
-                 layout: AssemblyLayout | None = None, teach: Callable[[SimRobot, AssemblyScene, dict], Any] | None = None,
-                 **sim: Any) -> RunResult:
-    """Run the task once in the cell of ``seed``: ``plan()`` makes the anomalies to
-    inject (after the skills were learned, so they never see them); ``teach(robot,
-    scene, dmps)`` may replace skills before the run (a taught recovery); ``sim``:
-    further ``SimConfig`` fields."""
+                 layout: AssemblyLayout | None = None,
+                 teach: Callable[[SimRobot, SimAssemblyWorld, dict], Any] | None = None,
+                 setup: Callable[[AnomalyInjector], Any] | None = None, **sim: Any) -> RunResult:
+    """Run the task once in the cell of ``seed``: ``plan()`` makes the anomalies the
+    task's injector injects (after the skills were learned, so they never see them);
+    ``setup(injector)`` may act on it before the run (lay the cable:
+    ``injector.raise_obstacle()``); ``teach(robot, world, dmps)`` may replace skills
+    before the run (a taught recovery); ``sim``: further ``SimConfig`` fields."""
     started = time.perf_counter()
-    robot = SimRobot(SimConfig(seed=seed, **sim))
+    task = AssemblyTask()
+    simulation = AssemblySimulation(task, layout)
+    robot, world = simulation.make(seed, **sim)
     try:
-        scene = AssemblyScene.build(robot, layout)
-        task = AssemblyTask()
-        dmps = task.learn_skills(robot, scene)
+        dmps = task.learn_skills(robot, world)
         if teach is not None:
-            teach(robot, scene, dmps)
+            teach(robot, world, dmps)
         learned = time.perf_counter()
-        anomalies = AssemblyAnomalies(robot, scene, plan() if plan is not None else ())
+        injector = AnomalyInjector(robot, world.human, plan() if plan is not None else (),
+                                   task=simulation.profile())
+        if setup is not None:
+            setup(injector)
         log = SignalLog(robot)
-        machine = task.build(log, scene, dmps)
+        machine = task.build(log, world, dmps)
         begin = robot.now()
         outcome = machine.execute()
         sim_time = robot.now() - begin
-        return RunResult(seed, outcome, scene.peg_inserted(), log.executions(), list(anomalies.log),
-                         list(anomalies.skipped), sim_time, time.perf_counter() - learned, learned - started)
+        return RunResult(seed, outcome, world.peg_inserted(), log.executions(), list(injector.log),
+                         list(injector.skipped), sim_time, time.perf_counter() - learned, learned - started)
     finally:
         robot.close()

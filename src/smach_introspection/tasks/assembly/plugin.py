@@ -1,5 +1,5 @@
-"""The assembly task as a plug-in (``tasks/plugin.py``); not registered by name yet:
-reach it as ``smach_introspection.tasks.assembly.plugin:AssemblyTask``."""
+"""The assembly task as a plug-in (``tasks/plugin.py``): what every command gets when it
+is given ``--task assembly``."""
 from __future__ import annotations
 
 from collections.abc import Mapping
@@ -11,6 +11,7 @@ from smach_introspection.robot import Robot
 
 from ..demonstrations import Demonstration
 from ..plugin import SimulatedTask, TaskPlugin
+from .episode import AssemblyEpisode
 from .task import SKILLS, AssemblyConfig, build_assembly_task, skill_demonstrations
 
 
@@ -21,7 +22,8 @@ def assembly_config(durations: Mapping[str, float] | None) -> AssemblyConfig:
 
 class AssemblyTask(TaskPlugin):
     """Peg-in-hole: the robot pulls a peg out of its holder and presses it into a
-    fixture's hole (``task.py``). Its world is an ``AssemblyWorld``; a run is one peg."""
+    fixture's hole (``task.py``). Its world is an ``AssemblyWorld``; a run is one peg
+    (``episode.py``)."""
 
     name = "assembly"
     skills = SKILLS
@@ -34,6 +36,12 @@ class AssemblyTask(TaskPlugin):
     def demonstrations(self, world: Any, durations: Mapping[str, float] | None = None
                        ) -> dict[str, Demonstration]:
         return skill_demonstrations(world, assembly_config(self.timed(durations)))
+
+    def episode(self, world: Any, robot: Robot | None = None,
+                durations: Mapping[str, float] | None = None) -> AssemblyEpisode:
+        """One peg per run, with the re-entry hook (``world`` must say how the run went:
+        ``peg_inserted()``, ``taken_away``, ``returned``)."""
+        return AssemblyEpisode(world, robot)
 
     def simulation(self) -> SimulatedTask:
         from .sim import AssemblySimulation

@@ -1,6 +1,17 @@
-"""The peg-in-hole scene, built into a simulated cell's pybullet world: a square peg
-standing in a holder it is pulled out of, and a fixture block with a square hole it is
-pressed into.
+"""The peg-in-hole scene in the generic simulated cell (``robot/sim`` knows no task; this
+is what the assembly task builds in it): a square peg standing in a holder it is pulled
+out of, and a fixture block with a square hole it is pressed into.
+
+- :class:`AssemblyScene` (a ``SimScene``, built by the cell: ``SimRobot(config,
+  scene=AssemblyScene())``): the holder and the fixture (the cell's fixtures "holder",
+  "fixture" and "floor", soft static bodies), the seed's peg (an object of the cell,
+  named "peg"), where the robot perceives the parts (``poses``) and where they really
+  are (the ground truth the anomalies and the episode read).
+- :class:`SimAssemblyWorld`: the task's ``AssemblyWorld`` in the simulated cell. It wraps
+  the generic ``SimulatedHuman`` (pushes, demonstrations, re-entry choices, taking the
+  peg away) and adds what the task asks of the cell: where the peg is to be grasped
+  (``locate``: a peg the robot dropped the human puts back into the holder) and how the
+  run went (peg in the hole, taken away, put back).
 
 The arm is stiff and position controlled: pressed into rigid parts, its force climbs to
 the joints' torque limits within millimetres. So the parts the peg slides against have
@@ -21,11 +32,12 @@ Measured over seeds 0-9 (``bench/bench_assembly.py``): |F| at the wrist 9-14 N o
 average and 25-37 N at its peak while extracting, 10-12 N and 39-48 N while inserting,
 about 1 N in free motion.
 
-What varies per seed (``AssemblyScene.build``, from the world's "assembly" stream): the
-peg's width, height, mass and friction, and where the fixture stands (a few mm around
-``fixture_center``); the fixture's hole is made for the seed's peg. The scene knows where
-it put the parts (``poses``): that is what the robot perceives before a run, and an
-anomaly that moves a part afterwards (a knocked fixture) leaves it as it was.
+What varies per seed (``AssemblyScene.build``, from the world's own "assembly" stream):
+the peg's width, height, mass and friction, and where the fixture stands (a few mm
+around ``fixture_center``); the fixture's hole is made for the seed's peg. The scene
+knows where it put the parts (``poses``): that is what the robot perceives before a
+run, and an anomaly that moves a part afterwards (a knocked fixture) leaves it as it
+was.
 
 World frame: the robot's base, z = 0 the table top, x forward, y left. The peg stands
 with its faces along the axes; grasps are top-down with the fingers closing along x
@@ -35,43 +47,32 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Sequence
 
 import numpy as np
 import pybullet
 
 from smach_introspection.robot import Pose
+from smach_introspection.robot.sim.cell import SimCell, SimScene
+from smach_introspection.robot.sim.human import ANY, SAME, HumanConfig, ReentryPreference, SimulatedHuman
+from smach_introspection.robot.sim.objects import ObjectSpec
 from smach_introspection.robot.sim.transforms import top_down_quat
 
 from .task import AssemblyPoses
 
-#: contact frames of a static box part: (centre, half extents, orientation) in the world
-Part = tuple[list[float], list[float], list[float]]
+#: a static box part: (name, centre, half extents, orientation) in the world
+Part = tuple[str, list[float], list[float], list[float]]
 
 
-@dataclass(frozen=True)
-class PegSpec:
-    """The seed's peg: a box of ``width`` x ``width`` x ``height`` (m), ``mass`` (kg),
-    lateral ``friction`` (pybullet multiplies the two bodies' frictions)."""
-
-    width: float
-    height: float
-    mass: float
-    friction: float
-
-    def __post_init__(self) -> None:
-        for name in ("width", "height", "mass", "friction"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"PegSpec.{name} must be a positive number, got {value!r}")
+#: the names of the scene's parts: the peg among the cell's objects, the rest among its fixtures
+PEG, HOLDER, FIXTURE, FLOOR = "peg", "holder", "fixture", "floor"
 
 
 @dataclass(frozen=True)
 class AssemblyLayout:
     """Where the parts stand and how they are made (m, kg, N/m).
 
-    The defaults place the holder and the fixture in front of the robot, clear of the
-    kitting cell's box (y >= 0.10) and collection area (y <= -0.22); the transfer
+    The defaults place the holder and the fixture in front of the robot; the transfer
     between them runs along y, 19 cm."""
 
     holder_center: tuple[float, float] = (0.55, -0.14)
@@ -122,10 +123,12 @@ class AssemblyLayout:
     def fixture_top(self) -> float:
         return self.floor_height + self.hole_depth
 
-    def draw_peg(self, rng: np.random.Generator) -> PegSpec:
-        """A peg of the layout's ranges (one draw per quantity, in this order)."""
-        return PegSpec(width=float(rng.uniform(*self.peg_width)), height=float(rng.uniform(*self.peg_height)),
-                       mass=float(rng.uniform(*self.peg_mass)), friction=float(rng.uniform(*self.peg_friction)))
+    def draw_peg(self, rng: np.random.Generator) -> ObjectSpec:
+        """A peg of the layout's ranges (one draw per quantity: width, height, mass,
+        friction), a square box standing with its faces along the axes."""
+        width, height = float(rng.uniform(*self.peg_width)), float(rng.uniform(*self.peg_height))
+        mass, friction = float(rng.uniform(*self.peg_mass)), float(rng.uniform(*self.peg_friction))
+        return ObjectSpec.box(PEG, (width, width, height), mass, friction, rgba=(0.85, 0.6, 0.15, 1.0))
 
 
 def tapered_walls(center: tuple[float, float], top_half: float, bottom_half: float, top: float,
@@ -142,7 +145,7 @@ def tapered_walls(center: tuple[float, float], top_half: float, bottom_half: flo
     along = top_half + 2 * thickness  # half length along the face: covers the corners
     z = 0.5 * (top + bottom)
     parts: list[Part] = []
-    for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+    for side, sx, sy in (("+x", 1, 0), ("-x", -1, 0), ("+y", 0, 1), ("-y", 0, -1)):
         offset = middle + 0.5 * thickness / math.cos(theta)
         centre = [cx + sx * offset, cy + sy * offset, z]
         if sx:  # the wall facing x: its top leans out along x (about y)
@@ -151,100 +154,112 @@ def tapered_walls(center: tuple[float, float], top_half: float, bottom_half: flo
         else:  # facing y: its top leans out along y (about x)
             orientation = list(pybullet.getQuaternionFromEuler([-sy * theta, 0.0, 0.0]))
             half = [along, thickness / 2, half_height]
-        parts.append((centre, half, orientation))
+        parts.append((f"wall{side}", centre, half, orientation))
     return parts
 
 
-class AssemblyScene:
-    """The parts of one peg-in-hole run in ``robot``'s world (a ``SimRobot``), and where
-    the robot believes they are. Build it with ``AssemblyScene.build(robot)``.
 
-    Attributes: ``layout``, ``peg_spec``, ``holder_id``, ``fixture_id`` (the walls),
-    ``floor_id`` (the hole's soft floor), ``peg_id`` (None once taken away),
-    ``hole_center`` (x, y of the hole as built), ``poses`` (the perceived poses)."""
 
-    def __init__(self, robot: Any, layout: AssemblyLayout, peg: PegSpec,
-                 hole_center: tuple[float, float]) -> None:
-        self.robot = robot
-        self.world = robot.world
-        self.layout = layout
-        self.peg_spec = peg
-        self.hole_center = (float(hole_center[0]), float(hole_center[1]))
-        lay = layout
-        half = peg.width / 2
-        # the bodies' soft contact, critically damped for the peg's mass
-        self.holder_id = self._static(
-            tapered_walls(lay.holder_center, half - lay.holder_interference, half - lay.holder_interference,
-                          lay.holder_depth, 0.0, lay.wall_thickness),
-            lay.stiffness, peg.mass, [0.25, 0.3, 0.6, 1.0])
-        self.fixture_id = self._static(
-            tapered_walls(self.hole_center, half + lay.mouth_clearance, half - lay.fit_interference,
-                          lay.fixture_top, lay.floor_height, lay.wall_thickness),
-            lay.stiffness, peg.mass, [0.55, 0.55, 0.58, 1.0])
-        outer = half + lay.mouth_clearance + 2 * lay.wall_thickness
-        self.floor_id = self._static(
-            [([*self.hole_center, lay.floor_height / 2], [outer, outer, lay.floor_height / 2], [0, 0, 0, 1])],
-            lay.floor_stiffness, peg.mass, [0.4, 0.4, 0.42, 1.0])
+class AssemblyScene(SimScene):
+    """The holder, the fixture and the seed's peg in the cell (see the module). Built by
+    the cell (``build``); then ``layout``, ``peg_spec``, ``hole_center`` (x, y of the
+    hole as built) and ``poses`` (where the robot perceives the parts) are known."""
+
+    def __init__(self, layout: AssemblyLayout | None = None) -> None:
+        self.layout = layout if layout is not None else AssemblyLayout()
+        self._cell: SimCell | None = None
+        self._spec: ObjectSpec | None = None
+        self._poses: AssemblyPoses | None = None
+        self.hole_center = (0.0, 0.0)
         self._fixture_offset = np.zeros(2)
-        self.peg_id: int | None = None
-        self._spawn_peg()
-        self.poses = self._perceived_poses()
 
-    def _spawn_peg(self) -> None:
-        """The peg standing in the holder. Its friction anchors keep the contacts that
-        squeeze it there from creeping (without them the soft walls tilt it by a degree
-        or more within seconds)."""
-        c = self.world.client
-        peg = self.peg_spec
-        half = [peg.width / 2, peg.width / 2, peg.height / 2]
-        shape = c.createCollisionShape(pybullet.GEOM_BOX, halfExtents=half)
-        visual = c.createVisualShape(pybullet.GEOM_BOX, halfExtents=half, rgbaColor=[0.85, 0.6, 0.15, 1.0])
-        self.peg_id = c.createMultiBody(peg.mass, shape, visual, [*self.layout.holder_center, peg.height / 2 + 1e-4])
-        c.changeDynamics(self.peg_id, -1, lateralFriction=peg.friction, linearDamping=0.0,
-                         angularDamping=0.01, frictionAnchor=1)
+    def build(self, cell: SimCell) -> None:
+        """The seed's peg (from the "assembly" stream: the peg, then the fixture's
+        offset), the holder and the fixture with its hole made for that peg, and the
+        peg standing in the holder."""
+        self._cell = cell
+        lay = self.layout
+        rng = cell.world.config.rng("assembly")
+        self._spec = peg = lay.draw_peg(rng)
+        jitter = rng.uniform(-lay.fixture_jitter, lay.fixture_jitter, 2)
+        self.hole_center = (lay.fixture_center[0] + float(jitter[0]), lay.fixture_center[1] + float(jitter[1]))
+        half = peg.grasp_width / 2
+        self._static(cell, HOLDER, tapered_walls(lay.holder_center, half - lay.holder_interference,
+                                                 half - lay.holder_interference, lay.holder_depth, 0.0,
+                                                 lay.wall_thickness),
+                     lay.stiffness, (0.25, 0.3, 0.6, 1.0))
+        self._static(cell, FIXTURE, tapered_walls(self.hole_center, half + lay.mouth_clearance,
+                                                  half - lay.fit_interference, lay.fixture_top,
+                                                  lay.floor_height, lay.wall_thickness),
+                     lay.stiffness, (0.55, 0.55, 0.58, 1.0))
+        outer = half + lay.mouth_clearance + 2 * lay.wall_thickness
+        self._static(cell, FLOOR, [("floor", [*self.hole_center, lay.floor_height / 2],
+                                    [outer, outer, lay.floor_height / 2], [0.0, 0.0, 0.0, 1.0])],
+                     lay.floor_stiffness, (0.4, 0.4, 0.42, 1.0))
+        self.spawn_peg()
+        self._poses = self._perceived_poses()
 
-    def reset(self, settle: float = 0.2) -> None:
-        """The parts as built, for the next run: the fixture back in its place, the peg
-        (a new one if it was taken away) standing in the holder, settled for ``settle`` s."""
-        if self._fixture_offset.any():
-            self.shift_fixture(*(-self._fixture_offset))
-        if self.peg_id is not None:
-            self.world.remove_body(self.peg_id)
-        self._spawn_peg()
-        if settle > 0:
-            self.robot.run(settle)
+    def _static(self, cell: SimCell, name: str, parts: list[Part], stiffness: float,
+                rgba: Sequence[float]) -> int:
+        """A soft fixture, critically damped for the peg's mass."""
+        return cell.add_fixture(name, [(p[0], np.asarray(p[1]), np.asarray(p[2])) for p in parts], rgba,
+                                friction=self.layout.wall_friction, orientations=[p[3] for p in parts],
+                                contact=(stiffness, 2.0 * math.sqrt(stiffness * self.peg_spec.mass)))
 
-    @classmethod
-    def build(cls, robot: Any, layout: AssemblyLayout | None = None, settle: float = 0.2) -> "AssemblyScene":
-        """The seed's scene (``robot.world.config.rng("assembly")``: the peg, then the
-        fixture's offset), settled for ``settle`` s (the peg comes to rest in the holder)."""
-        layout = layout or AssemblyLayout()
-        rng = robot.world.config.rng("assembly")
-        peg = layout.draw_peg(rng)
-        jitter = rng.uniform(-layout.fixture_jitter, layout.fixture_jitter, 2)
-        scene = cls(robot, layout, peg, (layout.fixture_center[0] + float(jitter[0]),
-                                         layout.fixture_center[1] + float(jitter[1])))
-        if settle > 0:
-            robot.run(settle)
-        return scene
-
-    def _static(self, parts: list[Part], stiffness: float, mass: float, rgba: list[float]) -> int:
-        c = self.world.client
-        n = len(parts)
-        kinds = [pybullet.GEOM_BOX] * n
-        halves = [p[1] for p in parts]
-        positions = [p[0] for p in parts]
-        orientations = [p[2] for p in parts]
-        collision = c.createCollisionShapeArray(kinds, halfExtents=halves, collisionFramePositions=positions,
-                                                collisionFrameOrientations=orientations)
-        visual = c.createVisualShapeArray(kinds, halfExtents=halves, visualFramePositions=positions,
-                                          visualFrameOrientations=orientations, rgbaColors=[rgba] * n)
-        body = c.createMultiBody(0.0, collision, visual, [0.0, 0.0, 0.0])
-        c.changeDynamics(body, -1, lateralFriction=self.layout.wall_friction, contactStiffness=stiffness,
-                         contactDamping=2.0 * math.sqrt(stiffness * mass))
+    def spawn_peg(self) -> int:
+        """A peg of the seed standing in the holder (its body). Its friction anchors keep
+        the contacts that squeeze it there from creeping (without them the soft walls
+        tilt it by a degree or more within seconds)."""
+        cell = self.cell
+        body = cell.spawn_object(self.peg_spec, Pose([*self.layout.holder_center, 1e-4], [0.0, 0.0, 0.0, 1.0]))
+        cell.world.client.changeDynamics(body, -1, frictionAnchor=1)
         return body
 
-    # --- what the robot perceives ---------------------------------------------------------
+    # --- what the cell has ------------------------------------------------------------
+    @property
+    def cell(self) -> SimCell:
+        if self._cell is None:
+            raise RuntimeError("the assembly scene is not built yet (SimRobot(config, scene=...) builds it)")
+        return self._cell
+
+    @property
+    def peg_spec(self) -> ObjectSpec:
+        if self._spec is None:
+            raise RuntimeError("the assembly scene is not built yet: no peg drawn")
+        return self._spec
+
+    @property
+    def specs(self) -> Sequence[ObjectSpec]:
+        return () if self._spec is None else (self._spec,)
+
+    @property
+    def poses(self) -> AssemblyPoses:
+        """Where the robot perceives the parts (as built)."""
+        if self._poses is None:
+            raise RuntimeError("the assembly scene is not built yet: no poses")
+        return self._poses
+
+    @property
+    def peg_id(self) -> int | None:
+        """The peg's body (None: taken away)."""
+        return next((b for b, spec in self.cell.objects.items() if spec.name == PEG), None)
+
+    @property
+    def holder_id(self) -> int:
+        return self.cell.fixtures[HOLDER]
+
+    @property
+    def fixture_id(self) -> int:
+        return self.cell.fixtures[FIXTURE]
+
+    @property
+    def floor_id(self) -> int:
+        return self.cell.fixtures[FLOOR]
+
+    def waiting_object(self) -> int | None:
+        """The peg while it stands in the holder (``no_object`` takes it away)."""
+        return self.peg_id if self.peg_in_holder() else None
+
     def _perceived_poses(self) -> AssemblyPoses:
         lay, peg = self.layout, self.peg_spec
         down = top_down_quat(lay.grasp_yaw)
@@ -262,25 +277,15 @@ class AssemblyScene:
             seat=tcp(fx, fy, lay.floor_height - lay.press_depth),
         )
 
-    @property
-    def home_pose(self) -> Pose:
-        return self.robot.cell.home_pose
-
-    def demonstration_poses(self) -> AssemblyPoses:
-        """The poses the skills are demonstrated on: this scene's."""
-        return self.poses
-
     # --- ground truth ---------------------------------------------------------------------
     def peg_pose(self) -> Pose | None:
         """The peg's centre pose (None: it was taken away)."""
-        if self.peg_id is None:
-            return None
-        position, orientation = self.world.client.getBasePositionAndOrientation(self.peg_id)
-        return Pose(position, orientation)
+        body = self.peg_id
+        return None if body is None else self.cell.object_pose(body)
 
     def peg_inserted(self, tolerance: float = 0.003) -> bool:
-        """Whether the peg stands in the hole, its bottom within ``tolerance`` of the
-        floor and upright."""
+        """Whether the peg stands in the hole (where the fixture is now), its bottom
+        within ``tolerance`` of the floor and upright."""
         pose = self.peg_pose()
         if pose is None:
             return False
@@ -298,36 +303,97 @@ class AssemblyScene:
         return (float(np.hypot(pose.position[0] - hx, pose.position[1] - hy)) < 0.005
                 and float(pose.position[2]) - self.peg_spec.height / 2 < self.layout.holder_depth)
 
-    def peg_in_fingers(self) -> bool:
-        """Whether both finger pads touch the peg (ground truth, from the contacts)."""
-        if self.peg_id is None:
-            return False
-        c = self.world.client
-        touching = {p[3] for p in c.getContactPoints(bodyA=self.robot.body_id, bodyB=self.peg_id)}
-        return all(link in touching for link in self.finger_links)
-
-    @property
-    def finger_links(self) -> tuple[int, int]:
-        return (self.robot.link_index("panda_leftfinger"), self.robot.link_index("panda_rightfinger"))
-
-    def bodies(self) -> list[int]:
-        """The scene's bodies (the peg's while it exists)."""
-        return [self.holder_id, self.fixture_id, self.floor_id] + ([self.peg_id] if self.peg_id is not None else [])
-
     # --- changes anomalies make -----------------------------------------------------------
-    def remove_peg(self) -> None:
-        """Take the peg away (the robot still believes it is in the holder)."""
-        if self.peg_id is not None:
-            self.world.remove_body(self.peg_id)
-            self.peg_id = None
-
     def shift_fixture(self, dx: float, dy: float) -> None:
         """Move the fixture (walls and floor) by (dx, dy) m on the table; the perceived
         poses stay where they were."""
         self._fixture_offset = self._fixture_offset + np.array([dx, dy])
         for body in (self.fixture_id, self.floor_id):
-            self.world.move_body(body, [*self._fixture_offset, 0.0])
+            self.cell.world.move_body(body, [*self._fixture_offset, 0.0])
 
     @property
     def fixture_offset(self) -> np.ndarray:
         return self._fixture_offset.copy()
+
+
+def assembly_reentry_weights() -> dict[tuple[str, str], dict[str, float]]:
+    """Where the assembly human wants the robot to resume after each anomaly (the
+    task's re-entry hook redirects what would lose the peg or has nothing to do)."""
+    return {
+        # the human steps back / the tool is taken away / the fixture is set right: carry on
+        ("human_collision", ANY): {SAME: 0.8, "home": 0.2},
+        ("human_collision_with_object", ANY): {SAME: 0.85, "transfer": 0.15},
+        ("tool_collision", ANY): {SAME: 0.7, "home": 0.3},
+        ("jam", ANY): {"align": 0.7, SAME: 0.3},
+        # the peg is gone from the hand or the holder: fetch it again
+        ("peg_slip", ANY): {"pre_grasp": 0.85, "home": 0.15},
+        ("no_object", ANY): {"pre_grasp": 0.7, "home": 0.3},
+        # after the new motion is taught, run it again
+        ("cable_across", ANY): {SAME: 0.8, "home": 0.2},
+        (ANY, ANY): {SAME: 1.0},
+    }
+
+
+class SimAssemblyWorld:
+    """The assembly world of a cell built with an :class:`AssemblyScene`. ``human``: the
+    generic simulated human it wraps (default: one with the assembly re-entry
+    preferences).
+
+    ``returned`` counts the pegs the robot dropped that the human put back into the
+    holder; the human's ``taken_away`` names the pegs taken away."""
+
+    def __init__(self, cell: SimCell, human: SimulatedHuman | None = None, *,
+                 human_config: HumanConfig | None = None) -> None:
+        if not isinstance(cell.scene, AssemblyScene):
+            raise TypeError(f"the assembly world needs a cell with the assembly scene, got "
+                            f"{type(cell.scene).__name__}")
+        self.cell = cell
+        self.scene: AssemblyScene = cell.scene
+        self.human = human if human is not None else SimulatedHuman(
+            cell, human_config, reentry=ReentryPreference(assembly_reentry_weights()))
+        self.returned = 0
+
+    # -- AssemblyWorld ---------------------------------------------------------------------
+    @property
+    def home_pose(self) -> Pose:
+        return self.cell.home_pose
+
+    @property
+    def poses(self) -> AssemblyPoses:
+        return self.scene.poses
+
+    def demonstration_poses(self) -> AssemblyPoses:
+        """The poses the skills are demonstrated on: this scene's."""
+        return self.scene.poses
+
+    def locate(self) -> AssemblyPoses | None:
+        """Where the peg is to be grasped now: in the holder (the perceived poses). A peg
+        the robot dropped (on the table, on the fixture, half in the hole) and does not
+        touch, the human puts back into the holder; None when there is none to grasp (taken
+        away, or still against the robot's fingers)."""
+        body = self.scene.peg_id
+        if body is None:
+            return None
+        if self.scene.peg_in_holder():
+            return self.scene.poses
+        if self.scene.peg_inserted() or self.cell.touches_robot(body):
+            return None
+        self.cell.remove_object(body)
+        self.scene.spawn_peg()
+        self.returned += 1
+        return self.scene.poses
+
+    # -- how the run went ------------------------------------------------------------------
+    def peg_inserted(self) -> bool:
+        return self.scene.peg_inserted()
+
+    def peg_in_holder(self) -> bool:
+        return self.scene.peg_in_holder()
+
+    @property
+    def taken_away(self) -> int:
+        return len(self.human.taken_away)
+
+
+__all__ = ["FIXTURE", "FLOOR", "HOLDER", "PEG", "AssemblyLayout", "AssemblyScene", "SimAssemblyWorld",
+           "assembly_reentry_weights", "tapered_walls"]

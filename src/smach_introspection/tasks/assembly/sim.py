@@ -1,124 +1,123 @@
 """The assembly task in the simulated cell (``AssemblySimulation``, the plug-in's
-``simulation()``): the scene built into a ``SimRobot``'s cell, which anomalies can happen
-in which skill (``ASSEMBLY_ANOMALIES``), the injector of one run and the episode (a run
-is one peg; it completed when the peg is in the hole).
-
-A prototype of the contract's simulated part: its injector is this package's
-``AssemblyAnomalies`` (its log holds ``anomalies.Happened``), and the simulated teacher
-is not written yet.
-"""
+``simulation()``): the scene and the world it builds in the generic cell
+(``scene.py``), which anomalies can happen in which skill (``ASSEMBLY_ANOMALIES``, the
+single source of the task's skills and windows) and what the anomaly injector must know
+of the task (``assembly_profile``: those, the skills the generic effects need, the
+task's own slip, jam and cable of ``anomalies.py``). The simulator knows no task; this
+module hands it the assembly task's numbers."""
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
-import numpy as np
+from smach_introspection.robot.sim.anomalies import (
+    HUMAN_COLLISION,
+    HUMAN_COLLISION_WITH_OBJECT,
+    NO_OBJECT,
+    TOOL_COLLISION,
+)
+from smach_introspection.robot.sim.robot import SimRobot
 
-import smach_introspection.core as smach
-from smach_introspection.robot.sim import SimConfig, SimRobot
-
-from ..episode import Reentry
-from ..plugin import AnomalyKinds, TaskError
-from .anomalies import AssemblyAnomalies, CableAcross, RandomAnomalies
-from .scene import AssemblyLayout, AssemblyScene
-from .task import SKILLS, AssemblyConfig
+from ..plugin import AnomalyKinds
+from ..simulation import SceneSimulation
+from .anomalies import CABLE_ACROSS, JAM, PEG_SLIP, AssemblyProfile, CableEffect, JamEffect, PegSlipEffect
+from .episode import AssemblyEpisode
+from .scene import AssemblyLayout, AssemblyScene, SimAssemblyWorld
+from .task import AssemblyConfig
 
 #: which anomalies the assembly cell has, in which skills, and where in them they start
-#: (fractions of the skill's duration: the tool only while the transfer moves across,
-#: the jam before the peg reaches the fixture)
+#: (fractions of the skill's duration): pushes on the empty arm on the way to the peg and
+#: back, with the peg across the transfer and over the hole; the tool on the way to the
+#: holder (the transfer is too short for it: a tool 3-8 cm ahead of the hand stands on
+#: the fixture or beyond where the hand stops, and the hand first rises over it); the
+#: slip in the transfer;
+#: the peg taken out of the holder while the hand comes down to it; the fixture knocked
+#: before the peg reaches it; the cable (for a schedule that lays it at random) while the
+#: hand is at the holder, so that it shows in the transfer
 ASSEMBLY_ANOMALIES = AnomalyKinds(
-    accidental=("human_collision", "tool_collision", "peg_slip", "no_object", "jam"),
+    accidental=(HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, TOOL_COLLISION, PEG_SLIP, NO_OBJECT, JAM),
     skills={
-        "human_collision": ("home", "pre_grasp", "transfer", "retract"),
-        "tool_collision": ("transfer",),
-        "peg_slip": ("transfer", "align"),
-        "no_object": ("pre_grasp",),
-        "jam": ("transfer",),
+        HUMAN_COLLISION: ("home", "pre_grasp", "retract"),
+        HUMAN_COLLISION_WITH_OBJECT: ("transfer", "align"),
+        TOOL_COLLISION: ("pre_grasp",),
+        PEG_SLIP: ("transfer",),
+        NO_OBJECT: ("pre_grasp",),
+        JAM: ("transfer",),
+        CABLE_ACROSS: ("pre_grasp", "grasp", "extract"),
     },
     windows={
-        "human_collision": (0.2, 0.8), "tool_collision": (0.3, 0.4), "peg_slip": (0.2, 0.7),
-        "no_object": (0.2, 0.8), "jam": (0.1, 0.6),
+        HUMAN_COLLISION: (0.1, 0.9),
+        HUMAN_COLLISION_WITH_OBJECT: (0.1, 0.9),
+        TOOL_COLLISION: (0.1, 0.6),
+        PEG_SLIP: (0.2, 0.7),
+        NO_OBJECT: (0.1, 0.8),
+        JAM: (0.1, 0.6),
+        CABLE_ACROSS: (0.0, 1.0),
     },
-    persistent="cable_across",
+    persistent=CABLE_ACROSS,
 )
+#: the task's own labels and their effects
+EFFECTS = {PEG_SLIP: PegSlipEffect, JAM: JamEffect, CABLE_ACROSS: CableEffect}
+#: the skills that go to the peg in its holder and that close the hand on it (no_object)
+APPROACH: tuple[str, ...] = ("pre_grasp",)
+CLOSING: tuple[str, ...] = ("grasp", "extract")
+#: the skill whose start lays the cable in a run with the persistent anomaly, and in
+#: which the cable is met (no random anomaly there while it lies)
+CABLE_SKILL = "transfer"
 
 
-@dataclass(frozen=True)
-class AssemblyRun:
-    """The end of one run: ``completed`` when the machine succeeded with the peg in the
-    hole."""
-
-    completed: bool
-    outcome: str
-    inserted: bool
-
-
-class AssemblyEpisode:
-    """A run is one peg: each starts with the scene as built (``AssemblyScene.reset``),
-    and completed means the peg ended in the hole. No re-entry hook yet."""
-
-    starts: tuple[str, ...] = ()
-    reentry: Reentry = Reentry()
-
-    def __init__(self, scene: AssemblyScene) -> None:
-        self.scene = scene
-        self._runs = 0
-
-    def begin(self, machine: smach.StateMachine) -> None:
-        if self._runs:
-            self.scene.reset()
-        self._runs += 1
-
-    def finish(self, machine: smach.StateMachine, outcome: str) -> AssemblyRun:
-        inserted = self.scene.peg_inserted()
-        return AssemblyRun(completed=outcome == "succeeded" and inserted, outcome=outcome, inserted=inserted)
+def assembly_profile(config: AssemblyConfig | None = None) -> AssemblyProfile:
+    """What the injector must know of the assembly task with ``config`` (default:
+    ``AssemblyConfig()``): the skills' durations, ``ASSEMBLY_ANOMALIES``' skills and
+    windows, the skills of no_object and of the cable, the task's own effects and the transfer's geometry."""
+    config = config or AssemblyConfig()
+    return AssemblyProfile(durations=dict(config.durations), skills=dict(ASSEMBLY_ANOMALIES.skills),
+                           windows=dict(ASSEMBLY_ANOMALIES.windows), approach=APPROACH, closing=CLOSING,
+                           obstacle_skills=(CABLE_SKILL,), effects=dict(EFFECTS),
+                           config=config)
 
 
-class AssemblySimulation:
-    """The assembly task in the simulated cell: the scene is its world, the cable
-    across the transfer its persistent obstacle."""
+class AssemblySimulation(SceneSimulation):
+    """The assembly task in the simulated cell: its scene the holder, the peg and the
+    fixture, its world the perceived poses and the simulated human, the cable across
+    the transfer its persistent obstacle, laid as the run's first transfer starts (not
+    later in the skill: a transfer stopped early must not take the cable with it).
+
+    The scene holds one peg: ``make``'s ``objects`` (a setting of tasks with several
+    objects per run) does not change it."""
 
     anomalies = ASSEMBLY_ANOMALIES
+    obstacle_plan = (CABLE_SKILL, 0.0)
+    approach, closing, obstacle_skills = APPROACH, CLOSING, (CABLE_SKILL,)
+    effects = EFFECTS
 
-    def __init__(self, layout: AssemblyLayout | None = None, config: AssemblyConfig | None = None) -> None:
+    def __init__(self, task: Any = None, layout: AssemblyLayout | None = None, settle: float = 0.2) -> None:
+        from .plugin import AssemblyTask
+
+        super().__init__(task if task is not None else AssemblyTask())
         self.layout = layout
-        self.config = config or AssemblyConfig()
+        #: s the cell runs after it is built: the peg comes to rest in the holder
+        self.settle = settle
 
-    def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[SimRobot, AssemblyScene]:
-        """The cell of ``seed`` with its scene (one peg: ``objects`` must be None or 1)."""
-        if objects not in (None, 1):
-            raise TaskError(f"the assembly scene holds one peg, got objects={objects}")
-        robot = SimRobot(SimConfig(seed=seed, **sim))
-        return robot, AssemblyScene.build(robot, self.layout)
+    def scene(self) -> AssemblyScene:
+        return AssemblyScene(self.layout)
 
-    def injector(self, robot: SimRobot, world: AssemblyScene, seed: int, labels: Sequence[str] = (),
-                 anomaly_rate: float = 0.0, persistent: bool = False,
-                 durations: Mapping[str, float] | None = None) -> AssemblyAnomalies:
-        """Each skill execution draws one of ``labels`` with probability ``anomaly_rate``
-        (its own stream, ``[seed, 1]``); with ``persistent`` the cable is laid now, and
-        stays."""
-        kinds = self.anomalies
-        unknown = [label for label in labels if label not in kinds.accidental]
-        if unknown:
-            raise ValueError(f"random anomalies must be of {list(kinds.accidental)}, got {unknown} "
-                             f"(the cable is the persistent one: persistent=True)")
-        timed = dict(self.config.durations if durations is None else durations)
-        missing = [s for s in SKILLS if s not in timed]
-        if missing:
-            raise ValueError(f"no duration for skills {missing}")
-        schedule = (RandomAnomalies(np.random.default_rng([seed, 1]), anomaly_rate, tuple(labels),
-                                    kinds.skills, kinds.windows, timed)
-                    if labels and anomaly_rate > 0 else None)
-        injector = AssemblyAnomalies(robot, world, schedule=schedule)
-        if persistent:
-            injector.inject(CableAcross(config=self.config))
-        return injector
+    def world(self, robot: SimRobot, objects: int | None = None) -> SimAssemblyWorld:
+        return SimAssemblyWorld(robot.cell)
 
-    def teacher(self, world: Any, injector: Any) -> Any:
-        raise TaskError("the assembly task has no simulated teacher yet: a taught recovery over the cable "
-                        "is a transfer demonstrated higher (see test/unit/test_assembly_anomalies.py)")
+    def make(self, seed: int, objects: int | None = None, **sim: Any) -> tuple[SimRobot, SimAssemblyWorld]:
+        robot, world = super().make(seed, None, **sim)
+        if self.settle > 0:
+            robot.run(self.settle)
+        return robot, world
 
-    def episode(self, world: AssemblyScene, robot: Any, durations: Mapping[str, float] | None = None
-                ) -> AssemblyEpisode:
-        return AssemblyEpisode(world)
+    def profile(self, durations: Mapping[str, float] | None = None) -> AssemblyProfile:
+        return assembly_profile(AssemblyConfig(durations=self.task.timed(durations)))
+
+    def episode(self, world: SimAssemblyWorld, robot: Any,
+                durations: Mapping[str, float] | None = None) -> AssemblyEpisode:
+        return AssemblyEpisode(world, robot)
+
+
+__all__ = ["APPROACH", "ASSEMBLY_ANOMALIES", "CABLE_SKILL", "CLOSING", "EFFECTS", "AssemblySimulation",
+           "assembly_profile"]

@@ -4,9 +4,10 @@ into the hole of a fixture. Two of its skills are in contact in every nominal ru
 and presses it onto the hole's floor), so their wrench carries contact forces: a
 detector must tell nominal contact from a jam, not contact from free motion.
 
-One run: Home → Pre-grasp → Grasp → Extract → Transfer → Align → Insert → Retract →
-Home. Each skill is a ``SkillState`` running one DMP learned from one scripted
-demonstration, to a goal computed from where the world says the parts are::
+One run: Home → Locate (where the peg is to be grasped) → Pre-grasp → Grasp → Extract
+→ Transfer → Align → Insert → Retract → Home. Each skill is a ``SkillState`` running one
+DMP learned from one scripted demonstration, to a goal computed from where the world
+says the parts are (the userdata's ``peg``, from Locate)::
 
     skills = AssemblyTask().learn_skills(robot, world)     # plugin.py
     task = build_assembly_task(robot, world, skills)
@@ -61,6 +62,9 @@ class AssemblyWorld(Protocol):
     def demonstration_poses(self) -> AssemblyPoses:
         """Typical poses, to demonstrate the skills on."""
 
+    def locate(self) -> AssemblyPoses | None:
+        """Where the peg is to be grasped now, and the hole (None: there is no peg)."""
+
 
 @dataclass(frozen=True)
 class AssemblyConfig:
@@ -102,18 +106,32 @@ def transfer_height(poses: AssemblyPoses, config: AssemblyConfig) -> float:
 
 
 def skill_goals(world: AssemblyWorld, config: AssemblyConfig) -> dict[str, Any]:
-    """For each skill, its goal as a function of the task's userdata (the world's poses,
-    read when the skill starts)."""
+    """For each skill, its goal as a function of the task's userdata (``ud.peg``: the
+    poses Locate found, read when the skill starts)."""
     return {
         "home": lambda ud: world.home_pose,
-        "pre_grasp": lambda ud: above(world.poses.grasp, config.approach_height),
-        "grasp": lambda ud: world.poses.grasp,
-        "extract": lambda ud: world.poses.extracted,
-        "transfer": lambda ud: above(world.poses.mouth, config.align_height),
-        "align": lambda ud: world.poses.mouth,
-        "insert": lambda ud: world.poses.seat,
-        "retract": lambda ud: above(world.poses.seat, config.retract_height),
+        "pre_grasp": lambda ud: above(ud.peg.grasp, config.approach_height),
+        "grasp": lambda ud: ud.peg.grasp,
+        "extract": lambda ud: ud.peg.extracted,
+        "transfer": lambda ud: above(ud.peg.mouth, config.align_height),
+        "align": lambda ud: ud.peg.mouth,
+        "insert": lambda ud: ud.peg.seat,
+        "retract": lambda ud: above(ud.peg.seat, config.retract_height),
     }
+
+
+class Locate(smach.State):
+    """Ask the world where the peg is to be grasped: ``ready`` with ``ud.peg`` set, or
+    ``none`` when there is no peg (taken away): the run ends without one."""
+
+    def __init__(self, world: AssemblyWorld) -> None:
+        super().__init__(outcomes=["ready", "none"], output_keys=["peg"])
+        self.world = world
+
+    def execute(self, ud: Any) -> str:
+        peg = self.world.locate()
+        ud.peg = peg
+        return "none" if peg is None else "ready"
 
 
 def build_assembly_task(robot: Robot, world: AssemblyWorld, skills: Mapping[str, CartesianDMP],
@@ -128,12 +146,15 @@ def build_assembly_task(robot: Robot, world: AssemblyWorld, skills: Mapping[str,
 
     def skill(name: str) -> SkillState:
         return SkillState(name, robot, skills[name], goals[name], config.durations[name],
-                          gripper=GRIPPER.get(name))  # type: ignore[arg-type]
+                          gripper=GRIPPER.get(name), input_keys=("peg",))  # type: ignore[arg-type]
 
     task = smach.StateMachine(outcomes=["succeeded", "failed", "preempted"])
+    task.userdata.peg = None
     fail = {"failed": "failed", "preempted": "preempted"}
-    chain = ["HOME", "PRE_GRASP", "GRASP", "EXTRACT", "TRANSFER", "ALIGN", "INSERT", "RETRACT"]
+    chain = ["PRE_GRASP", "GRASP", "EXTRACT", "TRANSFER", "ALIGN", "INSERT", "RETRACT"]
     with task:
+        smach.StateMachine.add("HOME", skill("home"), transitions={"succeeded": "LOCATE", **fail})
+        smach.StateMachine.add("LOCATE", Locate(world), transitions={"ready": "PRE_GRASP", "none": "HOME_END"})
         for label, following in zip(chain, chain[1:] + ["HOME_END"]):
             smach.StateMachine.add(label, skill(label.lower()), transitions={"succeeded": following, **fail})
         smach.StateMachine.add("HOME_END", skill("home"), transitions={"succeeded": "succeeded", **fail})
