@@ -1,70 +1,166 @@
-"""The assembly task's simulated part (``AssemblyTask().simulation()``): its cell and
-scene per seed, runs one after another through its episode (the scene reset between
-them), its injector's random anomalies in their skills and its persistent cable."""
+"""The assembly task in the simulated cell through the plug-in contract: the injector
+of a run (the generic one with the task's profile) draws its anomalies where the task
+says, the same for the same seed, and lays the cable at the first transfer; the world
+puts a dropped peg back; the re-entry hook's decisions; a run's end; one short run
+recorded through ``record_task``."""
 from __future__ import annotations
+
+import json
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
-from smach_introspection.tasks.assembly import anomalies as A
+from smach_introspection.dataset import Dataset
+from smach_introspection.pipeline.record import RecordConfig, record_task
+from smach_introspection.robot import Pose
+from smach_introspection.robot.sim.anomalies import AnomalyInjector, InjectedAnomaly
+from smach_introspection.tasks.assembly.anomalies import AssemblyProfile, Cable
+from smach_introspection.tasks.assembly.episode import (CARRY_TACTILE, EPISODE_START, REENTRY_KEYS,
+                                                        REENTRY_TARGETS, AssemblyEpisode, assembly_reentry)
 from smach_introspection.tasks.assembly.plugin import AssemblyTask
-from smach_introspection.tasks.plugin import TaskError
+from smach_introspection.tasks.assembly.sim import ASSEMBLY_ANOMALIES, AssemblySimulation
 
 
 @pytest.fixture(scope="module")
-def cell():
-    task = AssemblyTask()
-    sim = task.simulation()
-    robot, scene = sim.make(5)
-    dmps = task.learn_skills(robot, scene)
-    yield task, sim, robot, scene, dmps
-    robot.close()
+def simulation():
+    return AssemblySimulation(AssemblyTask())
 
 
-def test_runs_follow_each_other_with_the_scene_reset_between_them(cell):
-    task, sim, robot, scene, dmps = cell
-    episode = sim.episode(scene, robot)
-    machine = task.build(robot, scene, dmps)
-    ends = []
+def test_the_injector_is_the_generic_one_with_the_task_profile(simulation):
+    robot, world = simulation.make(0)
+    with robot:
+        injector = simulation.injector(robot, world, 0, ("jam", "peg_slip"), 0.5)
+        assert isinstance(injector, AnomalyInjector) and isinstance(injector.task, AssemblyProfile)
+        assert injector.task.closing == ("grasp", "extract") and injector.task.persistent == ("cable_across",)
+        with pytest.raises(ValueError, match="random anomalies must be of .*'jam'.*got \\['lid'\\]"):
+            simulation.injector(robot, world, 0, ("lid",), 0.5)
+        teacher = simulation.teacher(world, injector)
+        assert teacher.choose_reentry("peg_slip", "TRANSFER", ["HOME", "PRE_GRASP", "TRANSFER"]) in (
+            "HOME", "PRE_GRASP")
+
+
+def test_a_random_schedule_is_the_same_for_the_same_seed_and_keeps_to_the_task_skills(simulation):
+    profile = simulation.profile()
+    draws = []
     for _ in range(2):
+        schedule = profile.schedule(np.random.default_rng([5, 1]), 1.0, ASSEMBLY_ANOMALIES.accidental)
+        draws.append([schedule.draw(skill, 0, carrying, False)
+                      for skill, carrying in [("pre_grasp", False), ("transfer", True), ("align", True),
+                                              ("grasp", False), ("insert", True)] * 4])
+    assert draws[0] == draws[1]
+    for drawn in draws[0]:
+        if drawn is not None:
+            assert drawn.skill in ASSEMBLY_ANOMALIES.skills[drawn.label]
+
+
+def test_a_run_with_the_cable_lays_it_at_the_first_transfer_and_every_transfer_meets_it(simulation):
+    task = simulation.task
+    robot, world = simulation.make(1)
+    with robot:
+        skills = task.learn_skills(robot, world)
+        injector = simulation.injector(robot, world, 1, persistent=True)
+        assert injector.obstacle is None
+        episode = simulation.episode(world, robot)
+        machine = task.build(robot, world, skills)
         episode.begin(machine)
+        outcome = machine.execute()
+        end = episode.finish(machine, outcome)
+        assert isinstance(injector.obstacle, Cable)
+        [(event, _, params)] = injector.events
+        assert event == "cable_raised" and 0.006 <= params["penetration"] <= 0.009
+        assert [(a.label, a.skill) for a in injector.log] == [("cable_across", "transfer")]
+        assert all(isinstance(a, InjectedAnomaly) for a in injector.log)
+        # without recovery the drag does not stop the run: the peg is in
+        assert outcome == "succeeded" and end.inserted and end.completed
+
+
+def test_a_dropped_peg_is_put_back_into_the_holder_and_a_taken_one_is_gone(simulation):
+    robot, world = simulation.make(0)
+    with robot:
+        scene = world.scene
+        robot.world.client.resetBasePositionAndOrientation(scene.peg_id, [0.4, -0.3, 0.05], [0, 0, 0, 1])
+        robot.run(0.3)
+        assert not scene.peg_in_holder()
+        assert world.locate() == world.poses and world.returned == 1
+        robot.run(0.3)
         assert scene.peg_in_holder()
-        ends.append(episode.finish(machine, machine.execute()))
-    assert [e.completed for e in ends] == [True, True]
-    assert np.allclose(scene.fixture_offset, 0.0)
+        world.human.take_away(scene.peg_id)
+        assert world.locate() is None and world.taken_away == 1
 
 
-def test_the_injector_draws_anomalies_in_their_skills_and_lays_the_cable(cell):
-    task, sim, robot, scene, dmps = cell
-    kinds = sim.anomalies
-    assert kinds.persistent == "cable_across" and "jam" in kinds.accidental
-    scene.reset()
-    injector = sim.injector(robot, scene, seed=5, labels=kinds.accidental, anomaly_rate=1.0, persistent=True)
-    try:
-        task.build(robot, scene, dmps).execute()
-    finally:
-        injector.remove()
-    assert [e[0] for e in injector.events] == ["cable_laid"], (injector.skipped, injector.log)
-    happened = [h for h in injector.log if h.label != "cable_across"]
-    assert happened, injector.skipped
-    for h in happened:
-        assert h.skill in kinds.skills[h.label] or h.label in ("jam", "no_object"), h  # onset may be later
-    with pytest.raises(ValueError, match="cable is the persistent one"):
-        sim.injector(robot, scene, seed=5, labels=("cable_across",), anomaly_rate=0.5)
-    with pytest.raises(TaskError, match="one peg"):
-        sim.make(5, objects=3)
+class Hand:
+    """The robot as the re-entry hook reads it: its pads' tactile sums."""
+
+    def __init__(self, carrying: bool) -> None:
+        pad = np.full((4, 7), 2 * CARRY_TACTILE / 28 if carrying else 0.0)
+        self.frame = SimpleNamespace(tactile_left=pad, tactile_right=pad)
+
+    def read(self):
+        return self.frame
 
 
-def test_a_random_schedule_is_the_same_for_the_same_seed():
-    kinds = AssemblyTask().simulation().anomalies
+class World:
+    def __init__(self, inserted=False, in_holder=False, peg=True):
+        self.inserted, self.in_holder = inserted, in_holder
+        self.poses = SimpleNamespace(grasp=Pose([0.5, 0.0, 0.1], [0, 0, 0, 1])) if peg else None
 
-    def drawn(seed):
-        schedule = A.RandomAnomalies(np.random.default_rng([seed, 1]), 0.5, kinds.accidental, kinds.skills,
-                                     kinds.windows, AssemblyTask.durations)
-        return [(p.effect.label, round(p.at, 6)) if p else None
-                for p in (schedule.draw(s) for s in AssemblyTask.skills * 3)]
+    def peg_inserted(self):
+        return self.inserted
 
-    assert drawn(1) == drawn(1) and drawn(1) != drawn(2)
-    assert {label for label, _ in filter(None, drawn(1) + drawn(2))} <= set(kinds.accidental)
-    with pytest.raises(ValueError, match="unknown anomaly labels \\['lid'\\]"):
-        A.RandomAnomalies(np.random.default_rng(0), 0.5, ("lid",), kinds.skills, kinds.windows, {})
+    def peg_in_holder(self):
+        return self.in_holder
+
+    def locate(self):
+        return self.poses
+
+
+@pytest.mark.parametrize("carrying, world, target, expected", [
+    # carrying: what lies before the transfer would lose the peg
+    (True, World(in_holder=True), "PRE_GRASP", "EXTRACT"),
+    (True, World(), "GRASP", "TRANSFER"),
+    (True, World(), "HOME", "TRANSFER"),
+    (True, World(), "ALIGN", "ALIGN"),
+    # not carrying: with the peg seated, finish; else fetch it again
+    (False, World(inserted=True), "INSERT", "RETRACT"),
+    (False, World(), "TRANSFER", "LOCATE"),
+    (False, World(), "EXTRACT", "LOCATE"),
+    (False, World(), "PRE_GRASP", "PRE_GRASP"),
+    (False, World(peg=False), "GRASP", "LOCATE"),
+    (False, World(), "HOME", "HOME"),
+])
+def test_the_reentry_hook_keeps_a_carried_peg_and_fetches_a_lost_one(carrying, world, target, expected):
+    ud = SimpleNamespace(peg=None)
+    assert assembly_reentry(world, Hand(carrying))(ud, target) == expected
+    if target in ("PRE_GRASP", "GRASP") and not carrying:
+        assert ud.peg is world.poses
+
+
+@pytest.mark.parametrize("outcome, inserted, taken, completed", [
+    ("succeeded", True, 0, True), ("succeeded", False, 0, False), ("succeeded", False, 1, True),
+    ("failed", True, 0, False),
+])
+def test_a_run_is_completed_with_the_peg_seated_or_none_to_insert(outcome, inserted, taken, completed):
+    world = SimpleNamespace(peg_inserted=lambda: inserted, taken_away=taken, returned=0)
+    episode = AssemblyEpisode(world)
+    assert episode.starts == EPISODE_START and episode.reentry.keys == REENTRY_KEYS
+    assert dict(episode.reentry.targets) == REENTRY_TARGETS
+    machine = SimpleNamespace(userdata=SimpleNamespace(peg="old"))
+    episode.begin(machine)
+    assert machine.userdata.peg is None
+    assert episode.finish(machine, outcome).completed is completed
+
+
+def test_one_short_run_is_recorded_with_its_anomaly_labelled(tmp_path):
+    out = tmp_path / "rec"
+    [summary] = record_task(AssemblyTask(), RecordConfig(out=out, runs=1, seed=0, anomalies=("jam",),
+                                                         anomaly_rate=1.0, objects=1))
+    assert [a["label"] for a in summary.anomalies] == ["jam"]
+    assert summary.trials.get("anomalous") == 1 and summary.trials.get("nominal", 0) >= 4
+    runs = json.loads((out / "runs.json").read_text())
+    assert runs[0]["anomalies"][0]["label"] == "jam"
+    data = Dataset.open(out)
+    assert data.info.name == "smach-introspection-sim-assembly"
+    anomalous = [t for skill in data.skills() for t in data.trials(skill, "anomalous")]
+    assert [t.skill for t in anomalous] in (["align"], ["insert"])
+    assert anomalous[0].anomalies[0].label == "jam"

@@ -1,6 +1,6 @@
-"""The peg-in-hole task in the simulated cell: the nominal run puts the seed's peg into
-the fixture's hole, its contact skills carry contact forces that free motion does not,
-and the scene varies per seed."""
+"""The peg-in-hole task in the generic simulated cell: the scene is built by the cell,
+the nominal run puts the seed's peg into the fixture's hole, its contact skills carry
+contact forces that free motion does not, and the scene varies per seed."""
 from __future__ import annotations
 
 import numpy as np
@@ -10,7 +10,10 @@ from smach_introspection.robot.sim import SimConfig, SimRobot
 from smach_introspection.tasks.assembly import CONTACT_SKILLS, SKILLS, AssemblyConfig, build_assembly_task
 from smach_introspection.tasks.assembly.measure import run_assembly
 from smach_introspection.tasks.assembly.plugin import AssemblyTask
-from smach_introspection.tasks.assembly.scene import AssemblyLayout, AssemblyScene
+from smach_introspection.tasks.assembly.scene import (FIXTURE, FLOOR, HOLDER, PEG, AssemblyLayout,
+                                                      AssemblyScene, SimAssemblyWorld)
+from smach_introspection.tasks.assembly.sim import AssemblySimulation
+from smach_introspection.tasks.registry import load_task
 
 ORDER = ["home", "pre_grasp", "grasp", "extract", "transfer", "align", "insert", "retract", "home"]
 
@@ -44,17 +47,31 @@ def test_extract_and_insert_are_in_contact_and_free_motion_is_not(nominal):
     assert nominal.skill("retract").tactile.max() < 1.0  # a pad may brush the peg as it leaves
 
 
+def test_the_scene_is_built_by_the_cell_with_the_peg_waiting_in_its_holder():
+    with SimRobot(SimConfig(seed=0), scene=AssemblyScene()) as robot:
+        cell, scene = robot.cell, robot.cell.scene
+        assert set(cell.fixtures) == {HOLDER, FIXTURE, FLOOR}
+        [(peg, spec)] = cell.objects.items()
+        assert spec.name == PEG and cell.specs == (spec,) and scene.peg_id == peg
+        assert scene.waiting_object() == peg and scene.peg_in_holder() and not scene.peg_inserted()
+        world = SimAssemblyWorld(cell)
+        assert world.locate() == world.poses == scene.poses
+    with SimRobot(SimConfig(seed=0)) as robot, pytest.raises(TypeError, match="assembly scene"):
+        SimAssemblyWorld(robot.cell)
+
+
 def test_the_scene_varies_per_seed_and_is_the_same_for_the_same_seed():
     scenes = []
     for seed in (3, 3, 4):
-        with SimRobot(SimConfig(seed=seed)) as robot:
-            scene = AssemblyScene.build(robot, settle=0.0)
+        with SimRobot(SimConfig(seed=seed), scene=AssemblyScene()) as robot:
+            scene = robot.cell.scene
             scenes.append((scene.peg_spec, scene.hole_center))
     assert scenes[0] == scenes[1]
     assert scenes[0][0] != scenes[2][0] and scenes[0][1] != scenes[2][1]
     layout = AssemblyLayout()
     for spec, (x, y) in scenes:
-        assert layout.peg_width[0] <= spec.width <= layout.peg_width[1]
+        assert layout.peg_width[0] <= spec.grasp_width <= layout.peg_width[1]
+        assert spec.size[0] == spec.size[1]
         assert layout.peg_mass[0] <= spec.mass <= layout.peg_mass[1]
         assert abs(x - layout.fixture_center[0]) <= layout.fixture_jitter
         assert abs(y - layout.fixture_center[1]) <= layout.fixture_jitter
@@ -71,12 +88,14 @@ def test_bad_settings_and_missing_skills_are_refused_with_their_names():
         AssemblyTask().timed({s: 1.0 for s in SKILLS if s != "retract"})
 
 
-def test_the_plugin_demonstrates_every_skill_from_its_start_to_its_goal():
-    with SimRobot(SimConfig(seed=0)) as robot:
-        scene = AssemblyScene.build(robot, settle=0.0)
-        demos = AssemblyTask().demonstrations(scene)
+def test_the_task_is_registered_and_its_plugin_demonstrates_every_skill_from_its_start_to_its_goal():
+    task = load_task("assembly")
+    assert isinstance(task, AssemblyTask) and task.skills == SKILLS
+    robot, world = AssemblySimulation(task, settle=0.0).make(0)
+    with robot:
+        demos = task.demonstrations(world)
     assert list(demos) == list(SKILLS)
-    poses = scene.poses
+    poses = world.poses
     assert np.allclose(demos["extract"].positions[0], poses.grasp.position)
     assert np.allclose(demos["extract"].positions[-1], poses.extracted.position)
     assert np.allclose(demos["insert"].positions[-1], poses.seat.position)
@@ -87,9 +106,11 @@ def test_the_plugin_demonstrates_every_skill_from_its_start_to_its_goal():
 
 def test_skills_learned_in_one_seeds_scene_assemble_another_seeds_peg():
     task = AssemblyTask()
-    with SimRobot(SimConfig(seed=0)) as robot:
-        dmps = task.learn_skills(robot, AssemblyScene.build(robot))
-    with SimRobot(SimConfig(seed=6)) as robot:
-        scene = AssemblyScene.build(robot)
-        assert task.build(robot, scene, dmps).execute() == "succeeded"
-        assert scene.peg_inserted()
+    simulation = AssemblySimulation(task)
+    robot, world = simulation.make(0)
+    with robot:
+        dmps = task.learn_skills(robot, world)
+    robot, world = simulation.make(6)
+    with robot:
+        assert task.build(robot, world, dmps).execute() == "succeeded"
+        assert world.peg_inserted()
