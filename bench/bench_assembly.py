@@ -6,8 +6,10 @@ happens and how its peak signals differ from the nominal run of the same seed.
     .venv/bin/python bench/bench_assembly.py [--seeds 10] [--first 0]
 
 Each run learns its skills from the seed's scene (not timed in "wall"), then runs the
-task once; anomalies are planned in a fixed skill at a fixed time (``PLANS``), their
-parameters drawn per seed. Every number printed is measured.
+task once; anomalies are planned through the task's injector (the generic
+``AnomalyInjector`` with the task's profile) in a fixed skill at a fixed time
+(``PLANS``), their parameters drawn per seed; the cable is laid before the run. Every
+number printed is measured.
 """
 from __future__ import annotations
 
@@ -20,18 +22,28 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 
+from smach_introspection.robot.sim.anomalies import AnomalyInjector, Planned  # noqa: E402
 from smach_introspection.tasks.assembly import CONTACT_SKILLS  # noqa: E402
-from smach_introspection.tasks.assembly import anomalies as A  # noqa: E402
 from smach_introspection.tasks.assembly.measure import RunResult, run_assembly  # noqa: E402
 
-#: label -> (the skill whose signals show it, a plan maker)
-PLANS: dict[str, tuple[str, Callable[[], Sequence[A.Planned]]]] = {
-    "human_collision": ("transfer", lambda: [A.Planned(A.HumanPush(), "transfer", 1.2)]),
-    "tool_collision": ("transfer", lambda: [A.Planned(A.ToolInTheWay(), "transfer", 0.8)]),
-    "peg_slip": ("transfer", lambda: [A.Planned(A.PegSlip(), "transfer", 1.2)]),
-    "no_object": ("grasp", lambda: [A.Planned(A.MissingPeg(), "pre_grasp", 0.5)]),
-    "jam": ("insert", lambda: [A.Planned(A.Jam(), "transfer", 0.5)]),
-    "cable_across": ("transfer", lambda: [A.Planned(A.CableAcross(), "home", 0.0)]),
+
+def planned(label: str, skill: str, at: float) -> Callable[[], Sequence[Planned]]:
+    return lambda: [Planned(label, skill, at=at)]
+
+
+def lay_cable(injector: AnomalyInjector) -> None:
+    injector.raise_obstacle()
+
+
+#: label -> (the skill whose signals show it, a plan maker, what is done before the run)
+PLANS: dict[str, tuple[str, Callable[[], Sequence[Planned]] | None, Callable[[AnomalyInjector], None] | None]] = {
+    "human_collision": ("pre_grasp", planned("human_collision", "pre_grasp", 0.5), None),
+    "human_collision_with_object": ("transfer", planned("human_collision_with_object", "transfer", 1.2), None),
+    "tool_collision": ("pre_grasp", planned("tool_collision", "pre_grasp", 0.6), None),
+    "peg_slip": ("transfer", planned("peg_slip", "transfer", 1.2), None),
+    "no_object": ("grasp", planned("no_object", "pre_grasp", 0.5), None),
+    "jam": ("insert", planned("jam", "transfer", 0.5), None),
+    "cable_across": ("transfer", None, lay_cable),
 }
 FREE = ("home", "pre_grasp", "transfer", "align", "retract")
 
@@ -73,12 +85,12 @@ def main() -> None:
     print(f"  free motion |F| mean {stats(free)} N")
 
     print("\nanomalies (peaks in the skill that shows them; nominal of the same seeds in brackets)")
-    for label, (skill, plan) in PLANS.items():
-        done = [run_assembly(seed, plan) for seed in seeds]
+    for label, (skill, plan, setup) in PLANS.items():
+        done = [run_assembly(seed, plan, setup=setup) for seed in seeds]
         happened = [r for r in done if any(h.label == label for h in r.anomalies)]
         peaks = np.array([signal_peaks(r, skill) for r in done])
         base = np.array([signal_peaks(nominal[r.seed], skill) for r in done])
-        print(f"  {label:16s} happened {len(happened)}/{len(done)}, peg in the hole {sum(r.inserted for r in done)}"
+        print(f"  {label:27s} happened {len(happened)}/{len(done)}, peg in the hole {sum(r.inserted for r in done)}"
               f"/{len(done)}, outcomes {sorted({r.outcome for r in done})}, in skills "
               f"{sorted({h.skill for r in done for h in r.anomalies if h.label == label})}")
         print(f"    {skill}: |F| max {stats(list(peaks[:, 0]))}  [{stats(list(base[:, 0]))}]")

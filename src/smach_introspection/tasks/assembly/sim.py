@@ -33,7 +33,7 @@ from .task import AssemblyConfig
 #: slip in the transfer;
 #: the peg taken out of the holder while the hand comes down to it; the fixture knocked
 #: before the peg reaches it; the cable (for a schedule that lays it at random) while the
-#: hand is at the holder, so that it shows in the transfer
+#: hand closes on the peg in the holder, so that it shows in the transfer
 ASSEMBLY_ANOMALIES = AnomalyKinds(
     accidental=(HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, TOOL_COLLISION, PEG_SLIP, NO_OBJECT, JAM),
     skills={
@@ -43,7 +43,7 @@ ASSEMBLY_ANOMALIES = AnomalyKinds(
         PEG_SLIP: ("transfer",),
         NO_OBJECT: ("pre_grasp",),
         JAM: ("transfer",),
-        CABLE_ACROSS: ("pre_grasp", "grasp", "extract"),
+        CABLE_ACROSS: ("grasp",),
     },
     windows={
         HUMAN_COLLISION: (0.1, 0.9),
