@@ -51,6 +51,12 @@ def test_the_scene_is_built_by_the_cell_with_the_peg_waiting_in_its_holder():
     with SimRobot(SimConfig(seed=0), scene=AssemblyScene()) as robot:
         cell, scene = robot.cell, robot.cell.scene
         assert set(cell.fixtures) == {HOLDER, FIXTURE, FLOOR}
+        layout = scene.layout
+        info = robot.world.client.getDynamicsInfo(cell.fixtures[FIXTURE], -1)
+        assert info[9] == pytest.approx(layout.stiffness) and info[8] > 0   # soft: a rubber-lined part
+        assert info[1] == pytest.approx(layout.wall_friction)
+        with pytest.raises(ValueError, match="1 orientations for 2 parts"):
+            cell.add_fixture("post", [("a", np.zeros(3), np.ones(3) * 0.01)] * 2, orientations=[[0, 0, 0, 1]])
         [(peg, spec)] = cell.objects.items()
         assert spec.name == PEG and cell.specs == (spec,) and scene.peg_id == peg
         assert scene.waiting_object() == peg and scene.peg_in_holder() and not scene.peg_inserted()

@@ -71,7 +71,7 @@ def test_the_task_comes_from_the_file_and_the_command_overrides_it(tmp_path):
     assert load_experiment_config(path).task == "reach_back"
     assert load_experiment_config(path, task="kitting").task == "kitting"
     assert load_experiment_config(path, task="my_package.tasks:Peg").task == "my_package.tasks:Peg"
-    with pytest.raises(ExperimentConfigError, match="task: unknown task 'juggle': give one of kitting"):
+    with pytest.raises(ExperimentConfigError, match="task: unknown task 'juggle': give one of assembly, kitting"):
         load_experiment_config(path, task="juggle")
     path.write_text("task: 3\n")
     with pytest.raises(ExperimentConfigError, match="task: expected a string"):
@@ -80,6 +80,9 @@ def test_the_task_comes_from_the_file_and_the_command_overrides_it(tmp_path):
     assert task_config(None) == task_config("kitting") == DEFAULT_CONFIG
     assert task_config("kitting", "demo").name == "kitting_demo.yaml"
     assert task_config("kitting", "quick").name == "kitting_quick.yaml"
+    assert task_config("assembly") == DEFAULT_CONFIG
+    assert task_config("assembly", "quick").name == "assembly_quick.yaml"
+    assert load_experiment_config(task_config("assembly", "demo")).task == "assembly"
     assert task_config("reach_back") == DEFAULT_CONFIG
     with pytest.raises(ExperimentConfigError, match="task 'reach_back' has no demo config .*reach_back_demo.yaml: "
                                                     "give one with --config"):

@@ -146,4 +146,4 @@ def test_the_demo_of_a_task_without_its_configs_says_which_file_is_missing(capsy
     err = capsys.readouterr().err
     assert "task 'reach_back' has no demo config" in err and "reach_back_demo.yaml" in err
     assert main(["demo", "--task", "juggle", "--quick", "--no-live"]) == 2
-    assert "unknown task 'juggle': give one of kitting, reach_back" in capsys.readouterr().err
+    assert "unknown task 'juggle': give one of assembly, kitting, reach_back" in capsys.readouterr().err

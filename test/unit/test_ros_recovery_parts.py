@@ -118,7 +118,7 @@ def test_the_runner_names_the_known_tasks_and_checks_the_skills_folder(tmp_path)
     from smach_introspection.ros.task_runner_node import TaskRunnerSettings
     from smach_introspection.tasks.registry import load_task
 
-    with pytest.raises(ValueError, match="~task: unknown task 'juggle': give one of kitting, reach_back"):
+    with pytest.raises(ValueError, match="~task: unknown task 'juggle': give one of assembly, kitting, reach_back"):
         TaskRunnerSettings(models="m", task="juggle")
     with pytest.raises(ValueError, match="~skills: no skills directory ''"):
         load_live_skills(load_task("kitting"), "")
