@@ -30,10 +30,10 @@ from .task import AssemblyConfig
 #: back, with the peg across the transfer and over the hole; the tool on the way to the
 #: holder (the transfer is too short for it: a tool 3-8 cm ahead of the hand stands on
 #: the fixture or beyond where the hand stops, and the hand first rises over it); the
-#: slip in the transfer;
-#: the peg taken out of the holder while the hand comes down to it; the fixture knocked
-#: before the peg reaches it; the cable (for a schedule that lays it at random) while the
-#: hand closes on the peg in the holder, so that it shows in the transfer
+#: slip in the transfer; the peg taken out of the holder while the hand comes down to
+#: it; the fixture knocked before the peg reaches it; the cable (for a schedule that lays
+#: it at random) while the hand closes on the peg in the holder, so that it shows in the
+#: transfer
 ASSEMBLY_ANOMALIES = AnomalyKinds(
     accidental=(HUMAN_COLLISION, HUMAN_COLLISION_WITH_OBJECT, TOOL_COLLISION, PEG_SLIP, NO_OBJECT, JAM),
     skills={
