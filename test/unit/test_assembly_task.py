@@ -120,3 +120,20 @@ def test_skills_learned_in_one_seeds_scene_assemble_another_seeds_peg():
     with robot:
         assert task.build(robot, world, dmps).execute() == "succeeded"
         assert world.peg_inserted()
+
+
+def test_the_nominal_run_chains_the_scripted_paths_from_the_start_with_the_gripper_actions():
+    task = AssemblyTask()
+    robot, world = AssemblySimulation(task, settle=0.0).make(0)
+    with robot:
+        start = world.home_pose
+        start = type(start)(start.position + np.array([0.05, 0.0, -0.1]), start.orientation)
+        asked = []
+        steps = list(task.nominal_run(robot, world, start, lambda s: asked.append(s) or 1.5, objects=4))
+    assert [s.skill for s in steps] == ORDER and asked == ORDER
+    assert np.allclose(steps[0].path.positions[0], start.position)
+    for before, after in zip(steps, steps[1:]):
+        assert np.allclose(before.path.positions[-1], after.path.positions[0], atol=1e-9)
+    assert all(abs(s.path.times[-1] - 1.5) < 0.02 for s in steps)
+    assert {s.skill: s.gripper for s in steps if s.gripper} == {"grasp": "close", "insert": "open"}
+    assert np.allclose(steps[6].path.positions[-1], world.poses.seat.position)

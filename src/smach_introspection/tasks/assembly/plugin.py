@@ -2,17 +2,20 @@
 is given ``--task assembly``."""
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import smach_introspection.core as smach
 from smach_introspection.dmp import CartesianDMP
-from smach_introspection.robot import Robot
+from smach_introspection.robot import Pose, Robot
 
-from ..demonstrations import Demonstration
-from ..plugin import SimulatedTask, TaskPlugin
+from ..demonstrations import Demonstration, via_point_path
+from ..plugin import SimulatedTask, SkillStep, TaskError, TaskPlugin
 from .episode import AssemblyEpisode
-from .task import SKILLS, AssemblyConfig, build_assembly_task, skill_demonstrations
+from .task import SKILLS, AssemblyConfig, build_assembly_task, skill_demonstrations, skill_paths
+
+#: what the gripper does at the end of a skill of a nominal run
+GRIPPER_ACTIONS: dict[str, str] = {"grasp": "close", "insert": "open"}
 
 
 def assembly_config(durations: Mapping[str, float] | None) -> AssemblyConfig:
@@ -43,10 +46,27 @@ class AssemblyTask(TaskPlugin):
         ``peg_inserted()``, ``taken_away``, ``returned``)."""
         return AssemblyEpisode(world, robot)
 
+    def nominal_run(self, robot: Robot, world: Any, start: Pose, duration: Callable[[str], float],
+                    objects: int, timeout: float = 20.0) -> Iterator[SkillStep]:
+        """Home from ``start``, then pre_grasp .. retract on the peg where the world
+        locates it, then home: the scripted paths of ``skill_paths``. One peg whatever
+        ``objects`` says (the scene holds one)."""
+        home = world.home_pose
+        yield SkillStep("home", via_point_path([start.position, home.position],
+                                               [start.orientation, home.orientation], duration("home")))
+        poses = world.locate()
+        if poses is None:
+            raise TaskError("the assembly world has no peg to grasp")
+        config = AssemblyConfig()
+        for name in (*SKILLS[1:], "home"):
+            timed = AssemblyConfig(durations={**config.durations, name: duration(name)})
+            yield SkillStep(name, skill_paths(poses, home, timed)[name],
+                            GRIPPER_ACTIONS.get(name))  # type: ignore[arg-type]
+
     def simulation(self) -> SimulatedTask:
         from .sim import AssemblySimulation
 
         return AssemblySimulation()
 
 
-__all__ = ["AssemblyTask", "assembly_config"]
+__all__ = ["GRIPPER_ACTIONS", "AssemblyTask", "assembly_config"]

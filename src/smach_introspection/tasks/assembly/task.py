@@ -161,12 +161,10 @@ def build_assembly_task(robot: Robot, world: AssemblyWorld, skills: Mapping[str,
     return task
 
 
-def skill_demonstrations(world: AssemblyWorld, config: AssemblyConfig | None = None) -> dict[str, Demonstration]:
-    """One scripted demonstration per skill, on the world's typical poses: straight
-    vertical moves at the parts, an arc up, across and down for the transfer."""
-    config = config or AssemblyConfig()
-    poses = world.demonstration_poses()
-    home = world.home_pose
+def skill_paths(poses: AssemblyPoses, home: Pose, config: AssemblyConfig) -> dict[str, Demonstration]:
+    """The scripted path of each skill on ``poses``: straight vertical moves at the
+    parts, an arc up, across and down for the transfer; home from where the retract
+    ends."""
     pre_grasp = above(poses.grasp, config.approach_height)
     over_hole = above(poses.mouth, config.align_height)
     retracted = above(poses.seat, config.retract_height)
@@ -189,3 +187,8 @@ def skill_demonstrations(world: AssemblyWorld, config: AssemblyConfig | None = N
         "retract": path([poses.seat, retracted], "retract"),
     }
 
+
+def skill_demonstrations(world: AssemblyWorld, config: AssemblyConfig | None = None) -> dict[str, Demonstration]:
+    """One scripted demonstration per skill (``skill_paths``), on the world's typical poses."""
+    config = config or AssemblyConfig()
+    return skill_paths(world.demonstration_poses(), world.home_pose, config)
