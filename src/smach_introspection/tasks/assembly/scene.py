@@ -15,7 +15,7 @@ out of, and a fixture block with a square hole it is pressed into.
 
 The arm is stiff and position controlled: pressed into rigid parts, its force climbs to
 the joints' torque limits within millimetres. So the parts the peg slides against have
-soft contact (``changeDynamics(contactStiffness, contactDamping)``, a rubber-lined
+soft contact (``SimCell.add_fixture(contact=(stiffness, damping))``, a rubber-lined
 fixture), and the nominal skills are in gentle contact every time:
 
 - the holder's walls are ``holder_interference`` inside the peg's faces: pulling the peg
@@ -28,8 +28,8 @@ fixture), and the nominal skills are in gentle contact every time:
   (A hole narrower than the peg at its mouth would catch the peg's bottom on the walls'
   top faces, and a wide one leaves the insertion in contact only by chance.)
 
-Measured over seeds 0-9 (``bench/bench_assembly.py``): |F| at the wrist 9-14 N on
-average and 25-37 N at its peak while extracting, 10-12 N and 39-48 N while inserting,
+Measured over seeds 0-2 (``bench/bench_assembly.py``): |F| at the wrist 11-12 N on
+average and 25-30 N at its peak while extracting, 10-11 N and 36-42 N while inserting,
 about 1 N in free motion.
 
 What varies per seed (``AssemblyScene.build``, from the world's own "assembly" stream):
