@@ -55,10 +55,6 @@ class AssemblyWorld(Protocol):
     @property
     def home_pose(self) -> Pose: ...
 
-    @property
-    def poses(self) -> AssemblyPoses:
-        """Where the peg and the hole are (as perceived before the run)."""
-
     def demonstration_poses(self) -> AssemblyPoses:
         """Typical poses, to demonstrate the skills on."""
 
