@@ -71,7 +71,7 @@ def test_the_task_comes_from_the_file_and_the_command_overrides_it(tmp_path):
     assert load_experiment_config(path).task == "reach_back"
     assert load_experiment_config(path, task="kitting").task == "kitting"
     assert load_experiment_config(path, task="my_package.tasks:Peg").task == "my_package.tasks:Peg"
-    with pytest.raises(ExperimentConfigError, match="task: unknown task 'juggle': give one of kitting"):
+    with pytest.raises(ExperimentConfigError, match="task: unknown task 'juggle': give one of assembly, kitting"):
         load_experiment_config(path, task="juggle")
     path.write_text("task: 3\n")
     with pytest.raises(ExperimentConfigError, match="task: expected a string"):

@@ -145,4 +145,4 @@ def test_the_demo_of_a_task_that_cannot_be_simulated_or_is_unknown_is_refused(ca
     assert main(["demo", "--task", "reach_back", "--no-live"]) == 2
     assert "task 'reach_back' has no simulated scene" in capsys.readouterr().err
     assert main(["demo", "--task", "juggle", "--quick", "--no-live"]) == 2
-    assert "unknown task 'juggle': give one of kitting, reach_back" in capsys.readouterr().err
+    assert "unknown task 'juggle': give one of assembly, kitting, reach_back" in capsys.readouterr().err
