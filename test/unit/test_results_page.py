@@ -94,3 +94,24 @@ def test_the_subcommand_reports_a_bad_summary(tmp_path, capsys):
     assert "expected a JSON object" in capsys.readouterr().err
     with pytest.raises(ResultsPageError, match="no such summary file"):
         write_results_page(tmp_path / "missing.json", tmp_path / "r.md", "abc1234", "make experiment")
+
+
+def test_several_tasks_each_get_a_section_with_their_own_command(tmp_path):
+    other = {**SUMMARY, "task": "assembly", "detection_f1": 0.5}
+    page = results_markdown([{**SUMMARY, "task": "kitting"}, other], "abc1234",
+                            ["make experiment", "make experiment TASK=assembly"])
+    kitting, assembly = page.split("\n## kitting\n")[1].split("\n## assembly\n")
+    assert "### Headline" in kitting and "### Headline" in assembly and "\n## Headline" not in page
+    assert "`make experiment` at commit" in kitting and "0.912" in kitting
+    assert "`make experiment TASK=assembly` at commit" in assembly and "0.500" in assembly
+    with pytest.raises(ResultsPageError, match="2 summaries need one command or one each, got 3"):
+        results_markdown([SUMMARY, other], "abc1234", ["a", "b", "c"])
+    paths = []
+    for name, summary in (("k.json", SUMMARY), ("a.json", other)):
+        (tmp_path / name).write_text(json.dumps(summary))
+        paths.append(str(tmp_path / name))
+    out = tmp_path / "results.md"
+    assert cli.main(["results", "--summary", paths[0], "--summary", paths[1], "--out", str(out),
+                     "--commit", "abc1234"]) == 0
+    text = out.read_text()
+    assert "## assembly" in text and "`make experiment TASK=assembly` at commit `abc1234`" in text

@@ -179,14 +179,16 @@ def _demo(args):
     return 0
 
 
-@subcommand("results", "write the results page (Markdown) of an experiment's summary.json",
-            arg("--summary", required=True, metavar="JSON",
-                help="an experiment's summary.json, e.g. runs/kitting/summary.json"),
+@subcommand("results", "write the results page (Markdown) of experiments' summary.json files",
+            arg("--summary", required=True, action="append", metavar="JSON",
+                help="an experiment's summary.json, e.g. runs/kitting/summary.json; repeat for "
+                     "more tasks (a section each)"),
             arg("--out", required=True, metavar="MD", help="the page to write, e.g. docs/results.md"),
             arg("--commit", metavar="HASH",
-                help="the commit that measured it (default: this checkout's HEAD)"),
-            arg("--command", default="make experiment",
-                help="the command that measured it (default: %(default)s)"))
+                help="the commit that measured them (default: this checkout's HEAD)"),
+            arg("--command", action="append", dest="commands", metavar="CMD",
+                help="the command that measured them (default: make experiment TASK=<its task>); "
+                     "once for all, or once per --summary"))
 def _results(args):
     from smach_introspection.pipeline.results_page import (
         ResultsPageError, current_commit, write_results_page)
@@ -195,11 +197,24 @@ def _results(args):
     try:
         if not commit:
             raise ResultsPageError("no --commit given and no git checkout here to take HEAD from")
-        print("wrote %s" % write_results_page(args.summary, args.out, commit, args.command))
+        command = args.commands or [_default_command(path) for path in args.summary]
+        print("wrote %s" % write_results_page(args.summary, args.out, commit,
+                                              command[0] if len(command) == 1 else command))
     except ResultsPageError as error:
         print("%s results: %s" % (PROG, error), file=sys.stderr)
         return 2
     return 0
+
+
+def _default_command(summary_path):
+    """``make experiment TASK=<the summary's task>`` (the task read from the file)."""
+    import json
+
+    try:
+        task = json.loads(open(summary_path, encoding="utf-8").read()).get("task")
+    except (OSError, ValueError, AttributeError):
+        task = None
+    return "make experiment" + (" TASK=%s" % task if task else "")
 
 
 def _print_headline(summary, task):
