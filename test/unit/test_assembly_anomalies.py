@@ -13,6 +13,7 @@ from smach_introspection.robot.sim.anomalies import InjectedAnomaly, Planned
 from smach_introspection.tasks.assembly import AssemblyConfig, skill_demonstrations
 from smach_introspection.tasks.assembly.measure import run_assembly
 from smach_introspection.tasks.assembly.sim import ASSEMBLY_ANOMALIES
+from smach_introspection.tasks.assembly.world import assembly_world
 from smach_introspection.tasks.demonstrations import record_demonstration
 
 SEED = 0
@@ -86,7 +87,7 @@ def test_a_slip_and_a_missing_peg_leave_the_fingers_empty(injected, nominal):
 
 def higher_transfer(robot, world, dmps):
     """A transfer taught to go 6 cm higher than the scripted one (over the cable)."""
-    demo = skill_demonstrations(world, AssemblyConfig(transfer_clearance=0.10))["transfer"]
+    demo = skill_demonstrations(assembly_world(world), AssemblyConfig(transfer_clearance=0.10))["transfer"]
     shown = record_demonstration(robot, demo)
     dmps["transfer"] = CartesianDMP().fit(shown.times, shown.positions, shown.quaternions)
 

@@ -20,6 +20,8 @@ from smach_introspection.tasks.assembly.episode import (CARRY_TACTILE, EPISODE_S
                                                         REENTRY_TARGETS, AssemblyEpisode, assembly_reentry)
 from smach_introspection.tasks.assembly.plugin import AssemblyTask
 from smach_introspection.tasks.assembly.sim import ASSEMBLY_ANOMALIES, AssemblySimulation
+from smach_introspection.tasks.assembly.world import assembly_poses
+from smach_introspection.tasks.pose_world import WorldView
 
 
 @pytest.fixture(scope="module")
@@ -82,11 +84,17 @@ def test_a_dropped_peg_is_put_back_into_the_holder_and_a_taken_one_is_gone(simul
         robot.world.client.resetBasePositionAndOrientation(scene.peg_id, [0.4, -0.3, 0.05], [0, 0, 0, 1])
         robot.run(0.3)
         assert not scene.peg_in_holder()
-        assert world.locate() == world.poses and world.returned == 1
+        assert world.view().facts == set() and world.view().counts == {"taken_away": 0, "returned": 0}
+        seen = world.view(look=True)
+        assert world.returned == 1 and seen.counts["returned"] == 1 and "peg_in_holder" in seen.facts
+        assert assembly_poses(seen).grasp.position.tolist() == world.poses.grasp.position.tolist()
         robot.run(0.3)
         assert scene.peg_in_holder()
         world.human.take_away(scene.peg_id)
-        assert world.locate() is None and world.taken_away == 1
+        assert world.view(look=True) is None and world.taken_away == 1
+        # without looking the world still knows the parts and the count
+        assert np.allclose(assembly_poses(world.view()).seat.position, world.poses.seat.position)
+        assert world.view().counts["taken_away"] == 1
 
 
 class Hand:
@@ -141,8 +149,9 @@ def test_the_reentry_hook_keeps_a_carried_peg_and_fetches_a_lost_one(carrying, w
     ("failed", True, 0, False),
 ])
 def test_a_run_is_completed_with_the_peg_seated_or_none_to_insert(outcome, inserted, taken, completed):
-    world = SimpleNamespace(peg_inserted=lambda: inserted, taken_away=taken, returned=0)
-    episode = AssemblyEpisode(world)
+    world = SimpleNamespace(home_pose=Pose([0.3, 0, 0.4], [1, 0, 0, 0]), view=lambda look=False: WorldView(
+        world.home_pose, facts=frozenset({"peg_inserted"} if inserted else ()), counts={"taken_away": taken}))
+    episode = AssemblyTask().episode(world)
     assert episode.starts == EPISODE_START and episode.reentry.keys == REENTRY_KEYS
     assert dict(episode.reentry.targets) == REENTRY_TARGETS
     machine = SimpleNamespace(userdata=SimpleNamespace(peg="old"))

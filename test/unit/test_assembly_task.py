@@ -13,6 +13,7 @@ from smach_introspection.tasks.assembly.plugin import AssemblyTask
 from smach_introspection.tasks.assembly.scene import (FIXTURE, FLOOR, HOLDER, PEG, AssemblyLayout,
                                                       AssemblyScene, SimAssemblyWorld)
 from smach_introspection.tasks.assembly.sim import AssemblySimulation
+from smach_introspection.tasks.assembly.world import assembly_world
 from smach_introspection.tasks.registry import load_task
 
 ORDER = ["home", "pre_grasp", "grasp", "extract", "transfer", "align", "insert", "retract", "home"]
@@ -61,7 +62,10 @@ def test_the_scene_is_built_by_the_cell_with_the_peg_waiting_in_its_holder():
         assert spec.name == PEG and cell.specs == (spec,) and scene.peg_id == peg
         assert scene.waiting_object() == peg and scene.peg_in_holder() and not scene.peg_inserted()
         world = SimAssemblyWorld(cell)
-        assert world.locate() == world.poses == scene.poses
+        located = assembly_world(world).locate()
+        assert world.poses is scene.poses and located is not None
+        assert all(np.allclose(getattr(located, n).position, getattr(scene.poses, n).position)
+                   for n in ("grasp", "extracted", "mouth", "seat"))
     with SimRobot(SimConfig(seed=0)) as robot, pytest.raises(TypeError, match="assembly scene"):
         SimAssemblyWorld(robot.cell)
 
@@ -119,7 +123,7 @@ def test_skills_learned_in_one_seeds_scene_assemble_another_seeds_peg():
     robot, world = simulation.make(6)
     with robot:
         assert task.build(robot, world, dmps).execute() == "succeeded"
-        assert world.peg_inserted()
+        assert world.scene.peg_inserted()
 
 
 def test_the_nominal_run_chains_the_scripted_paths_from_the_start_with_the_gripper_actions():

@@ -3,8 +3,8 @@ begins at LOCATE (where the peg is to be grasped); a re-entry goes through
 ``assembly_reentry``; a run is completed when it succeeded with the peg seated in the
 hole, or with no peg to insert (the human took it away).
 
-The world answers how the run went: the simulated cell (``scene.SimAssemblyWorld``)
-in-process.
+The world answers how the run went (``world.PoseAssemblyWorld``: the facts and counts
+of the task's pose world, the simulated cell's in process or over ROS).
 """
 from __future__ import annotations
 
@@ -15,6 +15,7 @@ import smach_introspection.core as smach
 from smach_introspection.robot import Robot
 
 from ..episode import Reentry
+from .world import PoseAssemblyWorld
 
 #: the state whose start begins an episode: each peg is one
 EPISODE_START = ("LOCATE",)
@@ -88,24 +89,24 @@ class AssemblyRun:
 
 
 class AssemblyEpisode:
-    """``world``: the task's world (``SimAssemblyWorld``: ``peg_inserted()``,
-    ``taken_away``, ``returned``); ``robot``: the arm the re-entry hook feels the peg with
-    (None: no carrying checks)."""
+    """``world``: the task's world (``PoseAssemblyWorld``: ``state()``, ``refresh()``
+    at each run's start, for a world that caches what it read of a cell that was reset);
+    ``robot``: the arm the re-entry hook feels the peg with (None: no carrying checks)."""
 
     starts = EPISODE_START
 
-    def __init__(self, world: Any, robot: Robot | None = None) -> None:
+    def __init__(self, world: PoseAssemblyWorld, robot: Robot | None = None) -> None:
         self.world = world
         self.reentry = Reentry(assembly_reentry(world, robot), REENTRY_KEYS, dict(REENTRY_TARGETS))
 
     def begin(self, machine: smach.StateMachine) -> None:
+        self.world.refresh()
         machine.userdata.peg = None
 
     def finish(self, machine: smach.StateMachine, outcome: str) -> AssemblyRun:
-        inserted = bool(self.world.peg_inserted())
-        taken = int(self.world.taken_away)
-        return AssemblyRun(inserted, taken, int(self.world.returned),
-                           outcome == "succeeded" and (inserted or taken > 0))
+        state = self.world.state()
+        return AssemblyRun(state.inserted, state.taken_away, state.returned,
+                           outcome == "succeeded" and (state.inserted or state.taken_away > 0))
 
 
 __all__ = ["BEFORE_TRANSFER", "CARRYING", "CARRY_TACTILE", "EPISODE_START", "REENTRY_KEYS", "REENTRY_TARGETS",

@@ -119,7 +119,7 @@ def run_assembly(seed: int, plan: Callable[[], Sequence[Planned]] | None = None,
         begin = robot.now()
         outcome = machine.execute()
         sim_time = robot.now() - begin
-        return RunResult(seed, outcome, world.peg_inserted(), log.executions(), list(injector.log),
+        return RunResult(seed, outcome, world.scene.peg_inserted(), log.executions(), list(injector.log),
                          list(injector.skipped), sim_time, time.perf_counter() - learned, learned - started)
     finally:
         robot.close()

@@ -7,11 +7,13 @@ out of, and a fixture block with a square hole it is pressed into.
   "fixture" and "floor", soft static bodies), the seed's peg (an object of the cell,
   named "peg"), where the robot perceives the parts (``poses``) and where they really
   are (the ground truth the anomalies and the episode read).
-- :class:`SimAssemblyWorld`: the task's ``AssemblyWorld`` in the simulated cell. It wraps
-  the generic ``SimulatedHuman`` (pushes, demonstrations, re-entry choices, taking the
-  peg away) and adds what the task asks of the cell: where the peg is to be grasped
-  (``locate``: a peg the robot dropped the human puts back into the holder) and how the
-  run went (peg in the hole, taken away, put back).
+- :class:`SimAssemblyWorld`: the task's pose world in the simulated cell (``world.py``:
+  the task reads it through ``PoseAssemblyWorld``, as it reads the same view over ROS).
+  It wraps the generic ``SimulatedHuman`` (pushes, demonstrations, re-entry choices,
+  taking the peg away) and adds what the task asks of the cell: where the parts are,
+  whether there is a peg to grasp (``view(look=True)``: a peg the robot dropped the
+  human puts back into the holder) and how the run went (peg in the hole, taken away,
+  put back).
 
 The arm is stiff and position controlled: pressed into rigid parts, its force climbs to
 the joints' torque limits within millimetres. So the parts the peg slides against have
@@ -58,7 +60,9 @@ from smach_introspection.robot.sim.human import ANY, SAME, HumanConfig, ReentryP
 from smach_introspection.robot.sim.objects import ObjectSpec
 from smach_introspection.robot.sim.transforms import top_down_quat
 
+from ..pose_world import WorldView
 from .task import AssemblyPoses
+from .world import AssemblyState, assembly_view
 
 #: a static box part: (name, centre, half extents, orientation) in the world
 Part = tuple[str, list[float], list[float], list[float]]
@@ -335,9 +339,9 @@ def assembly_reentry_weights() -> dict[tuple[str, str], dict[str, float]]:
 
 
 class SimAssemblyWorld:
-    """The assembly world of a cell built with an :class:`AssemblyScene`. ``human``: the
-    generic simulated human it wraps (default: one with the assembly re-entry
-    preferences).
+    """The assembly world of a cell built with an :class:`AssemblyScene`, a pose world
+    (``world.py`` names what it offers). ``human``: the generic simulated human it wraps
+    (default: one with the assembly re-entry preferences).
 
     ``returned`` counts the pegs the robot dropped that the human put back into the
     holder; the human's ``taken_away`` names the pegs taken away."""
@@ -353,42 +357,42 @@ class SimAssemblyWorld:
             cell, human_config, reentry=ReentryPreference(assembly_reentry_weights()))
         self.returned = 0
 
-    # -- AssemblyWorld ---------------------------------------------------------------------
+    # -- PoseWorld -------------------------------------------------------------------------
     @property
     def home_pose(self) -> Pose:
         return self.cell.home_pose
 
-    @property
-    def poses(self) -> AssemblyPoses:
-        return self.scene.poses
+    def view(self, look: bool = False) -> WorldView | None:
+        """The perceived poses (as built) and how the run stands; with ``look``, after
+        looking for the peg to grasp (``look``): None when there is none."""
+        if look and not self.look():
+            return None
+        scene = self.scene
+        return assembly_view(self.home_pose, scene.poses, AssemblyState(
+            scene.peg_inserted(), scene.peg_in_holder(), self.taken_away, self.returned))
 
-    def demonstration_poses(self) -> AssemblyPoses:
-        """The poses the skills are demonstrated on: this scene's."""
-        return self.scene.poses
-
-    def locate(self) -> AssemblyPoses | None:
-        """Where the peg is to be grasped now: in the holder (the perceived poses). A peg
-        the robot dropped (on the table, on the fixture, half in the hole) and does not
-        touch, the human puts back into the holder; None when there is none to grasp (taken
-        away, or still against the robot's fingers)."""
+    def look(self) -> bool:
+        """Whether there is a peg to grasp in the holder now. A peg the robot dropped (on
+        the table, on the fixture, half in the hole) and does not touch, the human puts
+        back into the holder; there is none when it was taken away, is seated in the hole
+        or still lies against the robot's fingers."""
         body = self.scene.peg_id
         if body is None:
-            return None
+            return False
         if self.scene.peg_in_holder():
-            return self.scene.poses
+            return True
         if self.scene.peg_inserted() or self.cell.touches_robot(body):
-            return None
+            return False
         self.cell.remove_object(body)
         self.scene.spawn_peg()
         self.returned += 1
+        return True
+
+    # -- what the cell knows -----------------------------------------------------------------
+    @property
+    def poses(self) -> AssemblyPoses:
+        """Where the robot perceives the parts (as built)."""
         return self.scene.poses
-
-    # -- how the run went ------------------------------------------------------------------
-    def peg_inserted(self) -> bool:
-        return self.scene.peg_inserted()
-
-    def peg_in_holder(self) -> bool:
-        return self.scene.peg_in_holder()
 
     @property
     def taken_away(self) -> int:

@@ -21,7 +21,6 @@ from smach_introspection.robot.sim.robot import SimRobot
 from ..plugin import AnomalyKinds
 from ..simulation import SceneSimulation
 from .anomalies import CABLE_ACROSS, JAM, PEG_SLIP, AssemblyProfile, CableEffect, JamEffect, PegSlipEffect
-from .episode import AssemblyEpisode
 from .scene import AssemblyLayout, AssemblyScene, SimAssemblyWorld
 from .task import AssemblyConfig
 
@@ -87,6 +86,8 @@ class AssemblySimulation(SceneSimulation):
     objects per run) does not change it."""
 
     anomalies = ASSEMBLY_ANOMALIES
+    #: the sim node serves the world's view as a pose world (``world.py``)
+    ros_world_services = "smach_introspection.ros.pose_world:PoseWorldServices"
     obstacle_plan = (CABLE_SKILL, 0.0)
     approach, closing, obstacle_skills = APPROACH, CLOSING, (CABLE_SKILL,)
     effects = EFFECTS
@@ -113,10 +114,6 @@ class AssemblySimulation(SceneSimulation):
 
     def profile(self, durations: Mapping[str, float] | None = None) -> AssemblyProfile:
         return assembly_profile(AssemblyConfig(durations=self.task.timed(durations)))
-
-    def episode(self, world: SimAssemblyWorld, robot: Any,
-                durations: Mapping[str, float] | None = None) -> AssemblyEpisode:
-        return AssemblyEpisode(world, robot)
 
 
 __all__ = ["APPROACH", "ASSEMBLY_ANOMALIES", "CABLE_SKILL", "CLOSING", "EFFECTS", "AssemblySimulation",

@@ -10,11 +10,12 @@ DMP learned from one scripted demonstration, to a goal computed from where the w
 says the parts are (the userdata's ``peg``, from Locate)::
 
     skills = AssemblyTask().learn_skills(robot, world)     # plugin.py
-    task = build_assembly_task(robot, world, skills)
+    task = build_assembly_task(robot, assembly_world(world), skills)   # world.py
     outcome = task.execute()
 
-``world`` is anything that says where the parts are (``AssemblyWorld``): the simulated
-scene (``scene.AssemblyScene``) or a real cell's perception.
+``world`` is anything that says where the parts are (``AssemblyWorld``); the plug-in
+gives the states any pose world read through ``world.PoseAssemblyWorld``: the simulated
+cell's (``scene.SimAssemblyWorld``), the same over ROS, or a real cell's perception.
 """
 from __future__ import annotations
 
