@@ -152,7 +152,7 @@ def test_a_run_is_completed_with_the_peg_seated_or_none_to_insert(outcome, inser
     world = SimpleNamespace(home_pose=Pose([0.3, 0, 0.4], [1, 0, 0, 0]), view=lambda look=False: WorldView(
         world.home_pose, facts=frozenset({"peg_inserted"} if inserted else ()), counts={"taken_away": taken}))
     episode = AssemblyTask().episode(world)
-    assert episode.starts == EPISODE_START and episode.reentry.keys == REENTRY_KEYS
+    assert isinstance(episode, AssemblyEpisode) and episode.starts == EPISODE_START and episode.reentry.keys == REENTRY_KEYS
     assert dict(episode.reentry.targets) == REENTRY_TARGETS
     machine = SimpleNamespace(userdata=SimpleNamespace(peg="old"))
     episode.begin(machine)

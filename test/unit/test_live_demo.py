@@ -43,18 +43,20 @@ def test_the_summary_counts_per_run_and_overall():
     assert summary.completed == 1 and summary.completion_rate == 0.5
     table = format_live(summary)
     assert "completed 1/2 runs (50%); 1 demonstrations; taught: PRE_PLACE_WALL_COLLISION" in table
-    assert "3/3" in table and "1/3" in table and "tool_collision x1" in table
+    assert "tool_collision x1" in table
+    assert table.splitlines()[1].endswith("placed 3, objects 3")
+    assert table.splitlines()[2].endswith("placed 1, objects 3")
 
 
 def test_the_saved_summary_keeps_its_keys_in_order(tmp_path):
     path = save_live_summary(summarise_live(RESULTS), tmp_path)
     saved = json.loads(path.read_text())
     assert list(saved) == ["runs", "completed", "completion_rate", "demonstrations", "taught"]
-    assert list(saved["runs"][0]) == ["run", "outcome", "completed", "placed", "objects",
-                                      "injected", "recoveries", "actions", "human_requests",
-                                      "demonstrations", "sim_time", "wall_time"]
-    assert saved["runs"][1] == {"run": 1, "outcome": "failed", "completed": False, "placed": 1,
-                                "objects": 3, "injected": {}, "recoveries": 0, "actions": {},
+    assert list(saved["runs"][0]) == ["run", "outcome", "completed", "end", "injected", "recoveries",
+                                      "actions", "human_requests", "demonstrations", "sim_time",
+                                      "wall_time"]
+    assert saved["runs"][1] == {"run": 1, "outcome": "failed", "completed": False,
+                                "end": {"placed": 1, "objects": 3}, "injected": {}, "recoveries": 0, "actions": {},
                                 "human_requests": 0, "demonstrations": 0, "sim_time": 50.0,
                                 "wall_time": 40.0}
     assert saved["taught"] == ["PRE_PLACE_WALL_COLLISION"] and saved["completion_rate"] == 0.5
@@ -91,13 +93,17 @@ def test_without_ros_the_demo_says_what_to_do(monkeypatch, tmp_path):
         check_ros()
 
 
-def test_a_task_that_places_nothing_shows_no_placed_column_values():
-    results = {"taught": [], "runs": [{"run": 0, "outcome": "succeeded", "completed": True,
-                                       "injected": [], "events": []}]}
+def test_the_table_shows_the_end_fields_each_task_s_episode_gives():
+    results = {"taught": [], "runs": [
+        {"run": 0, "outcome": "succeeded", "error": "", "completed": True, "inserted": True, "taken_away": 0,
+         "returned": 1, "sim_time": 30.0, "wall_time": 60.0, "injected": [], "events": []},
+        {"run": 1, "outcome": "succeeded", "completed": True, "injected": [], "events": []}]}
     summary = summarise_live(results)
-    assert summary.runs[0].placed is None
-    row = format_live(summary).splitlines()[1].split()
-    assert row[:4] == ["0", "succeeded", "yes", "-"]
+    assert summary.runs[0].end == {"inserted": True, "taken_away": 0, "returned": 1}
+    assert summary.runs[1].end == {}
+    header, seated, plain, _ = format_live(summary).splitlines()
+    assert header.split()[-1] == "end" and seated.split()[:3] == ["0", "succeeded", "yes"]
+    assert seated.endswith("inserted yes, taken_away 0, returned 1") and plain.endswith(" -")
 
 
 def test_the_default_folder_names_a_task_other_than_the_default():

@@ -146,14 +146,19 @@ def _stop(child: subprocess.Popen) -> None:
             continue
 
 
+#: the fields of a run's outcome the task runner writes itself (ros/task_runner_node.py);
+#: the others are the task's episode's end (kitting's placed and objects, assembly's
+#: inserted, ...), ``completed`` among them
+RUNNER_FIELDS: tuple[str, ...] = ("run", "outcome", "error", "events", "injected", "sim_time", "wall_time")
+
+
 @dataclass(frozen=True)
 class LiveRunRow:
     """One live task run as the demo's table shows it."""
     run: int
     outcome: str
     completed: bool
-    placed: int | None
-    objects: int | None
+    end: dict[str, Any]            # the episode's end fields but completed, as the run has them
     injected: dict[str, int]       # label -> anomalies injected (an obstacle contact once per skill)
     recoveries: int
     actions: dict[str, int]        # recovery action -> count
@@ -164,7 +169,7 @@ class LiveRunRow:
 
     def to_dict(self) -> dict[str, Any]:
         return {"run": self.run, "outcome": self.outcome, "completed": self.completed,
-                "placed": self.placed, "objects": self.objects, "injected": dict(self.injected),
+                "end": dict(self.end), "injected": dict(self.injected),
                 "recoveries": self.recoveries, "actions": dict(self.actions),
                 "human_requests": self.human_requests, "demonstrations": self.demonstrations,
                 "sim_time": self.sim_time, "wall_time": self.wall_time}
@@ -186,16 +191,16 @@ class LiveSummary:
 
 
 def summarise_live(results: dict[str, Any]) -> LiveSummary:
-    """Per run and overall: completed, objects placed (a task whose episode counts them),
-    anomalies injected (contacts with a persistent obstacle counted once per skill
-    execution), recoveries by action, human requests."""
+    """Per run and overall: completed, the episode's end (whatever fields the task's
+    episode gives), anomalies injected (contacts with a persistent obstacle counted once
+    per skill execution), recoveries by action, human requests."""
     rows = []
     for run in results.get("runs", []):
         injected = [a for a in run.get("injected", []) if a.get("skill")]
         actions = Counter(e["action"] for e in run.get("events", []))
+        end = {k: v for k, v in run.items() if k not in RUNNER_FIELDS and k != "completed"}
         rows.append(LiveRunRow(
-            run=run["run"], outcome=run["outcome"], completed=bool(run.get("completed")),
-            placed=run.get("placed"), objects=run.get("objects"),
+            run=run["run"], outcome=run["outcome"], completed=bool(run.get("completed")), end=end,
             injected=dict(Counter(a["label"] for a in injected)),
             recoveries=len(run.get("events", [])), actions=dict(actions),
             human_requests=actions.get("asked", 0) + actions.get("demonstrated", 0),
@@ -208,16 +213,19 @@ def summarise_live(results: dict[str, Any]) -> LiveSummary:
                        taught=tuple(results.get("taught", [])))
 
 
+def _end_text(end: dict[str, Any]) -> str:
+    return ", ".join(f"{k} {'yes' if v is True else 'no' if v is False else v}" for k, v in end.items()) or "-"
+
+
 def format_live(summary: LiveSummary) -> str:
-    lines = ["%-4s %-10s %-9s %-7s %-10s %-40s %s" % ("run", "outcome", "completed", "placed",
-                                                     "recoveries", "actions", "injected")]
+    lines = ["%-4s %-10s %-9s %-10s %-40s %-40s %s" % ("run", "outcome", "completed", "recoveries",
+                                                       "actions", "injected", "end")]
     for r in summary.runs:
         injected = ", ".join(f"{k} x{v}" for k, v in sorted(r.injected.items())) or "-"
         actions = ", ".join(f"{k} {v}" for k, v in sorted(r.actions.items())) or "-"
-        lines.append("%-4d %-10s %-9s %-7s %-10d %-40s %s" % (
-            r.run, r.outcome, "yes" if r.completed else "no",
-            "-" if r.placed is None else f"{r.placed}/{r.objects}",
-            r.recoveries, actions, injected))
+        lines.append("%-4d %-10s %-9s %-10d %-40s %-40s %s" % (
+            r.run, r.outcome, "yes" if r.completed else "no", r.recoveries, actions, injected,
+            _end_text(r.end)))
     rate = summary.completion_rate
     lines.append(f"completed {summary.completed}/{len(summary.runs)} runs"
                  + (f" ({rate:.0%})" if rate is not None else "")
@@ -229,6 +237,6 @@ def save_live_summary(summary: LiveSummary, folder: Path) -> Path:
     return atomic_write(folder / "summary.json", json.dumps(summary.to_dict(), indent=1) + "\n")
 
 
-__all__ = ["DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros",
+__all__ = ["RUNNER_FIELDS", "DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros",
            "default_demo_folder", "format_live",
            "next_live_folder", "run_live", "save_live_summary", "summarise_live"]
