@@ -17,8 +17,9 @@
        reset_service:= reentry_service:= injected_topic:= . The arm's driver must publish the
        topics the sim node does under robot_ns (wrench, pose, twist, tactile/left|right,
        gripper/width, external_torques) and follow robot_ns/command/{pose,gripper,skill_tag};
-       the cell's perception must offer the world services under world_ns (srv/WorldInfo,
-       NextObject, LocateObject, ReleasePose); a person teaches on
+       the cell's perception must offer the task's world services under world_ns (kitting's
+       srv/WorldInfo, NextObject, LocateObject, ReleasePose; a pose world's, as assembly's,
+       srv/WorldPoses on world_ns/poses); a person teaches on
        /introspection/kinesthetic_demo (msg/KinestheticDemo) when asked on
        /introspection/demonstration_request.
 
