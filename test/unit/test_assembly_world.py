@@ -110,3 +110,12 @@ def test_the_simulated_cell_is_a_pose_world_of_its_scene():
         adapted = assembly_world(world)
         assert same(adapted.locate(), world.scene.poses) and not adapted.peg_inserted()
         adapted.refresh()                               # a world in process caches nothing
+
+
+def test_under_ros_the_task_asks_and_the_sim_node_serves_the_generic_pose_world():
+    from smach_introspection.ros import pose_world
+    from smach_introspection.ros.live_tasks import world_factory
+    from smach_introspection.ros.sim_node import _resolve
+
+    assert world_factory(AssemblyTask()) is pose_world.connect
+    assert _resolve(AssemblyTask().simulation().ros_world_services) is pose_world.PoseWorldServices
