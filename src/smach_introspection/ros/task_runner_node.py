@@ -22,7 +22,8 @@ structure is sent again when recovery adds a node.
 
 The task (``~task``, ros/live_tasks.py) is a task plug-in (tasks/plugin.py) named as
 the CLI's ``--task`` names it: ``kitting`` (the skills' DMPs from ``~skills``, the cell
-from the world services under ``~world_ns``, ros/kitting_world.py), ``reach_back``
+from the world services under ``~world_ns``, ros/kitting_world.py), ``assembly`` (its
+world the cell's pose world under ``~world_ns``, ros/pose_world.py), ``reach_back``
 (tasks/reach_back.py), a task a package registers, or your own as
 ``package.module:attr``. With ``~reset_service`` (the sim node's ``/sim/reset``) every
 run starts in a fresh cell, of seed ``~seed`` + run when ``~seed`` >= 0. Each run goes
