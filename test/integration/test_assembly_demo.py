@@ -54,19 +54,21 @@ def test_make_demo_runs_the_assembly_task_live(tmp_path, ros_env, record_propert
     (run,) = results["runs"]
     # the episode's end, read from the sim node's pose world: how the peg ended
     assert run["outcome"] in ("succeeded", "failed") and not run["error"], run
-    assert {"inserted", "taken_away", "returned", "completed"} <= set(run), run
-    assert run["completed"] == (run["outcome"] == "succeeded" and (run["inserted"] or run["taken_away"] > 0))
-    assert run["outcome"] == "failed" or run["inserted"], run
+    assert {"inserted", "taken_away", "returned", "completed"} <= set(run["end"]), run
+    end = run["end"]
+    assert run["completed"] == end["completed"] == (
+        run["outcome"] == "succeeded" and (end["inserted"] or end["taken_away"] > 0))
+    assert run["outcome"] == "failed" or end["inserted"], run
     cable = [a for a in run["injected"] if a["label"] == "cable_across" and a["skill"] == "transfer"]
     assert cable, run["injected"]
     actions = [(e["behaviour"], e["action"]) for e in run["events"]]
     assert ("TRANSFER", "demonstrated") in actions, actions
     assert any(t.startswith("TRANSFER_") for t in results["taught"]), results["taught"]
     assert list((live / "store" / "taught").glob("*.taught.json"))
-    assert summary["demonstrations"] >= 1 and summary["runs"][0]["end"]["inserted"] == run["inserted"]
+    assert summary["demonstrations"] >= 1 and summary["runs"][0]["end"]["inserted"] == end["inserted"]
     log = (live / "roslaunch.log").read_text()
     assert "sim: fresh episode (seed 100)" in log and "simulated human: demonstrating" in log
     assert "task_runner: assembly ready" in log
     record_property("demo_wall_s", round(wall, 1))
-    print(f"demo {wall:.0f} s: {run['outcome']}, inserted {run['inserted']}, {len(run['events'])} recoveries, "
+    print(f"demo {wall:.0f} s: {run['outcome']}, inserted {run['end']['inserted']}, {len(run['events'])} recoveries, "
           f"sim {run['sim_time']:.0f} s in {run['wall_time']:.0f} s")

@@ -53,8 +53,8 @@ def test_make_demo_runs_the_kitting_task_live(tmp_path, ros_env, record_property
     summary = json.loads((live / "summary.json").read_text())
     assert "/1 runs" in done.stdout
     (run,) = results["runs"]
-    assert run["outcome"] in ("succeeded", "failed") and run["objects"] == 2
-    assert run["placed"] >= 1, run
+    assert run["outcome"] in ("succeeded", "failed") and run["end"]["objects"] == 2
+    assert run["end"]["placed"] >= 1, run
     lid = [a for a in run["injected"] if a["label"] == "wall_collision" and a["skill"] == "pre_place"]
     assert lid, run["injected"]
     actions = [(e["behaviour"], e["action"]) for e in run["events"]]
@@ -66,7 +66,7 @@ def test_make_demo_runs_the_kitting_task_live(tmp_path, ros_env, record_property
     assert "sim: fresh episode (seed 100)" in log and "simulated human: demonstrating" in log
     assert "viewer: serving http://127.0.0.1:" in log
     record_property("demo_wall_s", round(wall, 1))
-    print(f"demo {wall:.0f} s: {run['outcome']}, placed {run['placed']}/{run['objects']}, "
+    print(f"demo {wall:.0f} s: {run['outcome']}, placed {run['end']['placed']}/{run['end']['objects']}, "
           f"{len(run['events'])} recoveries, sim {run['sim_time']:.0f} s in {run['wall_time']:.0f} s")
 
 

@@ -19,16 +19,16 @@ from smach_introspection.pipeline.live_demo import (
 RESULTS = {
     "taught": ["PRE_PLACE_WALL_COLLISION"],
     "runs": [
-        {"run": 0, "outcome": "succeeded", "completed": True, "placed": 3, "objects": 3,
-         "sim_time": 80.0, "wall_time": 70.0,
+        {"run": 0, "outcome": "succeeded", "completed": True,
+         "end": {"completed": True, "placed": 3, "objects": 3}, "sim_time": 80.0, "wall_time": 70.0,
          "injected": [{"label": "wall_collision", "time": 21.2, "skill": "pre_place"},
                       {"label": "wall_collision", "time": 21.4, "skill": ""},
                       {"label": "tool_collision", "time": 30.0, "skill": "pre_pick"}],
          "events": [{"action": "asked", "label": "wall_collision"},
                     {"action": "demonstrated", "label": "wall_collision"},
                     {"action": "reversed", "label": "tool_collision"}]},
-        {"run": 1, "outcome": "failed", "completed": False, "placed": 1, "objects": 3,
-         "sim_time": 50.0, "wall_time": 40.0, "injected": [], "events": []},
+        {"run": 1, "outcome": "failed", "completed": False,
+         "end": {"completed": False, "placed": 1, "objects": 3}, "sim_time": 50.0, "wall_time": 40.0, "injected": [], "events": []},
     ],
 }
 
@@ -95,8 +95,9 @@ def test_without_ros_the_demo_says_what_to_do(monkeypatch, tmp_path):
 
 def test_the_table_shows_the_end_fields_each_task_s_episode_gives():
     results = {"taught": [], "runs": [
-        {"run": 0, "outcome": "succeeded", "error": "", "completed": True, "inserted": True, "taken_away": 0,
-         "returned": 1, "sim_time": 30.0, "wall_time": 60.0, "injected": [], "events": []},
+        {"run": 0, "outcome": "succeeded", "error": "", "completed": True, "sim_time": 30.0,
+         "end": {"completed": True, "inserted": True, "taken_away": 0, "returned": 1},
+         "wall_time": 60.0, "injected": [], "events": []},
         {"run": 1, "outcome": "succeeded", "completed": True, "injected": [], "events": []}]}
     summary = summarise_live(results)
     assert summary.runs[0].end == {"inserted": True, "taken_away": 0, "returned": 1}

@@ -146,12 +146,6 @@ def _stop(child: subprocess.Popen) -> None:
             continue
 
 
-#: the fields of a run's outcome the task runner writes itself (ros/task_runner_node.py);
-#: the others are the task's episode's end (kitting's placed and objects, assembly's
-#: inserted, ...), ``completed`` among them
-RUNNER_FIELDS: tuple[str, ...] = ("run", "outcome", "error", "events", "injected", "sim_time", "wall_time")
-
-
 @dataclass(frozen=True)
 class LiveRunRow:
     """One live task run as the demo's table shows it."""
@@ -198,7 +192,7 @@ def summarise_live(results: dict[str, Any]) -> LiveSummary:
     for run in results.get("runs", []):
         injected = [a for a in run.get("injected", []) if a.get("skill")]
         actions = Counter(e["action"] for e in run.get("events", []))
-        end = {k: v for k, v in run.items() if k not in RUNNER_FIELDS and k != "completed"}
+        end = {k: v for k, v in (run.get("end") or {}).items() if k != "completed"}
         rows.append(LiveRunRow(
             run=run["run"], outcome=run["outcome"], completed=bool(run.get("completed")), end=end,
             injected=dict(Counter(a["label"] for a in injected)),
@@ -237,6 +231,6 @@ def save_live_summary(summary: LiveSummary, folder: Path) -> Path:
     return atomic_write(folder / "summary.json", json.dumps(summary.to_dict(), indent=1) + "\n")
 
 
-__all__ = ["RUNNER_FIELDS", "DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros",
+__all__ = ["DemoError", "LiveDemoConfig", "LiveRunRow", "LiveSummary", "check_ros",
            "default_demo_folder", "format_live",
            "next_live_folder", "run_live", "save_live_summary", "summarise_live"]

@@ -28,9 +28,9 @@ world the cell's pose world under ``~world_ns``, ros/pose_world.py), ``reach_bac
 ``package.module:attr``. With ``~reset_service`` (the sim node's ``/sim/reset``) every
 run starts in a fresh cell, of seed ``~seed`` + run when ``~seed`` >= 0. Each run goes
 through the task's episode (tasks/episode.py, the same as the in-process recovery
-runs): its start, its re-entry hook and its end, whose fields go into the run's outcome
-(``completed``; kitting, tasks/kitting/episode.py: also what was placed and what the
-human took back or handed again).
+runs): its start, its re-entry hook and its end, which goes into the run's outcome as
+``end`` (``completed`` and the task's own fields; kitting, tasks/kitting/episode.py: what
+was placed and what the human took back or handed again).
 
 Parameters: ``TaskRunnerSettings`` (``docs/ros.md``). Bad values: exit 2 with a fatal
 log naming the parameter.
@@ -208,10 +208,12 @@ class TaskRunner:
             sim_end = self.robot.now()
             if self._injected_sub is not None:
                 time.sleep(INJECTED_GRACE)   # the last periods' ground truth still in flight
+            end = self._finish(outcome)
             result = {"run": run, "outcome": outcome, "error": error,
                       "events": [asdict(e) for e in self.manager.events[before:]],
                       "sim_time": round(self.robot.now() - sim_start, 3),
-                      "wall_time": round(time.monotonic() - started, 3), **self._finish(outcome)}
+                      "wall_time": round(time.monotonic() - started, 3),
+                      "completed": bool(end.get("completed")), "end": end}
             if self._injected_sub is not None:
                 result["injected"] = [a for a in list(self._injected)
                                       if sim_start <= a["time"] <= sim_end]
@@ -248,13 +250,13 @@ class TaskRunner:
         self.task.episode.begin(self.task.machine)
 
     def _finish(self, outcome: str) -> dict[str, Any]:
-        """The task's own fields of a run's outcome (its episode's end: completed, and
-        for kitting what was placed)."""
+        """The run's end as the task's episode says (``completed`` and the task's own
+        fields, e.g. kitting's ``placed``): the outcome's ``end``."""
         try:
             return asdict(self.task.episode.finish(self.task.machine, outcome))
         except Exception as error:  # the run's outcome goes out anyway
             rospy.logerr(f"task_runner: the episode's finish failed: {type(error).__name__}: {error}")
-            return {"finish_error": f"{type(error).__name__}: {error}"}
+            return {"completed": False, "finish_error": f"{type(error).__name__}: {error}"}
 
     def close(self) -> None:
         if self._injected_sub is not None:
