@@ -116,22 +116,38 @@ def assembly_scene(injector: AnomalyInjector) -> AssemblyScene:
     return scene
 
 
-class PegSlipEffect(Effect):
-    """peg_slip: the carried peg's friction fails (see the module). Parameter that may
-    be fixed (``Planned.params``): relative_friction."""
-
-    carrying = True
+class AssemblyEffect(Effect):
+    """An effect of the assembly task: it needs the task's numbers (``AssemblyProfile``)."""
 
     @classmethod
     def check(cls, task: TaskProfile) -> None:
         assembly_numbers(task)
 
+
+class CarriedPegEffect(AssemblyEffect):
+    """An effect that starts only while the hand carries the peg."""
+
+    carrying = True
+
+    def carried_peg(self) -> tuple[Any, int] | None:
+        """The scene and the peg's body, if the hand carries it now."""
+        scene = assembly_scene(self.injector)
+        peg = scene.peg_id
+        if peg is None or self.injector.carried_object() != peg:
+            return None
+        return scene, peg
+
+
+class PegSlipEffect(CarriedPegEffect):
+    """peg_slip: the carried peg's friction fails (see the module). Parameter that may
+    be fixed (``Planned.params``): relative_friction."""
+
     def start(self) -> bool:
         inj = self.injector
-        scene = assembly_scene(inj)
-        peg = scene.peg_id
-        if peg is None or inj.carried_object() != peg:
+        carried = self.carried_peg()
+        if carried is None:
             return False
+        scene, peg = carried
         c = inj.world.client
         cfg = assembly_numbers(inj.task).slip
         grip = inj.grip_force(peg)
@@ -185,23 +201,17 @@ class PegSlipEffect(Effect):
         return False
 
 
-class JamEffect(Effect):
+class JamEffect(CarriedPegEffect):
     """jam: the fixture is knocked out of place while the peg is carried (see the
     module). Parameters that may be fixed (``Planned.params``): distance, direction (rad
     in the table's plane)."""
 
-    carrying = True
-
-    @classmethod
-    def check(cls, task: TaskProfile) -> None:
-        assembly_numbers(task)
-
     def start(self) -> bool:
         inj = self.injector
-        scene = assembly_scene(inj)
-        peg = scene.peg_id
-        if peg is None or inj.carried_object() != peg:
+        carried = self.carried_peg()
+        if carried is None:
             return False
+        scene, peg = carried
         cfg, rng = assembly_numbers(inj.task).jam, inj.rng
         distance = float(self.option("distance", lambda: float(rng.uniform(*cfg.distance))))
 
@@ -306,15 +316,11 @@ class Cable:
             self.body = -1
 
 
-class CableEffect(Effect):
+class CableEffect(AssemblyEffect):
     """cable_across: the hose is laid across the transfer (and stays). Parameters that
     may be fixed (``Planned.params``): penetration, stiffness."""
 
     persistent = True
-
-    @classmethod
-    def check(cls, task: TaskProfile) -> None:
-        assembly_numbers(task)
 
     def start(self) -> bool:
         inj = self.injector
